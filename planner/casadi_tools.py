@@ -1,0 +1,175 @@
+"""Numeric evaluation of CasADi functions: batches over samples and compiled code on disk.
+
+- :class:`BatchFunction` evaluates a CasADi ``Function`` of one sample on many samples at once
+  (``Function.map``), taking and returning numpy arrays with one row per sample and named,
+  shaped outputs. There is no Python loop per sample.
+- :func:`compile_function` turns a ``Function`` into C, compiles it with the system C compiler
+  once, and caches the shared library on disk (``$CENTAUROB_CACHE`` or
+  ``~/.cache/centaurob``), keyed by a hash of the generated source. Later processes load it in
+  milliseconds. Without a compiler the uncompiled function is used.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["BatchFunction", "compile_function", "cache_dir"]
+
+_LOCK = threading.Lock()
+
+
+def cache_dir() -> Path:
+    """Directory of compiled functions: ``$CENTAUROB_CACHE`` or ``~/.cache/centaurob``."""
+    env = os.environ.get("CENTAUROB_CACHE")
+    path = Path(env) if env else Path.home() / ".cache" / "centaurob"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def compile_function(fn: ca.Function, flags: Sequence[str] = ("-O2",)) -> ca.Function:
+    """A compiled, disk-cached equivalent of ``fn`` (or ``fn`` itself without a C compiler).
+
+    Parameters
+    ----------
+    fn
+        A CasADi function (SX or MX, no free variables).
+    flags
+        Optimisation flags for the compiler.
+
+    Returns
+    -------
+    casadi.Function
+        Same inputs and outputs as ``fn``.
+    """
+    compiler = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+    if compiler is None:
+        return fn
+    with tempfile.TemporaryDirectory() as tmp:
+        name = fn.name()
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        cg.add(fn)
+        cg.generate(tmp + os.sep)
+        source = Path(tmp, f"{name}.c").read_bytes()
+    key = hashlib.sha256(source + " ".join(flags).encode() + ca.__version__.encode()).hexdigest()[:16]
+    lib = cache_dir() / f"{name}_{key}.so"
+    with _LOCK:
+        if not lib.exists():
+            with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
+                src = Path(tmp, f"{name}.c")
+                src.write_bytes(source)
+                out = Path(tmp, lib.name)
+                subprocess.run(
+                    [compiler, *flags, "-fPIC", "-shared", str(src), "-o", str(out), "-lm"],
+                    check=True,
+                    capture_output=True,
+                )
+                os.replace(out, lib)  # atomic: concurrent processes never see half a file
+    return ca.external(name, str(lib))
+
+
+class BatchFunction:
+    """Evaluate a one-sample CasADi function on many samples.
+
+    Parameters
+    ----------
+    fn
+        Function whose inputs and outputs are column vectors (or matrices, flattened column
+        by column by CasADi).
+    output_shapes
+        For each output name, the per-sample shape to reshape the flattened vector to
+        (row-major). Outputs not named keep their flat shape.
+    chunk
+        Largest number of samples per mapped call.
+
+    Notes
+    -----
+    Inputs are numpy arrays with samples along the first axis, ``(N, n_in)``; a 1-D input of
+    length ``n_in`` is broadcast to all samples. Outputs come back as ``(N, *shape)``.
+    """
+
+    def __init__(
+        self,
+        fn: ca.Function,
+        output_shapes: dict[str, tuple[int, ...]] | None = None,
+        chunk: int = 4096,
+    ) -> None:
+        self.fn = fn
+        self.chunk = chunk
+        self.names_in = list(fn.name_in())
+        self.names_out = list(fn.name_out())
+        self.sizes_in = [fn.numel_in(i) for i in range(fn.n_in())]
+        self.sizes_out = [fn.numel_out(i) for i in range(fn.n_out())]
+        self.output_shapes = dict(output_shapes or {})
+        self._maps: dict[int, ca.Function] = {}
+
+    def _mapped(self, n: int) -> ca.Function:
+        f = self._maps.get(n)
+        if f is None:
+            f = self.fn.map(n) if n > 1 else self.fn
+            self._maps[n] = f
+        return f
+
+    def __call__(self, *args: np.ndarray, outputs: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+        """Evaluate on a batch.
+
+        Parameters
+        ----------
+        *args
+            One array per function input, ``(N, n_in)`` or ``(n_in,)``.
+        outputs
+            Names of the outputs wanted (all when None).
+
+        Returns
+        -------
+        dict
+            Output name -> array ``(N, *shape)``.
+        """
+        if len(args) != len(self.sizes_in):
+            raise TypeError(f"{self.fn.name()} takes {len(self.sizes_in)} inputs, got {len(args)}")
+        arrays = []
+        n = 1
+        for name, size, a in zip(self.names_in, self.sizes_in, args):
+            a = np.asarray(a, dtype=float)
+            if a.ndim == 1:
+                a = a[None, :]
+            if a.ndim != 2 or a.shape[1] != size:
+                raise ValueError(f"input '{name}' must have shape (N, {size}), got {a.shape}")
+            arrays.append(a)
+            if a.shape[0] != 1:
+                if n not in (1, a.shape[0]):
+                    raise ValueError(f"input '{name}' has {a.shape[0]} samples, others {n}")
+                n = a.shape[0]
+        arrays = [np.broadcast_to(a, (n, a.shape[1])) for a in arrays]
+        wanted = self.names_out if outputs is None else list(outputs)
+        idx = [self.names_out.index(w) for w in wanted]
+        result = {w: np.empty((n, self.sizes_out[i])) for w, i in zip(wanted, idx)}
+        start = 0
+        while start < n:
+            m = min(self.chunk, n - start)
+            # pad the last chunk to a power of two so only a few mapped functions exist
+            width = m if m == self.chunk else 1 << (m - 1).bit_length()
+            block = []
+            for a in arrays:
+                part = a[start : start + m]
+                if width > m:
+                    part = np.vstack([part, np.repeat(part[-1:], width - m, axis=0)])
+                block.append(ca.DM(np.ascontiguousarray(part.T)))
+            out = self._mapped(width).call(block)
+            for w, i in zip(wanted, idx):
+                result[w][start : start + m] = np.asarray(out[i]).reshape(self.sizes_out[i], width).T[:m]
+            start += m
+        for w in wanted:
+            shape = self.output_shapes.get(w)
+            if shape is not None:
+                result[w] = result[w].reshape((n, *shape))
+        return result

@@ -124,7 +124,7 @@ class RobotKinematics:
             delta=ca.SX.sym("delta", 18),
         )
         self.nominal = nominal_pose(model)
-        self.dcj_frames_in_foot, self.passive_nominal = self._nominal_constants()
+        self.dcj_frames_in_foot, self.passive_nominal, self.singularity_sign = self._nominal_constants()
         self.expr = self._expressions(perturbed=True)
 
     # ------------------------------------------------------------------ construction
@@ -148,13 +148,15 @@ class RobotKinematics:
             self.model, hip, (f1, f2), self.dcj_frames_in_foot if frames else None
         )
 
-    def _nominal_constants(self) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
-        """DCJ base frames D_k in each foot and the passive-rotation angles, at the nominal stance."""
+    def _nominal_constants(self) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
+        """At the nominal stance: the DCJ base frames D_k in each foot, the passive-rotation
+        angles, and the sign making the singularity indicator positive there (the safe side)."""
         ex = self._expressions(perturbed=False, frames=False)
         axes = _vcat([_rowmajor(ca.horzcat(*leg.common_axes)) for leg in ex.legs])
         raw = _vcat([_vcat(leg.passive_raw) for leg in ex.legs])
-        f = ca.Function("nominal", [self._sym.pose], [axes, raw])
-        axes_v, raw_v = (np.asarray(v).ravel() for v in f(self.nominal))
+        ind = _vcat([leg.singularity_indicator for leg in ex.legs])
+        f = ca.Function("nominal", [self._sym.pose], [axes, raw, ind])
+        axes_v, raw_v, ind_v = (np.asarray(v).ravel() for v in f(self.nominal))
         frames = []
         for i, leg in enumerate(self.model.legs):
             cols = axes_v[9 * i : 9 * i + 9].reshape(3, 3)  # rows: x,y,z ; columns: DCJ k
@@ -168,7 +170,7 @@ class RobotKinematics:
                 z = np.array([0.0, 0.0, 1.0])
                 per.append(np.column_stack([x, np.cross(z, x), z]))
             frames.append(np.array(per))
-        return (frames[0], frames[1]), raw_v
+        return (frames[0], frames[1]), raw_v, np.where(ind_v >= 0, 1.0, -1.0)
 
     # ------------------------------------------------------------------ expressions
 
@@ -197,7 +199,8 @@ class RobotKinematics:
             "passive_rotation": passive,
             "passive_shift": shift,
             "length_cmd": lengths - shift,
-            "singularity_indicator": _vcat([leg.singularity_indicator for leg in legs]),
+            "singularity_indicator": ca.DM(self.singularity_sign)
+            * _vcat([leg.singularity_indicator for leg in legs]),
             "common_axis": _vcat([_vcat(leg.common_axes) for leg in legs]),
         }
 
@@ -254,7 +257,8 @@ class RobotKinematics:
         s = self._sym
         sym_in = {"pose": s.pose, "twist": s.twist, "accel": s.accel}
         outs = {k: self.at_rest_point(v) for k, v in outputs.items()}
-        f = ca.Function(name, [sym_in[i] for i in inputs], list(outs.values()), inputs, list(outs))
+        f = ca.Function(name, [sym_in[i] for i in inputs], list(outs.values()), inputs, list(outs),
+                        {"cse": True})
         if self.compiled:
             f = compile_function(f)
         return BatchFunction(f, shapes)

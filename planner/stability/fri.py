@@ -1,0 +1,169 @@
+"""Stability quantities (Ch. 7): GCoM, foot rotation indicator, support polygons, margins.
+
+- GCoM (7.1): ground projection of the whole robot's centre of mass.
+- FRI of a standing foot (7.3)-(7.9): the point of the sole plane about which the wrench that
+  the ground must apply to keep the foot still has no horizontal moment. We compute it from
+  that exact ground wrench (the leg's load through its three DCJs plus the foot's own weight
+  and inertia, from the virtual-work equations), not from the source's approximation (7.4)
+  that the load acts along the limb axes only; with this the stance-foot FRI equals the whole
+  robot's ZMP in single support.
+- In double support the global FRI (7.20) is that of the sum of both ground wrenches (it does
+  not depend on how the load is split), and the local FRIs (7.19) are those of each foot's own
+  wrench.
+- Margins: signed distance of a point to a convex polygon, positive inside.
+
+Standing feet are assumed flat on level ground (sole plane horizontal), as in the model
+specification; points are world x-y [m].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "fri_from_wrench",
+    "transport_wrench",
+    "gcom",
+    "sole_polygon_in_world",
+    "convex_hull",
+    "polygon_margin",
+]
+
+
+def transport_wrench(wrench: np.ndarray, origin: np.ndarray, new_origin: np.ndarray) -> np.ndarray:
+    """Re-express wrenches ``[f, n_origin]`` about another point.
+
+    Parameters
+    ----------
+    wrench
+        (..., 6) force [N] and moment about ``origin`` [N m].
+    origin, new_origin
+        (..., 3) points [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., 6) ``[f, n + (origin - new_origin) x f]``.
+    """
+    f = wrench[..., :3]
+    n = wrench[..., 3:] + np.cross(origin - new_origin, f)
+    return np.concatenate([f, n], axis=-1)
+
+
+def fri_from_wrench(wrench: np.ndarray, origin: np.ndarray, sole_height: np.ndarray) -> np.ndarray:
+    """Point of the horizontal plane ``z = sole_height`` where a ground wrench has no
+    horizontal moment (FRI / CoP / ZMP, (7.8)-(7.9)).
+
+    Parameters
+    ----------
+    wrench
+        (N, 6) wrench the ground applies: force [N] and moment about ``origin`` [N m], world.
+    origin
+        (N, 3) reference point of the moment [m].
+    sole_height
+        (N,) height of the sole plane [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, 2) world x-y [m]; NaN where the vertical force is not positive (no contact).
+    """
+    f, n = wrench[..., :3], wrench[..., 3:]
+    rz = origin[..., 2] - sole_height
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fz = np.where(f[..., 2] > 0.0, f[..., 2], np.nan)
+        px = origin[..., 0] - (n[..., 1] + rz * f[..., 0]) / fz
+        py = origin[..., 1] + (n[..., 0] - rz * f[..., 1]) / fz
+    return np.stack([px, py], axis=-1)
+
+
+def gcom(body_com: np.ndarray, masses: np.ndarray) -> np.ndarray:
+    """Ground projection of the centre of mass (7.1).
+
+    Parameters
+    ----------
+    body_com
+        (N, 27, 3) body centres of mass [m].
+    masses
+        (27,) body masses [kg].
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, 2) [m].
+    """
+    c = np.einsum("nbk,b->nk", body_com, masses) / masses.sum()
+    return c[:, :2]
+
+
+def sole_polygon_in_world(sole: np.ndarray, sole_offset: float, foot_origin: np.ndarray,
+                          foot_rotation: np.ndarray) -> np.ndarray:
+    """Sole polygon vertices in world x-y.
+
+    Parameters
+    ----------
+    sole
+        (k, 2) vertices in the foot frame [m] (at the sole plane).
+    sole_offset
+        Depth of the sole plane below the foot origin [m].
+    foot_origin, foot_rotation
+        (N, 3), (N, 3, 3) foot pose.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, k, 2) [m].
+    """
+    local = np.column_stack([sole, np.full(len(sole), -sole_offset)])
+    pts = np.einsum("nij,kj->nki", foot_rotation, local) + foot_origin[:, None, :]
+    return pts[..., :2]
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull (Andrew's monotone chain) of (k, 2) points."""
+    pts = np.unique(np.round(np.asarray(points, float), 12), axis=0)
+    if len(pts) < 3:
+        return pts
+
+    def half(seq):
+        out: list[np.ndarray] = []
+        for p in seq:
+            while len(out) >= 2 and np.cross(out[-1] - out[-2], p - out[-2]) <= 0:
+                out.pop()
+            out.append(p)
+        return out
+
+    lower, upper = half(pts), half(pts[::-1])
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def polygon_margin(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Signed distance of points to a convex counter-clockwise polygon, positive inside.
+
+    Parameters
+    ----------
+    points
+        (N, 2) [m] (NaN rows give NaN).
+    polygon
+        (k, 2) or (N, k, 2) vertices [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        (N,) [m].
+    """
+    pts = np.asarray(points, float)
+    poly = np.broadcast_to(polygon, (len(pts),) + np.shape(polygon)[-2:])
+    a = poly
+    b = np.roll(poly, -1, axis=1)
+    edge = b - a
+    length = np.linalg.norm(edge, axis=-1)
+    inward = np.stack([-edge[..., 1], edge[..., 0]], -1) / length[..., None]
+    rel = pts[:, None, :] - a
+    signed = np.einsum("nkd,nkd->nk", rel, inward)
+    inside = signed.min(axis=1)
+    # outside: Euclidean distance to the nearest edge segment
+    t = np.clip(np.einsum("nkd,nkd->nk", rel, edge) / length**2, 0.0, 1.0)
+    nearest = a + t[..., None] * edge
+    dist = np.linalg.norm(pts[:, None, :] - nearest, axis=-1).min(axis=1)
+    return np.where(inside >= 0.0, inside, -dist)

@@ -1,0 +1,270 @@
+"""Load split in double support: which 12 forces carry the hip (7.4.3).
+
+Both feet stand and the hip moves, so the hip's 6 equations ``A tau = b`` leave a
+6-dimensional family of forces (:class:`planner.dynamics.inverse.DoubleSupportSystem`).
+Each member loads the two feet differently: ``W_i = c_i - B_i tau`` is the ground wrench on
+foot i. Two strategies pick one member per sample:
+
+``source``
+    (7.21)-(7.23) as written: the legs' total load on the feet (about the world origin) is
+    split by a diagonal matrix ``A_1``; ``a_f1z`` from the distance of the global FRI to the
+    two feet's optimal FRIs along x (7.21), clipped to [0, 1]; ``a_m1x, a_m1y`` so that foot
+    1's local FRI sits at its optimum (7.22); ``a_f1x = a_f1y = a_m1z = a_f1z`` (7.23).
+``qp``
+    Least actuator effort ``sum((tau / force_max)^2)`` subject to the hip's dynamics, both
+    local FRIs inside their own soles by ``fri_margin``, vertical foot loads ``>= fz_min``,
+    horizontal loads inside the friction pyramid ``|f_x|, |f_y| <= mu / sqrt(2) f_z``
+    (inscribed in the friction cone) and ``|tau| <= force_max``. Solved with proxsuite,
+    warm-started from the previous sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import proxsuite
+
+from planner.dynamics.inverse import DoubleSupportSystem
+from planner.errors import PlannerError
+from planner.model import RobotModel
+from planner.stability.fri import fri_from_wrench, transport_wrench
+
+__all__ = ["FootContacts", "split_source", "split_qp", "split", "LoadSplitInfeasible"]
+
+
+class LoadSplitInfeasible(PlannerError):
+    """No split satisfies the conditions at some sample; ``details['condition']`` names which."""
+
+    code = "infeasible"
+
+
+@dataclass(frozen=True)
+class FootContacts:
+    """Geometry of the two standing feet for a batch of samples.
+
+    Attributes
+    ----------
+    origin
+        (N, 2, 3) foot frame origins [m].
+    sole_height
+        (N, 2) sole-plane heights [m].
+    polygon
+        Per foot, (N, k_i, 2) sole polygon in world x-y, counter-clockwise [m].
+    target
+        (N, 2, 2) optimal FRI of each foot (world x-y) [m].
+    foot_mass
+        (2,) [kg].
+    foot_com
+        (N, 2, 3) foot centres of mass [m].
+    """
+
+    origin: np.ndarray
+    sole_height: np.ndarray
+    polygon: tuple[np.ndarray, np.ndarray]
+    target: np.ndarray
+    foot_mass: np.ndarray
+    foot_com: np.ndarray
+
+
+def _leg_solve(system: DoubleSupportSystem, wrench: np.ndarray) -> np.ndarray:
+    """Forces (N, 12) that make the ground wrenches on the feet (N, 2, 6) equal ``wrench``."""
+    tau = np.empty((len(wrench), 12))
+    for i in range(2):
+        cols = slice(6 * i, 6 * i + 6)
+        mat = system.B[:, i][:, :, cols]
+        tau[:, cols] = np.linalg.solve(mat, (system.c[:, i] - wrench[:, i])[..., None])[..., 0]
+    return tau
+
+
+def split_source(system: DoubleSupportSystem, contacts: FootContacts, gravity: float) -> np.ndarray:
+    """The source's load split (7.21)-(7.23).
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, 12) forces [N].
+    """
+    n = len(system.b)
+    zero = np.zeros((n, 3))
+    tau0 = np.einsum("nij,nj->ni", np.linalg.pinv(system.A), system.b)  # any consistent split
+    w0 = system.ground_wrenches(tau0)
+    w_world = np.stack([transport_wrench(w0[:, i], contacts.origin[:, i], zero) for i in range(2)], 1)
+    w_sum = w_world.sum(axis=1)
+    grav = np.stack([
+        np.concatenate([np.tile([0.0, 0.0, -m * gravity], (n, 1)),
+                        np.cross(contacts.foot_com[:, i], [0.0, 0.0, -m * gravity])], axis=1)
+        for i, m in enumerate(contacts.foot_mass)
+    ], 1)
+    load = -w_sum - grav.sum(axis=1)  # legs' total load on the feet, about the world origin
+    z_s = contacts.sole_height.mean(axis=1)
+    p_sum = fri_from_wrench(w_sum, zero, z_s)
+    d1 = np.abs(p_sum[:, 0] - contacts.target[:, 0, 0])
+    d2 = np.abs(p_sum[:, 0] - contacts.target[:, 1, 0])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        af = np.where(d1 + d2 > 1e-12, d2 / (d1 + d2), 0.5)  # (7.21)
+    lo = np.minimum(contacts.target[:, 0, 0], contacts.target[:, 1, 0])
+    hi = np.maximum(contacts.target[:, 0, 0], contacts.target[:, 1, 0])
+    outside = (p_sum[:, 0] < lo) | (p_sum[:, 0] > hi)
+    nearer1 = d1 < d2
+    af = np.where(outside, np.where(nearer1, 1.0, 0.0), np.clip(af, 0.0, 1.0))
+    # (7.22): foot 1's local FRI at its optimum
+    fz1 = -(af * load[:, 2]) - grav[:, 0, 2]
+    fx1 = -(af * load[:, 0]) - grav[:, 0, 0]
+    fy1 = -(af * load[:, 1]) - grav[:, 0, 1]
+    t1 = contacts.target[:, 0]
+    nx1 = t1[:, 1] * fz1 - z_s * fy1
+    ny1 = -t1[:, 0] * fz1 + z_s * fx1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        amx = np.where(np.abs(load[:, 3]) > 1e-9, -(nx1 + grav[:, 0, 3]) / load[:, 3], af)
+        amy = np.where(np.abs(load[:, 4]) > 1e-9, -(ny1 + grav[:, 0, 4]) / load[:, 4], af)
+    a1 = np.stack([af, af, af, amx, amy, af], axis=1)  # (7.23)
+    w1 = -(a1 * load) - grav[:, 0]
+    w2 = w_sum - w1
+    wrench = np.stack([transport_wrench(w1, zero, contacts.origin[:, 0]),
+                       transport_wrench(w2, zero, contacts.origin[:, 1])], 1)
+    return _leg_solve(system, wrench)
+
+
+def _contact_rows(system: DoubleSupportSystem, contacts: FootContacts, k: int, mu: float,
+                  fri_margin: float, fz_min: float) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Rows ``r`` with ``r . W_i >= lo`` for both feet at sample k, mapped onto tau:
+    returns (C, l, labels) with ``C tau >= l``."""
+    rows, lows, labels = [], [], []
+    mu_p = mu / np.sqrt(2.0)
+    for i in range(2):
+        b_i, c_i = system.B[k, i], system.c[k, i]
+        o = contacts.origin[k, i]
+        rz = o[2] - contacts.sole_height[k, i]
+        cond: list[tuple[np.ndarray, float, str]] = []
+        cond.append((np.array([0, 0, 1.0, 0, 0, 0]), fz_min, f"foot{i + 1} vertical load >= {fz_min:g} N"))
+        for sgn in (1.0, -1.0):
+            cond.append((np.array([-sgn, 0, mu_p, 0, 0, 0]), 0.0, f"foot{i + 1} friction pyramid (x)"))
+            cond.append((np.array([0, -sgn, mu_p, 0, 0, 0]), 0.0, f"foot{i + 1} friction pyramid (y)"))
+        poly = contacts.polygon[i][k]
+        edges = np.roll(poly, -1, axis=0) - poly
+        inward = np.stack([-edges[:, 1], edges[:, 0]], 1) / np.linalg.norm(edges, axis=1)[:, None]
+        for m, v in zip(inward, poly):
+            r = np.array([-m[0] * rz, -m[1] * rz, m[0] * o[0] + m[1] * o[1] - (m @ v + fri_margin),
+                          m[1], -m[0], 0.0])
+            cond.append((r, 0.0, f"foot{i + 1} local FRI inside its sole by {fri_margin:g} m"))
+        for r, lo, label in cond:
+            # r . (c - B tau) >= lo  <=>  (-r B) tau >= lo - r . c
+            rows.append(-r @ b_i)
+            lows.append(lo - r @ c_i)
+            labels.append(label)
+    return np.array(rows), np.array(lows), labels
+
+
+def split_qp(
+    system: DoubleSupportSystem,
+    contacts: FootContacts,
+    model: RobotModel,
+    fri_margin: float | None = None,
+    fz_min: float = 10.0,
+    eps: float = 1e-9,
+) -> np.ndarray:
+    """Least-effort load split with proxsuite (see the module docstring).
+
+    Parameters
+    ----------
+    system, contacts
+        Double-support dynamics and foot geometry of N samples.
+    model
+        Robot description (force_max, friction_mu, fri_margin).
+    fri_margin
+        Margin of the local FRIs inside their soles [m] (model's when None).
+    fz_min
+        Smallest vertical load on each foot [N].
+    eps
+        Solver tolerance.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, 12) forces [N].
+
+    Raises
+    ------
+    LoadSplitInfeasible
+        Naming the sample and the condition that cannot hold.
+    """
+    fmax = model.actuator.force_max
+    mu = model.limits.friction_mu
+    margin = model.limits.fri_margin if fri_margin is None else fri_margin
+    n = len(system.b)
+    h = 2.0 * np.eye(12) / fmax**2
+    g = np.zeros(12)
+    out = np.empty((n, 12))
+    qp = None
+    for k in range(n):
+        c_rows, lows, labels = _contact_rows(system, contacts, k, mu, margin, fz_min)
+        # proxsuite needs C-contiguous float arrays (strided views crash the binding)
+        c_all = np.ascontiguousarray(np.vstack([c_rows, np.eye(12)]))
+        l_all = np.concatenate([lows, -np.full(12, fmax)])
+        u_all = np.concatenate([np.full(len(lows), 1e20), np.full(12, fmax)])
+        a_k = np.ascontiguousarray(system.A[k])
+        b_k = np.ascontiguousarray(system.b[k])
+        if qp is None:
+            qp = proxsuite.proxqp.dense.QP(12, 6, len(l_all))
+            qp.settings.eps_abs = eps
+            qp.settings.eps_rel = 0.0
+            qp.settings.verbose = False
+            qp.init(h, g, a_k, b_k, c_all, l_all, u_all)
+            qp.solve()
+            # only now: asking for a warm start before any result exists crashes proxsuite 0.8
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        else:
+            qp.update(A=a_k, b=b_k, C=c_all, l=l_all, u=u_all)
+            qp.solve()
+        x = qp.results.x
+        viol = max(np.abs(system.A[k] @ x - system.b[k]).max(), (l_all - c_all @ x).max())
+        if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED or viol > 1e-6 * fmax:
+            raise LoadSplitInfeasible(
+                f"double-support load split infeasible at sample {k}: "
+                f"{_diagnose(system, contacts, model, k, margin, fz_min)} cannot hold",
+                sample=k, condition=_diagnose(system, contacts, model, k, margin, fz_min),
+            )
+        out[k] = x
+    return out
+
+
+def _diagnose(system, contacts, model, k, margin, fz_min) -> str:
+    """Name the group of conditions whose removal makes sample k feasible."""
+    fmax = model.actuator.force_max
+    c_rows, lows, labels = _contact_rows(system, contacts, k, model.limits.friction_mu, margin, fz_min)
+    groups = sorted(set(labels), key=labels.index)
+    labels_all = labels + [f"|force| <= {fmax:g} N"] * 12
+    c_all = np.vstack([c_rows, np.eye(12)])
+    l_all = np.concatenate([lows, -np.full(12, fmax)])
+    u_all = np.concatenate([np.full(len(lows), 1e20), np.full(12, fmax)])
+    for group in groups + [f"|force| <= {fmax:g} N"]:
+        keep = np.array([lab != group for lab in labels_all])
+        res = proxsuite.proxqp.dense.solve(
+            2.0 * np.eye(12) / fmax**2, np.zeros(12), np.ascontiguousarray(system.A[k]),
+            np.ascontiguousarray(system.b[k]), np.ascontiguousarray(c_all[keep]),
+            l_all[keep], u_all[keep], eps_abs=1e-9,
+        )
+        x = res.x
+        ok = (res.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+              and np.abs(system.A[k] @ x - system.b[k]).max() < 1e-6 * fmax
+              and (l_all[keep] - c_all[keep] @ x).max() < 1e-6 * fmax)
+        if ok:
+            return group
+    return "the hip's dynamics with all contact conditions together"
+
+
+def split(
+    strategy: Literal["qp", "source"],
+    system: DoubleSupportSystem,
+    contacts: FootContacts,
+    model: RobotModel,
+    **options,
+) -> np.ndarray:
+    """Dispatch to :func:`split_qp` or :func:`split_source` by name."""
+    if strategy == "qp":
+        return split_qp(system, contacts, model, **options)
+    if strategy == "source":
+        return split_source(system, contacts, model.gravity)
+    raise ValueError(f"unknown load split '{strategy}' (qp, source)")

@@ -109,15 +109,31 @@ class BatchFunction:
         self.names_out = list(fn.name_out())
         self.sizes_in = [fn.numel_in(i) for i in range(fn.n_in())]
         self.sizes_out = [fn.numel_out(i) for i in range(fn.n_out())]
+        for i in range(fn.n_out()):
+            if fn.nnz_out(i) != fn.numel_out(i):
+                raise ValueError(f"output '{fn.name_out(i)}' of {fn.name()} must be dense (casadi.densify)")
         self.output_shapes = dict(output_shapes or {})
-        self._maps: dict[int, ca.Function] = {}
+        self._maps: dict[int, tuple] = {}
 
-    def _mapped(self, n: int) -> ca.Function:
-        f = self._maps.get(n)
-        if f is None:
-            f = self.fn.map(n) if n > 1 else self.fn
-            self._maps[n] = f
-        return f
+    def _buffer(self, width: int):
+        """Mapped function of ``width`` samples bound to numpy memory (no DM conversion).
+
+        CasADi stores an (n, width) matrix column by column, which is the memory layout of a
+        row-major (width, n) numpy array: one row per sample.
+        """
+        entry = self._maps.get(width)
+        if entry is None:
+            f = self.fn.map(width) if width > 1 else self.fn
+            buf, trigger = f.buffer()
+            ins = [np.zeros((width, k)) for k in self.sizes_in]
+            outs = [np.zeros((width, k)) for k in self.sizes_out]
+            for i, a in enumerate(ins):
+                buf.set_arg(i, memoryview(a))
+            for i, o in enumerate(outs):
+                buf.set_res(i, memoryview(o))
+            entry = (buf, trigger, ins, outs)
+            self._maps[width] = entry
+        return entry
 
     def __call__(self, *args: np.ndarray, outputs: Sequence[str] | None = None) -> dict[str, np.ndarray]:
         """Evaluate on a batch.
@@ -158,15 +174,14 @@ class BatchFunction:
             m = min(self.chunk, n - start)
             # pad the last chunk to a power of two so only a few mapped functions exist
             width = m if m == self.chunk else 1 << (m - 1).bit_length()
-            block = []
-            for a in arrays:
-                part = a[start : start + m]
+            buf, trigger, ins, outs = self._buffer(width)
+            for a, block in zip(arrays, ins):
+                block[:m] = a[start : start + m]
                 if width > m:
-                    part = np.vstack([part, np.repeat(part[-1:], width - m, axis=0)])
-                block.append(ca.DM(np.ascontiguousarray(part.T)))
-            out = self._mapped(width).call(block)
+                    block[m:] = a[start + m - 1]
+            trigger()
             for w, i in zip(wanted, idx):
-                result[w][start : start + m] = np.asarray(out[i]).reshape(self.sizes_out[i], width).T[:m]
+                result[w][start : start + m] = outs[i][:m]
             start += m
         for w in wanted:
             shape = self.output_shapes.get(w)

@@ -378,6 +378,14 @@ class _Reader:
     def array(self, name: str, shape: tuple[int | None, ...], value: Any = None) -> np.ndarray:
         if value is None:
             value = self.raw(name)
+
+        def numeric(v: Any) -> bool:
+            if isinstance(v, list):
+                return all(numeric(x) for x in v)
+            return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
+
+        if not numeric(value):
+            raise ModelError(self.key(name), f"must be an array of numbers, got {value!r}")
         try:
             arr = np.array(value, dtype=float)
         except (TypeError, ValueError):

@@ -86,6 +86,7 @@ class GeneralizedForces:
             "length_rate": kin.at_rest_point(rate),
             "length_accel": kin.at_rest_point(accel),
         }
+        outs = {k: ca.densify(v) for k, v in outs.items()}  # BatchFunction needs dense outputs
         f = ca.Function(
             "centaurob_generalized", [s.pose, s.twist, s.accel], list(outs.values()),
             ["pose", "twist", "accel"], list(outs), {"cse": True},

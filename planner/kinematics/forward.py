@@ -69,13 +69,9 @@ _LIMB_DCJ = np.array(LIMB_DCJ)
 _PAIRS = np.array(DCJ_LIMBS)
 #: The three foot-joint pairs (i, j) of the distance equations, in the order (1,2), (2,3), (1,3).
 _EDGES = ((0, 1), (1, 2), (0, 2))
-#: Elimination orders tried in turn (circle used as t1, t2, t3) with generic angle offsets
-#: [rad]; the next one is used only when the polynomial of the previous one is degenerate.
-_ATTEMPTS = (
-    ((0, 1, 2), (0.9387, 2.2166, 4.0491)),
-    ((1, 2, 0), (1.7311, 0.4172, 3.1977)),
-    ((2, 0, 1), (2.6083, 5.1342, 0.7258)),
-)
+#: Generic rotations of the angle origins of the circles taken as t1, t2, t3 [rad], one set
+#: per elimination attempt (the next is used only when the previous polynomial degenerates).
+_OFFSETS = ((0.9387, 2.2166, 4.0491), (1.7311, 0.4172, 3.1977), (2.6083, 5.1342, 0.7258))
 #: Number of evaluation points of the resultant on the unit circle (> 16).
 _N_FFT = 32
 #: ``[cos, sin, 1] * (1 + t^2) = _T @ [1, t, t^2]``.
@@ -84,11 +80,14 @@ _Z = np.exp(2j * np.pi * np.arange(_N_FFT) / _N_FFT)
 _Q1 = np.stack([np.ones(_N_FFT), _Z, _Z * _Z], axis=1)  # q(t1) at the sample points
 
 # Newton on the angles (scaled units: lengths divided by the largest length)
+_EI, _EJ = np.array(_EDGES).T
+_IMAG_MAX = 0.02  # |Im psi1| of roots kept as candidates [rad]
+_START_MAX = 0.05  # largest starting residual of a candidate [scaled m^2]
 _ANGLE_MAX_ITER = 40
-_ANGLE_STEP_MAX = 0.5  # rad
-_ANGLE_DONE = 1e-15  # |F| below this: converged [scaled m^2]
-_ANGLE_ACCEPT = 1e-11  # |F| below this after the iterations: accepted
-_ANGLE_HOPELESS = 1e-3  # |F| above this after 6 iterations: dropped
+_ANGLE_STEP_MAX = 0.5  # largest angle step [rad]
+_ANGLE_DONE = 1e-13  # residual below this: converged [scaled m^2]
+_PROGRESS = 0.5  # from iteration 3 on a residual must shrink by this factor per iteration
+_ANGLE_ACCEPT = 1e-11  # residual below this at the end: accepted [scaled m^2]
 _DEGENERATE = 1e-12  # max |R| relative to the Hadamard bound: identically zero
 
 
@@ -142,7 +141,16 @@ def _check_geometry(
 
 
 def _unit_rows(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+    """Rows (last axis) scaled to unit length."""
+    return v / np.sqrt(np.einsum("...i,...i->...", v, v))[..., None]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (``numpy.cross`` is slow on small arrays)."""
+    return a.take(_NEXT, -1) * b.take(_PREV, -1) - a.take(_PREV, -1) * b.take(_NEXT, -1)
+
+
+_NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
 
 
 def _rotation_vectors(phi: np.ndarray) -> np.ndarray:
@@ -164,8 +172,8 @@ def _triangle_frames(points: np.ndarray) -> np.ndarray:
     """Orthonormal frames of triangles, points (n, 3, 3) -> (n, 3, 3) with columns
     ``[edge 01, in-plane normal to it, triangle normal]``."""
     e1 = _unit_rows(points[:, 1] - points[:, 0])
-    n = _unit_rows(np.cross(points[:, 1] - points[:, 0], points[:, 2] - points[:, 0]))
-    return np.stack([e1, np.cross(n, e1), n], axis=2)
+    n = _unit_rows(_cross(points[:, 1] - points[:, 0], points[:, 2] - points[:, 0]))
+    return np.stack([e1, _cross(n, e1), n], axis=2)
 
 
 # --------------------------------------------------------------------------------------
@@ -222,7 +230,7 @@ def length_jacobian(
     limb = pose[:3, 3] + rf - hip_joints
     length = np.sqrt(np.einsum("ij,ij->i", limb, limb))
     e = limb / length[:, None]
-    return length, np.hstack([e, np.cross(rf, e)])
+    return length, np.hstack([e, _cross(rf, e)])
 
 
 def _polish(
@@ -248,7 +256,7 @@ def _polish(
         if it == max_iter or np.all(err <= tol):
             break
         e = limb / length[..., None]
-        jac = np.concatenate([e, np.cross(rf, e)], axis=2)
+        jac = np.concatenate([e, _cross(rf, e)], axis=2)
         ok = np.abs(np.linalg.det(jac)) > 1e-14
         step = np.zeros_like(pos, shape=(len(pos), 6))
         if np.any(ok):
@@ -286,8 +294,8 @@ def _circles(
     centre = ha + x[:, None] * u
     # any in-plane unit vector: cross with the coordinate axis least aligned with u
     ref = np.eye(3)[np.argmin(np.abs(u), axis=1)]
-    v = _unit_rows(np.cross(u, ref))
-    w = np.cross(u, v)
+    v = _unit_rows(_cross(u, ref))
+    w = _cross(u, v)
     return centre, radius, np.stack([v, w], axis=1)
 
 
@@ -354,8 +362,9 @@ def _two_angles(k: np.ndarray) -> np.ndarray:
 
 
 def _rotated_circles(
-    circles: tuple[np.ndarray, np.ndarray, np.ndarray], order: tuple[int, int, int],
-    offsets: tuple[float, float, float]
+    circles: tuple[np.ndarray, np.ndarray, np.ndarray],
+    order: tuple[int, int, int],
+    offsets: tuple[float, float, float],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Circles in elimination order with their angle origins turned by ``offsets``.
 
@@ -370,10 +379,10 @@ def _rotated_circles(
     return centre[idx], radius[idx], radius[idx][:, None, None] * turned
 
 
-def _candidates(
+def _polynomial(
     centre: np.ndarray, radius: np.ndarray, q: np.ndarray, d: np.ndarray
-) -> np.ndarray | None:
-    """Starting angles (n, 3) from the roots of ``R(t1)`` (steps 2-4 of the module docstring).
+) -> tuple[np.ndarray, list[np.ndarray]] | None:
+    """Coefficients of ``R(t1)`` (steps 2-3 of the module docstring).
 
     Parameters
     ----------
@@ -384,8 +393,9 @@ def _candidates(
 
     Returns
     -------
-    numpy.ndarray or None
-        Candidate angles; None when ``R`` vanishes identically (degenerate elimination).
+    (coefficients, edge matrices) or None
+        Coefficients (17,) in ascending powers of ``t1`` and the three ``M`` of
+        :func:`_edge_matrix`; None when ``R`` vanishes identically (degenerate elimination).
     """
     mats = [
         _edge_matrix(centre[i], q[i], radius[i], centre[j], q[j], radius[j], d[e])
@@ -395,79 +405,108 @@ def _candidates(
     samples, bound = _resultant_samples(bq[0], bq[1], bq[2])
     if not np.max(np.abs(samples)) > _DEGENERATE * bound:
         return None
-    coeffs = np.fft.fft(samples).real[:17] / _N_FFT  # ascending powers of t1; 17..31 vanish
+    coeffs = np.fft.fft(samples).real[:17] / _N_FFT  # terms 17..31 vanish (degree <= 16)
+    return coeffs, mats
+
+
+def _candidates(coeffs: np.ndarray, mats: list[np.ndarray]) -> np.ndarray:
+    """Starting angles (n, 3) from the roots of ``R(t1)`` (step 4 of the module docstring).
+
+    Every root with ``|Im psi1| <= _IMAG_MAX`` (one of each conjugate pair) and the angle
+    ``psi1 = pi`` (``t1 = inf``) give four candidates each: the two solutions for ``psi2`` of
+    the (1, 2) equation times the two for ``psi3`` of the (1, 3) equation.
+    """
     nz = np.flatnonzero(coeffs)
     roots = np.roots(coeffs[: nz[-1] + 1][::-1]) if len(nz) else np.empty(0, complex)
-    roots = roots[roots.imag >= 0.0]  # one of each conjugate pair
-    psi1 = np.append(2.0 * np.arctan(roots).real, np.pi)  # t1 = inf as a candidate too
+    angle = 2.0 * np.arctan(roots[roots.imag >= 0.0])
+    angle = angle[np.abs(angle.imag) <= _IMAG_MAX]
+    # a complex pair a +- ib close to the real axis may be a pair of close real roots that
+    # rounding pushed off it: start from a - b and a + b as well
+    split = angle[angle.imag > 0.0]
+    psi1 = np.concatenate([angle.real, split.real - split.imag, split.real + split.imag, [np.pi]])
     a1 = np.stack([np.cos(psi1), np.sin(psi1), np.ones_like(psi1)], axis=1)
     psi2 = _two_angles(a1 @ mats[0])
     psi3 = _two_angles(a1 @ mats[2])
-    n = len(psi1)
-    out = np.empty((n, 2, 2, 3))
+    out = np.empty((len(psi1), 2, 2, 3))
     out[..., 0] = psi1[:, None, None]
     out[..., 1] = psi2[:, :, None]
     out[..., 2] = psi3[:, None, :]
-    return out.reshape(4 * n, 3)
+    return out.reshape(-1, 3)
 
 
 def _circle_points(
     psi: np.ndarray, centre: np.ndarray, q: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Points (4.87) and their angle derivatives on the three circles, psi (n, 3) -> (n, 3, 3)."""
+    """Points (4.87) on the three circles and their angle derivatives, psi (n, 3) ->
+    (n, 3, 3) each."""
     cs, sn = np.cos(psi)[..., None], np.sin(psi)[..., None]
-    points = centre + cs * q[:, 0] + sn * q[:, 1]
-    return points, cs * q[:, 1] - sn * q[:, 0]
+    return centre + cs * q[:, 0] + sn * q[:, 1], cs * q[:, 1] - sn * q[:, 0]
 
 
 def _refine_angles(
     psi: np.ndarray, centre: np.ndarray, q: np.ndarray, d: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+) -> np.ndarray:
     """Newton on the three distance equations, vectorised over candidates (step 5).
 
-    Returns the foot-joint points (n, 3, 3) of the accepted candidates and their largest
-    distance-equation residual (n,) [scaled m^2].
+    A candidate is dropped when its starting residual exceeds ``_START_MAX`` or when, after
+    four iterations, an iteration fails to shrink its residual by ``_PROGRESS``; it is
+    accepted when its residual ends below ``_ANGLE_ACCEPT``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Foot-joint points (m, 3, 3) of the accepted candidates, in elimination order.
     """
     d2 = d * d
     psi = psi.copy()
     active = np.ones(len(psi), dtype=bool)
     res = np.full(len(psi), np.inf)
-    for it in range(_ANGLE_MAX_ITER):
+    for it in range(_ANGLE_MAX_ITER + 1):
         p, dp = _circle_points(psi, centre, q)
-        e01, e12, e02 = p[:, 0] - p[:, 1], p[:, 1] - p[:, 2], p[:, 0] - p[:, 2]
-        f0 = np.einsum("ij,ij->i", e01, e01) - d2[0]
-        f1 = np.einsum("ij,ij->i", e12, e12) - d2[1]
-        f2 = np.einsum("ij,ij->i", e02, e02) - d2[2]
-        res = np.maximum(np.maximum(np.abs(f0), np.abs(f1)), np.abs(f2))
+        diff = p[:, _EI] - p[:, _EJ]  # edges (1,2), (2,3), (1,3): (n, 3, 3)
+        f = np.einsum("nek,nek->ne", diff, diff) - d2
+        prev, res = res, np.abs(f).max(axis=1)
         active &= res > _ANGLE_DONE
-        if it >= 6:
-            active &= res < _ANGLE_HOPELESS
-        if not np.any(active):
+        if it == 0:
+            active &= res <= _START_MAX
+        elif it >= 3:
+            active &= res < _PROGRESS * prev
+        if it == _ANGLE_MAX_ITER or not active.any():
             break
-        # Jacobian [[a, b, 0], [0, c, g], [e, 0, h]] of (f0, f1, f2) w.r.t. (psi1, psi2, psi3)
-        a = 2.0 * np.einsum("ij,ij->i", e01, dp[:, 0])
-        b = -2.0 * np.einsum("ij,ij->i", e01, dp[:, 1])
-        c = 2.0 * np.einsum("ij,ij->i", e12, dp[:, 1])
-        g = -2.0 * np.einsum("ij,ij->i", e12, dp[:, 2])
-        e = 2.0 * np.einsum("ij,ij->i", e02, dp[:, 0])
-        h = -2.0 * np.einsum("ij,ij->i", e02, dp[:, 2])
+        # Jacobian [[a, b, 0], [0, c, g], [e, 0, h]] of f w.r.t. (psi1, psi2, psi3)
+        gi = 2.0 * np.einsum("nek,nek->ne", diff, dp[:, _EI])
+        gj = -2.0 * np.einsum("nek,nek->ne", diff, dp[:, _EJ])
+        a, c, e = gi.T
+        b, g, h = gj.T
         det = a * c * h + b * g * e
         ok = active & (np.abs(det) > 1e-300)
         inv = np.divide(1.0, det, out=np.zeros_like(det), where=ok)
-        r0, r1, r2 = -f0, -f1, -f2
+        r0, r1, r2 = -f.T
         step = np.stack(
             [
                 (c * h * r0 - b * h * r1 + b * g * r2) * inv,
                 (g * e * r0 + a * h * r1 - a * g * r2) * inv,
-                (-c * e * r0 + b * e * r1 + a * c * r2) * inv,
+                (a * c * r2 + b * e * r1 - c * e * r0) * inv,
             ],
             axis=1,
         )
         big = np.abs(step).max(axis=1)
         step *= np.minimum(1.0, _ANGLE_STEP_MAX / np.maximum(big, 1e-300))[:, None]
         psi += step
-    keep = res <= _ANGLE_ACCEPT
-    return _circle_points(psi[keep], centre, q)[0], res[keep]
+    return _circle_points(psi[res <= _ANGLE_ACCEPT], centre, q)[0]
+
+
+def _mirror(hip: np.ndarray):
+    """Reflection through the plane of the hip joints, or None when they are not coplanar.
+
+    Returns a function mapping points (..., 3) to their mirror images.
+    """
+    centre = hip.mean(axis=0)
+    _, sv, vt = np.linalg.svd(hip - centre)
+    if sv[2] > 1e-12 * max(sv[0], 1e-300):
+        return None
+    normal = vt[2]
+    return lambda p: p - 2.0 * ((p - centre) @ normal)[..., None] * normal
 
 
 def _dedupe(points: np.ndarray, tol: float) -> np.ndarray:
@@ -483,6 +522,11 @@ def _poses_from_points(points: np.ndarray, foot: np.ndarray) -> tuple[np.ndarray
     rot = _triangle_frames(points) @ _triangle_frames(foot[None])[0].T
     pos = points.mean(axis=1) - rot @ foot.mean(axis=0)
     return rot, pos
+
+
+def _edge_index(i: int, j: int) -> int:
+    """Position of the foot-joint pair {i, j} in ``_EDGES``."""
+    return _EDGES.index((min(i, j), max(i, j)))
 
 
 def forward_all(
@@ -530,24 +574,27 @@ def forward_all(
     if circles is None:
         return []
     edge = np.array([np.linalg.norm(foot[i] - foot[j]) for i, j in _EDGES]) / scale
-    for order, offsets in _ATTEMPTS:
+    # the smallest circle is t1: a small radius as t2 or t3 makes the eliminants cancel
+    first = np.argsort(circles[1], kind="stable")
+    for shift, offsets in enumerate(_OFFSETS):
+        order = tuple(int(k) for k in np.roll(first, -shift))
         centre, radius, q = _rotated_circles(circles, order, offsets)
-        # foot-joint distance of each edge in elimination order
-        dmat = np.zeros((3, 3))
-        for e, (i, j) in enumerate(_EDGES):
-            dmat[i, j] = dmat[j, i] = edge[e]
-        d = np.array([dmat[order[i], order[j]] for i, j in _EDGES])
-        psi = _candidates(centre, radius, q, d)
-        if psi is not None:
+        d = edge[[_edge_index(order[i], order[j]) for i, j in _EDGES]]
+        poly = _polynomial(centre, radius, q, d)
+        if poly is not None:
             break
     else:
         raise SingularConfigurationError(
-            "forward kinematics: the leg has a continuum of assembly modes for these lengths"
+            "forward kinematics: the elimination degenerates in every variable order "
+            "(a continuum of assembly modes?)"
         )
-    points, _ = _refine_angles(psi, centre, q, d)
+    points = _refine_angles(_candidates(*poly), centre, q, d)
     if len(points) == 0:
         return []
     points = points[:, np.argsort(order)]  # back to BC, DE, FA
+    mirror = _mirror(hip)
+    if mirror is not None:  # coplanar hip joints: solutions come in mirror pairs
+        points = np.concatenate([points, mirror(points)])
     points = points[_dedupe(points, DEDUPE_TOL)] * scale
     rot, pos = _poses_from_points(points, foot)
     rot, pos, err = _polish(rot, pos, hip, foot, lengths, tol=1e-3 * LENGTH_TOL, max_iter=4)
@@ -564,3 +611,122 @@ def forward_all(
         t[:3, 3] = pos[n]
         out.append(t)
     return out
+
+
+def forward_leg(model: RobotModel, leg_id: int, lengths: np.ndarray) -> list[np.ndarray]:
+    """:func:`forward_all` with the geometry of one leg of a robot model.
+
+    Parameters
+    ----------
+    model
+        Robot description (:func:`planner.model.load`).
+    leg_id
+        1 or 2.
+    lengths
+        Limb lengths A..F of that leg [m], (6,).
+
+    Returns
+    -------
+    list of numpy.ndarray
+        Transforms (4, 4) of the foot frame {Fi} in the hip frame {H}, as
+        :func:`forward_all`.
+    """
+    leg = model.leg(leg_id)
+    return forward_all(leg.hip_joints_in_hip, leg.foot_joints_in_foot, lengths)
+
+
+def _rodrigues(phi: np.ndarray) -> np.ndarray:
+    """``exp(skew(phi))`` of one rotation vector (3,) [rad], as a (3, 3) array."""
+    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
+    angle2 = x * x + y * y + z * z
+    if angle2 < 1e-16:
+        a, b = 1.0 - angle2 / 6.0, 0.5 - angle2 / 24.0
+    else:
+        angle = math.sqrt(angle2)
+        a, b = math.sin(angle) / angle, (1.0 - math.cos(angle)) / angle2
+    return np.array(
+        [
+            [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+            [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+            [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)],
+        ]
+    )
+
+
+def track(
+    hip_joints: np.ndarray,
+    foot_joints: np.ndarray,
+    lengths: np.ndarray,
+    previous_pose: np.ndarray,
+    tol: float = 1e-10,
+    max_iter: int = 20,
+) -> np.ndarray:
+    """The assembly mode nearest a previous pose: Newton on the 6-D foot pose.
+
+    Each iteration solves ``J [dp; omega] = l - l(pose)`` with the length Jacobian of
+    :func:`length_jacobian` and updates ``p += dp``, ``R = exp(skew(omega)) R``. From the
+    pose of the previous control cycle it converges quadratically (two or three
+    iterations); it follows the assembly mode of ``previous_pose`` as long as the motion
+    between calls is small compared with the distance to a singular configuration.
+
+    Parameters
+    ----------
+    hip_joints, foot_joints, lengths
+        As in :func:`forward_all` [m].
+    previous_pose
+        Foot frame in {H} at the previous call (4, 4); its rotation must be orthonormal.
+    tol
+        Largest admissible length error of the result [m].
+    max_iter
+        Largest number of Newton iterations.
+
+    Returns
+    -------
+    numpy.ndarray
+        Foot frame in {H} (4, 4) reproducing the lengths to ``tol``.
+
+    Raises
+    ------
+    ValueError
+        Bad shapes or non-finite values, or a rotation that is not orthonormal.
+    TrackingError
+        No convergence within ``max_iter`` iterations or a singular length Jacobian.
+    """
+    hip = _as_array(hip_joints, (6, 3), "hip_joints")
+    foot_t = _as_array(foot_joints, (3, 3), "foot_joints").T
+    target = _as_array(lengths, (6,), "lengths")
+    pose = _as_array(previous_pose, (4, 4), "previous_pose")
+    rot, pos = pose[:3, :3], pose[:3, 3].copy()
+    if np.abs(rot.T @ rot - np.eye(3)).max() > 1e-6:
+        raise ValueError("previous_pose: rotation is not orthonormal")
+    err = math.inf
+    for it in range(max_iter + 1):
+        rf = (rot @ foot_t).T[_LIMB_DCJ]  # R f_k of each limb (6, 3)
+        limb = pos + rf - hip
+        length = np.sqrt(np.einsum("ij,ij->i", limb, limb))
+        res = target - length
+        err = float(np.abs(res).max())
+        if err <= tol:
+            out = np.eye(4)
+            out[:3, :3] = rot
+            out[:3, 3] = pos
+            return out
+        if it == max_iter or not math.isfinite(err):
+            break
+        e = limb / length[:, None]
+        jac = np.empty((6, 6))
+        jac[:, :3] = e
+        jac[:, 3:] = _cross(rf, e)
+        try:
+            step = np.linalg.solve(jac, res)
+        except np.linalg.LinAlgError:
+            raise TrackingError(
+                "track: singular length Jacobian", iterations=it, residual=err
+            ) from None
+        pos += step[:3]
+        rot = _rodrigues(step[3:]) @ rot
+    raise TrackingError(
+        f"track: no convergence in {max_iter} iterations (length error {err:.3g} m)",
+        iterations=max_iter,
+        residual=err,
+    )

@@ -256,7 +256,8 @@ class RobotKinematics:
     def _finish(self, name: str, inputs: list[str], outputs: dict[str, ca.SX], shapes) -> BatchFunction:
         s = self._sym
         sym_in = {"pose": s.pose, "twist": s.twist, "accel": s.accel}
-        outs = {k: self.at_rest_point(v) for k, v in outputs.items()}
+        # dense outputs: BatchFunction binds numpy memory, which must hold every entry
+        outs = {k: ca.densify(self.at_rest_point(v)) for k, v in outputs.items()}
         f = ca.Function(name, [sym_in[i] for i in inputs], list(outs.values()), inputs, list(outs),
                         {"cse": True})
         if self.compiled:

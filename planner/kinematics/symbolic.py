@@ -20,14 +20,17 @@ Conventions (model specification sections 1-3)
 - DCJ angles in the base frame ``D_k`` (z = foot z, x = horizontal projection of the common
   axis at the nominal stance): gamma_z = asin(x_y), gamma_y = -atan(x_z / x_x) for the
   common axis (axes 2 and 1), and per shaft gamma_x (axis 3) with ``Ry(gamma_y) Rz(gamma_z)
-  Rx(gamma_x) [0, 0, -1] = e`` (4.19)-(4.20); gamma_x is 0 for a limb along -z_D.
+  Rx(gamma_x) [0, 0, -1] = e`` (4.19)-(4.20); gamma_x is 0 for a limb along -z_D. (The
+  source's (4.20) and (5.3) differ in the sign of gamma_x; this is (5.3)'s. The limits use
+  |gamma_x| only.)
 - Passive rotation (4.82)-(4.84): angle about e from the sleeve x axis to the shaft x axis,
   ``atan2(e . (x_sleeve x x_shaft), x_sleeve . x_shaft)``, minus its value at the nominal
   stance. A positive angle is taken to lengthen the actuator by ``angle * lead / (2 pi)``
   (right-handed screw), so the motor command is ``length_cmd = length - angle * lead / (2 pi)``.
 - Screw singularity indicator I_s (5.4.1): signed distance from the common point of the three
   planes (hip joint p, hip joint s, foot joint k) to the plane of the foot joints, positive on
-  the foot's +z side (the hip side at the nominal stance).
+  the foot's +z side here; :class:`planner.kinematics.robot.RobotKinematics` flips the sign
+  so that it is positive at the nominal stance (the safe side).
 """
 
 from __future__ import annotations
@@ -220,7 +223,7 @@ def leg_expressions(
             my = ca.cross(mz, u)  # Ry(gy) Rz(gz) y
             for j in (p, s):
                 ed = dk.T @ units[j]
-                gamma_x[j] = ca.atan2(-ca.dot(my, ed), -ca.dot(mz, ed))
+                gamma_x[j] = ca.atan2(ca.dot(my, ed), -ca.dot(mz, ed))
 
     passive = []
     for j in range(6):

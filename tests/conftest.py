@@ -1,0 +1,65 @@
+"""Shared fixtures: the default model, its kinematics, and random states.
+
+A state is the pose row of :mod:`planner.kinematics.robot` (21,): hip p, q (xyzw), foot 1 p, q,
+foot 2 p, q, all in {E}.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from planner.kinematics import limits
+from planner.kinematics.robot import RobotKinematics
+from planner.model import RobotModel, load
+
+
+@pytest.fixture(scope="session")
+def model() -> RobotModel:
+    return load()
+
+
+@pytest.fixture(scope="session")
+def kin(model: RobotModel) -> RobotKinematics:
+    return RobotKinematics(model)
+
+
+def perturbed_states(nominal: np.ndarray, rng: np.random.Generator, n: int, scale: float = 1.0) -> np.ndarray:
+    """``n`` states scattered around ``nominal``: uniform position offsets and random rotation
+    vectors applied on the left, ``scale`` times (hip 5 cm / 0.1 rad, feet 20/10/12 cm / 0.15 rad).
+    Quaternion signs are randomised (q and -q are the same rotation)."""
+    x = np.repeat(nominal[None, :], n, axis=0)
+    spread_p = np.array([[0.05, 0.05, 0.05], [0.20, 0.10, 0.12], [0.20, 0.10, 0.12]]) * scale
+    spread_r = np.array([0.10, 0.15, 0.15]) * scale
+    for b in range(3):
+        x[:, 7 * b : 7 * b + 3] += rng.uniform(-1.0, 1.0, (n, 3)) * spread_p[b]
+        rot = Rotation.from_rotvec(rng.normal(0.0, spread_r[b], (n, 3))) * Rotation.from_quat(
+            x[:, 7 * b + 3 : 7 * b + 7]
+        )
+        q = rot.as_quat()
+        q *= rng.choice([-1.0, 1.0], (n, 1))
+        x[:, 7 * b + 3 : 7 * b + 7] = q
+    return x
+
+
+@pytest.fixture(scope="session")
+def random_states(model: RobotModel, kin: RobotKinematics):
+    """``make(n, seed=0, scale=1.0)`` -> (n, 21) random states that pass every exact limit
+    (:func:`planner.kinematics.limits.check` with ``singularity_min=0``)."""
+
+    def make(n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
+        rng = np.random.default_rng(seed)
+        found: list[np.ndarray] = []
+        count = 0
+        for _ in range(50):
+            x = perturbed_states(kin.nominal, rng, max(2 * n, 64), scale)
+            bad = {v.sample for v in limits.check(model, kin.positions(x), singularity_min=0.0)}
+            ok = x[[i for i in range(len(x)) if i not in bad]]
+            found.append(ok)
+            count += len(ok)
+            if count >= n:
+                return np.concatenate(found)[:n]
+        raise RuntimeError("could not draw enough valid states")
+
+    return make

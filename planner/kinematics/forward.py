@@ -81,7 +81,8 @@ _Q1 = np.stack([np.ones(_N_FFT), _Z, _Z * _Z], axis=1)  # q(t1) at the sample po
 
 # Newton on the angles (scaled units: lengths divided by the largest length)
 _EI, _EJ = np.array(_EDGES).T
-_IMAG_MAX = 0.02  # |Im psi1| of roots kept as candidates [rad]
+_IMAG_MAX = 0.02  # largest |Im psi1| of a root kept as a candidate [rad]
+_NEAR_REAL = 1e3  # safety factor on the rounding error of a root
 _START_MAX = 0.05  # largest starting residual of a candidate [scaled m^2]
 _ANGLE_MAX_ITER = 40
 _ANGLE_STEP_MAX = 0.5  # largest angle step [rad]
@@ -405,25 +406,37 @@ def _polynomial(
     samples, bound = _resultant_samples(bq[0], bq[1], bq[2])
     if not np.max(np.abs(samples)) > _DEGENERATE * bound:
         return None
-    coeffs = np.fft.fft(samples).real[:17] / _N_FFT  # terms 17..31 vanish (degree <= 16)
-    return coeffs, mats
+    spectrum = np.fft.fft(samples) / _N_FFT
+    # terms 17..31 vanish and the coefficients are real: what is there is rounding noise
+    noise = max(float(np.abs(spectrum[17:]).max()), float(np.abs(spectrum[:17].imag).max()))
+    return spectrum.real[:17], noise, mats
 
 
-def _candidates(coeffs: np.ndarray, mats: list[np.ndarray]) -> np.ndarray:
+def _candidates(coeffs: np.ndarray, noise: float, mats: list[np.ndarray]) -> np.ndarray:
     """Starting angles (n, 3) from the roots of ``R(t1)`` (step 4 of the module docstring).
 
-    Every root with ``|Im psi1| <= _IMAG_MAX`` (one of each conjugate pair) and the angle
-    ``psi1 = pi`` (``t1 = inf``) give four candidates each: the two solutions for ``psi2`` of
-    the (1, 2) equation times the two for ``psi3`` of the (1, 3) equation.
+    Kept are the real roots and the complex ones (one of each conjugate pair) that rounding
+    may have pushed off the real axis: ``|Im t| <= _NEAR_REAL * dt`` with ``dt`` the
+    first-order root error caused by a coefficient error ``noise``, and ``|Im psi1| <=
+    _IMAG_MAX``. A kept complex root ``a + ib`` starts from ``a`` and ``a +- b`` (it may
+    stand for two close real roots), and ``psi1 = pi`` (``t1 = inf``) is added when the
+    leading coefficient is within the noise. Each ``psi1`` gives four candidates: the two
+    solutions for ``psi2`` of the (1, 2) equation times the two for ``psi3`` of the (1, 3)
+    equation.
     """
     nz = np.flatnonzero(coeffs)
-    roots = np.roots(coeffs[: nz[-1] + 1][::-1]) if len(nz) else np.empty(0, complex)
-    angle = 2.0 * np.arctan(roots[roots.imag >= 0.0])
+    desc = coeffs[: nz[-1] + 1][::-1] if len(nz) else np.zeros(1)
+    roots = np.roots(desc) if len(desc) > 1 else np.empty(0, complex)
+    roots = roots[roots.imag >= 0.0]
+    size = np.abs(roots)
+    eta = noise * np.polyval(np.ones(17), size)  # bound on the value error of R at |t|
+    slope = np.abs(np.polyval(np.polyder(desc), roots)) if len(desc) > 1 else size
+    near = roots.imag <= _NEAR_REAL * eta / np.maximum(slope, 1e-300)
+    angle = 2.0 * np.arctan(roots[near])
     angle = angle[np.abs(angle.imag) <= _IMAG_MAX]
-    # a complex pair a +- ib close to the real axis may be a pair of close real roots that
-    # rounding pushed off it: start from a - b and a + b as well
     split = angle[angle.imag > 0.0]
-    psi1 = np.concatenate([angle.real, split.real - split.imag, split.real + split.imag, [np.pi]])
+    extra = [np.pi] if abs(coeffs[16]) <= _NEAR_REAL * noise else []
+    psi1 = np.concatenate([angle.real, split.real - split.imag, split.real + split.imag, extra])
     a1 = np.stack([np.cos(psi1), np.sin(psi1), np.ones_like(psi1)], axis=1)
     psi2 = _two_angles(a1 @ mats[0])
     psi3 = _two_angles(a1 @ mats[2])

@@ -36,7 +36,20 @@ def cache_dir() -> Path:
     return path
 
 
-def compile_function(fn: ca.Function, flags: Sequence[str] = ("-O2",)) -> ca.Function:
+def _cpu_id() -> str:
+    """The CPU model, part of the cache key (the code is built with ``-march=native``)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith(("model name", "Model")):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.machine()
+
+
+def compile_function(fn: ca.Function, flags: Sequence[str] = ("-O3", "-march=native")) -> ca.Function:
     """A compiled, disk-cached equivalent of ``fn`` (or ``fn`` itself without a C compiler).
 
     Parameters
@@ -60,7 +73,8 @@ def compile_function(fn: ca.Function, flags: Sequence[str] = ("-O2",)) -> ca.Fun
         cg.add(fn)
         cg.generate(tmp + os.sep)
         source = Path(tmp, f"{name}.c").read_bytes()
-    key = hashlib.sha256(source + " ".join(flags).encode() + ca.__version__.encode()).hexdigest()[:16]
+    salt = " ".join(flags) + ca.__version__ + _cpu_id()
+    key = hashlib.sha256(source + salt.encode()).hexdigest()[:16]
     lib = cache_dir() / f"{name}_{key}.so"
     with _LOCK:
         if not lib.exists():
@@ -127,10 +141,6 @@ class BatchFunction:
             buf, trigger = f.buffer()
             ins = [np.zeros((width, k)) for k in self.sizes_in]
             outs = [np.zeros((width, k)) for k in self.sizes_out]
-            for i, a in enumerate(ins):
-                buf.set_arg(i, memoryview(a))
-            for i, o in enumerate(outs):
-                buf.set_res(i, memoryview(o))
             entry = (buf, trigger, ins, outs)
             self._maps[width] = entry
         return entry
@@ -165,7 +175,7 @@ class BatchFunction:
                 if n not in (1, a.shape[0]):
                     raise ValueError(f"input '{name}' has {a.shape[0]} samples, others {n}")
                 n = a.shape[0]
-        arrays = [np.broadcast_to(a, (n, a.shape[1])) for a in arrays]
+        arrays = [a if a.shape[0] == n else np.broadcast_to(a, (n, a.shape[1])) for a in arrays]
         wanted = self.names_out if outputs is None else list(outputs)
         idx = [self.names_out.index(w) for w in wanted]
         result = {w: np.empty((n, self.sizes_out[i])) for w, i in zip(wanted, idx)}
@@ -175,13 +185,26 @@ class BatchFunction:
             # pad the last chunk to a power of two so only a few mapped functions exist
             width = m if m == self.chunk else 1 << (m - 1).bit_length()
             buf, trigger, ins, outs = self._buffer(width)
-            for a, block in zip(arrays, ins):
-                block[:m] = a[start : start + m]
+            direct = width == m and len(wanted) == len(self.names_out)
+            for i, (a, block) in enumerate(zip(arrays, ins)):
+                part = a[start : start + m]
+                if direct and part.flags.c_contiguous:
+                    buf.set_arg(i, memoryview(part))  # read the caller's rows in place
+                    continue
+                buf.set_arg(i, memoryview(block))
+                block[:m] = part
                 if width > m:
                     block[m:] = a[start + m - 1]
+            if direct:
+                for i, w in zip(idx, wanted):
+                    buf.set_res(i, memoryview(result[w][start : start + m]))  # write in place
+            else:
+                for i, o in enumerate(outs):
+                    buf.set_res(i, memoryview(o))
             trigger()
-            for w, i in zip(wanted, idx):
-                result[w][start : start + m] = outs[i][:m]
+            if not direct:
+                for w, i in zip(wanted, idx):
+                    result[w][start : start + m] = outs[i][:m]
             start += m
         for w in wanted:
             shape = self.output_shapes.get(w)

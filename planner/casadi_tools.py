@@ -49,7 +49,9 @@ def _cpu_id() -> str:
     return platform.machine()
 
 
-def compile_function(fn: ca.Function, flags: Sequence[str] = ("-O3", "-march=native")) -> ca.Function:
+def compile_function(
+    fn: ca.Function, flags: Sequence[str] = ("-O3", "-march=native"), with_jacobian: bool = False
+) -> ca.Function:
     """A compiled, disk-cached equivalent of ``fn`` (or ``fn`` itself without a C compiler).
 
     Parameters
@@ -58,6 +60,9 @@ def compile_function(fn: ca.Function, flags: Sequence[str] = ("-O3", "-march=nat
         A CasADi function (SX or MX, no free variables).
     flags
         Optimisation flags for the compiler.
+    with_jacobian
+        Also generate its Jacobian (``jac_<name>``), which the loaded external uses for
+        derivatives (e.g. inside an NLP); large, so compiled with ``-O1``.
 
     Returns
     -------
@@ -71,6 +76,9 @@ def compile_function(fn: ca.Function, flags: Sequence[str] = ("-O3", "-march=nat
         name = fn.name()
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         cg.add(fn)
+        if with_jacobian:
+            cg.add(fn.jacobian())
+            flags = ("-O1",)
         cg.generate(tmp + os.sep)
         source = Path(tmp, f"{name}.c").read_bytes()
     salt = " ".join(flags) + ca.__version__ + _cpu_id()

@@ -95,6 +95,12 @@ class GeneralizedForces:
             f = compile_function(f)
         return BatchFunction(f, {"J": (12, 18)})
 
+    @property
+    def fn(self) -> ca.Function:
+        """The one-sample CasADi function ``(pose, twist, accel) -> (Q, J, length_rate,
+        length_accel)`` (J flattened row-major), for composing into other functions."""
+        return self._fn.fn
+
     def __call__(self, pose: np.ndarray, twist: np.ndarray, accel: np.ndarray) -> dict[str, np.ndarray]:
         """Evaluate on a batch.
 

@@ -27,11 +27,17 @@ Method (``docs/forward_kinematics.md`` gives the completeness argument and the f
 4. *Back-substitution.* Each real root, and each complex root close enough to the real axis
    to be a real one moved by rounding, gives ``psi1``; the (1, 2) and (1, 3) equations then
    give two angles each (the closed forms (4.90) and (4.95)): four candidates per root.
+   Where the first-order error bound of a root is large (a cluster of close roots, near a
+   singular configuration) the neighbourhood of the root is also searched along the four
+   branches for sign changes of the closing equation (the 1-D search of 4.5.4, (4.97)).
 5. *Refinement.* Newton on the three distance equations in ``(psi1, psi2, psi3)``,
-   vectorised over the candidates. Converged candidates are de-duplicated, completed with
-   their mirror images when the hip joints are coplanar, turned into poses (the frame of
+   vectorised over the candidates. Converged candidates are completed with their mirror
+   images when the hip joints are coplanar, de-duplicated, turned into poses (the frame of
    the three foot joints), polished by Newton on the six lengths and checked against
    :data:`LENGTH_TOL`.
+
+A circle of (almost) zero radius, a pair exactly at its reach, is handled as a point: the
+other two foot joints then lie where their circles meet a sphere about it.
 
 Nothing assumes coplanar hip joints; when they are coplanar (the robot's hip plane
 ``z = 0``) the solutions come in mirror pairs through that plane. Hip joints of different
@@ -51,7 +57,7 @@ from functools import lru_cache
 import numpy as np
 
 from planner.errors import PlannerError, SingularConfigurationError
-from planner.model import DCJ_LIMBS, LIMB_DCJ, RobotModel
+from planner.model import DCJ_LIMBS, LIMB_DCJ, LIMB_NAMES, RobotModel
 
 __all__ = [
     "LENGTH_TOL",
@@ -88,15 +94,23 @@ _CONV = np.zeros((9, 5))  # (a outer b).ravel() @ _CONV = coefficients of the pr
 for _i in range(3):
     for _j in range(3):
         _CONV[3 * _i + _j, _i + _j] = 1.0
-_SYL_ROWS = np.repeat(np.arange(6), [3, 3, 3, 3, 5, 5])
-_SYL_COLS = np.concatenate([np.arange(3) + i for i in range(4)] + [np.arange(5) + i for i in range(2)])
-_SYL_FLAT = 6 * _SYL_ROWS + _SYL_COLS
-_DEGENERATE = 1e-12  # max |R| below this times the Hadamard bound: R vanishes identically
+#: Index into ``[p0, p1, p2, r0, ..., r4, 0]`` that builds the 6x6 Sylvester matrix of a
+#: quadratic p and a quartic r (rows: p shifted four times, r twice; descending powers).
+_SYLVESTER = np.full((6, 6), 8)
+for _i in range(4):
+    _SYLVESTER[_i, _i : _i + 3] = [2, 1, 0]
+for _i in range(2):
+    _SYLVESTER[4 + _i, _i : _i + 5] = [7, 6, 5, 4, 3]
+_DEGENERATE = 1e4  # coefficients within this factor of their noise: R vanishes identically
 
 # candidate selection and Newton on the angles (lengths scaled by the largest length)
 _NEAR_REAL = 1e3  # safety factor on the first-order rounding error of a root
 _IMAG_MAX = 0.02  # largest |Im psi1| of a root kept as a candidate [rad]
+_CLUSTER = 1e-5  # a root with a larger error bound [rad] gets its neighbourhood searched
+_FAN, _FAN_MAX = 4.0, 0.2  # half-width of that neighbourhood: _FAN error bounds, at most [rad]
+_FAN_POINTS = 128  # samples of psi1 per neighbourhood
 _START_MAX = 0.05  # largest starting residual of a candidate [scaled m^2]
+_COMBO_RATIO, _COMBO_ABS = 1e3, 1e-6  # a candidate's start residual vs the best of its root
 _ANGLE_MAX_ITER = 40
 _ANGLE_STEP_MAX = 0.5  # largest angle step [rad]
 _ANGLE_DONE = 1e-13  # residual at or below this: converged [scaled m^2]
@@ -118,6 +132,7 @@ class TrackingError(PlannerError):
 # small numeric helpers
 
 _NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
+_EYE3 = np.eye(3)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -192,6 +207,8 @@ class _Geometry:
         Foot-joint distances of the edges (BC, DE), (DE, FA), (BC, FA), (3,).
     foot_frame, foot_centroid
         Triangle frame (:func:`_triangle_frames`) and centroid of the foot joints.
+    foot_by_limb
+        The foot joint of each limb A..F, (6, 3).
     mirror
         Reflection through the plane of the hip joints, None when they are not coplanar.
     """
@@ -205,6 +222,7 @@ class _Geometry:
     edge: np.ndarray
     foot_frame: np.ndarray
     foot_centroid: np.ndarray
+    foot_by_limb: np.ndarray
     mirror: Callable[[np.ndarray], np.ndarray] | None
 
 
@@ -239,7 +257,10 @@ def _geometry_from_bytes(key: bytes) -> _Geometry:
     span = np.linalg.norm(other - base, axis=1)
     for k, (p, s) in enumerate(DCJ_LIMBS):
         if span[k] <= 1e-9 * size:
-            raise ValueError(f"hip joints {p} and {s} end at one foot joint and must not coincide")
+            raise ValueError(
+                f"hip joints {LIMB_NAMES[p]} and {LIMB_NAMES[s]} share a foot joint and must "
+                "not coincide"
+            )
     if np.linalg.norm(_cross(foot[1] - foot[0], foot[2] - foot[0])) <= 1e-12 * size**2:
         raise ValueError("the three foot joints are collinear (the foot pose is not defined)")
     axis = (other - base) / span[:, None]
@@ -257,15 +278,16 @@ def _geometry_from_bytes(key: bytes) -> _Geometry:
             return points - 2.0 * ((points - centre) @ normal)[..., None] * normal
 
     geo = _Geometry(hip, foot, base, axis, span, basis, edge, _triangle_frames(foot),
-                    foot.mean(axis=0), mirror)
-    for arr in (hip, foot, base, axis, span, basis, edge, geo.foot_frame, geo.foot_centroid):
+                    foot.mean(axis=0), foot[_LIMB_DCJ], mirror)
+    for arr in (hip, foot, base, axis, span, basis, edge, geo.foot_frame, geo.foot_centroid,
+                geo.foot_by_limb):
         arr.setflags(write=False)
     return geo
 
 
 def _lengths(value: object) -> np.ndarray:
     lengths = _shaped(value, (6,), "lengths")
-    if not (np.all(np.isfinite(lengths)) and np.all(lengths > 0.0)):
+    if not (lengths.min() > 0.0 and math.isfinite(lengths.sum())):
         raise ValueError(f"lengths must be finite and positive, got {lengths}")
     return lengths
 
@@ -415,25 +437,21 @@ def _polynomial(mats: np.ndarray) -> tuple[np.ndarray, float] | None:
     beta = _Q1 @ b13  # E13 as a quadratic in t3
     # resultant in t3 of E23 (coefficients b23[:, k] of t3^k, quadratics in t2) and E13:
     # (a2 b0 - a0 b2)^2 - (a2 b1 - a1 b2)(a1 b0 - a0 b1), a quartic in t2
-    qa = b23[:, 2] * beta[:, 0:1] - b23[:, 0] * beta[:, 2:3]
-    qb = b23[:, 2] * beta[:, 1:2] - b23[:, 1] * beta[:, 2:3]
-    qc = b23[:, 1] * beta[:, 0:1] - b23[:, 0] * beta[:, 1:2]
+    ab = b23[:, :, None] * beta[:, None, None, :]  # (N, i, k, l) = b23[i, k] beta_l
+    minor = ab - ab.transpose(0, 1, 3, 2)  # b23[i, k] beta_l - b23[i, l] beta_k
+    qa, qb, qc = minor[:, :, 2, 0], minor[:, :, 2, 1], minor[:, :, 1, 0]
     outer = qa[:, :, None] * qa[:, None, :] - qb[:, :, None] * qc[:, None, :]
     r = outer.reshape(_N_FFT, 9) @ _CONV
     # Sylvester matrix of p (degree 2) and r (degree 4) in t2, descending powers
-    values = np.concatenate([np.tile(p[:, ::-1], 4), np.tile(r[:, ::-1], 2)], axis=1)
-    syl = np.zeros((_N_FFT, 36), dtype=complex)
-    syl[:, _SYL_FLAT] = values
-    samples = np.linalg.det(syl.reshape(_N_FFT, 6, 6))
-    p2 = np.einsum("ij,ij->i", p, p.conj()).real
-    r2 = np.einsum("ij,ij->i", r, r.conj()).real
-    bound = float(np.max(p2 * p2 * r2))  # Hadamard: |det| <= |p|^4 |r|^2
-    if not np.max(np.abs(samples)) > _DEGENERATE * bound:
-        return None
+    entries = np.concatenate([p, r, np.zeros((_N_FFT, 1))], axis=1)
+    samples = np.linalg.det(entries[:, _SYLVESTER])
     spectrum = np.fft.fft(samples) / _N_FFT
     # the terms 17..31 vanish and the coefficients are real: what is there is noise
     noise = max(float(np.abs(spectrum[17:]).max()), float(np.abs(spectrum[:17].imag).max()))
-    return spectrum.real[:17].copy(), noise
+    coeffs = spectrum.real[:17].copy()
+    if not np.abs(coeffs).max() > _DEGENERATE * noise:
+        return None
+    return coeffs, noise
 
 
 def _poly_roots(coeffs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -466,28 +484,9 @@ def _two_angles(k: np.ndarray) -> np.ndarray:
     return np.stack([centre + half, centre - half], axis=1)
 
 
-def _candidates(coeffs: np.ndarray, noise: float, mats: np.ndarray) -> np.ndarray:
-    """Starting angles (n, 3) from the roots of ``R(t1)`` (step 4).
-
-    Kept are the real roots and the complex ones (one of each conjugate pair) that rounding
-    may have pushed off the real axis: ``Im t <= _NEAR_REAL * dt``, with ``dt`` the
-    first-order root error caused by a coefficient error ``noise``, and ``|Im psi1| <=
-    _IMAG_MAX``. A kept complex root ``a + ib`` starts from ``a`` and from ``a +- b`` (it
-    may stand for two close real roots); ``psi1 = pi`` (``t1 = inf``) is added when the
-    leading coefficient is within the noise. Each ``psi1`` gives four candidates: two
-    ``psi2`` from the (1, 2) equation times two ``psi3`` from the (1, 3) equation.
-    """
-    roots, slope = _poly_roots(coeffs)
-    size = np.abs(roots)
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        eta = noise * (size ** 17 - 1.0) / np.where(size == 1.0, 1.0, size - 1.0)
-        eta = np.where(size == 1.0, 17.0 * noise, eta)  # bound on the error of R at |t|
-        near = (roots.imag == 0.0) | (roots.imag * np.abs(slope) <= _NEAR_REAL * eta)
-    angle = 2.0 * np.arctan(roots[near])
-    angle = angle[np.abs(angle.imag) <= _IMAG_MAX]
-    split = angle[angle.imag > 0.0]
-    extra = [np.pi] if abs(coeffs[16]) <= _NEAR_REAL * noise else []
-    psi1 = np.concatenate([angle.real, split.real - split.imag, split.real + split.imag, extra])
+def _four(psi1: np.ndarray, mats: np.ndarray) -> np.ndarray:
+    """The four candidates (4 n, 3) of each first angle psi1 (n,): the two ``psi2`` of the
+    (1, 2) equation times the two ``psi3`` of the (1, 3) equation, in groups of four."""
     a1 = np.stack([np.cos(psi1), np.sin(psi1), np.ones_like(psi1)], axis=1)
     psi2 = _two_angles(a1 @ mats[0])
     psi3 = _two_angles(a1 @ mats[2])
@@ -498,19 +497,90 @@ def _candidates(coeffs: np.ndarray, noise: float, mats: np.ndarray) -> np.ndarra
     return out.reshape(-1, 3)
 
 
+def _candidates(
+    coeffs: np.ndarray, noise: float, mats: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Starting angles from the roots of ``R(t1)`` (step 4).
+
+    Kept are the real roots and the complex ones (one of each conjugate pair) that rounding
+    may have pushed off the real axis: ``Im t <= _NEAR_REAL * dt``, with ``dt = eta / |R'|``
+    the first-order root error caused by the coefficient noise, and ``|Im psi1| <=
+    _IMAG_MAX``. A kept complex root ``a + ib`` starts from ``a`` and from ``a +- b`` (it
+    may stand for two close real roots); ``psi1 = pi`` (``t1 = inf``) is added when the
+    leading coefficient is within the noise. Each ``psi1`` gives four candidates
+    (:func:`_four`).
+
+    Returns
+    -------
+    candidates : numpy.ndarray
+        (4 n, 3) [rad], in groups of four.
+    intervals : numpy.ndarray
+        (m, 2) ranges of ``psi1`` [rad] around the roots whose error bound exceeds
+        ``_CLUSTER`` (clusters of close roots); :func:`_bracket` searches them.
+    """
+    roots, slope = _poly_roots(coeffs)
+    size = np.abs(roots)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        eta = noise * (size ** 17 - 1.0) / np.where(size == 1.0, 1.0, size - 1.0)
+        eta = np.where(size == 1.0, 17.0 * noise, eta)  # bound on the error of R at |t|
+        dt = eta / np.abs(slope)
+        near = (roots.imag == 0.0) | (roots.imag <= _NEAR_REAL * dt)
+        dpsi = np.nan_to_num(2.0 * dt / (1.0 + size * size), nan=np.inf)
+    angle = 2.0 * np.arctan(roots[near])
+    dpsi = dpsi[near]
+    keep = np.abs(angle.imag) <= _IMAG_MAX
+    angle, dpsi = angle[keep], dpsi[keep]
+    split = angle[angle.imag > 0.0]
+    extra = [np.pi] if abs(coeffs[16]) <= _NEAR_REAL * noise else []
+    psi1 = np.concatenate([angle.real, split.real - split.imag, split.real + split.imag, extra])
+    wide = dpsi > _CLUSTER
+    half = np.minimum(_FAN * np.maximum(dpsi[wide], np.abs(angle.imag[wide])), _FAN_MAX)
+    intervals = np.stack([angle.real[wide] - half, angle.real[wide] + half], axis=1)
+    return _four(psi1, mats), intervals
+
+
+def _bracket(intervals: np.ndarray, mats: np.ndarray) -> np.ndarray:
+    """Starting angles (n, 3) from a 1-D search over ``psi1`` in the given ranges (m, 2).
+
+    On each of the four branches ``(psi2 +-, psi3 +-)`` of :func:`_four` the closing
+    equation ``E23`` is sampled at ``_FAN_POINTS`` points per range; sign changes and
+    local minima of ``|E23|`` become candidates (the search of 4.5.4, restricted to where
+    the polynomial roots are uncertain).
+    """
+    s = np.linspace(0.0, 1.0, _FAN_POINTS)
+    psi1 = (intervals[:, :1] + (intervals[:, 1:] - intervals[:, :1]) * s).ravel()
+    cand = _four(psi1, mats).reshape(len(intervals), _FAN_POINTS, 4, 3)
+    cs, sn = np.cos(cand), np.sin(cand)
+    a2 = np.stack([cs[..., 1], sn[..., 1], np.ones_like(cs[..., 1])], axis=-1)
+    a3 = np.stack([cs[..., 2], sn[..., 2], np.ones_like(cs[..., 2])], axis=-1)
+    f = np.einsum("...i,ij,...j->...", a2, mats[1], a3)  # (m, points, 4)
+    absf = np.abs(f)
+    change = np.zeros(f.shape, dtype=bool)
+    change[:, :-1] = np.sign(f[:, :-1]) != np.sign(f[:, 1:])
+    change[:, :-1] &= absf[:, :-1] <= absf[:, 1:]
+    change[:, 1:] |= (np.sign(f[:, :-1]) != np.sign(f[:, 1:])) & (absf[:, 1:] < absf[:, :-1])
+    minimum = np.zeros(f.shape, dtype=bool)
+    minimum[:, 1:-1] = (absf[:, 1:-1] <= absf[:, :-2]) & (absf[:, 1:-1] <= absf[:, 2:])
+    return cand[change | minimum]
+
+
 def _circle_points(psi: np.ndarray, centre: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Points (4.87) on the three circles, psi (n, 3) -> (n, 3, 3)."""
     return centre + np.cos(psi)[..., None] * q[:, 0] + np.sin(psi)[..., None] * q[:, 1]
 
 
 def _refine_angles(
-    psi: np.ndarray, centre: np.ndarray, q: np.ndarray, d: np.ndarray
+    psi: np.ndarray, centre: np.ndarray, q: np.ndarray, d: np.ndarray, grouped: bool = True
 ) -> np.ndarray:
     """Newton on the three distance equations, vectorised over candidates (step 5).
 
-    A candidate is dropped when its starting residual exceeds ``_START_MAX`` or when, from
-    the third iteration on, an iteration fails to shrink its residual by ``_PROGRESS``; it
-    is kept when it converges (residual ``<= _ANGLE_DONE``) or ends at ``<= _ANGLE_ACCEPT``.
+    A candidate is dropped when its starting residual exceeds ``_START_MAX`` or, if
+    ``grouped`` (groups of four per root, :func:`_four`), ``_COMBO_RATIO`` times the
+    smallest of its group plus ``_COMBO_ABS`` (the right combination of a well computed
+    root starts at the rounding level, the wrong ones at the size of the foot); or when,
+    from the third iteration on, an iteration fails to shrink its residual by
+    ``_PROGRESS``. It is kept when it converges (residual ``<= _ANGLE_DONE``) or stalls at
+    ``<= _ANGLE_ACCEPT``.
 
     Returns
     -------
@@ -531,6 +601,9 @@ def _refine_angles(
             conv = res <= _ANGLE_DONE
             if it == 0:
                 keep = ~conv & (res <= _START_MAX)
+                if grouped:  # of the four candidates of a root keep those near the best one
+                    best = res.reshape(-1, 4).min(axis=1).repeat(4)
+                    keep &= res <= _COMBO_RATIO * best + _COMBO_ABS
             else:
                 progress = res < (_PROGRESS if it >= 3 else np.inf) * prev
                 if it == _ANGLE_MAX_ITER:
@@ -540,7 +613,7 @@ def _refine_angles(
             if conv.any():
                 done.append(p[conv])
             if not keep.all():
-                psi, f, diff, dp, p, res = psi[keep], f[keep], diff[keep], dp[keep], p[keep], res[keep]
+                psi, f, diff, dp, res = psi[keep], f[keep], diff[keep], dp[keep], res[keep]
             if len(psi) == 0:
                 break
             prev = res
@@ -566,8 +639,8 @@ def _point_circle(
     centre: np.ndarray, radius: np.ndarray, q: np.ndarray, d: np.ndarray, k: int
 ) -> np.ndarray:
     """Foot-joint candidates (m, 3, 3) when circle ``k`` is a point: each other joint is
-    where its circle meets the sphere of the right radius about that point, (4.94)-(4.95);
-    the four combinations are checked by the polish."""
+    where its circle meets the sphere of the right radius about that point (the closed
+    form (4.89)-(4.90)); the four combinations are checked by the polish."""
     others = [i for i in range(3) if i != k]
     dmat = np.zeros((3, 3))
     dmat[_EI, _EJ] = dmat[_EJ, _EI] = d
@@ -624,7 +697,11 @@ def _solve_points(geo: _Geometry, lengths: np.ndarray) -> np.ndarray | None:
             break
         poly = _polynomial(mats)
         if poly is not None:
-            points = _refine_angles(_candidates(poly[0], poly[1], mats), centre, q, d)
+            starts, intervals = _candidates(poly[0], poly[1], mats)
+            points = _refine_angles(starts, centre, q, d)
+            if len(intervals):  # ill-conditioned roots: search their neighbourhood too
+                extra = _refine_angles(_bracket(intervals, mats), centre, q, d, grouped=False)
+                points = np.concatenate([points, extra])
             break
     else:
         raise SingularConfigurationError(
@@ -642,7 +719,9 @@ def _solve_points(geo: _Geometry, lengths: np.ndarray) -> np.ndarray | None:
 @lru_cache(maxsize=8)
 def _edge_positions(order: tuple[int, ...]) -> np.ndarray:
     """Positions in ``_EDGES`` of the edges between circles ``order[i]``, ``order[j]``."""
-    return np.array([_EDGES.index(tuple(sorted((order[i], order[j])))) for i, j in _EDGES])
+    out = np.array([_EDGES.index(tuple(sorted((order[i], order[j])))) for i, j in _EDGES])
+    out.setflags(write=False)
+    return out
 
 
 def forward_all(
@@ -773,13 +852,15 @@ def track(
     target = _lengths(lengths)
     pose = _shaped(previous_pose, (4, 4), "previous_pose")
     rot, pos = pose[:3, :3], pose[:3, 3].copy()
-    if not (np.abs(rot.T @ rot - np.eye(3)).max() <= 1e-6 and np.all(np.isfinite(pos))):
+    if not (np.abs(rot.T @ rot - _EYE3).max() <= 1e-6 and math.isfinite(pos.sum())):
         raise ValueError("previous_pose must be finite with an orthonormal rotation")
-    hip, foot_t = geo.hip, geo.foot.T
+    offset = -geo.hip  # limb = p + R f_k - h_j
+    foot = geo.foot_by_limb
+    jac = np.empty((6, 6))
     err = math.inf
     for it in range(max_iter + 1):
-        rf = (rot @ foot_t).T[_LIMB_DCJ]  # R f_k of each limb, (6, 3)
-        limb = pos + rf - hip
+        rf = foot @ rot.T  # R f_k of each limb, (6, 3)
+        limb = rf + (pos + offset)
         length = np.sqrt(np.einsum("ij,ij->i", limb, limb))
         res = target - length
         err = float(np.abs(res).max())
@@ -790,8 +871,10 @@ def track(
         if it == max_iter or not math.isfinite(err):
             break
         e = limb / length[:, None]
+        jac[:, :3] = e
+        jac[:, 3:] = _cross(rf, e)
         try:
-            step = np.linalg.solve(np.hstack([e, _cross(rf, e)]), res)
+            step = np.linalg.solve(jac, res)
         except np.linalg.LinAlgError:
             raise TrackingError("track: singular length Jacobian", iterations=it,
                                 residual=err) from None

@@ -1,0 +1,1 @@
+"""Trajectory optimization of steps (the optimal-control problem and its solution)."""

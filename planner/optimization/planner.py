@@ -1,0 +1,158 @@
+"""The step planner: phases, transcription, solve, dense verification, in one call.
+
+>>> planner = StepPlanner(load())                                   # doctest: +SKIP
+>>> result = planner.plan("straight", length=0.3, duration=3.5)   # doctest: +SKIP
+>>> result.verification.ok                                          # doctest: +SKIP
+True
+
+A result is returned only when the solver converged *and* every limit holds on the dense
+output grid; otherwise :class:`Infeasible` names the limit, the limb or platform and the time,
+read off the solver's final iterate (its most violated constraint) or the dense check.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.dynamics import InverseDynamics
+from planner.errors import PlannerError
+from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
+from planner.model import RobotModel
+from planner.optimization.phases import Stance, StepPlan, phases_for
+from planner.optimization.solve import SolverResult, solve
+from planner.optimization.stage import KnotFunctions
+from planner.optimization.transcription import OcpOptions, StepProblem, build
+from planner.optimization.verify import DenseTrajectory, Verification, sample, verify
+
+__all__ = ["StepPlanner", "StepResult", "Infeasible", "nominal_stance"]
+
+
+class Infeasible(PlannerError):
+    """The step cannot be planned within the limits; details name ``limit``, ``where`` and ``time``."""
+
+    code = "infeasible"
+
+
+@dataclass
+class StepResult:
+    """A planned, densely verified step."""
+
+    plan: StepPlan
+    problem: StepProblem
+    solver: SolverResult
+    trajectory: DenseTrajectory
+    verification: Verification
+
+
+def nominal_stance(kin: RobotKinematics, hip_height: float | None = None) -> Stance:
+    """The nominal stance as optimizer poses ``(p, rpy)``."""
+    x = kin.nominal
+    z = np.zeros(3)
+    hip = x[0:3].copy()
+    if hip_height is not None:
+        hip[2] = hip_height
+    return Stance((hip, z.copy()), (x[7:10].copy(), z.copy()), (x[14:17].copy(), z.copy()))
+
+
+_LIMB_GROUPS = ("length", "velocity", "acceleration", "force")
+
+
+def _describe(problem: StepProblem, row: int) -> dict:
+    label = problem.g_labels[row]
+    limit, _, where = label.partition("@")
+    first = problem.g_labels.index(label)
+    details: dict = {"limit": limit}
+    m = re.match(r"t=([0-9.]+)s", where)
+    if m:
+        details["time"] = float(m.group(1))
+    else:
+        details["where"] = where
+    if limit in _LIMB_GROUPS:
+        details["limb"] = ACTUATOR_NAMES[(row - first) % 12]
+    elif limit.startswith("foot"):
+        details["platform"] = limit.split("_")[0]
+    elif limit.startswith("hip"):
+        details["platform"] = "hip"
+    return details
+
+
+class StepPlanner:
+    """Plans steps for one robot model; the per-knot functions are built once.
+
+    Parameters
+    ----------
+    model
+        Robot description.
+    options
+        Default OCP options.
+    """
+
+    def __init__(self, model: RobotModel, options: OcpOptions | None = None) -> None:
+        self.model = model
+        self.kin = RobotKinematics(model)
+        self.idm = InverseDynamics(self.kin)
+        self.knots = KnotFunctions(self.kin)
+        self.options = options or OcpOptions()
+        self._warm: dict[tuple, SolverResult] = {}
+
+    def plan(
+        self,
+        kind: str,
+        start: Stance | None = None,
+        *,
+        length: float | None = None,
+        angle: float | None = None,
+        target: dict | None = None,
+        duration: float | None = None,
+        hip_height: float | None = None,
+        lead_foot: int | None = None,
+        solver: str = "ipopt",
+        time_limit_s: float | None = None,
+        rate_hz: float = 200.0,
+        max_iter: int = 300,
+        options: OcpOptions | None = None,
+    ) -> StepResult:
+        """Plan one step (fields as in the step request).
+
+        Raises
+        ------
+        planner.optimization.phases.InvalidStep
+            Bad request fields.
+        Infeasible
+            No plan meets the limits (details: limit, limb/platform, time).
+        """
+        start = start or nominal_stance(self.kin)
+        plan = phases_for(self.model, kind, start, length=length, angle=angle, target=target,
+                          duration=duration, hip_height=hip_height, lead_foot=lead_foot)
+        problem = build(self.model, self.knots, plan, options or self.options)
+        key = (kind, len(problem.x0), len(problem.lbg))
+        warm = self._warm.get(key)
+        result = solve(problem, solver=solver, warm_start=warm, time_limit_s=time_limit_s, max_iter=max_iter)
+        if not result.success or result.max_violation > 1e-5:
+            gv = None
+            row = problem.g_labels.index(result.worst) if result.worst else 0
+            # the most violated row of the final iterate
+            import casadi as ca
+
+            gv = np.asarray(ca.Function("g", [problem.nlp["x"]], [problem.nlp["g"]])(result.w)).ravel()
+            viol = np.maximum(np.maximum(problem.lbg - gv, gv - problem.ubg), 0.0)
+            row = int(np.argmax(viol))
+            details = _describe(problem, row)
+            raise Infeasible(
+                f"step '{kind}' infeasible: the solver ended with '{result.status}' and "
+                f"{problem.g_labels[row]} violated by {viol[row]:.3g}",
+                solver_status=result.status, violation=float(viol[row]), **details,
+            )
+        self._warm[key] = result
+        traj = sample(problem, result.w, rate_hz)
+        ver = verify(self.kin, self.idm, traj)
+        if not ver.ok:
+            limit, where, t, value, bound = ver.first
+            raise Infeasible(
+                f"step '{kind}': the optimized plan fails the dense check: {ver.violations[0]}",
+                limit=limit, where=where, time=t, value=value, bound=bound,
+            )
+        return StepResult(plan=plan, problem=problem, solver=result, trajectory=traj, verification=ver)

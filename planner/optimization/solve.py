@@ -1,0 +1,155 @@
+"""Solving a transcribed step: Ipopt (default) or fatrop, warm starts, a time limit."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from planner.optimization.transcription import StepProblem
+
+__all__ = ["SolverResult", "solve"]
+
+
+@dataclass
+class SolverResult:
+    """Outcome of one solve.
+
+    Attributes
+    ----------
+    name, status, success
+        Solver name, its return status, whether it converged.
+    iterations, solve_time_s, objective
+        Iteration count, wall time [s], final cost.
+    w, lam_g
+        Primal solution and constraint multipliers (for warm starts).
+    max_violation
+        Largest constraint violation of the returned point (in the constraint's units).
+    worst
+        Label of the most violated constraint row.
+    """
+
+    name: str
+    status: str
+    success: bool
+    iterations: int
+    solve_time_s: float
+    objective: float
+    w: np.ndarray
+    lam_g: np.ndarray
+    max_violation: float
+    worst: str
+    stats: dict = field(default_factory=dict, repr=False)
+
+
+_CACHE: dict = {}
+
+
+def gauss_newton_hessian(problem: StepProblem) -> ca.Function:
+    """``2 lam_f J_r^T J_r`` (upper triangle) for the sum-of-squares cost: the curvature of
+    the constraints is ignored, which keeps the Hessian cheap and positive semidefinite."""
+    x = problem.nlp["x"]
+    jr = ca.jacobian(problem.residuals, x)
+    lam_f = ca.SX.sym("lam_f")
+    lam_g = ca.SX.sym("lam_g", problem.nlp["g"].numel())
+    h = ca.triu(2 * lam_f * (jr.T @ jr))
+    return ca.Function("nlp_hess_l", [x, ca.SX(0, 1), lam_f, lam_g], [h],
+                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+
+
+def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_iter: int, warm: bool,
+            hessian: str = "gauss-newton"):
+    key = (id(problem), name, time_limit_s, max_iter, warm, hessian)
+    if key in _CACHE:
+        return _CACHE[key]
+    if name == "ipopt":
+        ipopt = {
+            "print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": 1e-6,
+            "acceptable_tol": 1e-4, "acceptable_iter": 5,
+            "mu_strategy": "adaptive", "constr_viol_tol": 1e-6,
+        }
+        if hessian == "limited-memory":
+            ipopt["hessian_approximation"] = "limited-memory"
+        if time_limit_s is not None:
+            ipopt["max_wall_time"] = float(time_limit_s)
+        if warm:
+            ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-4,
+                          "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6})
+        opts = {"ipopt": ipopt, "print_time": False, "record_time": True}
+        if hessian == "gauss-newton":
+            opts["hess_lag"] = gauss_newton_hessian(problem)
+        solver = ca.nlpsol("step", "ipopt", problem.nlp, opts)
+    elif name == "fatrop":
+        eq = list(np.asarray(problem.lbg == problem.ubg))
+        opts = {"expand": True, "structure_detection": "auto", "equality": eq, "print_time": False,
+                "record_time": True, "fatrop": {"print_level": 0, "max_iter": max_iter}}
+        solver = ca.nlpsol("step", "fatrop", problem.nlp, opts)
+    else:
+        raise ValueError(f"unknown solver '{name}' (ipopt, fatrop)")
+    _CACHE.clear()
+    _CACHE[key] = solver
+    return solver
+
+
+def solve(
+    problem: StepProblem,
+    solver: Literal["ipopt", "fatrop"] = "ipopt",
+    warm_start: SolverResult | None = None,
+    time_limit_s: float | None = None,
+    max_iter: int = 400,
+    hessian: Literal["gauss-newton", "limited-memory", "exact"] = "gauss-newton",
+) -> SolverResult:
+    """Solve a step problem.
+
+    Parameters
+    ----------
+    problem
+        The transcribed step.
+    solver
+        ``ipopt`` (default) or ``fatrop``.
+    warm_start
+        A previous result of a problem of the same shape (primal and dual start).
+    time_limit_s
+        Wall-time limit of the solver [s].
+    max_iter
+        Iteration limit.
+    hessian
+        ``gauss-newton`` (default, from the cost's residuals), ``limited-memory`` (L-BFGS) or
+        ``exact`` (CasADi's, slow).
+
+    Returns
+    -------
+    SolverResult
+        Also when the solver fails; ``success`` says whether it converged.
+    """
+    warm = warm_start is not None and len(warm_start.w) == len(problem.x0)
+    s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian)
+    args = dict(x0=warm_start.w if warm else problem.x0, lbx=problem.lbx, ubx=problem.ubx,
+                lbg=problem.lbg, ubg=problem.ubg)
+    if warm and solver == "ipopt":
+        args["lam_g0"] = warm_start.lam_g
+    t0 = time.perf_counter()
+    out = s(**args)
+    wall = time.perf_counter() - t0
+    st = s.stats()
+    w = np.asarray(out["x"]).ravel()
+    gv = np.asarray(out["g"]).ravel()
+    viol = np.maximum(problem.lbg - gv, gv - problem.ubg)
+    viol = np.maximum(viol, 0.0)
+    worst = int(np.argmax(viol)) if viol.size else 0
+    return SolverResult(
+        name=solver,
+        status=str(st.get("return_status", "")),
+        success=bool(st.get("success", False)),
+        iterations=int(st.get("iter_count", -1)),
+        solve_time_s=wall,
+        objective=float(out["f"]),
+        w=w,
+        lam_g=np.asarray(out["lam_g"]).ravel(),
+        max_violation=float(viol.max()) if viol.size else 0.0,
+        worst=problem.g_labels[worst] if viol.size else "",
+        stats=st,
+    )

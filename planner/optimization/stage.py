@@ -1,0 +1,151 @@
+"""Per-knot CasADi functions of the optimal-control problem, built from the one model.
+
+The optimizer's platform coordinates are, per platform (hip, foot 1, foot 2), the position of
+the frame origin and roll-pitch-yaw angles ``c = [p, rpy]`` (6) with their first and second
+time derivatives. :func:`platform_map` turns them into the state layout of
+:mod:`planner.kinematics.robot` (pose with quaternions, world twists, accelerations), and
+:class:`KnotFunctions` evaluates, at one knot, everything the constraints and the cost need:
+actuator lengths, rates and accelerations, the smooth joint limits, the generalized forces
+``Q`` and the length Jacobian ``J`` of the virtual-work dynamics, and the sole corners.
+These are a few functions of fixed signature, shared by every knot of every step (footholds
+and polygons are parameters), so they are built (and, if asked, compiled) once.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from planner.casadi_tools import compile_function
+from planner.dynamics.friction import friction_force
+from planner.kinematics.limits import smooth_limits
+from planner.kinematics.robot import RobotKinematics
+
+__all__ = ["platform_map", "KnotFunctions", "rpy_rotation"]
+
+
+def rpy_rotation(rpy: ca.SX) -> ca.SX:
+    """``Rz(yaw) Ry(pitch) Rx(roll)``."""
+    r, p, y = rpy[0], rpy[1], rpy[2]
+    cr, sr, cp, sp, cy, sy = ca.cos(r), ca.sin(r), ca.cos(p), ca.sin(p), ca.cos(y), ca.sin(y)
+    return ca.vertcat(
+        ca.horzcat(cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+        ca.horzcat(sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+        ca.horzcat(-sp, cp * sr, cp * cr),
+    )
+
+
+def _rpy_quaternion(rpy: ca.SX) -> ca.SX:
+    hr, hp, hy = rpy[0] / 2, rpy[1] / 2, rpy[2] / 2
+    cr, sr, cp, sp, cy, sy = ca.cos(hr), ca.sin(hr), ca.cos(hp), ca.sin(hp), ca.cos(hy), ca.sin(hy)
+    return ca.vertcat(
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
+
+
+def _rpy_rate_matrix(rpy: ca.SX) -> ca.SX:
+    """E with omega_world = E(rpy) d(rpy)/dt for Rz Ry Rx."""
+    p, y = rpy[1], rpy[2]
+    return ca.horzcat(
+        ca.vertcat(ca.cos(y) * ca.cos(p), ca.sin(y) * ca.cos(p), -ca.sin(p)),
+        ca.vertcat(-ca.sin(y), ca.cos(y), 0),
+        ca.vertcat(0, 0, 1),
+    )
+
+
+def platform_map() -> ca.Function:
+    """``(c, cd, cdd)`` (18 each: hip, foot1, foot2 ``[p, rpy]``) -> ``(pose 21, twist 18,
+    accel 18)`` of :mod:`planner.kinematics.robot`."""
+    c, cd, cdd = ca.SX.sym("c", 18), ca.SX.sym("cd", 18), ca.SX.sym("cdd", 18)
+    pose, twist, accel = [], [], []
+    for b in range(3):
+        p, r = c[6 * b : 6 * b + 3], c[6 * b + 3 : 6 * b + 6]
+        pd, rd = cd[6 * b : 6 * b + 3], cd[6 * b + 3 : 6 * b + 6]
+        pdd, rdd = cdd[6 * b : 6 * b + 3], cdd[6 * b + 3 : 6 * b + 6]
+        e = _rpy_rate_matrix(r)
+        e_dot = ca.jtimes(e, r, rd)
+        pose += [p, _rpy_quaternion(r)]
+        twist += [pd, e @ rd]
+        accel += [pdd, e @ rdd + e_dot @ rd]
+    return ca.Function("platform_map", [c, cd, cdd],
+                       [ca.vertcat(*pose), ca.vertcat(*twist), ca.vertcat(*accel)],
+                       ["c", "cd", "cdd"], ["pose", "twist", "accel"])
+
+
+class KnotFunctions:
+    """The functions evaluated at every knot (and, for kinematics, at interior points).
+
+    Parameters
+    ----------
+    kin
+        Robot kinematics (the one symbolic model).
+    compiled
+        Compile to C and cache on disk.
+
+    Attributes
+    ----------
+    kinematic
+        ``(c, cd, cdd) -> (length 12, rate 12, accel 12, g_limits n_g, sole_z 2 x 4 corners,
+        foot_xy 4)``; ``g_limits <= 0`` are the smooth joint limits (with the model's margins).
+    dynamic
+        ``(c, cd, cdd, tau) -> (J^T tau - Q (18,), rate 12)``: the virtual-work residual
+        (6.46) over the three platforms' twist columns.
+    n_limits
+        Number of rows of ``g_limits``.
+    limit_names
+        Row labels of ``g_limits``.
+    """
+
+    def __init__(self, kin: RobotKinematics, compiled: bool = False) -> None:
+        self.kin = kin
+        model = kin.model
+        pm = platform_map()
+        c, cd, cdd = ca.SX.sym("c", 18), ca.SX.sym("cd", 18), ca.SX.sym("cdd", 18)
+        pose, twist, accel = pm(c, cd, cdd)
+        s = kin._sym
+        ex = kin.expr
+        pos = kin.position_outputs(ex)
+        rate, lacc = kin.derivatives(pos["length"])
+        limits = smooth_limits(model, pos)
+        self.limit_names = [f"{name}[{i}]" for name, g in limits.items() for i in range(g.numel())]
+        #: 1 on rows that are angles [rad], 0 on the singularity rows [m]
+        self.angle_rows = np.array([0.0 if n.startswith("singularity") else 1.0 for n in self.limit_names])
+        g_lim = ca.vertcat(*limits.values())
+        corners = []
+        for i, leg in enumerate(model.legs):
+            p_f, r_f = ex.feet[i]
+            for v in leg.sole:
+                corners.append((p_f + r_f @ ca.DM([v[0], v[1], -leg.sole_offset]))[2])
+        foot_xy = ca.vertcat(ex.feet[0][0][:2], ex.feet[1][0][:2])
+        outs = [pos["length"], rate, lacc, g_lim, ca.vertcat(*corners), foot_xy]
+        outs = [kin.at_rest_point(o) for o in outs]
+        inner = ca.Function("kin_inner", [s.pose, s.twist, s.accel], outs)
+        kin_fn = ca.Function(
+            "centaurob_knot_kinematic", [c, cd, cdd], inner(pose, twist, accel),
+            ["c", "cd", "cdd"], ["length", "rate", "accel", "limits", "sole_z", "foot_xy"],
+            {"cse": True},
+        )
+        from planner.dynamics.generalized import GeneralizedForces
+
+        gen = GeneralizedForces(kin).fn
+        tau = ca.SX.sym("tau", 12)
+        q_gen, j_flat, rate_d, _ = gen(pose, twist, accel)
+        jac = ca.reshape(j_flat, 18, 12).T
+        # virtual-work residual J^T tau - Q: zero on free platforms, minus the ground wrench
+        # on standing ones
+        dyn_fn = ca.Function(
+            "centaurob_knot_dynamic", [c, cd, cdd, tau], [jac.T @ tau - q_gen, rate_d],
+            ["c", "cd", "cdd", "tau"], ["residual", "rate"], {"cse": True},
+        )
+        self.n_limits = g_lim.numel()
+        self.n_corners = len(corners)
+        if compiled:
+            kin_fn = compile_function(kin_fn, with_jacobian=True)
+            dyn_fn = compile_function(dyn_fn, with_jacobian=True)
+        self.kinematic = kin_fn
+        self.dynamic = dyn_fn
+        self.platform_map = pm
+        self.friction = lambda v: friction_force(model.actuator.friction, v, xp=ca)

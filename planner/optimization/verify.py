@@ -1,0 +1,242 @@
+"""Dense verification of an optimized step on the output time grid.
+
+The optimizer imposes its constraints at knots (and kinematic ones at midpoints); this module
+samples the exact piecewise-cubic platform trajectories at ``rate_hz`` and measures every
+limit with the numeric model: actuator lengths, rates, accelerations, joint ranges, flare,
+singularity indicator, actuator forces with friction (single support: the unique forces;
+double support: the ``qp`` load split at every sample), the FRI against its support polygon
+and the swing sole above the ground. A plan passes only if every sample does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner import stability as st
+from planner.casadi_tools import BatchFunction
+from planner.dynamics import InverseDynamics
+from planner.kinematics import limits
+from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
+from planner.optimization.stage import platform_map
+from planner.optimization.transcription import StepProblem, state_at
+from planner.stability.load_split import LoadSplitInfeasible
+
+__all__ = ["DenseTrajectory", "Verification", "sample", "verify"]
+
+_PLATFORM_MAP = BatchFunction(platform_map())
+
+
+@dataclass
+class DenseTrajectory:
+    """Platform trajectories sampled on a uniform grid.
+
+    Attributes
+    ----------
+    t
+        (M,) times [s].
+    coords
+        (M, 54) optimizer coordinates (``[p, rpy]`` per platform and derivatives).
+    pose, twist, accel
+        (M, 21), (M, 18), (M, 18) in the layout of :mod:`planner.kinematics.robot`.
+    support
+        (M,) ``both``, ``foot1`` or ``foot2``.
+    phase
+        (M,) phase index.
+    """
+
+    t: np.ndarray
+    coords: np.ndarray
+    pose: np.ndarray
+    twist: np.ndarray
+    accel: np.ndarray
+    support: np.ndarray
+    phase: np.ndarray
+
+
+def sample(problem: StepProblem, w: np.ndarray, rate_hz: float) -> DenseTrajectory:
+    """Sample a solution at ``rate_hz`` (the last sample is the final knot)."""
+    x, _, j = problem.unpack(w)
+    times = problem.times
+    total = times[-1]
+    t = np.arange(0.0, total + 1e-9, 1.0 / rate_hz)
+    if total - t[-1] > 1e-9:
+        t = np.append(t, total)
+    k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    coords = state_at(x[k], j[k], t - times[k])
+    out = _PLATFORM_MAP(coords[:, :18], coords[:, 18:36], coords[:, 36:54])
+    phase_of = np.asarray(problem.index["phase_of"])[k]
+    support = np.array([problem.plan.phases[p].support for p in phase_of])
+    # the instants of lift-off and touch-down belong to the single-support phase
+    return DenseTrajectory(t=t, coords=coords, pose=out["pose"], twist=out["twist"],
+                           accel=out["accel"], support=support, phase=phase_of)
+
+
+@dataclass
+class Verification:
+    """Dense check of a trajectory.
+
+    Attributes
+    ----------
+    ok
+        Every limit holds at every sample.
+    violations
+        Human-readable list (limit, limb or platform, time, value, bound).
+    first
+        ``(limit, where, time, value, bound)`` of the first violation, or None.
+    checks
+        The plan schema's ``checks`` record.
+    force, force_friction
+        (M, 12) [N].
+    fri, fri_local, gcom, margin, polygons
+        Stability record per sample.
+    positions
+        Kinematic outputs per sample.
+    length_rate, length_accel
+        (M, 12).
+    """
+
+    ok: bool
+    violations: list[str]
+    first: tuple | None
+    checks: dict
+    force: np.ndarray
+    force_friction: np.ndarray
+    fri: np.ndarray
+    fri_local: list
+    gcom: np.ndarray
+    margin: np.ndarray
+    polygons: list
+    positions: dict = field(repr=False, default_factory=dict)
+    length_rate: np.ndarray | None = None
+    length_accel: np.ndarray | None = None
+
+
+def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
+           length_margin: float = 0.0, fri_margin: float = 0.0) -> Verification:
+    """Measure every limit on every sample (see the module docstring).
+
+    Parameters
+    ----------
+    kin, idm
+        Numeric model.
+    traj
+        Sampled trajectory.
+    length_margin, fri_margin
+        Margins the check demands [m] (0: the physical limits).
+    """
+    model = kin.model
+    act = model.actuator
+    lim = model.limits
+    m = len(traj.t)
+    pos = kin.positions(traj.pose)
+    mot = kin.motion(traj.pose, traj.twist, traj.accel)
+    rate, lacc = mot["length_rate"], mot["length_accel"]
+    found: list[tuple] = []
+
+    def report(limit, where, idx, value, bound):
+        found.append((limit, where, float(traj.t[idx]), float(value), float(bound)))
+
+    for v in limits.check(model, pos, length_margin=length_margin):
+        report(v.quantity, v.limb, v.sample, v.value, v.bound)
+    for name, arr, bound in (("velocity", rate, act.velocity_max), ("acceleration", lacc, act.acceleration_max)):
+        bad = np.argwhere(np.abs(arr) > bound * (1 + 1e-6))
+        for s_, c_ in bad[:50]:
+            report(name, ACTUATOR_NAMES[c_], s_, arr[s_, c_], bound)
+    force = np.zeros((m, 12))
+    fric = idm.friction(rate)
+    fri = np.full((m, 2), np.nan)
+    fri_local: list = [[None, None] for _ in range(m)]
+    margin = np.full(m, np.nan)
+    polygons: list = [None] * m
+    contacts = st.foot_contacts(model, pos)
+    for sup in ("foot1", "foot2", "both"):
+        rows = np.flatnonzero(traj.support == sup)
+        if rows.size == 0:
+            continue
+        zero_feet = traj.twist.copy()[rows], traj.accel.copy()[rows]
+        if sup == "both":
+            for f in (1, 2):
+                zero_feet[0][:, 6 * f : 6 * f + 6] = 0.0
+                zero_feet[1][:, 6 * f : 6 * f + 6] = 0.0
+            ds = idm.double_support(traj.pose[rows], *zero_feet)
+            sub = st.FootContacts(contacts.origin[rows], contacts.sole_height[rows],
+                                  (contacts.polygon[0][rows], contacts.polygon[1][rows]),
+                                  contacts.target[rows], contacts.foot_mass, contacts.foot_com[rows])
+            try:
+                tau = st.split_qp(ds, sub, model, fri_margin=fri_margin, fz_min=1.0)
+            except LoadSplitInfeasible as exc:
+                report("fri_margin", "double support", rows[exc.details["sample"]], -1.0, fri_margin)
+                tau = np.einsum("nij,nj->ni", np.linalg.pinv(ds.A), ds.b)
+            force[rows] = tau
+            w = ds.ground_wrenches(tau)
+            zero = np.zeros((len(rows), 3))
+            w_sum = sum(st.transport_wrench(w[:, i], sub.origin[:, i], zero) for i in range(2))
+            fri[rows] = st.fri_from_wrench(w_sum, zero, sub.sole_height.mean(axis=1))
+            for i in range(2):
+                loc = st.fri_from_wrench(w[:, i], sub.origin[:, i], sub.sole_height[:, i])
+                for r_, p_ in zip(rows, loc):
+                    fri_local[r_][i] = p_.tolist()
+            for r_ in rows:
+                hull = st.convex_hull(np.vstack([contacts.polygon[0][r_], contacts.polygon[1][r_]]))
+                polygons[r_] = hull
+                margin[r_] = st.polygon_margin(fri[r_][None], hull)[0]
+        else:
+            stance = int(sup[-1])
+            ss = idm.single_support(traj.pose[rows], *_zero_stance(traj, rows, stance), stance=stance)
+            force[rows] = ss.force
+            o = contacts.origin[rows, stance - 1]
+            fri[rows] = st.fri_from_wrench(ss.ground_wrench, o, contacts.sole_height[rows, stance - 1])
+            poly = contacts.polygon[stance - 1][rows]
+            margin[rows] = st.polygon_margin(fri[rows], poly)
+            for r_, p_ in zip(rows, fri[rows]):
+                fri_local[r_][stance - 1] = p_.tolist()
+                polygons[r_] = poly[list(rows).index(r_)]
+            swing = 3 - stance
+            sole_z = _sole_lowest(model, pos, rows, swing)
+            for r_, z in zip(rows, sole_z):
+                if z < -1e-6:
+                    report("sole_above_ground", f"foot{swing}", r_, z, 0.0)
+    force_friction = force + fric
+    for s_, c_ in np.argwhere(np.abs(force_friction) > act.force_max * (1 + 1e-6))[:50]:
+        report("force", ACTUATOR_NAMES[c_], s_, force_friction[s_, c_], act.force_max)
+    for s_ in np.flatnonzero(~(margin >= fri_margin - 1e-9))[:50]:
+        report("fri_margin", "support polygon", s_, margin[s_], fri_margin)
+    masses = np.array([b[0] for b in kin.body_mass_data()])
+    gc = st.gcom(pos["body_com"], masses)
+    mg = limits.margins(model, pos)
+    joint_ok = all(np.all(mg[k] >= 0) for k in ("cardan_sum", "dcj_section", "flare")) and (
+        "cardan_af_curve" not in mg or np.all(mg["cardan_af_curve"] >= 0))
+    found.sort(key=lambda f: f[2])
+    checks = {
+        "ok": not found,
+        "min_length_margin": float(min(mg["length_min"].min(), mg["length_max"].min())),
+        "max_abs_velocity": float(np.abs(rate).max()),
+        "max_abs_force": float(np.abs(force_friction).max()),
+        "min_singularity_indicator": float(pos["singularity_indicator"].min()),
+        "min_flare_angle": float(pos["flare"].min()),
+        "min_fri_margin": float(np.nanmin(margin)),
+        "joint_ranges_ok": bool(joint_ok),
+    }
+    text = [f"{f[0]} ({f[1]}) at t = {f[2]:.3f} s: {f[3]:.6g} vs bound {f[4]:.6g}" for f in found]
+    return Verification(ok=not found, violations=text, first=found[0] if found else None,
+                        checks=checks, force=force, force_friction=force_friction, fri=fri,
+                        fri_local=fri_local, gcom=gc, margin=margin, polygons=polygons,
+                        positions=pos, length_rate=rate, length_accel=lacc)
+
+
+def _zero_stance(traj: DenseTrajectory, rows: np.ndarray, stance: int):
+    twist, accel = traj.twist[rows].copy(), traj.accel[rows].copy()
+    twist[:, 6 * stance : 6 * stance + 6] = 0.0
+    accel[:, 6 * stance : 6 * stance + 6] = 0.0
+    return twist, accel
+
+
+def _sole_lowest(model, pos: dict, rows: np.ndarray, foot: int) -> np.ndarray:
+    """Height of the lowest sole corner of a foot [m], from the kinematics' body frames."""
+    leg = model.legs[foot - 1]
+    origin = pos["body_origin"][rows, foot]
+    rot = pos["body_rotation"][rows, foot]
+    local = np.column_stack([leg.sole, np.full(len(leg.sole), -leg.sole_offset)])
+    return (origin[:, 2][:, None] + np.einsum("nj,kj->nk", rot[:, 2, :], local)).min(axis=1)

@@ -58,6 +58,12 @@ def nominal_stance(kin: RobotKinematics, hip_height: float | None = None) -> Sta
 
 
 _LIMB_GROUPS = ("length", "velocity", "acceleration", "force")
+_PRIORITY = ("length", "joint_limits", "sole_above_ground", "swing_clearance", "foot_collision",
+             "velocity", "acceleration", "hip_acceleration", "force")
+
+
+def _priority(group: str) -> int:
+    return _PRIORITY.index(group) if group in _PRIORITY else len(_PRIORITY)
 
 
 def _describe(problem: StepProblem, row: int) -> dict:
@@ -139,8 +145,17 @@ class StepPlanner:
 
             gv = np.asarray(ca.Function("g", [problem.nlp["x"]], [problem.nlp["g"]])(result.w)).ravel()
             viol = np.maximum(np.maximum(problem.lbg - gv, gv - problem.ubg), 0.0)
-            row = int(np.argmax(viol))
+            groups = np.array([lab.partition("@")[0] for lab in problem.g_labels])
+            violated = sorted({g for g in groups[viol > 1e-5]}, key=_priority)
+            # report the most fundamental violated limit: the workspace before rates, rates
+            # before forces and balance (a step out of reach also overloads the actuators)
+            if violated:
+                rows = np.flatnonzero(groups == violated[0])
+                row = int(rows[np.argmax(viol[rows])])
+            else:
+                row = int(np.argmax(viol))
             details = _describe(problem, row)
+            details["violated"] = [str(g) for g in violated]
             raise Infeasible(
                 f"step '{kind}' infeasible: the solver ended with '{result.status}' and "
                 f"{problem.g_labels[row]} violated by {viol[row]:.3g}",

@@ -1,0 +1,118 @@
+"""The step OCP: phases per kind, solves that pass the dense check, infeasibility, constraints
+that bind.
+
+Solves take seconds each (building the expanded NLP dominates), so this file keeps to a few
+representative problems.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.model import load
+from planner.optimization.phases import InvalidStep, phases_for
+from planner.optimization.planner import Infeasible, StepPlanner, nominal_stance
+from planner.optimization.transcription import OcpOptions
+from planner.optimization.verify import sample, verify
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return StepPlanner(load())
+
+
+@pytest.fixture(scope="module")
+def shift(planner):
+    return planner.plan("shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}, duration=1.5)
+
+
+@pytest.fixture(scope="module")
+def straight(planner):
+    return planner.plan("straight", length=0.3, duration=3.5)
+
+
+def test_every_kind_maps_to_phases(planner):
+    model = planner.model
+    start = nominal_stance(planner.kin)
+    straight = phases_for(model, "straight", start, length=0.7)
+    assert [p.support for p in straight.phases] == ["both", "foot2", "both", "foot1", "both"]
+    assert straight.phases[0].fri_target == "foot2"  # weight onto the stance foot first
+    side = phases_for(model, "side", start, length=0.5)
+    assert side.phases[1].support == "foot1"  # moving left: the left foot (2) leads
+    turn = phases_for(model, "turn", start, angle=np.radians(90))
+    segments = [p for p in turn.phases if p.name.startswith("turn_hip")]
+    assert len(segments) == 3  # 30 deg segments (turn_segment_max)
+    # every lift-off is preceded by double support
+    for plan in (straight, side, turn):
+        for a, b in zip(plan.phases, plan.phases[1:]):
+            if b.support != "both":
+                assert a.support == "both"
+    assert np.allclose(turn.goal.hip[1][2], np.radians(90))
+    with pytest.raises(InvalidStep) as err:
+        phases_for(model, "straight", start)
+    assert err.value.details["field"] == "length"
+    with pytest.raises(InvalidStep):
+        phases_for(model, "hop", start)
+
+
+def test_shift_solves_and_passes_the_dense_check(shift, planner):
+    assert shift.solver.success
+    assert shift.verification.ok, shift.verification.violations[:3]
+    x, _, _ = shift.problem.unpack(shift.solver.w)
+    assert np.allclose(x[-1, 0:3], [0.1, 0.0, 1.05], atol=1e-6)  # the requested hip pose
+    assert np.allclose(x[-1, 18:54], 0.0, atol=1e-6)  # ends at rest
+    # dense grid at 200 Hz, not just the knots
+    assert len(shift.trajectory.t) >= 200 * 1.5
+
+
+def test_straight_step_lifts_and_lands_and_keeps_every_limit(straight, planner):
+    ver = straight.verification
+    assert ver.ok, ver.violations[:3]
+    traj = straight.trajectory
+    foot1_z = traj.coords[:, 6 + 2]
+    sole = planner.model.legs[0].sole_offset
+    assert foot1_z.max() - sole >= planner.model.limits.swing_clearance - 1e-6
+    # the FRI stays in its support polygon by the planner's margin at every sample
+    assert np.nanmin(ver.margin) >= planner.model.limits.fri_margin - 1e-6
+    x, _, _ = straight.problem.unpack(straight.solver.w)
+    assert np.allclose(x[-1, 6:9] - x[0, 6:9], [0.3, 0.0, 0.0], atol=1e-9)
+    assert np.allclose(x[-1, 12:15] - x[0, 12:15], [0.3, 0.0, 0.0], atol=1e-9)
+    print(f"straight 0.3 m: {straight.solver.iterations} iterations, {straight.solver.solve_time_s:.1f} s, "
+          f"max |velocity| {ver.checks['max_abs_velocity']:.3f} m/s, max |force| {ver.checks['max_abs_force']:.0f} N")
+
+
+def test_dense_check_catches_a_violation(shift, planner):
+    """Pushing the solution's hip 0.3 m down makes actuator lengths leave their range: the
+    dense check must say so (it is not a restatement of the solver's status)."""
+    w = shift.solver.w.copy()
+    x, tau, j = shift.problem.unpack(w)
+    x[:, 2] -= 0.3
+    traj = sample(shift.problem, shift.problem.pack(x, tau, j), 100.0)
+    ver = verify(planner.kin, planner.idm, traj)
+    assert not ver.ok
+    assert any(v.startswith("length") for v in ver.violations)
+
+
+def test_tightening_fri_margin_changes_the_solution_or_fails(planner, shift):
+    """Constraints are active: with a large FRI margin the same shift must change (or be
+    infeasible), never silently violate the margin."""
+    tight = OcpOptions(fri_margin=0.05)
+    try:
+        res = planner.plan("shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))},
+                           duration=1.5, options=tight)
+    except Infeasible as exc:
+        assert exc.details["limit"]
+        return
+    assert np.nanmin(res.verification.margin) >= 0.05 - 1e-6
+    assert np.abs(res.solver.w - shift.solver.w).max() > 1e-4
+
+
+def test_infeasible_step_names_the_limit(planner):
+    """A 3 m step is beyond the workspace: infeasible, naming a kinematic limit of a limb."""
+    with pytest.raises(Infeasible) as err:
+        planner.plan("straight", length=3.0, duration=6.0, max_iter=60)
+    d = err.value.details
+    assert d["limit"] in ("length", "joint_limits"), d
+    assert d["limb"] if d["limit"] == "length" else True
+    print("3 m step:", err.value.message, d)

@@ -59,6 +59,12 @@ class OcpOptions:
         midpoints, so that the dense check between them passes.
     angle_margin
         Margin kept on the smooth joint-angle limits at knots and midpoints [rad].
+    objective
+        ``track`` (FRI towards its targets) or ``fri_range``: minimise the largest distance of
+        the global FRI from the centre of the two feet's targets in double support (the
+        source's "FRI range" of 7.4.5), as a min-max with one slack variable.
+    w_range
+        Weight of the FRI range [1/m^2].
     """
 
     knots_per_second: float = 8.0
@@ -71,6 +77,8 @@ class OcpOptions:
     foot_clearance_radius: float | None = None
     midpoints: bool = True
     rate_safety: float = 0.97
+    objective: str = "track"
+    w_range: float = 100.0
     angle_margin: float = 0.01
     fri_margin: float | None = None
     force_max: float | None = None
@@ -265,6 +273,13 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
         return ca.vertcat(*entries), idx
 
     X, T, Jk = [], [], []
+    fri_range = None
+    if opt.objective == "fri_range":
+        fri_range = ca.SX.sym("fri_range")
+        w.append(fri_range); lbw.append(np.array([0.0])); ubw.append(np.array([np.inf]))
+        offset += 1
+    elif opt.objective != "track":
+        raise ValueError(f"unknown objective '{opt.objective}' (track, fri_range)")
     for k in range(n_int + 1):
         xk, ix = declare(f"x{k}", x_lo[k], x_hi[k])
         X.append(xk); x_idx.append(ix)
@@ -372,8 +387,15 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
                 global_target_prev = tg
             fo, n_e = wrench_world_sum[:3], wrench_world_sum[3:]
             z_s = np.mean([_sole_geometry(model, f, knot_footholds[k][f])[3] for f in (1, 2)])
-            m_t = n_e - ca.cross(ca.DM([t_now[0], t_now[1], z_s]), fo)
-            res.append(np.sqrt(opt.w_fri) * m_t[:2] / weight)
+            if fri_range is None:
+                m_t = n_e - ca.cross(ca.DM([t_now[0], t_now[1], z_s]), fo)
+                res.append(np.sqrt(opt.w_fri) * m_t[:2] / weight)
+            else:
+                ctr = 0.5 * sum(_sole_geometry(model, f, knot_footholds[k][f])[2] for f in (1, 2))
+                m_c = n_e - ca.cross(ca.DM([ctr[0], ctr[1], z_s]), fo)
+                # |FRI - centre| <= fri_range  <=>  |m_c,xy| <= fri_range f_z  (f_z > 0)
+                add((m_c[0] ** 2 + m_c[1] ** 2) / weight**2 - (fri_range * fo[2] / weight) ** 2,
+                    -np.inf, 0.0, f"fri_range@{t_lab}")
         # hip height and attitude
         res.append(np.sqrt(opt.w_height) * (xk[2] - plan.hip_height))
         res.append(np.sqrt(opt.w_attitude) * xk[3:5])
@@ -400,6 +422,8 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             cf = X[kk][6 * f : 6 * f + 3]
             add(ca.sumsqr(cf[:2] - land[:2]) - (cf[2] - land[2]) ** 2, -np.inf, 0.0, f"touch_down_vertical@foot{f}")
             add(cf[2] - land[2], 0.0, np.inf, f"touch_down_vertical@foot{f}")
+    if fri_range is not None:
+        res.append(np.sqrt(opt.w_range) * fri_range)
     residuals = ca.vertcat(*[ca.vec(r) for r in res])
     nlp = {"x": ca.vertcat(*w), "f": ca.sumsqr(residuals), "g": ca.vertcat(*g)}
     problem = StepProblem(

@@ -184,16 +184,28 @@ def phases_for(
         else:
             delta = np.array([0.0, length, 0.0])
             lead = lead_foot or (2 if length > 0 else 1)  # the foot on the moving side
-        total = duration if duration is not None else max(2.5, 2.0 + 2.5 * abs(length))
-        share = np.array([0.14, 0.3, 0.14, 0.3, 0.12])
-        return _walk(model, start, delta, lead, hip_h, tuple(total * share), kind)
+        if duration is not None:
+            share = np.array([0.14, 0.3, 0.14, 0.3, 0.12])
+            times = tuple(duration * share)
+        else:
+            # each swing moves its foot by about half the step relative to the hip (the hip
+            # follows), with a peak speed about twice the mean: keep it within the actuators'
+            # velocity limit
+            swing = max(1.0, 2.2 * 0.5 * abs(length) / model.actuator.velocity_max)
+            times = (0.6, swing, 0.8, swing, 0.6)
+        return _walk(model, start, delta, lead, hip_h, times, kind)
     if kind == "turn":
         if angle is None:
             raise InvalidStep("'turn' needs 'angle'", field="angle")
         nseg = max(1, math.ceil(abs(angle) / model.limits.turn_segment_max - 1e-9))
         seg = angle / nseg
-        total = duration if duration is not None else 3.5 * nseg
-        per = total / nseg
+        if duration is not None:
+            per = duration / nseg
+            t_turn, t_swing, t_shift, t_centre = 0.2 * per, 0.3 * per, 0.2 * per, 0.15 * per
+        else:
+            # the hip's yaw rate bound sets the turning phase (peak about twice the mean)
+            t_turn = max(1.0, 2.0 * abs(seg) / model.limits.hip_yaw_rate_max)
+            t_swing, t_shift, t_centre = 1.4, 0.8, 0.6
         phases: list[Phase] = []
         stance = start.copy()
         hip_p = start.hip[0].copy()
@@ -209,14 +221,14 @@ def phases_for(
             turned[1][0][2] = stance.foot1[0][2]
             turned[2][0][2] = stance.foot2[0][2]
             phases += [
-                Phase(f"turn_hip_{k + 1}", "both", 0.2 * per, hip_end=hip_pose, fri_target="foot1"),
-                Phase(f"swing_foot2_{k + 1}", "foot1", 0.3 * per, foot_end=turned[2], fri_target="foot1"),
-                Phase(f"shift_{k + 1}", "both", 0.2 * per, fri_target="foot2"),
-                Phase(f"swing_foot1_{k + 1}", "foot2", 0.3 * per, foot_end=turned[1], fri_target="foot2"),
+                Phase(f"turn_hip_{k + 1}", "both", t_turn, hip_end=hip_pose, fri_target="foot1"),
+                Phase(f"swing_foot2_{k + 1}", "foot1", t_swing, foot_end=turned[2], fri_target="foot1"),
+                Phase(f"shift_{k + 1}", "both", t_shift, fri_target="foot2"),
+                Phase(f"swing_foot1_{k + 1}", "foot2", t_swing, foot_end=turned[1], fri_target="foot2"),
             ]
             stance = stance.with_foot(1, turned[1]).with_foot(2, turned[2])
             stance.hip = hip_pose
-        phases.append(Phase("centre", "both", 0.15 * per, hip_end=stance.hip, fri_target="centre"))
+        phases.append(Phase("centre", "both", t_centre, hip_end=stance.hip, fri_target="centre"))
         return StepPlan(kind, phases, start, stance, hip_h, [f"{nseg} segment(s) of {math.degrees(seg):.2f} deg"])
     if kind == "swing":
         if not target or "foot" not in target or "pose" not in target:

@@ -58,6 +58,7 @@ def nominal_stance(kin: RobotKinematics, hip_height: float | None = None) -> Sta
 
 
 _LIMB_GROUPS = ("length", "velocity", "acceleration", "force")
+_FEASIBLE_STOPS = ("Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceeded", "Solved_To_Acceptable_Level")
 _PRIORITY = ("length", "joint_limits", "sole_above_ground", "swing_clearance", "foot_collision",
              "velocity", "acceleration", "hip_acceleration", "force")
 
@@ -137,7 +138,11 @@ class StepPlanner:
         key = (kind, len(problem.x0), len(problem.lbg))
         warm = self._warm.get(key)
         result = solve(problem, solver=solver, warm_start=warm, time_limit_s=time_limit_s, max_iter=max_iter)
-        if not result.success or result.max_violation > 1e-5:
+        if warm is not None and not result.success:  # a poor warm start: try again cold
+            result = solve(problem, solver=solver, time_limit_s=time_limit_s, max_iter=max_iter)
+        # a converged solve, or one stopped at its iteration/time limit at a feasible point
+        # (suboptimal but within every constraint; the dense check below is the arbiter)
+        if result.max_violation > 1e-6 or not (result.success or result.status in _FEASIBLE_STOPS):
             gv = None
             row = problem.g_labels.index(result.worst) if result.worst else 0
             # the most violated row of the final iterate

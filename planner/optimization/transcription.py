@@ -112,9 +112,9 @@ class StepProblem:
 
         def read(entries):
             out = []
-            for free, pos, const in entries:
+            for free, pos, const, scale in entries:
                 v = const.copy()
-                v[free] = w[pos]
+                v[free] = scale * w[pos]
                 out.append(v)
             return np.array(out)
 
@@ -124,8 +124,8 @@ class StepProblem:
         """Inverse of :meth:`unpack` (fixed entries are ignored)."""
         w = np.zeros(len(self.lbx))
         for arr, entries in ((x, self.index["x"]), (tau, self.index["tau"]), (j, self.index["j"])):
-            for row, (free, pos, _) in zip(arr, entries):
-                w[pos] = row[free]
+            for row, (free, pos, _, scale) in zip(arr, entries):
+                w[pos] = row[free] / scale
         return w
 
 
@@ -259,16 +259,17 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     offset = 0
     x_idx, t_idx, j_idx = [], [], []
 
-    def declare(name, lo, hi):
-        """A vector whose fixed entries are constants and the others new variables."""
+    def declare(name, lo, hi, scale=1.0):
+        """A vector whose fixed entries are constants and the others new variables (stored
+        divided by ``scale``, so that the solver sees numbers of order one)."""
         nonlocal offset
         free = np.flatnonzero(lo != hi)
         sym = ca.SX.sym(name, len(free))
         entries = [ca.SX(float(lo[i])) for i in range(len(lo))]
         for n_f, i in enumerate(free):
-            entries[i] = sym[n_f]
-        w.append(sym); lbw.append(lo[free]); ubw.append(hi[free])
-        idx = (free, np.arange(offset, offset + len(free)), lo.copy())
+            entries[i] = scale * sym[n_f]
+        w.append(sym); lbw.append(lo[free] / scale); ubw.append(hi[free] / scale)
+        idx = (free, np.arange(offset, offset + len(free)), lo.copy(), scale)
         offset += len(free)
         return ca.vertcat(*entries), idx
 
@@ -283,7 +284,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     for k in range(n_int + 1):
         xk, ix = declare(f"x{k}", x_lo[k], x_hi[k])
         X.append(xk); x_idx.append(ix)
-        tk, it = declare(f"tau{k}", np.full(NT, -2 * fmax), np.full(NT, 2 * fmax))
+        tk, it = declare(f"tau{k}", np.full(NT, -2 * fmax), np.full(NT, 2 * fmax), scale=fmax)
         T.append(tk); t_idx.append(it)
         if k < n_int:
             jk, ij = declare(f"j{k}", j_lo[k], j_hi[k])
@@ -347,8 +348,10 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
         c, cd, cdd = xk[:18], xk[18:36], xk[36:54]
         resid, rate = knots.dynamic(c, cd, cdd, T[k])
         free = list(range(0, 6)) + ([6 * swing + i for i in range(6)] if swing else [])
-        add(resid[free], 0.0, 0.0, f"dynamics@{t_lab}")
-        add(T[k] + knots.friction(rate), -fmax, fmax, f"force@{t_lab}")
+        # rows in newtons are divided by the robot's weight (or force_max) so that the
+        # solver's tolerances mean the same on every row
+        add(resid[free] / weight, 0.0, 0.0, f"dynamics@{t_lab}")
+        add((T[k] + knots.friction(rate)) / fmax, -1.0, 1.0, f"force@{t_lab}")
         res.append(np.sqrt(opt.w_effort) * T[k] / fmax)
         standing = [f for f in (1, 2) if f != swing]
         wrench_world_sum = 0
@@ -360,16 +363,16 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             poly, inward, target, z_s = _sole_geometry(model, f, coords)
             origin = coords[:3]
             rz = origin[2] - z_s
-            add(fo[2], opt.fz_min, np.inf, f"foot{f}_vertical_load@{t_lab}")
+            add(fo[2] / weight, opt.fz_min / weight, np.inf, f"foot{f}_vertical_load@{t_lab}")
             mu = lim.friction_mu / np.sqrt(2.0)
-            add(ca.vertcat(mu * fo[2] - fo[0], mu * fo[2] + fo[0], mu * fo[2] - fo[1], mu * fo[2] + fo[1]),
+            add(ca.vertcat(mu * fo[2] - fo[0], mu * fo[2] + fo[0], mu * fo[2] - fo[1], mu * fo[2] + fo[1]) / weight,
                 0.0, np.inf, f"foot{f}_friction@{t_lab}")
             rows = []
             for m_e, v in zip(inward, poly):
                 px_f = origin[0] * fo[2] - (n_o[1] + rz * fo[0])  # f_z * FRI_x
                 py_f = origin[1] * fo[2] + (n_o[0] - rz * fo[1])
                 rows.append(m_e[0] * px_f + m_e[1] * py_f - (m_e @ v + fri_margin) * fo[2])
-            add(ca.vertcat(*rows), 0.0, np.inf, f"foot{f}_fri_in_sole@{t_lab}")
+            add(ca.vertcat(*rows) / weight, 0.0, np.inf, f"foot{f}_fri_in_sole@{t_lab}")
             # moment about the target point on the sole plane, horizontal part
             arm = ca.DM([origin[0] - target[0], origin[1] - target[1], rz])
             m_t = n_o + ca.cross(arm, fo)
@@ -414,14 +417,15 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
         lift = knot_footholds[ks[0]][f]
         land = knot_footholds[ks[-1]][f]
         n_edge = max(1, len(ks) // 4)
-        for kk in ks[1 : 1 + n_edge]:
-            cf = X[kk][6 * f : 6 * f + 3]
-            add(ca.sumsqr(cf[:2] - lift[:2]) - (cf[2] - lift[2]) ** 2, -np.inf, 0.0, f"lift_off_vertical@foot{f}")
-            add(cf[2] - lift[2], 0.0, np.inf, f"lift_off_vertical@foot{f}")
-        for kk in ks[-1 - n_edge : -1]:
-            cf = X[kk][6 * f : 6 * f + 3]
-            add(ca.sumsqr(cf[:2] - land[:2]) - (cf[2] - land[2]) ** 2, -np.inf, 0.0, f"touch_down_vertical@foot{f}")
-            add(cf[2] - land[2], 0.0, np.inf, f"touch_down_vertical@foot{f}")
+        # near lift-off and touch-down the foot stays inside a pyramid above its foothold,
+        # |dx|, |dy| <= dz: linear rows (a cone written with squares has no gradient at its
+        # apex, which stalls the solver)
+        for kks, ref, name in ((ks[1 : 1 + n_edge], lift, "lift_off_vertical"),
+                               (ks[-1 - n_edge : -1], land, "touch_down_vertical")):
+            for kk in kks:
+                d = X[kk][6 * f : 6 * f + 3] - ca.DM(ref[:3])
+                add(ca.vertcat(d[2] - d[0], d[2] + d[0], d[2] - d[1], d[2] + d[1]), 0.0, np.inf,
+                    f"{name}@foot{f}")
     if fri_range is not None:
         res.append(np.sqrt(opt.w_range) * fri_range)
     residuals = ca.vertcat(*[ca.vec(r) for r in res])
@@ -455,11 +459,21 @@ def initial_guess(model: RobotModel, problem: StepProblem) -> np.ndarray:
     coords = np.zeros((n, 18))
     fh = problem.index["footholds"]
     phase_of = problem.index["phase_of"]
-    hip0, hip1 = _coords(plan.start.hip), _coords(plan.goal.hip)
-    total = times[-1]
+    # hip keyframes: the start, every phase end that fixes the hip, the goal
+    keys_t, keys_c = [0.0], [_coords(plan.start.hip)]
+    t_end = 0.0
+    for ph in plan.phases:
+        t_end += ph.duration
+        if ph.hip_end is not None:
+            keys_t.append(t_end)
+            keys_c.append(_coords(ph.hip_end))
+    if keys_t[-1] < times[-1] - 1e-9:
+        keys_t.append(times[-1])
+        keys_c.append(_coords(plan.goal.hip))
     for k in range(n):
-        s = _smoothstep(times[k] / total)
-        coords[k, 0:6] = hip0 + s * (hip1 - hip0)
+        i = min(int(np.searchsorted(keys_t, times[k], side="right")) - 1, len(keys_t) - 2)
+        s = _smoothstep(np.clip((times[k] - keys_t[i]) / (keys_t[i + 1] - keys_t[i]), 0.0, 1.0))
+        coords[k, 0:6] = keys_c[i] + s * (keys_c[i + 1] - keys_c[i])
         coords[k, 2] = plan.hip_height if 0 < k < n - 1 else coords[k, 2]
         for f in (1, 2):
             if f in fh[k]:

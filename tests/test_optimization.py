@@ -111,8 +111,31 @@ def test_tightening_fri_margin_changes_the_solution_or_fails(planner, shift):
 def test_infeasible_step_names_the_limit(planner):
     """A 3 m step is beyond the workspace: infeasible, naming a kinematic limit of a limb."""
     with pytest.raises(Infeasible) as err:
-        planner.plan("straight", length=3.0, duration=6.0, max_iter=60)
+        planner.plan("straight", length=3.0, duration=6.0, max_iter=40)
     d = err.value.details
     assert d["limit"] in ("length", "joint_limits"), d
     assert d["limb"] if d["limit"] == "length" else True
     print("3 m step:", err.value.message, d)
+
+
+def test_side_step_solves_and_passes_the_dense_check(planner):
+    """A 0.3 m side step to the left with default timing (the left foot leads)."""
+    res = planner.plan("side", length=0.3)
+    assert res.verification.ok, res.verification.violations[:3]
+    assert res.plan.phases[1].support == "foot1"
+    x, _, _ = res.problem.unpack(res.solver.w)
+    assert np.allclose(x[-1, 12:15] - x[0, 12:15], [0.0, 0.3, 0.0], atol=1e-9)
+    print(f"side 0.3 m: duration {res.plan.duration:.2f} s, {res.solver.iterations} iterations, "
+          f"{res.solver.solve_time_s:.1f} s, max |velocity| {res.verification.checks['max_abs_velocity']:.3f} m/s")
+
+
+def test_turn_segment_solves_and_turns_everything(planner):
+    """A 25 deg turn (one segment): hip turns, foot 2 then foot 1 follow (7.5.3)."""
+    res = planner.plan("turn", angle=np.radians(25.0))
+    assert res.verification.ok, res.verification.violations[:3]
+    x, _, _ = res.problem.unpack(res.solver.w)
+    for b in range(3):
+        assert x[-1, 6 * b + 5] == pytest.approx(np.radians(25.0), abs=1e-9)
+    assert np.abs(x[:, 18 + 5]).max() <= planner.model.limits.hip_yaw_rate_max + 1e-9
+    print(f"turn 25 deg: {res.solver.iterations} iterations, {res.solver.solve_time_s:.1f} s; "
+          f"segments of at most {np.degrees(planner.turn_segment_max):.2f} deg in this geometry")

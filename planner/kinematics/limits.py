@@ -34,6 +34,7 @@ __all__ = [
     "check",
     "smooth_limits",
     "cardan_af_upper",
+    "dcj_boxes",
     "DCJ_LABELS",
     "AF_LABELS",
 ]
@@ -235,11 +236,26 @@ _QUANTITY = {
 }
 
 
+def dcj_boxes(model: RobotModel) -> list[np.ndarray]:
+    """Boxes ``(|gamma_x|, |gamma_z|, |gamma_y|)`` upper bounds [rad] that lie inside the union
+    of the Table 5.1 sections: Section 1, and where a section k with a zero lower bound on
+    axes 3 and 2 reaches further on axis 1, the box of its axis-3 and axis-2 ranges with the
+    axis-1 range of both (a section's lower axis-1 bound met by the previous one's upper)."""
+    sec = model.limits.dcj_sections
+    first = sec[0]
+    boxes = [np.array([first[1], first[3], first[5]])]
+    for row in sec[1:]:
+        if row[0] == 0.0 and row[2] == 0.0 and row[4] <= first[5] and row[1] <= first[1] and row[3] <= first[3]:
+            boxes.append(np.array([row[1], row[3], row[5]]))
+    return boxes
+
+
 def smooth_limits(
     model: RobotModel,
     positions: dict[str, ca.SX],
     length_margin: float | None = None,
     singularity_min: float | None = None,
+    dcj_box: np.ndarray | None = None,
 ) -> dict[str, ca.SX]:
     """Smooth, conservative inequalities ``g <= 0`` for the optimizer.
 
@@ -251,8 +267,8 @@ def smooth_limits(
     - Cardan sum: the four lines ``+-alpha +-beta <= cardan_sum_max`` (exactly the diamond);
     - (5.1) on A and F: ``beta <= 40 deg - 0.45 s alpha``, the chord of the concave quadratic
       piece on (35, 61.32] deg (below it, hence conservative), and ``s alpha <= 61.32 deg``;
-    - DCJ: Section 1 of Table 5.1 as a box on |gamma_x|, |gamma_z|, |gamma_y| (a subset of
-      the union of sections);
+    - DCJ: a box on |gamma_x|, |gamma_z|, |gamma_y| inside the union of the sections
+      (``dcj_box``, default Section 1; see :func:`dcj_boxes`);
     - flare: ``cos(flare_min) - e_p . e_s <= 0`` written as ``flare_min - flare <= 0``;
     - singularity: ``singularity_min - I_s <= 0``.
 
@@ -285,10 +301,10 @@ def smooth_limits(
                 sa - _AF_A3 * deg,
             ]
         g["cardan_af_curve"] = ca.vertcat(*rows)
-    sec = lim.dcj_sections[0]
+    box = dcj_boxes(model)[0] if dcj_box is None else dcj_box
     gx, gz, gy = positions["shaft_gamma_x"], positions["dcj_gamma_z"], positions["dcj_gamma_y"]
-    g["dcj_section"] = ca.vertcat(gx - sec[1], -gx - sec[1], gz - sec[3], -gz - sec[3],
-                                  gy - sec[5], -gy - sec[5])
+    g["dcj_section"] = ca.vertcat(gx - box[0], -gx - box[0], gz - box[1], -gz - box[1],
+                                  gy - box[2], -gy - box[2])
     g["flare"] = lim.flare_min - positions["flare"]
     g["singularity_indicator"] = smin - positions["singularity_indicator"]
     return g

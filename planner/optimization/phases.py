@@ -150,6 +150,7 @@ def phases_for(
     duration: float | None = None,
     hip_height: float | None = None,
     lead_foot: int | None = None,
+    turn_segment_max: float | None = None,
 ) -> StepPlan:
     """Phases and boundary conditions of a step request.
 
@@ -164,6 +165,8 @@ def phases_for(
     length, angle, target, duration, hip_height, lead_foot
         Request fields (contract ``centaurob.step-request/1``); ``duration`` is the total,
         split over the phases in fixed proportions (default per kind when None).
+    turn_segment_max
+        Largest turn per segment [rad]; the model's ``turn_segment_max`` when None.
 
     Returns
     -------
@@ -197,7 +200,8 @@ def phases_for(
     if kind == "turn":
         if angle is None:
             raise InvalidStep("'turn' needs 'angle'", field="angle")
-        nseg = max(1, math.ceil(abs(angle) / model.limits.turn_segment_max - 1e-9))
+        seg_max = model.limits.turn_segment_max if turn_segment_max is None else turn_segment_max
+        nseg = max(1, math.ceil(abs(angle) / seg_max - 1e-9))
         seg = angle / nseg
         if duration is not None:
             per = duration / nseg

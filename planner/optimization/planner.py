@@ -104,6 +104,30 @@ class StepPlanner:
         self.knots = KnotFunctions(self.kin)
         self.options = options or OcpOptions()
         self._warm: dict[tuple, SolverResult] = {}
+        self.turn_segment_max = self._turn_segment_limit()
+
+    def _turn_segment_limit(self) -> float:
+        """The model's ``turn_segment_max``, reduced to the largest hip yaw against both feet
+        (nominal stance) that the optimizer's smooth joint limits admit, less 1 deg: during a
+        turn segment the hip is yawed against the standing feet by the whole segment."""
+        x = self.kin.nominal
+        lim = self.model.limits.turn_segment_max
+        yaws = np.radians(np.arange(0.0, np.degrees(lim) + 0.25, 0.25))
+        c = np.zeros((len(yaws), 18))
+        c[:, 0:3], c[:, 6:9], c[:, 12:15] = x[0:3], x[7:10], x[14:17]
+        c[:, 5] = yaws
+        zero = np.zeros((len(yaws), 18))
+        from planner.casadi_tools import BatchFunction
+
+        out = BatchFunction(self.knots.kinematic)(c, zero, zero)
+        margin = (self.options.angle_margin * self.knots.angle_rows)[None, :]
+        best = (-1.0, "limits")
+        for name in ("limits", "limits_turn"):  # the two DCJ boxes: keep the one reaching further
+            bad = np.flatnonzero(~np.all(out[name] + margin <= 0.0, axis=1))
+            feasible = yaws[bad[0] - 1] if bad.size else yaws[-1]
+            best = max(best, (float(feasible), name))
+        self.options.turn_limits = best[1]
+        return float(min(lim, max(np.radians(5.0), best[0] - np.radians(1.0))))
 
     def plan(
         self,
@@ -133,7 +157,8 @@ class StepPlanner:
         """
         start = start or nominal_stance(self.kin)
         plan = phases_for(self.model, kind, start, length=length, angle=angle, target=target,
-                          duration=duration, hip_height=hip_height, lead_foot=lead_foot)
+                          duration=duration, hip_height=hip_height, lead_foot=lead_foot,
+                          turn_segment_max=self.turn_segment_max)
         problem = build(self.model, self.knots, plan, options or self.options)
         key = (kind, len(problem.x0), len(problem.lbg))
         warm = self._warm.get(key)

@@ -109,7 +109,12 @@ class KnotFunctions:
         ex = kin.expr
         pos = kin.position_outputs(ex)
         rate, lacc = kin.derivatives(pos["length"])
+        from planner.kinematics.limits import dcj_boxes
+
         limits = smooth_limits(model, pos)
+        boxes = dcj_boxes(model)
+        #: smooth limits with the DCJ box that reaches furthest on axis 1 (turning)
+        g_turn = ca.vertcat(*smooth_limits(model, pos, dcj_box=max(boxes, key=lambda b: b[2])).values())
         self.limit_names = [f"{name}[{i}]" for name, g in limits.items() for i in range(g.numel())]
         #: 1 on rows that are angles [rad], 0 on the singularity rows [m]
         self.angle_rows = np.array([0.0 if n.startswith("singularity") else 1.0 for n in self.limit_names])
@@ -120,12 +125,12 @@ class KnotFunctions:
             for v in leg.sole:
                 corners.append((p_f + r_f @ ca.DM([v[0], v[1], -leg.sole_offset]))[2])
         foot_xy = ca.vertcat(ex.feet[0][0][:2], ex.feet[1][0][:2])
-        outs = [pos["length"], rate, lacc, g_lim, ca.vertcat(*corners), foot_xy]
+        outs = [pos["length"], rate, lacc, g_lim, ca.vertcat(*corners), foot_xy, g_turn]
         outs = [kin.at_rest_point(o) for o in outs]
         inner = ca.Function("kin_inner", [s.pose, s.twist, s.accel], outs)
         kin_fn = ca.Function(
             "centaurob_knot_kinematic", [c, cd, cdd], inner(pose, twist, accel),
-            ["c", "cd", "cdd"], ["length", "rate", "accel", "limits", "sole_z", "foot_xy"],
+            ["c", "cd", "cdd"], ["length", "rate", "accel", "limits", "sole_z", "foot_xy", "limits_turn"],
             {"cse": True},
         )
         from planner.dynamics.generalized import GeneralizedForces

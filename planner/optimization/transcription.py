@@ -65,6 +65,10 @@ class OcpOptions:
         source's "FRI range" of 7.4.5), as a min-max with one slack variable.
     w_range
         Weight of the FRI range [1/m^2].
+    turn_limits
+        Which smooth DCJ box turns use: ``limits`` (Section 1) or ``limits_turn`` (the box
+        reaching furthest on axis 1); :class:`StepPlanner` picks the one that admits the
+        larger hip yaw.
     """
 
     knots_per_second: float = 8.0
@@ -78,6 +82,7 @@ class OcpOptions:
     midpoints: bool = True
     rate_safety: float = 0.97
     objective: str = "track"
+    turn_limits: str = "limits_turn"
     w_range: float = 100.0
     angle_margin: float = 0.01
     fri_margin: float | None = None
@@ -314,7 +319,9 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
 
     def kinematic_rows(xk, k_label, swing):
         c, cd, cdd = xk[:18], xk[18:36], xk[36:54]
-        length, rate, lacc, glim, sole_z, foot_xy = knots.kinematic(c, cd, cdd)
+        length, rate, lacc, glim, sole_z, foot_xy, glim_turn = knots.kinematic(c, cd, cdd)
+        if plan.kind == "turn" and opt.turn_limits == "limits_turn":
+            glim = glim_turn  # feet yawed against the hip: the DCJ box reaching far on axis 1
         add(length, lmin, lmax, f"length@{k_label}")
         vmax, amax = opt.rate_safety * act.velocity_max, opt.rate_safety * act.acceleration_max
         add(rate, -vmax, vmax, f"velocity@{k_label}")
@@ -412,7 +419,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
         ks = [k for k in range(n_int) if phase_of[k] == p_idx] + [max(k for k in range(n_int) if phase_of[k] == p_idx) + 1]
         k_mid = ks[len(ks) // 2]
         c_mid = X[k_mid][:18]
-        _, _, _, _, sole_z, _ = knots.kinematic(c_mid, X[k_mid][18:36], X[k_mid][36:54])
+        sole_z = knots.kinematic(c_mid, X[k_mid][18:36], X[k_mid][36:54])[4]
         add(sole_z[(f - 1) * n_corner : f * n_corner], lim.swing_clearance, np.inf, f"swing_clearance@foot{f}")
         lift = knot_footholds[ks[0]][f]
         land = knot_footholds[ks[-1]][f]

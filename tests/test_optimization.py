@@ -136,6 +136,6 @@ def test_turn_segment_solves_and_turns_everything(planner):
     x, _, _ = res.problem.unpack(res.solver.w)
     for b in range(3):
         assert x[-1, 6 * b + 5] == pytest.approx(np.radians(25.0), abs=1e-9)
-    assert np.abs(x[:, 18 + 5]).max() <= planner.model.limits.hip_yaw_rate_max + 1e-9
+    assert np.abs(res.trajectory.twist[:, 5]).max() <= planner.model.limits.hip_yaw_rate_max * (1 + 1e-6)
     print(f"turn 25 deg: {res.solver.iterations} iterations, {res.solver.solve_time_s:.1f} s; "
           f"segments of at most {np.degrees(planner.turn_segment_max):.2f} deg in this geometry")

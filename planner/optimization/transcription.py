@@ -238,8 +238,11 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     for k in range(n_int + 1):
         lo = np.full(NX, -np.inf)
         hi = np.full(NX, np.inf)
-        lo[3:5], hi[3:5] = -lim.hip_tilt_max, lim.hip_tilt_max  # passengers ride on the hip
-        lo[18 + 5], hi[18 + 5] = -lim.hip_yaw_rate_max, lim.hip_yaw_rate_max
+        # passengers ride on the hip (with the rate safety factor: knots bound the cubics
+        # between them only approximately)
+        tilt, yaw_rate = opt.rate_safety * lim.hip_tilt_max, opt.rate_safety * lim.hip_yaw_rate_max
+        lo[3:5], hi[3:5] = -tilt, tilt
+        lo[18 + 5], hi[18 + 5] = -yaw_rate, yaw_rate
         for f, coords in knot_footholds[k].items():
             base = 6 * f
             lo[base : base + 6] = hi[base : base + 6] = coords
@@ -330,7 +333,8 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
         if swing is not None:
             add(sole_z[(swing - 1) * n_corner : swing * n_corner], 0.0, np.inf, f"sole_above_ground@{k_label}")
         add(ca.sumsqr(foot_xy[0:2] - foot_xy[2:4]), d_min**2, np.inf, f"foot_collision@{k_label}")
-        add(ca.sumsqr(cdd[0:3]), 0.0, lim.hip_acceleration_max**2, f"hip_acceleration@{k_label}")
+        add(ca.sumsqr(cdd[0:3]), 0.0, (opt.rate_safety * lim.hip_acceleration_max) ** 2,
+            f"hip_acceleration@{k_label}")
         return sole_z
 
     global_target_prev = None

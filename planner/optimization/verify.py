@@ -144,6 +144,16 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
         bad = np.argwhere(np.abs(arr) > bound * (1 + 1e-6))
         for s_, c_ in bad[:50]:
             report(name, ACTUATOR_NAMES[c_], s_, arr[s_, c_], bound)
+    # the hip: passengers' comfort bounds
+    hip = traj.coords
+    tol = 1 + 1e-6
+    for s_ in np.flatnonzero(np.abs(hip[:, 3:5]).max(axis=1) > lim.hip_tilt_max * tol)[:20]:
+        report("hip_tilt", "hip", s_, np.abs(hip[s_, 3:5]).max(), lim.hip_tilt_max)
+    for s_ in np.flatnonzero(np.abs(traj.twist[:, 5]) > lim.hip_yaw_rate_max * tol)[:20]:
+        report("hip_yaw_rate", "hip", s_, traj.twist[s_, 5], lim.hip_yaw_rate_max)
+    a_hip = np.linalg.norm(traj.accel[:, 0:3], axis=1)
+    for s_ in np.flatnonzero(a_hip > lim.hip_acceleration_max * tol)[:20]:
+        report("hip_acceleration", "hip", s_, a_hip[s_], lim.hip_acceleration_max)
     force = np.zeros((m, 12))
     fric = idm.friction(rate)
     fri = np.full((m, 2), np.nan)

@@ -36,7 +36,11 @@ def main() -> None:
     for label, kw in cases:
         kind = kw.pop("kind")
         t0 = time.perf_counter()
-        res = planner.plan(kind, **kw)
+        try:
+            res = planner.plan(kind, **kw)
+        except Exception as exc:  # report, keep measuring the others
+            rows.append(f"| {label} | - | - | - | - | {time.perf_counter() - t0:.1f} | failed: {exc} | - |")
+            continue
         total = time.perf_counter() - t0
         s = res.solver
         rows.append(f"| {label} | {res.problem.n_knots} | {len(res.problem.lbx)} | {s.iterations} | "

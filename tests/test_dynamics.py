@@ -263,3 +263,46 @@ def test_hip_shift_24_stable_at_2s_not_at_1s(model, kin, idm):
         assert tau.shape == (12,)
     assert results[2.0] > 0.0
     assert results[1.0] < 0.0
+
+
+def test_qp_split_keeps_local_fris_in_whenever_source_does(model, kin, idm):
+    """Over the 7.4.4 hip shift (T = 2 s): at every sample where the source's split keeps both
+    local FRIs inside their soles, the QP split does too, with no more effort."""
+    period, amp = 2.0, 0.5
+    t = np.linspace(0.0, period, 81)
+    pose = np.repeat(kin.nominal[None], len(t), 0)
+    pose[:, 14] += amp
+    twist = np.zeros((len(t), 18))
+    accel = np.zeros((len(t), 18))
+    pose[:, 0] += amp * t / period - amp / (2 * np.pi) * np.sin(2 * np.pi * t / period)
+    twist[:, 0] = amp / period * (1 - np.cos(2 * np.pi * t / period))
+    accel[:, 0] = amp / period * 2 * np.pi / period * np.sin(2 * np.pi * t / period)
+    ds = idm.double_support(pose, twist, accel)
+    contacts = st.foot_contacts(model, kin.positions(pose))
+    tau_src = st.split("source", ds, contacts, model)
+
+    def inside(tau):
+        w = ds.ground_wrenches(tau)
+        ok = np.ones(len(t), bool)
+        for i in range(2):
+            fri = st.fri_from_wrench(w[:, i], contacts.origin[:, i], contacts.sole_height[:, i])
+            ok &= st.polygon_margin(fri, contacts.polygon[i]) >= -1e-9
+        return ok
+
+    src_ok = inside(tau_src)
+    assert src_ok.any()
+    rows = np.flatnonzero(src_ok)
+    sub = st.FootContacts(contacts.origin[rows], contacts.sole_height[rows],
+                          (contacts.polygon[0][rows], contacts.polygon[1][rows]), contacts.target[rows],
+                          contacts.foot_mass, contacts.foot_com[rows])
+    ds_sub = dataclasses.replace(ds, A=ds.A[rows], b=ds.b[rows], B=ds.B[rows], c=ds.c[rows],
+                                 length_rate=ds.length_rate[rows])
+    tau_qp = st.split_qp(ds_sub, sub, model, fri_margin=0.0, fz_min=0.0)
+    w = ds_sub.ground_wrenches(tau_qp)
+    for i in range(2):
+        fri = st.fri_from_wrench(w[:, i], sub.origin[:, i], sub.sole_height[:, i])
+        assert np.all(st.polygon_margin(fri, sub.polygon[i]) >= -1e-6)
+    effort = lambda x: np.sum((x / model.actuator.force_max) ** 2, axis=1)
+    assert np.all(effort(tau_qp) <= effort(tau_src[rows]) + 1e-9)
+    print(f"source split keeps local FRIs inside at {src_ok.sum()}/{len(t)} samples; the QP at all of "
+          f"those, with {np.mean(effort(tau_qp) / effort(tau_src[rows])):.2f} of the source's effort on average")

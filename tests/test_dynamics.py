@@ -15,6 +15,7 @@ from planner.dynamics import InverseDynamics
 from planner.errors import SingularConfigurationError
 from planner.kinematics.robot import RobotKinematics
 from planner.model import RigidBody, load
+from planner.optimization.baselines import HipShiftSetup, sinusoid_profile
 from planner.rotations import quat_from_axis_angle
 
 
@@ -58,6 +59,21 @@ def _foot1_motion(kin, case: int, n: int = 81, period: float = 4.0):
         pose[:, 7 + k] += amp * s
         twist[:, 6 + k] = amp * sd
         accel[:, 6 + k] = amp * sdd
+    return t, pose, twist, accel
+
+
+def _hip_shift_724(kin, period: float, n: int):
+    """Source 7.4.4 scene at the nominal hip height: foot 2 ahead of foot 1 by 0.5 m, the hip
+    moving 0.5 m along x with the (7.24) profile over ``period``."""
+    setup = HipShiftSetup(amp=0.5, hip_height=kin.model.nominal_hip_height)
+    t = np.linspace(0.0, period, n)
+    x, v, a = sinusoid_profile(t, period, setup.amp)
+    pose = np.repeat(setup.base_pose(kin)[None], n, 0)
+    twist = np.zeros((n, 18))
+    accel = np.zeros((n, 18))
+    pose[:, 0] += x
+    twist[:, 0] = v
+    accel[:, 0] = a
     return t, pose, twist, accel
 
 
@@ -238,19 +254,10 @@ def test_hip_shift_24_stable_at_2s_not_at_1s(model, kin, idm):
     0.5 m apart along x (foot 2 ahead), the hip starts over foot 1 and ends over foot 2."""
     results = {}
     for period in (2.0, 1.0):
-        t = np.linspace(0.0, period, 201)
-        amp = 0.5
-        pose = np.repeat(kin.nominal[None], len(t), 0)
-        pose[:, 14] += amp
-        twist = np.zeros((len(t), 18))
-        accel = np.zeros((len(t), 18))
-        pose[:, 0] += amp * t / period - amp / (2 * np.pi) * np.sin(2 * np.pi * t / period)
-        twist[:, 0] = amp / period * (1 - np.cos(2 * np.pi * t / period))
-        accel[:, 0] = amp / period * 2 * np.pi / period * np.sin(2 * np.pi * t / period)
+        t, pose, twist, accel = _hip_shift_724(kin, period, 201)
         ds = idm.double_support(pose, twist, accel)
         pos = kin.positions(pose)
         contacts = st.foot_contacts(model, pos)
-        tau = np.linalg.lstsq(ds.A[0], ds.b[0], rcond=None)[0]
         taus = np.einsum("nij,nj->ni", np.linalg.pinv(ds.A), ds.b)
         w = ds.ground_wrenches(taus)
         zero = np.zeros((len(t), 3))
@@ -260,7 +267,6 @@ def test_hip_shift_24_stable_at_2s_not_at_1s(model, kin, idm):
         margin = st.polygon_margin(fri, hull)
         results[period] = margin.min()
         print(f"7.4.4 hip shift T = {period} s: min global FRI margin {1e3 * margin.min():.1f} mm")
-        assert tau.shape == (12,)
     assert results[2.0] > 0.0
     assert results[1.0] < 0.0
 
@@ -268,15 +274,7 @@ def test_hip_shift_24_stable_at_2s_not_at_1s(model, kin, idm):
 def test_qp_split_keeps_local_fris_in_whenever_source_does(model, kin, idm):
     """Over the 7.4.4 hip shift (T = 2 s): at every sample where the source's split keeps both
     local FRIs inside their soles, the QP split does too, with no more effort."""
-    period, amp = 2.0, 0.5
-    t = np.linspace(0.0, period, 81)
-    pose = np.repeat(kin.nominal[None], len(t), 0)
-    pose[:, 14] += amp
-    twist = np.zeros((len(t), 18))
-    accel = np.zeros((len(t), 18))
-    pose[:, 0] += amp * t / period - amp / (2 * np.pi) * np.sin(2 * np.pi * t / period)
-    twist[:, 0] = amp / period * (1 - np.cos(2 * np.pi * t / period))
-    accel[:, 0] = amp / period * 2 * np.pi / period * np.sin(2 * np.pi * t / period)
+    t, pose, twist, accel = _hip_shift_724(kin, 2.0, 81)
     ds = idm.double_support(pose, twist, accel)
     contacts = st.foot_contacts(model, kin.positions(pose))
     tau_src = st.split("source", ds, contacts, model)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from planner.dynamics import InverseDynamics
@@ -168,11 +169,7 @@ class StepPlanner:
         # a converged solve, or one stopped at its iteration/time limit at a feasible point
         # (suboptimal but within every constraint; the dense check below is the arbiter)
         if result.max_violation > 1e-6 or not (result.success or result.status in _FEASIBLE_STOPS):
-            gv = None
-            row = problem.g_labels.index(result.worst) if result.worst else 0
-            # the most violated row of the final iterate
-            import casadi as ca
-
+            # the violated rows of the final iterate
             gv = np.asarray(ca.Function("g", [problem.nlp["x"]], [problem.nlp["g"]])(result.w)).ravel()
             viol = np.maximum(np.maximum(problem.lbg - gv, gv - problem.ubg), 0.0)
             groups = np.array([lab.partition("@")[0] for lab in problem.g_labels])

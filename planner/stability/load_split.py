@@ -221,10 +221,10 @@ def split_qp(
         x = qp.results.x
         viol = max(np.abs(system.A[k] @ x - system.b[k]).max(), (l_all - c_all @ x).max())
         if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED or viol > 1e-6 * fmax:
+            condition = _diagnose(system, contacts, model, k, margin, fz_min)
             raise LoadSplitInfeasible(
-                f"double-support load split infeasible at sample {k}: "
-                f"{_diagnose(system, contacts, model, k, margin, fz_min)} cannot hold",
-                sample=k, condition=_diagnose(system, contacts, model, k, margin, fz_min),
+                f"double-support load split infeasible at sample {k}: {condition} cannot hold",
+                sample=k, condition=condition,
             )
         out[k] = x
     return out

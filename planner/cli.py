@@ -1,10 +1,13 @@
 """The ``centaurob`` command line.
 
-Subcommands (more arrive with the planner):
+Subcommands:
 
 - ``centaurob kinematics [--model F] [--hip X Y Z ROLL PITCH YAW] [--foot1 ...] [--foot2 ...]``:
   kinematics report of the nominal stance and, if a pose is given, of that state. Positions
   in m, angles in degrees (world frame; rotations applied as Rz(yaw) Ry(pitch) Rx(roll)).
+- the others live next to what they drive and register themselves here through
+  :data:`SUBCOMMANDS`: each module has ``add_parser(subparsers)``, which adds its parser and
+  sets ``func`` (called with the parsed arguments, returns the exit code).
 """
 
 from __future__ import annotations
@@ -17,7 +20,15 @@ import numpy as np
 
 from planner.errors import PlannerError
 
-__all__ = ["main"]
+__all__ = ["main", "SUBCOMMANDS"]
+
+#: modules that add subcommands (``add_parser(subparsers)``); a missing module is skipped, so
+#: the command line keeps working while a part of the product is being built
+SUBCOMMANDS = (
+    "planner.profiles.cli",   # gait, check
+    "planner.analysis.cli",   # analyze
+    "service.cli",            # serve, request
+)
 
 
 def _pose_arg(values: Sequence[float] | None, default_p: np.ndarray, default_q: np.ndarray):
@@ -63,6 +74,16 @@ def build_parser() -> argparse.ArgumentParser:
             help=f"{name} pose in the world [m, deg] (default: nominal stance)",
         )
     kin.set_defaults(func=_cmd_kinematics)
+    import importlib
+
+    for name in SUBCOMMANDS:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name is not None and name.startswith(exc.name):
+                continue  # that part of the product is not there yet
+            raise
+        module.add_parser(sub)
     return parser
 
 

@@ -1,0 +1,596 @@
+"""Validation and normalisation of step requests and gait payloads.
+
+The step request is the contract ``centaurob.step-request/1`` (see ``docs/service.md``); a
+gait is ``{"steps": [step request...], "rate_hz"?, "options"?, "start"?, "id"?}``. Both the
+zenoh service and the offline gait command line go through here, so a request means the same
+thing whichever way it arrives.
+
+:func:`normalize_step` returns a new dict with every default filled in, in a canonical form
+(floats for numbers, unit quaternions, start twists present): the form echoed as ``request``
+in a plan. Normalising a normalised request returns it unchanged, so callers may normalise
+again without harm. Anything wrong raises :class:`InvalidRequest`, whose
+``details["field"]`` names the offending field as a dotted path, e.g. ``start.hip.q``,
+``target.phases[1].duration`` or ``steps[2].length`` (``payload`` for the payload as a whole:
+not JSON, not an object, too large).
+
+Defaults (consistent with :func:`planner.optimization.phases.phases_for`):
+
+- ``start``: the nominal stance at rest at the origin (:func:`planner.kinematics.robot.nominal_pose`);
+  missing twists are zero;
+- ``hip_height``: the start hip's height, i.e. the model's nominal hip height for the default
+  start; for ``shift``/``stand`` the target hip's height;
+- ``lead_foot``: 1 for ``straight``; for ``side`` the foot on the moving side (2, the left
+  foot, for ``length > 0``, else 1); 2 for ``turn`` (hip, foot 2, foot 1 per segment);
+- ``rate_hz`` 200; ``options`` ``{"solver": "ipopt", "load_split": "qp", "retime": False,
+  "time_limit_s": None}``; ``duration`` stays None (the shortest duration that meets every
+  limit).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from planner.errors import PlannerError
+from planner.model import RobotModel
+
+__all__ = [
+    "InvalidRequest",
+    "normalize_step",
+    "normalize_gait",
+    "parse_payload",
+    "hip_height_range",
+    "STEP_KINDS",
+    "MAX_PAYLOAD_BYTES",
+]
+
+#: the step kinds of the contract
+STEP_KINDS: tuple[str, ...] = ("straight", "side", "turn", "swing", "shift", "stand", "stop", "custom")
+#: largest accepted payload [bytes]
+MAX_PAYLOAD_BYTES = 1 << 20
+
+#: bounds of the plausible (not the feasible: the optimizer decides that)
+MAX_ABS_LENGTH = 5.0  # m
+MAX_ABS_ANGLE = 4.0 * math.pi  # rad
+MAX_DURATION = 120.0  # s
+MAX_ABS_POSITION = 1000.0  # m, any pose coordinate
+MAX_ABS_TWIST = 10.0  # m/s, rad/s
+MAX_TIME_LIMIT = 3600.0  # s
+RATE_RANGE = (1.0, 2000.0)  # Hz
+QUAT_TOLERANCE = 1e-2  # |‖q‖ - 1| accepted (and normalised)
+MAX_ID_LENGTH = 256
+MAX_STEPS = 200
+MAX_PHASES = 100
+
+_SOLVERS = ("ipopt", "fatrop")
+_LOAD_SPLITS = ("qp", "source")
+_FRI_TARGETS = ("centre", "foot1", "foot2")
+_SUPPORTS = ("both", "foot1", "foot2")
+_PLATFORMS = ("hip", "foot1", "foot2")
+
+#: fields that apply to each kind, besides the common ones
+_COMMON = ("id", "kind", "start", "rate_hz", "options")
+_KIND_FIELDS: dict[str, tuple[str, ...]] = {
+    "straight": ("length", "duration", "hip_height", "lead_foot"),
+    "side": ("length", "duration", "hip_height", "lead_foot"),
+    "turn": ("angle", "duration", "hip_height", "lead_foot"),
+    "swing": ("target", "duration", "hip_height"),
+    "shift": ("target", "duration", "hip_height"),
+    "stand": ("target", "duration", "hip_height"),
+    "stop": ("duration", "hip_height"),
+    "custom": ("target", "hip_height"),
+}
+_REQUIRED: dict[str, str] = {"straight": "length", "side": "length", "turn": "angle",
+                             "swing": "target", "shift": "target", "stand": "target",
+                             "custom": "target"}
+_ALL_FIELDS = frozenset(_COMMON) | frozenset(f for v in _KIND_FIELDS.values() for f in v)
+_OPTION_DEFAULTS: dict[str, Any] = {"solver": "ipopt", "load_split": "qp", "retime": False,
+                                    "time_limit_s": None}
+
+
+class InvalidRequest(PlannerError):
+    """A step request or gait payload that breaks the contract.
+
+    ``details["field"]`` names the offending field (dotted path, ``payload`` for the whole
+    payload); ``message`` says what is wrong with it.
+    """
+
+    code = "invalid_request"
+
+    def __init__(self, field: str, problem: str, **details: Any) -> None:
+        super().__init__(f"field '{field}': {problem}", field=field, **details)
+        self.field = field
+
+
+# --------------------------------------------------------------------------------------
+# payload
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise InvalidRequest(key, "appears twice in the same object")
+        out[key] = value
+    return out
+
+
+def parse_payload(payload: Mapping[str, Any] | str | bytes | bytearray | memoryview) -> dict[str, Any]:
+    """The JSON object of a payload.
+
+    Parameters
+    ----------
+    payload
+        A mapping (returned as a shallow dict copy), or JSON text (``str``) or UTF-8 bytes of
+        at most :data:`MAX_PAYLOAD_BYTES`.
+
+    Raises
+    ------
+    InvalidRequest
+        ``field='payload'``: too large, not UTF-8, not JSON, or not a JSON object; or the
+        name of a key that appears twice in one object.
+    """
+    if isinstance(payload, Mapping):
+        return dict(payload)
+    if isinstance(payload, (bytes, bytearray, memoryview)):
+        raw = bytes(payload)
+        if len(raw) > MAX_PAYLOAD_BYTES:
+            raise InvalidRequest("payload", f"{len(raw)} bytes, more than the {MAX_PAYLOAD_BYTES} accepted")
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise InvalidRequest("payload", f"not UTF-8 ({exc.reason} at byte {exc.start})") from None
+    elif isinstance(payload, str):
+        text = payload
+        if len(text) > MAX_PAYLOAD_BYTES or len(text.encode("utf-8", "surrogatepass")) > MAX_PAYLOAD_BYTES:
+            raise InvalidRequest("payload", f"more than the {MAX_PAYLOAD_BYTES} bytes accepted")
+    else:
+        raise InvalidRequest("payload", f"expected a JSON object, got {type(payload).__name__}")
+    try:
+        obj = json.loads(text, object_pairs_hook=_no_duplicates)
+    except json.JSONDecodeError as exc:
+        raise InvalidRequest("payload", f"not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})",
+                             line=exc.lineno, column=exc.colno) from None
+    except RecursionError:
+        raise InvalidRequest("payload", "nested too deeply") from None
+    if not isinstance(obj, dict):
+        raise InvalidRequest("payload", f"expected a JSON object, got {_json_type(obj)}")
+    return obj
+
+
+# --------------------------------------------------------------------------------------
+# scalar readers
+
+
+def _json_type(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, (list, tuple)):
+        return "an array"
+    if isinstance(value, dict):
+        return "an object"
+    return type(value).__name__
+
+
+def _number(value: Any, field: str, lo: float | None = None, hi: float | None = None, *,
+            lo_open: bool = False, unit: str = "") -> float:
+    """A finite number within ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InvalidRequest(field, f"expected a number, got {_json_type(value)}")
+    try:
+        x = float(value)
+    except OverflowError:
+        raise InvalidRequest(field, "number too large") from None
+    if not math.isfinite(x):
+        raise InvalidRequest(field, f"must be finite, got {x}")
+    u = f" {unit}" if unit else ""
+    if lo is not None and (x < lo or (lo_open and x == lo)):
+        rel = ">" if lo_open else ">="
+        raise InvalidRequest(field, f"must be {rel} {lo:g}{u}, got {x:g}", value=x, bound=lo)
+    if hi is not None and x > hi:
+        raise InvalidRequest(field, f"must be <= {hi:g}{u}, got {x:g}", value=x, bound=hi)
+    return x
+
+
+def _choice(value: Any, field: str, choices: tuple[Any, ...]) -> Any:
+    if isinstance(value, bool) and not any(isinstance(c, bool) for c in choices):
+        raise InvalidRequest(field, f"expected one of {list(choices)}, got {_json_type(value)}")
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if not isinstance(value, (str, int)) or value not in choices:
+        shown = value if isinstance(value, (str, int)) else _json_type(value)
+        raise InvalidRequest(field, f"expected one of {list(choices)}, got {shown!r}")
+    return value
+
+
+def _string(value: Any, field: str, max_len: int) -> str:
+    if not isinstance(value, str):
+        raise InvalidRequest(field, f"expected a string, got {_json_type(value)}")
+    if len(value) > max_len:
+        raise InvalidRequest(field, f"longer than {max_len} characters")
+    if any(ord(c) < 32 or 0xD800 <= ord(c) <= 0xDFFF for c in value):
+        raise InvalidRequest(field, "contains control characters or lone surrogates")
+    return value
+
+
+def _object(value: Any, field: str, allowed: tuple[str, ...] | frozenset[str]) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise InvalidRequest(field, f"expected an object, got {_json_type(value)}")
+    for key in value:
+        if key not in allowed:
+            name = f"{field}.{key}" if field else str(key)
+            raise InvalidRequest(name, f"unknown field (expected one of {sorted(allowed)})")
+    return value
+
+
+def _vector(value: Any, field: str, n: int, bound: float, unit: str) -> list[float]:
+    if not isinstance(value, (list, tuple)):
+        raise InvalidRequest(field, f"expected an array of {n} numbers, got {_json_type(value)}")
+    if len(value) != n:
+        raise InvalidRequest(field, f"expected {n} numbers, got {len(value)}")
+    out = []
+    for i, v in enumerate(value):
+        try:
+            out.append(_number(v, field, -bound, bound, unit=unit))
+        except InvalidRequest as exc:
+            raise InvalidRequest(field, f"element {i}: {exc.message.split(': ', 1)[1]}", index=i) from None
+    return out
+
+
+def _pose(value: Any, field: str) -> dict[str, list[float]]:
+    """A pose ``{"p": [3], "q": [4]}``; q is normalised if within :data:`QUAT_TOLERANCE` of unit."""
+    obj = _object(value, field, ("p", "q"))
+    for key in ("p", "q"):
+        if key not in obj:
+            raise InvalidRequest(f"{field}.{key}", "missing")
+    p = _vector(obj["p"], f"{field}.p", 3, MAX_ABS_POSITION, "m")
+    q = _vector(obj["q"], f"{field}.q", 4, 1.0 + QUAT_TOLERANCE, "")
+    norm = math.sqrt(sum(c * c for c in q))
+    if norm < 1e-9:
+        raise InvalidRequest(f"{field}.q", "is zero, not a rotation")
+    if abs(norm - 1.0) > QUAT_TOLERANCE:
+        raise InvalidRequest(f"{field}.q", f"not a unit quaternion (norm {norm:.6g}, tolerance {QUAT_TOLERANCE:g})")
+    if abs(norm - 1.0) > 1e-12:
+        q = [c / norm for c in q]
+    return {"p": p, "q": q}
+
+
+# --------------------------------------------------------------------------------------
+# model-dependent facts
+
+
+_HIP_RANGE: dict[tuple[str, str], tuple[float, float]] = {}
+
+
+def hip_height_range(model: RobotModel) -> tuple[float, float]:
+    """Heights of the {H} origin above ground [m] at which a level hip above the nominal
+    footholds (feet flat on the ground) keeps every actuator length within its range.
+
+    A necessary condition for any stance at that height; a ``hip_height`` outside it is
+    rejected as a request error rather than left to the optimizer.
+    """
+    key = (model.name, model.sha256)
+    if key in _HIP_RANGE:
+        return _HIP_RANGE[key]
+    heights = np.arange(0.0, 3.0, 0.0005)
+    ok = np.ones_like(heights, dtype=bool)
+    # limbs A..F end at the foot joints FA, BC, BC, DE, DE, FA
+    ends = (2, 0, 0, 1, 1, 2)
+    for leg in model.legs:
+        o = leg.origin_in_hip
+        foot_origin = np.array([o[0], o[1], leg.sole_offset])
+        for j, e in enumerate(ends):
+            a = leg.hip_joints_in_hip[j]
+            b = foot_origin + leg.foot_joints_in_foot[e]
+            horizontal = float(np.hypot(*(a[:2] - b[:2])))
+            vertical = heights + a[2] - b[2]
+            length = np.hypot(horizontal, vertical)
+            ok &= (length >= model.actuator.length_min) & (length <= model.actuator.length_max)
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:  # a model file that validates always has a reachable nominal height
+        lo = hi = model.nominal_hip_height
+    else:
+        lo, hi = float(heights[idx[0]]), float(heights[idx[-1]])
+    _HIP_RANGE[key] = (lo, hi)
+    return lo, hi
+
+
+def _nominal_start(model: RobotModel) -> dict[str, Any]:
+    from planner.kinematics.robot import nominal_pose  # lazy: pulls in casadi
+
+    x = nominal_pose(model)
+    start: dict[str, Any] = {}
+    for b, name in enumerate(_PLATFORMS):
+        start[name] = {"p": [float(v) for v in x[7 * b : 7 * b + 3]],
+                       "q": [float(v) for v in x[7 * b + 3 : 7 * b + 7]]}
+    for name in _PLATFORMS:
+        start[f"{name}_v"] = [0.0] * 6
+    return start
+
+
+def _hip_height(value: Any, field: str, model: RobotModel) -> float:
+    lo, hi = hip_height_range(model)
+    return _number(value, field, lo, hi, unit="m (the heights the legs can reach)")
+
+
+# --------------------------------------------------------------------------------------
+# parts of a request
+
+
+def _start(value: Any, field: str, model: RobotModel) -> dict[str, Any]:
+    allowed = _PLATFORMS + tuple(f"{p}_v" for p in _PLATFORMS)
+    obj = _object(value, field, allowed)
+    out: dict[str, Any] = {}
+    for name in _PLATFORMS:
+        if name not in obj:
+            raise InvalidRequest(f"{field}.{name}", "missing (a start gives all three poses)")
+        out[name] = _pose(obj[name], f"{field}.{name}")
+    for name in _PLATFORMS:
+        twist = obj.get(f"{name}_v")
+        out[f"{name}_v"] = [0.0] * 6 if twist is None else _vector(twist, f"{field}.{name}_v", 6, MAX_ABS_TWIST, "m/s or rad/s")
+    return out
+
+
+def _options(value: Any, field: str, defaults: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(defaults)
+    if value is None:
+        return out
+    obj = _object(value, field, tuple(_OPTION_DEFAULTS))
+    for key, v in obj.items():
+        name = f"{field}.{key}"
+        if v is None and key != "time_limit_s":
+            out[key] = _OPTION_DEFAULTS[key]
+        elif key == "solver":
+            out[key] = _choice(v, name, _SOLVERS)
+        elif key == "load_split":
+            out[key] = _choice(v, name, _LOAD_SPLITS)
+        elif key == "retime":
+            if not isinstance(v, bool):
+                raise InvalidRequest(name, f"expected true or false, got {_json_type(v)}")
+            out[key] = v
+        else:  # time_limit_s
+            out[key] = None if v is None else _number(v, name, 0.0, MAX_TIME_LIMIT, lo_open=True, unit="s")
+    return out
+
+
+def _target(kind: str, value: Any, field: str, model: RobotModel) -> dict[str, Any]:
+    if kind == "swing":
+        obj = _object(value, field, ("foot", "pose"))
+        for key in ("foot", "pose"):
+            if key not in obj:
+                raise InvalidRequest(f"{field}.{key}", "missing ('swing' needs target {foot, pose})")
+        return {"foot": _choice(obj["foot"], f"{field}.foot", (1, 2)), "pose": _pose(obj["pose"], f"{field}.pose")}
+    if kind in ("shift", "stand"):
+        obj = _object(value, field, ("hip",))
+        if "hip" not in obj:
+            raise InvalidRequest(f"{field}.hip", f"missing ('{kind}' needs target {{hip}})")
+        hip = _pose(obj["hip"], f"{field}.hip")
+        lo, hi = hip_height_range(model)
+        z = hip["p"][2]
+        if not lo <= z <= hi:
+            raise InvalidRequest(f"{field}.hip.p", f"hip height {z:g} m outside [{lo:g}, {hi:g}] m, the heights the legs can reach",
+                                 value=z, bound=lo if z < lo else hi)
+        return {"hip": hip}
+    # custom
+    obj = _object(value, field, ("phases",))
+    if "phases" not in obj:
+        raise InvalidRequest(f"{field}.phases", "missing ('custom' needs target {phases})")
+    phases = obj["phases"]
+    if not isinstance(phases, list):
+        raise InvalidRequest(f"{field}.phases", f"expected an array, got {_json_type(phases)}")
+    if not phases:
+        raise InvalidRequest(f"{field}.phases", "needs at least one phase")
+    if len(phases) > MAX_PHASES:
+        raise InvalidRequest(f"{field}.phases", f"more than {MAX_PHASES} phases")
+    out = []
+    for n, ph in enumerate(phases):
+        name = f"{field}.phases[{n}]"
+        ph = _object(ph, name, ("name", "support", "duration", "foot_pose", "hip_pose", "fri_target"))
+        for key in ("support", "duration"):
+            if key not in ph:
+                raise InvalidRequest(f"{name}.{key}", "missing (a custom phase needs support and duration)")
+        item: dict[str, Any] = {
+            "name": _string(ph.get("name", f"phase{n}"), f"{name}.name", 64),
+            "support": _choice(ph["support"], f"{name}.support", _SUPPORTS),
+            "duration": _number(ph["duration"], f"{name}.duration", 0.0, MAX_DURATION, lo_open=True, unit="s"),
+            "fri_target": _choice(ph.get("fri_target", "centre"), f"{name}.fri_target", _FRI_TARGETS),
+        }
+        if ph.get("foot_pose") is not None:
+            if item["support"] == "both":
+                raise InvalidRequest(f"{name}.foot_pose", "only a single-support phase moves a foot")
+            item["foot_pose"] = _pose(ph["foot_pose"], f"{name}.foot_pose")
+        if ph.get("hip_pose") is not None:
+            item["hip_pose"] = _pose(ph["hip_pose"], f"{name}.hip_pose")
+        out.append(item)
+    if sum(p["duration"] for p in out) > MAX_DURATION:
+        raise InvalidRequest(f"{field}.phases", f"total duration more than {MAX_DURATION:g} s")
+    return {"phases": out}
+
+
+# --------------------------------------------------------------------------------------
+# step and gait
+
+
+def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float | None,
+          options: Mapping[str, Any], start: dict[str, Any] | None, start_allowed: bool,
+          hip_height_default: float | None) -> dict[str, Any]:
+    """Normalise one step object (already parsed). ``prefix`` is prepended to field names."""
+    f: Callable[[str], str] = lambda name: f"{prefix}{name}"
+    for key in obj:
+        if key not in _ALL_FIELDS:
+            raise InvalidRequest(f(str(key)), f"unknown field (expected one of {sorted(_ALL_FIELDS)})")
+    if "kind" not in obj or obj["kind"] is None:
+        raise InvalidRequest(f("kind"), f"missing (one of {list(STEP_KINDS)})")
+    kind = obj["kind"]
+    if not isinstance(kind, str):
+        raise InvalidRequest(f("kind"), f"expected a string, one of {list(STEP_KINDS)}, got {_json_type(kind)}")
+    if kind not in STEP_KINDS:
+        raise InvalidRequest(f("kind"), f"unknown step kind {kind[:40]!r} (expected one of {list(STEP_KINDS)})")
+    allowed = _KIND_FIELDS[kind]
+    given = {k: v for k, v in obj.items() if v is not None}
+    for key in given:
+        if key not in _COMMON and key not in allowed:
+            raise InvalidRequest(f(key), f"does not apply to kind '{kind}' (its fields: {sorted(allowed)})")
+    required = _REQUIRED.get(kind)
+    if required is not None and required not in given:
+        raise InvalidRequest(f(required), f"missing (kind '{kind}' needs '{required}')")
+
+    out: dict[str, Any] = {}
+    if "id" in given:
+        out["id"] = _string(given["id"], f("id"), MAX_ID_LENGTH)
+    out["kind"] = kind
+    if "length" in allowed:
+        out["length"] = _number(given["length"], f("length"), -MAX_ABS_LENGTH, MAX_ABS_LENGTH, unit="m")
+    if "angle" in allowed:
+        out["angle"] = _number(given["angle"], f("angle"), -MAX_ABS_ANGLE, MAX_ABS_ANGLE, unit="rad")
+    if "target" in allowed:
+        out["target"] = _target(kind, given["target"], f("target"), model)
+    if "duration" in allowed:
+        d = given.get("duration")
+        out["duration"] = None if d is None else _number(d, f("duration"), 0.0, MAX_DURATION, lo_open=True, unit="s")
+
+    if "start" in given:
+        if not start_allowed:
+            raise InvalidRequest(f("start"), "only the first step of a gait may give a start "
+                                             "(a step starts where the previous one ends)")
+        start = _start(given["start"], f("start"), model)
+    elif start_allowed and start is None:
+        start = _nominal_start(model)
+
+    if kind in ("shift", "stand"):
+        z = out["target"]["hip"]["p"][2]
+        if "hip_height" in given:
+            h = _hip_height(given["hip_height"], f("hip_height"), model)
+            if abs(h - z) > 1e-9:
+                raise InvalidRequest(f("hip_height"), f"{h:g} m conflicts with target.hip.p[2] = {z:g} m "
+                                                      f"('{kind}' takes its height from the target)")
+        out["hip_height"] = z
+    elif "hip_height" in given:
+        out["hip_height"] = _hip_height(given["hip_height"], f("hip_height"), model)
+    elif start is not None:
+        z = start["hip"]["p"][2]
+        lo, hi = hip_height_range(model)
+        if not lo <= z <= hi:
+            raise InvalidRequest(f("start.hip.p"), f"hip height {z:g} m outside [{lo:g}, {hi:g}] m, the heights "
+                                                   "the legs can reach", value=z, bound=lo if z < lo else hi)
+        out["hip_height"] = z
+    else:
+        out["hip_height"] = float(model.nominal_hip_height if hip_height_default is None else hip_height_default)
+
+    if "lead_foot" in allowed:
+        if "lead_foot" in given:
+            out["lead_foot"] = _choice(given["lead_foot"], f("lead_foot"), (1, 2))
+        elif kind == "straight":
+            out["lead_foot"] = 1
+        elif kind == "side":
+            out["lead_foot"] = 2 if out["length"] > 0 else 1  # the foot on the moving side
+        else:  # turn: hip, foot 2, foot 1 per segment (7.5.3)
+            out["lead_foot"] = 2
+    if start is not None and start_allowed:
+        out["start"] = start
+    if "rate_hz" in given:
+        out["rate_hz"] = _number(given["rate_hz"], f("rate_hz"), *RATE_RANGE, unit="Hz")
+    else:
+        out["rate_hz"] = 200.0 if rate_hz is None else rate_hz
+    out["options"] = _options(given.get("options"), f("options"), options)
+    return out
+
+
+def normalize_step(payload: Mapping[str, Any] | str | bytes, model: RobotModel) -> dict[str, Any]:
+    """Validate a step request and fill in its defaults.
+
+    Parameters
+    ----------
+    payload
+        The request: a dict, or JSON text or bytes (at most 1 MiB).
+    model
+        Robot description (nominal stance, reachable hip heights).
+
+    Returns
+    -------
+    dict
+        A new dict: ``id`` (if given), ``kind``, the kind's own fields (``length``, ``angle``
+        or ``target``), ``duration`` (None = shortest feasible; absent for ``custom``),
+        ``hip_height``, ``lead_foot`` (straight/side/turn), ``start`` (three poses and three
+        twists), ``rate_hz``, ``options``.
+
+    Raises
+    ------
+    InvalidRequest
+        ``details["field"]`` names the offending field.
+    """
+    obj = parse_payload(payload)
+    return _step(obj, model, "", rate_hz=None, options=_OPTION_DEFAULTS, start=None,
+                 start_allowed=True, hip_height_default=None)
+
+
+def normalize_gait(payload: Mapping[str, Any] | str | bytes, model: RobotModel) -> dict[str, Any]:
+    """Validate a gait payload and normalise each of its steps.
+
+    Parameters
+    ----------
+    payload
+        ``{"steps": [step request...], "rate_hz"?, "options"?, "start"?, "id"?}`` as a dict or
+        JSON (at most 1 MiB). The gait's ``rate_hz`` and ``options`` are the defaults of its
+        steps (a step's options override the gait's key by key); one plan covers the gait, so
+        a step may not ask for another rate. The ``start`` (or the first step's) is where the
+        gait begins; each later step starts where the previous one ends and gives no start.
+
+    Returns
+    -------
+    dict
+        ``{"id"? , "rate_hz", "options", "steps": [...]}``: steps normalised as by
+        :func:`normalize_step`, the first one with the ``start``, the others without; a
+        later step's default ``hip_height`` is the previous step's.
+
+    Raises
+    ------
+    InvalidRequest
+        ``details["field"]`` names the offending field, e.g. ``steps[2].length``.
+    """
+    obj = parse_payload(payload)
+    _object(obj, "", ("id", "steps", "rate_hz", "options", "start"))
+    out: dict[str, Any] = {}
+    if obj.get("id") is not None:
+        out["id"] = _string(obj["id"], "id", MAX_ID_LENGTH)
+    rate = 200.0 if obj.get("rate_hz") is None else _number(obj["rate_hz"], "rate_hz", *RATE_RANGE, unit="Hz")
+    options = _options(obj.get("options"), "options", _OPTION_DEFAULTS)
+    start = None if obj.get("start") is None else _start(obj["start"], "start", model)
+    steps = obj.get("steps")
+    if steps is None:
+        raise InvalidRequest("steps", "missing (a gait lists its steps)")
+    if not isinstance(steps, list):
+        raise InvalidRequest("steps", f"expected an array of step requests, got {_json_type(steps)}")
+    if not steps:
+        raise InvalidRequest("steps", "needs at least one step")
+    if len(steps) > MAX_STEPS:
+        raise InvalidRequest("steps", f"more than {MAX_STEPS} steps")
+    normalised = []
+    height: float | None = None
+    for i, step in enumerate(steps):
+        name = f"steps[{i}]"
+        if not isinstance(step, dict):
+            raise InvalidRequest(name, f"expected a step request object, got {_json_type(step)}")
+        if i == 0 and start is not None and step.get("start") is not None:
+            raise InvalidRequest(f"{name}.start", "the gait already gives a start")
+        s = _step(step, model, f"{name}.", rate_hz=rate, options=options, start=start if i == 0 else None,
+                  start_allowed=i == 0, hip_height_default=height)
+        if s["rate_hz"] != rate:
+            raise InvalidRequest(f"{name}.rate_hz", f"{s['rate_hz']:g} Hz differs from the gait's {rate:g} Hz "
+                                                    "(one plan covers the whole gait)")
+        height = s["hip_height"]
+        normalised.append(s)
+    out["rate_hz"] = rate
+    out["options"] = options
+    out["steps"] = normalised
+    return out

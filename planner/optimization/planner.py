@@ -15,7 +15,6 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from planner.dynamics import InverseDynamics
@@ -69,17 +68,18 @@ def _priority(group: str) -> int:
 
 
 def _describe(problem: StepProblem, row: int) -> dict:
-    label = problem.g_labels[row]
-    limit, _, where = label.partition("@")
-    first = problem.g_labels.index(label)
+    """Limit, time and limb or platform of a constraint row."""
+    s = problem.structure
+    limit, _, where = problem.row_label(row).partition("@")
     details: dict = {"limit": limit}
     m = re.match(r"t=([0-9.]+)s", where)
     if m:
         details["time"] = float(m.group(1))
-    else:
-        details["where"] = where
+    sub = int(s.row_sub[row])
     if limit in _LIMB_GROUPS:
-        details["limb"] = ACTUATOR_NAMES[(row - first) % 12]
+        details["limb"] = ACTUATOR_NAMES[sub]
+    elif limit in ("sole_above_ground", "swing_clearance"):
+        details["platform"] = f"foot{1 + sub // (s.n_corners // 2)}"
     elif limit.startswith("foot"):
         details["platform"] = limit.split("_")[0]
     elif limit.startswith("hip"):
@@ -96,15 +96,20 @@ class StepPlanner:
         Robot description.
     options
         Default OCP options.
+    compiled
+        Use C-compiled functions cached on disk (the first run compiles them, which takes
+        minutes; the uncompiled CasADi virtual machine gives the same results, slower).
     """
 
-    def __init__(self, model: RobotModel, options: OcpOptions | None = None) -> None:
+    def __init__(self, model: RobotModel, options: OcpOptions | None = None, compiled: bool = False) -> None:
         self.model = model
-        self.kin = RobotKinematics(model)
-        self.idm = InverseDynamics(self.kin)
-        self.knots = KnotFunctions(self.kin)
+        self.kin = RobotKinematics(model, compiled=compiled)
+        self.idm = InverseDynamics(self.kin, compiled=compiled)
+        self.knots = KnotFunctions(self.kin, compiled=compiled)
         self.options = options or OcpOptions()
         self._warm: dict[tuple, SolverResult] = {}
+        #: NLP structures by size, shared by every step of that size
+        self.structures: dict = {}
         self.turn_segment_max = self._turn_segment_limit()
 
     def _turn_segment_limit(self) -> float:
@@ -160,7 +165,7 @@ class StepPlanner:
         plan = phases_for(self.model, kind, start, length=length, angle=angle, target=target,
                           duration=duration, hip_height=hip_height, lead_foot=lead_foot,
                           turn_segment_max=self.turn_segment_max)
-        problem = build(self.model, self.knots, plan, options or self.options)
+        problem = build(self.model, self.knots, plan, options or self.options, self.structures)
         key = (kind, len(problem.x0), len(problem.lbg))
         warm = self._warm.get(key)
         result = solve(problem, solver=solver, warm_start=warm, time_limit_s=time_limit_s, max_iter=max_iter)
@@ -170,9 +175,10 @@ class StepPlanner:
         # (suboptimal but within every constraint; the dense check below is the arbiter)
         if result.max_violation > 1e-6 or not (result.success or result.status in _FEASIBLE_STOPS):
             # the violated rows of the final iterate
-            gv = np.asarray(ca.Function("g", [problem.nlp["x"]], [problem.nlp["g"]])(result.w)).ravel()
+            gv = result.g if result.g is not None else problem.structure.constraint_values(result.w, problem.p)
             viol = np.maximum(np.maximum(problem.lbg - gv, gv - problem.ubg), 0.0)
-            groups = np.array([lab.partition("@")[0] for lab in problem.g_labels])
+            groups = np.array([problem.row_label(i).partition("@")[0] if viol[i] > 1e-5 else ""
+                               for i in range(len(viol))])
             violated = sorted({g for g in groups[viol > 1e-5]}, key=_priority)
             # report the most fundamental violated limit: the workspace before rates, rates
             # before forces and balance (a step out of reach also overloads the actuators)
@@ -185,7 +191,7 @@ class StepPlanner:
             details["violated"] = [str(g) for g in violated]
             raise Infeasible(
                 f"step '{kind}' infeasible: the solver ended with '{result.status}' and "
-                f"{problem.g_labels[row]} violated by {viol[row]:.3g}",
+                f"{problem.row_label(row)} violated by {viol[row]:.3g}",
                 solver_status=result.status, violation=float(viol[row]), **details,
             )
         self._warm[key] = result

@@ -42,29 +42,18 @@ class SolverResult:
     lam_g: np.ndarray
     max_violation: float
     worst: str
+    g: np.ndarray | None = field(default=None, repr=False)
     stats: dict = field(default_factory=dict, repr=False)
-
-
-_CACHE: dict = {}
-
-
-def gauss_newton_hessian(problem: StepProblem) -> ca.Function:
-    """``2 lam_f J_r^T J_r`` (upper triangle) for the sum-of-squares cost: the curvature of
-    the constraints is ignored, which keeps the Hessian cheap and positive semidefinite."""
-    x = problem.nlp["x"]
-    jr = ca.jacobian(problem.residuals, x)
-    lam_f = ca.SX.sym("lam_f")
-    lam_g = ca.SX.sym("lam_g", problem.nlp["g"].numel())
-    h = ca.triu(2 * lam_f * (jr.T @ jr))
-    return ca.Function("nlp_hess_l", [x, ca.SX(0, 1), lam_f, lam_g], [h],
-                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
 
 def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_iter: int, warm: bool,
             hessian: str = "gauss-newton"):
-    key = (id(problem), name, time_limit_s, max_iter, warm, hessian)
-    if key in _CACHE:
-        return _CACHE[key]
+    """The solver instance of the problem's structure (built once per structure and options)."""
+    structure = problem.structure
+    key = (name, time_limit_s, max_iter, warm, hessian)
+    cache = structure._solvers
+    if key in cache:
+        return cache[key]
     if name == "ipopt":
         ipopt = {
             "print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": 1e-6,
@@ -78,19 +67,21 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
         if warm:
             ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-4,
                           "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6})
-        opts = {"ipopt": ipopt, "print_time": False, "record_time": True}
+        opts = {"ipopt": ipopt, "print_time": False, "record_time": True,
+                "jac_g": structure.jacobian_function()}
         if hessian == "gauss-newton":
-            opts["hess_lag"] = gauss_newton_hessian(problem)
-        solver = ca.nlpsol("step", "ipopt", problem.nlp, opts)
+            opts["hess_lag"] = structure.gauss_newton_hessian()
+        solver = ca.nlpsol("step", "ipopt", structure.nlp, opts)
     elif name == "fatrop":
         eq = list(np.asarray(problem.lbg == problem.ubg))
         opts = {"expand": True, "structure_detection": "auto", "equality": eq, "print_time": False,
                 "record_time": True, "fatrop": {"print_level": 0, "max_iter": max_iter}}
-        solver = ca.nlpsol("step", "fatrop", problem.nlp, opts)
+        solver = ca.nlpsol("step", "fatrop", structure.nlp, opts)
     else:
         raise ValueError(f"unknown solver '{name}' (ipopt, fatrop)")
-    _CACHE.clear()
-    _CACHE[key] = solver
+    if len(cache) >= 6:
+        cache.pop(next(iter(cache)))
+    cache[key] = solver
     return solver
 
 
@@ -127,8 +118,8 @@ def solve(
     """
     warm = warm_start is not None and len(warm_start.w) == len(problem.x0)
     s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian)
-    args = dict(x0=warm_start.w if warm else problem.x0, lbx=problem.lbx, ubx=problem.ubx,
-                lbg=problem.lbg, ubg=problem.ubg)
+    x0 = np.clip(warm_start.w, problem.lbx, problem.ubx) if warm else problem.x0
+    args = dict(x0=x0, p=problem.p, lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg, ubg=problem.ubg)
     if warm and solver == "ipopt":
         args["lam_g0"] = warm_start.lam_g
     t0 = time.perf_counter()
@@ -150,6 +141,7 @@ def solve(
         w=w,
         lam_g=np.asarray(out["lam_g"]).ravel(),
         max_violation=float(viol.max()) if viol.size else 0.0,
-        worst=problem.g_labels[worst] if viol.size else "",
+        worst=problem.row_label(worst) if viol.size else "",
+        g=gv,
         stats=st,
     )

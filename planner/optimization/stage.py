@@ -83,7 +83,10 @@ class KnotFunctions:
     kin
         Robot kinematics (the one symbolic model).
     compiled
-        Compile to C and cache on disk.
+        Compile to C and cache on disk (the knot functions at ``-O3``; the OCP's per-point
+        rows and their Jacobians, see :meth:`point_functions`, at ``-O1``: the dynamics
+        Jacobian is large, its first compilation takes minutes, later runs load the cached
+        library).
 
     Attributes
     ----------
@@ -147,10 +150,51 @@ class KnotFunctions:
         )
         self.n_limits = g_lim.numel()
         self.n_corners = len(corners)
+        self._sx = (kin_fn, dyn_fn)  # symbolic originals, for derived functions
         if compiled:
-            kin_fn = compile_function(kin_fn, with_jacobian=True)
-            dyn_fn = compile_function(dyn_fn, with_jacobian=True)
+            kin_fn = compile_function(kin_fn)
+            dyn_fn = compile_function(dyn_fn)
         self.kinematic = kin_fn
         self.dynamic = dyn_fn
         self.platform_map = pm
         self.friction = lambda v: friction_force(model.actuator.friction, v, xp=ca)
+        self.compiled = compiled
+        self._points: dict = {}
+
+    def point_functions(self, turn: bool = False) -> dict[str, ca.Function]:
+        """Per-point constraint rows of the OCP with their Jacobians (built once, compiled to
+        C when the knot functions are):
+
+        - ``dynamics(z)`` with ``z = [x (54), tau / force_max (12), W / weight (12)]``: the
+          scaled virtual-work rows ``(J^T tau - Q) / weight + [0; W]`` (18) and the force
+          rows ``(tau + friction(l_dot)) / force_max`` (12); ``dynamics_jac(z)`` (30 x 78);
+        - ``kinematics(x)``: lengths, rates, accelerations, smooth joint limits (the turning
+          DCJ box if ``turn``), sole corner heights, squared distance of the feet, squared hip
+          acceleration; ``kinematics_jac(x)``.
+        """
+        if turn in self._points:
+            return self._points[turn]
+        model = self.kin.model
+        fmax = model.actuator.force_max
+        weight = model.total_mass * model.gravity
+        z = ca.SX.sym("z", 78)
+        x, tau, wr = z[0:54], z[54:66], z[66:78]
+        kin_sx, dyn_sx = self._sx
+        resid, rate = dyn_sx(x[0:18], x[18:36], x[36:54], fmax * tau)
+        dyn = ca.vertcat(resid / weight + ca.vertcat(ca.SX.zeros(6), wr), tau + self.friction(rate) / fmax)
+        xs = ca.SX.sym("x", 54)
+        length, l_rate, l_acc, lim, sole_z, foot_xy, lim_turn = kin_sx(xs[0:18], xs[18:36], xs[36:54])
+        dist2 = (foot_xy[0] - foot_xy[2]) ** 2 + (foot_xy[1] - foot_xy[3]) ** 2
+        kin = ca.vertcat(length, l_rate, l_acc, lim_turn if turn else lim, sole_z, dist2, ca.sumsqr(xs[36:39]))
+        tag = "_turn" if turn else ""
+        fns = {
+            "dynamics": ca.Function("centaurob_point_dynamics", [z], [dyn], {"cse": True}),
+            "dynamics_jac": ca.Function("centaurob_point_dynamics_jac", [z], [ca.jacobian(dyn, z)], {"cse": True}),
+            "kinematics": ca.Function(f"centaurob_point_kinematics{tag}", [xs], [kin], {"cse": True}),
+            "kinematics_jac": ca.Function(f"centaurob_point_kinematics{tag}_jac", [xs], [ca.jacobian(kin, xs)],
+                                          {"cse": True}),
+        }
+        if self.compiled:
+            fns = {k: compile_function(f, flags=("-O1",)) for k, f in fns.items()}
+        self._points[turn] = fns
+        return fns

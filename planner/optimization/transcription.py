@@ -1,25 +1,42 @@
-"""Transcription of a step into a nonlinear program (direct multiple shooting, jerk controls).
+"""Transcription of a step into a parametric nonlinear program (multiple shooting, jerk controls).
 
-Decision variables, stage by stage (the order fatrop's structure detection wants):
-``x_0, tau_0, j_0, x_1, tau_1, j_1, ..., x_N, tau_N`` with
+Decision variables, knot by knot (the stage-wise order structure-exploiting solvers want):
+``x_0, tau_0, W_0, j_0, x_1, ..., x_N, tau_N, W_N`` and one scalar ``r``, with
 
 - ``x_k`` (54): platform coordinates ``c = [p, rpy]`` of hip, foot 1, foot 2 and their first
   and second derivatives (see :mod:`planner.optimization.stage`);
-- ``tau_k`` (12): actuator forces at the knot [N] (rigid-body part; friction is added in the
-  force limit);
-- ``j_k`` (18): constant jerk on the interval ``[t_k, t_k+1]``.
+- ``tau_k`` (12): actuator forces at the knot divided by ``force_max`` (rigid-body part;
+  friction is added in the force limit);
+- ``W_k`` (12): ground wrench on each foot ``[f, n]`` (force, moment about the foot origin,
+  world frame) divided by the robot's weight; zero for a foot in the air;
+- ``j_k`` (18): constant jerk on the interval ``[t_k, t_k+1]``;
+- ``r``: the FRI range of the ``fri_range`` objective [m] (fixed to 0 otherwise).
 
-Gaps are closed exactly (a constant jerk integrates to a cubic), so the dynamics constraints
-between knots are linear. At every knot the virtual-work dynamics ``J[:, free]^T tau =
-Q[free]`` hold (hip and swing foot free; standing feet fixed), the ground wrench on each
-standing foot ``W = Q[foot] - J[:, foot]^T tau`` keeps its FRI inside the sole by
-``fri_margin``, its vertical load positive and its horizontal load in the friction pyramid, and
-``|tau + friction(l_dot)| <= force_max``; in double support the split of the load between the
-feet is part of the decision. Kinematic limits (lengths with ``length_margin``, rates,
-accelerations, the smooth joint limits, I_s) hold at the knots and at the interval midpoints.
+Everything that differs between two steps with the same number of intervals -- footholds,
+start and goal, phase end poses, which feet stand, sole polygons, FRI targets, interval
+lengths, weights -- enters as *bounds* (a standing foot's coordinates are variables with equal
+bounds; ipopt turns them into parameters) or as the parameter vector ``p``. So one NLP, and
+one solver instance, serves every step of that size: :class:`OcpStructure` builds it once per
+``(N, turn limits, midpoints)`` and keeps it; a request only fills in numbers.
 
-The cost is a sum of squares (FRI moment about its target, hip height and attitude, jerk,
-effort), so a Gauss-Newton Hessian is natural.
+Constraints, all of them written once for every knot:
+
+- gaps: ``x_k+1 = Phi(h_k) x_k + Gamma(h_k) j_k``, exact for constant jerk (linear);
+- virtual-work dynamics (6.46) ``J^T tau - Q + [0; W] = 0`` over all 18 platform coordinates:
+  zero on the hip and a swinging foot, the ground wrench on a standing foot;
+- ``|tau + friction(l_dot)| <= force_max`` (6.55);
+- per standing foot: vertical load ``>= fz_min``, friction pyramid, FRI inside the sole by
+  ``fri_margin`` (7.14), all linear in ``W``; rows of a foot in the air get infinite bounds;
+- at knots and interval midpoints: lengths within the range minus ``length_margin``, rates and
+  accelerations within the actuator limits (times ``rate_safety``), the smooth joint limits
+  and I_s (5.1)-(5.5), sole corners of a swinging foot above the ground (``swing_clearance`` at
+  mid swing), the two feet apart, hip acceleration;
+- near lift-off and touch-down the swinging foot stays in a pyramid above its foothold
+  (linear rows whose bounds carry the foothold).
+
+The cost is a sum of squares of residuals that are *linear* in the variables (FRI moment
+about its target from ``W``, hip height and attitude, jerk, effort), so the Gauss-Newton
+Hessian ``2 J_r^T J_r`` is exact for the cost and cheap.
 """
 
 from __future__ import annotations
@@ -33,9 +50,10 @@ from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
 from planner.optimization.stage import KnotFunctions
 
-__all__ = ["OcpOptions", "StepProblem", "build", "state_at"]
+__all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "state_at"]
 
-NX, NT, NJ = 54, 12, 18
+NX, NT, NW, NJ = 54, 12, 12, 18
+STAGE = NX + NT + NW + NJ
 
 
 @dataclass
@@ -69,6 +87,8 @@ class OcpOptions:
         Which smooth DCJ box turns use: ``limits`` (Section 1) or ``limits_turn`` (the box
         reaching furthest on axis 1); :class:`StepPlanner` picks the one that admits the
         larger hip yaw.
+    fri_margin, force_max
+        Override the model's values (None: the model's).
     """
 
     knots_per_second: float = 8.0
@@ -89,51 +109,6 @@ class OcpOptions:
     force_max: float | None = None
 
 
-@dataclass
-class StepProblem:
-    """A transcribed step: the NLP and what is needed to read its solution."""
-
-    plan: StepPlan
-    options: OcpOptions
-    times: np.ndarray  # (N+1,) knot times
-    steps: np.ndarray  # (N,) interval lengths
-    support: list[str]  # per knot
-    nlp: dict
-    lbx: np.ndarray
-    ubx: np.ndarray
-    lbg: np.ndarray
-    ubg: np.ndarray
-    x0: np.ndarray
-    g_labels: list[str]
-    residuals: ca.MX
-    index: dict = field(default_factory=dict)
-
-    @property
-    def n_knots(self) -> int:
-        return len(self.times)
-
-    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """States (N+1, 54), forces (N+1, 12) and jerks (N, 18) of a solution vector."""
-
-        def read(entries):
-            out = []
-            for free, pos, const, scale in entries:
-                v = const.copy()
-                v[free] = scale * w[pos]
-                out.append(v)
-            return np.array(out)
-
-        return read(self.index["x"]), read(self.index["tau"]), read(self.index["j"])
-
-    def pack(self, x: np.ndarray, tau: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """Inverse of :meth:`unpack` (fixed entries are ignored)."""
-        w = np.zeros(len(self.lbx))
-        for arr, entries in ((x, self.index["x"]), (tau, self.index["tau"]), (j, self.index["j"])):
-            for row, (free, pos, _, scale) in zip(arr, entries):
-                w[pos] = row[free] / scale
-        return w
-
-
 def state_at(x: np.ndarray, j: np.ndarray, dt: float | np.ndarray) -> np.ndarray:
     """Exact state after ``dt`` of constant jerk ``j`` from ``x`` (54,) (cubic in dt)."""
     c, cd, cdd = x[..., :18], x[..., 18:36], x[..., 36:54]
@@ -146,8 +121,280 @@ def state_at(x: np.ndarray, j: np.ndarray, dt: float | np.ndarray) -> np.ndarray
 
 
 def _gap(x, j, h):
-    c, cd, cdd = x[:18], x[18:36], x[36:54]
-    return ca.vertcat(c + h * cd + h**2 / 2 * cdd + h**3 / 6 * j, cd + h * cdd + h**2 / 2 * j, cdd + h * j)
+    """Constant-jerk integration of states ``x`` (54, n) by ``h`` (1, n) [s] (MX)."""
+    c, cd, cdd = x[0:18, :], x[18:36, :], x[36:54, :]
+    hh = ca.repmat(h, 18, 1)
+    return ca.vertcat(c + hh * cd + hh**2 / 2 * cdd + hh**3 / 6 * j,
+                      cd + hh * cdd + hh**2 / 2 * j,
+                      cdd + hh * j)
+
+
+def _contact_function(n_edges: int, mu: float) -> tuple[ca.Function, list[str], int]:
+    """Contact rows and FRI residuals of one knot as a function of the scaled ground wrenches.
+
+    Inputs ``W`` (12: ``[f, n]`` of foot 1 and 2 about their origins, world, / weight), ``r``
+    (FRI range [m]) and the knot's parameters ``P``: per foot ``origin (3), rz (1)`` (origin
+    height above the sole plane), ``normals (2 n_edges), offsets (n_edges)``, ``target (2)``,
+    ``sqrt weight (1)``; then the global ``target (2), z_sole (1), sqrt weight (1), centre (2)``.
+
+    The FRI of a wrench ``(f, n)`` about the origin ``o`` on the sole plane (7.14) is
+    ``o_xy + (-n_y - rz f_x, n_x - rz f_y) / f_z``; ``m . fri >= m . v + margin`` times ``f_z``
+    is linear in the wrench.
+    """
+    n_foot = 7 + 3 * n_edges
+    n_p = 2 * n_foot + 6
+    W, r, P = ca.SX.sym("W", 12), ca.SX.sym("r"), ca.SX.sym("P", n_p)
+    rows, names, res = [], [], []
+    f_sum, n_sum = 0, 0
+    for f in (0, 1):
+        q = P[f * n_foot : (f + 1) * n_foot]
+        origin, rz = q[0:3], q[3]
+        normals = ca.reshape(q[4 : 4 + 2 * n_edges], 2, n_edges)
+        offsets = q[4 + 2 * n_edges : 4 + 3 * n_edges]
+        target, sw = q[4 + 3 * n_edges : 6 + 3 * n_edges], q[6 + 3 * n_edges]
+        fo, no = W[6 * f : 6 * f + 3], W[6 * f + 3 : 6 * f + 6]
+        px = origin[0] * fo[2] - (no[1] + rz * fo[0])  # f_z * FRI_x
+        py = origin[1] * fo[2] + (no[0] - rz * fo[1])
+        rows += [fo[2], mu * fo[2] - fo[0], mu * fo[2] + fo[0], mu * fo[2] - fo[1], mu * fo[2] + fo[1]]
+        rows += [normals[0, e] * px + normals[1, e] * py - offsets[e] * fo[2] for e in range(n_edges)]
+        names += [f"foot{f + 1}_vertical_load"] + [f"foot{f + 1}_friction"] * 4 + [f"foot{f + 1}_fri_in_sole"] * n_edges
+        arm = ca.vertcat(origin[0] - target[0], origin[1] - target[1], rz)
+        res.append(sw * (no + ca.cross(arm, fo))[0:2])
+        f_sum = f_sum + fo
+        n_sum = n_sum + no + ca.cross(origin, fo)
+    g = P[2 * n_foot :]
+    tg = ca.vertcat(g[0], g[1], g[2])
+    res.append(g[3] * (n_sum - ca.cross(tg, f_sum))[0:2])
+    ctr = ca.vertcat(g[4], g[5], g[2])
+    m_c = n_sum - ca.cross(ctr, f_sum)
+    # |FRI - centre| <= r  <=>  |m_c,xy| <= r f_z  (f_z > 0)
+    rows.append(m_c[0] ** 2 + m_c[1] ** 2 - (r * f_sum[2]) ** 2)
+    names.append("fri_range")
+    fn = ca.Function("knot_contact", [W, r, P], [ca.vertcat(*rows), ca.vertcat(*res)],
+                     ["W", "r", "P"], ["rows", "residuals"], {"cse": True})
+    return fn, names, n_p
+
+
+#: groups of the kinematic rows at a point, in order, with their row counts filled in later
+_KIN_GROUPS = ("length", "velocity", "acceleration", "joint_limits", "sole_above_ground",
+               "foot_collision", "hip_acceleration")
+
+
+class OcpStructure:
+    """The NLP of every step with ``n_int`` intervals, built once and reused.
+
+    Parameters
+    ----------
+    model
+        Robot description.
+    knots
+        The per-knot functions of the one model (possibly compiled).
+    n_int
+        Number of intervals ``N``.
+    turn
+        Use the DCJ box that reaches furthest on axis 1 (turning steps).
+    midpoints
+        Kinematic rows at the interval midpoints as well.
+
+    Attributes
+    ----------
+    nlp
+        ``{"x", "p", "f", "g"}`` (MX).
+    residuals
+        The cost's residual vector (``f = |residuals|^2``).
+    row_group, row_point, row_sub
+        Per constraint row: its group (``length``, ``dynamics`` ...), the point it belongs to
+        (``0..N`` knots, ``N+1..2N`` midpoints) and its index within the group at that point
+        (e.g. the actuator index).
+    """
+
+    def __init__(self, model: RobotModel, knots: KnotFunctions, n_int: int, turn: bool = False,
+                 midpoints: bool = True) -> None:
+        self.model, self.knots, self.n_int, self.turn, self.midpoints = model, knots, n_int, turn, midpoints
+        n = n_int
+        self.n_edges = max(len(leg.sole) for leg in model.legs)
+        mu = model.limits.friction_mu / np.sqrt(2.0)  # pyramid inside the friction cone
+        contact, contact_names, self.n_pc = _contact_function(self.n_edges, mu)
+        self.n_w = (n + 1) * (NX + NT + NW) + n * NJ + 1
+        self.n_p = n + (n + 1) * self.n_pc + 6
+        w = ca.MX.sym("w", self.n_w)
+        p = ca.MX.sym("p", self.n_p)
+        base = np.arange(n + 1) * STAGE
+
+        def gather(offset: int, size: int, count: int) -> ca.MX:
+            idx = (base[:count, None] + offset + np.arange(size)[None, :]).ravel()
+            return ca.reshape(w[idx.tolist()], size, count)
+
+        X, TAU, WR, JJ = gather(0, NX, n + 1), gather(NX, NT, n + 1), gather(NX + NT, NW, n + 1), gather(NX + NT + NW, NJ, n)
+        r = w[self.n_w - 1]
+        h = ca.reshape(p[0:n], 1, n)
+        PC = ca.reshape(p[n : n + (n + 1) * self.n_pc], self.n_pc, n + 1)
+        sw_h, sw_a, w_j, sw_e, sw_r, hip_h = (p[self.n_p - 6 + i] for i in range(6))
+        fmax = model.actuator.force_max
+        weight = model.total_mass * model.gravity
+        g, jac, groups, points, subs = [], [], [], [], []
+        pf = knots.point_functions(turn)
+
+        def add(expr: ca.MX, names: list[str], pts: np.ndarray, jac_expr: ca.MX | None = None) -> None:
+            """A block of rows: ``expr`` is (len(names), len(pts)), one column per point;
+            ``jac_expr`` its Jacobian w.r.t. ``w`` (by AD of ``expr`` when None: linear rows)."""
+            g.append(ca.vec(expr))
+            jac.append(ca.jacobian(ca.vec(expr), w) if jac_expr is None else jac_expr)
+            groups.append(np.tile(np.array(names, dtype=object), len(pts)))
+            points.append(np.repeat(pts, len(names)))
+            sub = np.zeros(len(names), dtype=int)
+            for i, name in enumerate(names):
+                sub[i] = names[:i].count(name)
+            subs.append(np.tile(sub, len(pts)))
+
+        def chain(jac_fn: ca.Function, args: list, z: ca.MX) -> ca.MX:
+            """Jacobian of a per-point function mapped over the columns of ``z`` (its first
+            argument): block-diagonal per-point Jacobians times ``d vec(z) / d w``."""
+            m, nz = z.shape[1], z.shape[0]
+            blocks = jac_fn.map(m)(z, *args)
+            return ca.diagcat(*ca.horzsplit(blocks, nz)) @ ca.jacobian(ca.vec(z), w)
+
+        knots_idx = np.arange(n + 1)
+        # gaps (linear)
+        add(X[:, 1:] - _gap(X[:, :n], JJ, h), ["gap"] * NX, knots_idx[:n])
+        # dynamics J^T tau - Q + [0; W] = 0 on all 18 coordinates, force limits with friction
+        Z = ca.vertcat(X, TAU, WR)
+        add(pf["dynamics"].map(n + 1)(Z), ["dynamics"] * 18 + ["force"] * 12, knots_idx,
+            chain(pf["dynamics_jac"], [], Z))
+        # contacts (linear in W but for the FRI range row)
+        rows_c, res_c = contact.map(n + 1)(WR, ca.repmat(r, 1, n + 1), PC)
+        add(rows_c, contact_names, knots_idx)
+        # kinematic rows at knots and midpoints
+        states = [X]
+        pts = [knots_idx]
+        if midpoints:
+            states.append(_gap(X[:, :n], JJ, h / 2))
+            pts.append(n + 1 + np.arange(n))
+        S = ca.horzcat(*states)
+        pts_all = np.concatenate(pts)
+        self.n_limits = knots.n_limits
+        self.n_corners = knots.n_corners
+        kin_names = (["length"] * 12 + ["velocity"] * 12 + ["acceleration"] * 12 + ["joint_limits"] * self.n_limits
+                     + ["sole_above_ground"] * self.n_corners + ["foot_collision", "hip_acceleration"])
+        add(pf["kinematics"].map(S.shape[1])(S), kin_names, pts_all, chain(pf["kinematics_jac"], [], S))
+        # swing-foot pyramid rows (bounds carry the foothold)
+        pyr = []
+        for f in (1, 2):
+            px, py, pz = X[6 * f, :], X[6 * f + 1, :], X[6 * f + 2, :]
+            pyr += [pz - px, pz + px, pz - py, pz + py]
+        add(ca.vertcat(*pyr), ["foot1_vertical_motion"] * 4 + ["foot2_vertical_motion"] * 4, knots_idx)
+        # cost residuals (linear in w)
+        res = [ca.vec(res_c),
+               sw_h * (X[2, :] - hip_h).T,
+               sw_a * ca.vec(X[3:5, :]),
+               ca.vec(ca.repmat(ca.sqrt(w_j * h), NJ, 1) * JJ),
+               sw_e * ca.vec(TAU),
+               sw_r * r]
+        self.residuals = ca.vertcat(*res)
+        self.nlp = {"x": w, "p": p, "f": ca.sumsqr(self.residuals), "g": ca.vertcat(*g)}
+        #: the constraint Jacobian, assembled from the per-point Jacobians (CasADi's AD through
+        #: the mapped calls is several times slower)
+        self.jacobian = ca.vertcat(*jac)
+        self.row_group = np.concatenate(groups)
+        self.row_point = np.concatenate(points)
+        self.row_sub = np.concatenate(subs)
+        self.n_g = len(self.row_group)
+        self.kin_names = kin_names
+        self.contact_names = contact_names
+        self._solvers: dict = {}
+        self._g_fn: ca.Function | None = None
+
+    def constraint_values(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """``g(w, p)`` (for reporting the violated rows of a failed solve)."""
+        if self._g_fn is None:
+            self._g_fn = ca.Function("g", [self.nlp["x"], self.nlp["p"]], [self.nlp["g"]])
+        return np.asarray(self._g_fn(w, p)).ravel()
+
+    def jacobian_function(self) -> ca.Function:
+        """``(x, p) -> (g, jac_g)`` in the form ``nlpsol``'s ``jac_g`` option takes."""
+        x, p = self.nlp["x"], self.nlp["p"]
+        return ca.Function("nlp_jac_g", [x, p], [self.nlp["g"], self.jacobian], ["x", "p"], ["g", "jac_g_x"])
+
+    def gauss_newton_hessian(self) -> ca.Function:
+        """``2 lam_f J_r^T J_r`` (upper triangle): the cost's exact Hessian (its residuals
+        are linear); the constraints' curvature is left out."""
+        x, p = self.nlp["x"], self.nlp["p"]
+        jr = ca.jacobian(self.residuals, x)
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", self.n_g)
+        hess = ca.triu(2 * lam_f * (jr.T @ jr))
+        return ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hess],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+
+
+@dataclass
+class StepProblem:
+    """A transcribed step: the shared NLP structure and this step's numbers."""
+
+    plan: StepPlan
+    options: OcpOptions
+    structure: OcpStructure
+    times: np.ndarray  # (N+1,) knot times
+    steps: np.ndarray  # (N,) interval lengths
+    support: list[str]  # per knot
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    p: np.ndarray
+    x0: np.ndarray
+    index: dict = field(default_factory=dict)
+
+    @property
+    def n_knots(self) -> int:
+        return len(self.times)
+
+    @property
+    def point_times(self) -> np.ndarray:
+        """Times of the constraint points: knots, then interval midpoints [s]."""
+        return np.concatenate([self.times, self.times[:-1] + self.steps / 2])
+
+    def row_label(self, row: int) -> str:
+        """``group@t=...s`` of a constraint row."""
+        s = self.structure
+        group = s.row_group[row]
+        if group == "sole_above_ground" and self.lbg[row] > 0:
+            group = "swing_clearance"
+        return f"{group}@t={self.point_times[s.row_point[row]]:.3f}s"
+
+    @property
+    def g_labels(self) -> list[str]:
+        return [self.row_label(i) for i in range(len(self.lbg))]
+
+    def _split(self, w: np.ndarray):
+        n = len(self.times) - 1
+        stages = w[: n * STAGE].reshape(n, STAGE)
+        last = w[n * STAGE : n * STAGE + NX + NT + NW]
+        x = np.vstack([stages[:, :NX], last[None, :NX]])
+        tau = np.vstack([stages[:, NX : NX + NT], last[None, NX : NX + NT]])
+        wr = np.vstack([stages[:, NX + NT : NX + NT + NW], last[None, NX + NT :]])
+        j = stages[:, NX + NT + NW :]
+        return x, tau, wr, j
+
+    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """States (N+1, 54), forces (N+1, 12) [N] and jerks (N, 18) of a solution vector."""
+        x, tau, _, j = self._split(np.asarray(w, float))
+        return x, tau * self.structure.model.actuator.force_max, j
+
+    def ground_wrenches(self, w: np.ndarray) -> np.ndarray:
+        """(N+1, 12) ground wrenches ``[f, n]`` of foot 1 and foot 2 [N, N m]."""
+        m = self.structure.model
+        return self._split(np.asarray(w, float))[2] * m.total_mass * m.gravity
+
+    def pack(self, x: np.ndarray, tau: np.ndarray, j: np.ndarray, wrench: np.ndarray | None = None,
+             r: float = 0.0) -> np.ndarray:
+        """Inverse of :meth:`unpack` (ground wrenches [N, N m] zero unless given)."""
+        m = self.structure.model
+        n = len(self.times) - 1
+        wr = np.zeros((n + 1, NW)) if wrench is None else np.asarray(wrench) / (m.total_mass * m.gravity)
+        tau_s = np.asarray(tau) / m.actuator.force_max
+        stages = np.hstack([x[:n], tau_s[:n], wr[:n], j])
+        return np.concatenate([stages.ravel(), x[n], tau_s[n], wr[n], [r]])
 
 
 def _coords(pose) -> np.ndarray:
@@ -171,8 +418,21 @@ def _sole_geometry(model: RobotModel, foot: int, coords: np.ndarray):
     return poly, inward, target, coords[2] - leg.sole_offset
 
 
-def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpOptions | None = None) -> StepProblem:
-    """Transcribe a step plan into an NLP (see the module docstring).
+def _grid(plan: StepPlan, opt: OcpOptions):
+    times, steps, phase_of = [0.0], [], []
+    for p_idx, ph in enumerate(plan.phases):
+        n = max(3, int(np.ceil(ph.duration * opt.knots_per_second - 1e-9)))
+        for _ in range(n):
+            steps.append(ph.duration / n)
+            times.append(times[-1] + ph.duration / n)
+            phase_of.append(p_idx)
+    return np.array(times), np.array(steps), phase_of
+
+
+def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpOptions | None = None,
+          structures: dict | None = None) -> StepProblem:
+    """Transcribe a step plan: pick (or build) the NLP structure of its size and fill in the
+    step's bounds and parameters (see the module docstring).
 
     Parameters
     ----------
@@ -184,6 +444,8 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
         Phases and boundary conditions.
     options
         Weights and grid.
+    structures
+        Cache of :class:`OcpStructure` by ``(N, turn, midpoints)`` (the planner keeps one).
 
     Returns
     -------
@@ -195,259 +457,181 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     fmax = act.force_max if opt.force_max is None else opt.force_max
     fri_margin = lim.fri_margin if opt.fri_margin is None else opt.fri_margin
     weight = model.total_mass * model.gravity
-    # ---------------------------------------------------------------- grid and supports
-    times, steps, support, phase_of = [0.0], [], [], []
-    for p_idx, ph in enumerate(plan.phases):
-        n = max(3, int(np.ceil(ph.duration * opt.knots_per_second)))
-        for _ in range(n):
-            steps.append(ph.duration / n)
-            times.append(times[-1] + ph.duration / n)
-            phase_of.append(p_idx)
-    times = np.array(times)
-    steps = np.array(steps)
-    n_int = len(steps)
-    for k in range(n_int + 1):
-        before = plan.phases[phase_of[k - 1]].support if k > 0 else None
-        after = plan.phases[phase_of[k]].support if k < n_int else None
-        cands = [s for s in (before, after) if s is not None]
-        single = [s for s in cands if s != "both"]
+    if opt.objective not in ("track", "fri_range"):
+        raise ValueError(f"unknown objective '{opt.objective}' (track, fri_range)")
+    times, steps, phase_of = _grid(plan, opt)
+    n = len(steps)
+    turn = plan.kind == "turn" and opt.turn_limits == "limits_turn"
+    key = (n, turn, opt.midpoints)
+    structures = {} if structures is None else structures
+    if key not in structures:
+        structures[key] = OcpStructure(model, knots, n, turn=turn, midpoints=opt.midpoints)
+    s = structures[key]
+    # ---------------------------------------------------------------- supports, footholds
+    support = []
+    for k in range(n + 1):
+        cands = [plan.phases[phase_of[k - 1]].support if k > 0 else None,
+                 plan.phases[phase_of[k]].support if k < n else None]
+        single = [c for c in cands if c not in (None, "both")]
         support.append(single[0] if single else "both")
-    # footholds per knot (standing feet fixed), hip boundary poses
     foothold = {1: _coords(plan.start.foot1), 2: _coords(plan.start.foot2)}
-    hold = []  # per knot: dict foot -> coords if standing
-    k_phase_start = 0
-    knot_footholds = [dict() for _ in range(n_int + 1)]
+    fh = [dict() for _ in range(n + 1)]  # per knot: foot -> coords if standing
+    phase_knots = []
     for p_idx, ph in enumerate(plan.phases):
-        ks = [k for k in range(n_int) if phase_of[k] == p_idx]
+        ks = [k for k in range(n) if phase_of[k] == p_idx]
         k0, k1 = ks[0], ks[-1] + 1
+        phase_knots.append((k0, k1))
         for k in range(k0, k1 + 1):
             for f in (1, 2):
                 if ph.swing_foot != f:
-                    knot_footholds[k][f] = foothold[f].copy()
+                    fh[k][f] = foothold[f].copy()
         if ph.swing_foot is not None:
-            knot_footholds[k0][ph.swing_foot] = foothold[ph.swing_foot].copy()
+            fh[k0][ph.swing_foot] = foothold[ph.swing_foot].copy()
             foothold[ph.swing_foot] = _coords(ph.foot_end)
-            knot_footholds[k1][ph.swing_foot] = foothold[ph.swing_foot].copy()
-    del hold, k_phase_start
-    # ---------------------------------------------------------------- variables and bounds
-    # bounds of the full per-knot state; entries whose bounds coincide (standing feet, the
-    # start state) become constants, so the expanded NLP only carries what can move
-    hip_start = _coords(plan.start.hip)
-    hip_goal = _coords(plan.goal.hip)
-    x_lo, x_hi, j_lo, j_hi = [], [], [], []
-    for k in range(n_int + 1):
-        lo = np.full(NX, -np.inf)
-        hi = np.full(NX, np.inf)
-        # passengers ride on the hip (with the rate safety factor: knots bound the cubics
-        # between them only approximately)
-        tilt, yaw_rate = opt.rate_safety * lim.hip_tilt_max, opt.rate_safety * lim.hip_yaw_rate_max
-        lo[3:5], hi[3:5] = -tilt, tilt
-        lo[18 + 5], hi[18 + 5] = -yaw_rate, yaw_rate
-        for f, coords in knot_footholds[k].items():
-            base = 6 * f
-            lo[base : base + 6] = hi[base : base + 6] = coords
-            lo[18 + base : 18 + base + 6] = hi[18 + base : 18 + base + 6] = 0.0
-            lo[36 + base : 36 + base + 6] = hi[36 + base : 36 + base + 6] = 0.0
-        if k == 0 or k == n_int:
-            if k == 0 or plan.phases[-1].hip_end is not None:
-                lo[0:6] = hi[0:6] = hip_start if k == 0 else hip_goal
-            lo[18:24] = hi[18:24] = 0.0
-            lo[36:42] = hi[36:42] = 0.0
-        x_lo.append(lo)
-        x_hi.append(hi)
-        if k < n_int:
-            lo_j = np.full(NJ, -np.inf)
-            hi_j = np.full(NJ, np.inf)
-            for f in (1, 2):
-                if f in knot_footholds[k] and f in knot_footholds[k + 1]:
-                    lo_j[6 * f : 6 * f + 6] = hi_j[6 * f : 6 * f + 6] = 0.0
-            j_lo.append(lo_j)
-            j_hi.append(hi_j)
-    w, lbw, ubw = [], [], []
-    offset = 0
-    x_idx, t_idx, j_idx = [], [], []
-
-    def declare(name, lo, hi, scale=1.0):
-        """A vector whose fixed entries are constants and the others new variables (stored
-        divided by ``scale``, so that the solver sees numbers of order one)."""
-        nonlocal offset
-        free = np.flatnonzero(lo != hi)
-        sym = ca.SX.sym(name, len(free))
-        entries = [ca.SX(float(lo[i])) for i in range(len(lo))]
-        for n_f, i in enumerate(free):
-            entries[i] = scale * sym[n_f]
-        w.append(sym); lbw.append(lo[free] / scale); ubw.append(hi[free] / scale)
-        idx = (free, np.arange(offset, offset + len(free)), lo.copy(), scale)
-        offset += len(free)
-        return ca.vertcat(*entries), idx
-
-    X, T, Jk = [], [], []
-    fri_range = None
-    if opt.objective == "fri_range":
-        fri_range = ca.SX.sym("fri_range")
-        w.append(fri_range); lbw.append(np.array([0.0])); ubw.append(np.array([np.inf]))
-        offset += 1
-    elif opt.objective != "track":
-        raise ValueError(f"unknown objective '{opt.objective}' (track, fri_range)")
-    for k in range(n_int + 1):
-        xk, ix = declare(f"x{k}", x_lo[k], x_hi[k])
-        X.append(xk); x_idx.append(ix)
-        tk, it = declare(f"tau{k}", np.full(NT, -2 * fmax), np.full(NT, 2 * fmax), scale=fmax)
-        T.append(tk); t_idx.append(it)
-        if k < n_int:
-            jk, ij = declare(f"j{k}", j_lo[k], j_hi[k])
-            Jk.append(jk); j_idx.append(ij)
-    # ---------------------------------------------------------------- constraints and cost
-    g, lbg, ubg, labels = [], [], [], []
-    res = []
-
-    def add(expr, lo, hi, label):
-        expr = ca.vec(expr)
-        g.append(expr)
-        n = expr.numel()
-        lbg.append(np.broadcast_to(lo, (n,)).astype(float))
-        ubg.append(np.broadcast_to(hi, (n,)).astype(float))
-        labels.extend([label] * n)
-
+            fh[k1][ph.swing_foot] = foothold[ph.swing_foot].copy()
+    # ---------------------------------------------------------------- variable bounds
+    inf = np.inf
+    x_lo, x_hi = np.full((n + 1, NX), -inf), np.full((n + 1, NX), inf)
+    tilt, yaw_rate = opt.rate_safety * lim.hip_tilt_max, opt.rate_safety * lim.hip_yaw_rate_max
+    x_lo[:, 3:5], x_hi[:, 3:5] = -tilt, tilt  # passengers ride on the hip
+    x_lo[:, 23], x_hi[:, 23] = -yaw_rate, yaw_rate
+    w_lo, w_hi = np.zeros((n + 1, NW)), np.zeros((n + 1, NW))
+    # feet carrying load at a knot: at lift-off and touch-down instants only the stance foot
+    loaded = [[f for f in fh[k] if support[k] in ("both", f"foot{f}")] for k in range(n + 1)]
+    for k in range(n + 1):
+        for f, c in fh[k].items():
+            b = 6 * f
+            x_lo[k, b : b + 6] = x_hi[k, b : b + 6] = c
+            for o in (18, 36):
+                x_lo[k, o + b : o + b + 6] = x_hi[k, o + b : o + b + 6] = 0.0
+        for f in loaded[k]:
+            w_lo[k, 6 * (f - 1) : 6 * f], w_hi[k, 6 * (f - 1) : 6 * f] = -inf, inf
+    for k, c in ((0, _coords(plan.start.hip)), (n, _coords(plan.goal.hip))):
+        if k == 0 or plan.phases[-1].hip_end is not None:
+            x_lo[k, 0:6] = x_hi[k, 0:6] = c
+        x_lo[k, 18:24] = x_hi[k, 18:24] = 0.0
+        x_lo[k, 36:42] = x_hi[k, 36:42] = 0.0
     for p_idx, ph in enumerate(plan.phases):
         if ph.hip_end is not None:
-            k_end = max(k for k in range(n_int) if phase_of[k] == p_idx) + 1
-            if k_end < n_int or plan.phases[-1] is not ph:
-                add(X[k_end][0:6] - _coords(ph.hip_end), 0.0, 0.0, f"hip_pose@{ph.name}")
+            k1 = phase_knots[p_idx][1]
+            x_lo[k1, 0:6] = x_hi[k1, 0:6] = _coords(ph.hip_end)
+    j_lo, j_hi = np.full((n, NJ), -inf), np.full((n, NJ), inf)
+    moving = np.ones((n, 3), bool)
+    for k in range(n):
+        for f in (1, 2):
+            if f in fh[k] and f in fh[k + 1]:
+                j_lo[k, 6 * f : 6 * f + 6] = j_hi[k, 6 * f : 6 * f + 6] = 0.0
+                moving[k, f] = False
+    t_lo, t_hi = np.full((n + 1, NT), -2.0), np.full((n + 1, NT), 2.0)  # tau / force_max
+    r_lo, r_hi = (0.0, inf) if opt.objective == "fri_range" else (0.0, 0.0)
+
+    def stack(xa, ta, wa, ja, ra):
+        return np.concatenate([np.hstack([xa[:n], ta[:n], wa[:n], ja]).ravel(), xa[n], ta[n], wa[n], [ra]])
+
+    lbx, ubx = stack(x_lo, t_lo, w_lo, j_lo, r_lo), stack(x_hi, t_hi, w_hi, j_hi, r_hi)
+    # ---------------------------------------------------------------- parameters
+    n_e = s.n_edges
+    n_foot = 7 + 3 * n_e
+    pc = np.zeros((n + 1, s.n_pc))
+    global_prev = None
+    for k in range(n + 1):
+        sup = support[k]
+        for f in loaded[k]:
+            c = fh[k][f]
+            poly, inward, target, z_s = _sole_geometry(model, f, c)
+            q = np.zeros(n_foot)
+            q[0:3], q[3] = c[0:3], c[2] - z_s
+            q[4 : 4 + 2 * len(poly)] = inward.ravel()  # (n_x, n_y) per edge
+            q[4 + 2 * n_e : 4 + 2 * n_e + len(poly)] = np.einsum("ij,ij->i", inward, poly) + fri_margin
+            q[4 + 3 * n_e : 6 + 3 * n_e] = target
+            q[6 + 3 * n_e] = np.sqrt(opt.w_fri if sup != "both" else 0.1 * opt.w_fri)
+            pc[k, (f - 1) * n_foot : f * n_foot] = q
+        if sup == "both":
+            p_idx = phase_of[min(k, n - 1)]
+            k0, k1 = phase_knots[p_idx]
+            tg = _phase_target(model, plan.phases[p_idx], fh[k])
+            start_t = global_prev if global_prev is not None else tg
+            t_now = start_t + _smoothstep(min(1.0, (k - k0) / max(1, k1 - k0))) * (tg - start_t)
+            if k == k1 or k == n:
+                global_prev = tg
+            z_s = np.mean([_sole_geometry(model, f, fh[k][f])[3] for f in (1, 2)])
+            ctr = 0.5 * sum(_sole_geometry(model, f, fh[k][f])[2] for f in (1, 2))
+            sg = np.sqrt(opt.w_fri) if opt.objective == "track" else 0.0
+            pc[k, 2 * n_foot :] = [t_now[0], t_now[1], z_s, sg, ctr[0], ctr[1]]
+    weights = [np.sqrt(opt.w_height), np.sqrt(opt.w_attitude), opt.w_jerk, np.sqrt(opt.w_effort),
+               np.sqrt(opt.w_range) if opt.objective == "fri_range" else 0.0, plan.hip_height]
+    p = np.concatenate([steps, pc.ravel(), weights])
+    # ---------------------------------------------------------------- constraint bounds
+    lbg, ubg = [], []
+    # gaps: equalities on what moves, free rows on standing feet
+    gl = np.zeros((n, NX))
+    for k in range(n):
+        for b in range(3):
+            if not moving[k, b]:
+                for o in (0, 18, 36):
+                    gl[k, o + 6 * b : o + 6 * b + 6] = np.nan
+    lo = np.where(np.isnan(gl), -inf, 0.0)
+    hi = np.where(np.isnan(gl), inf, 0.0)
+    lbg.append(lo.ravel()); ubg.append(hi.ravel())
+    # per knot: 18 dynamics rows (equalities), 12 force rows
+    f_rel = fmax / act.force_max
+    lbg.append(np.tile(np.r_[np.zeros(18), np.full(12, -f_rel)], n + 1))
+    ubg.append(np.tile(np.r_[np.zeros(18), np.full(12, f_rel)], n + 1))
+    nc = len(s.contact_names)
+    c_lo, c_hi = np.full((n + 1, nc), -inf), np.full((n + 1, nc), inf)
+    for k in range(n + 1):
+        for f in loaded[k]:
+            sl = slice((f - 1) * (5 + n_e), f * (5 + n_e))
+            c_lo[k, sl] = 0.0
+            c_lo[k, (f - 1) * (5 + n_e)] = opt.fz_min / weight
+        if opt.objective == "fri_range" and support[k] == "both":
+            c_hi[k, -1] = 0.0
+    lbg.append(c_lo.ravel()); ubg.append(c_hi.ravel())
+    # kinematic rows per point
     lmin, lmax = act.length_min + lim.length_margin, act.length_max - lim.length_margin
+    vmax, amax = opt.rate_safety * act.velocity_max, opt.rate_safety * act.acceleration_max
     d_min = opt.foot_clearance_radius
     if d_min is None:
         d_min = sum(np.linalg.norm(leg.sole, axis=1).max() for leg in model.legs) + 0.02
-    n_corner = knots.n_corners // 2
-
-    def kinematic_rows(xk, k_label, swing):
-        c, cd, cdd = xk[:18], xk[18:36], xk[36:54]
-        length, rate, lacc, glim, sole_z, foot_xy, glim_turn = knots.kinematic(c, cd, cdd)
-        if plan.kind == "turn" and opt.turn_limits == "limits_turn":
-            glim = glim_turn  # feet yawed against the hip: the DCJ box reaching far on axis 1
-        add(length, lmin, lmax, f"length@{k_label}")
-        vmax, amax = opt.rate_safety * act.velocity_max, opt.rate_safety * act.acceleration_max
-        add(rate, -vmax, vmax, f"velocity@{k_label}")
-        add(lacc, -amax, amax, f"acceleration@{k_label}")
-        add(glim + opt.angle_margin * ca.DM(knots.angle_rows), -np.inf, 0.0, f"joint_limits@{k_label}")
-        if swing is not None:
-            add(sole_z[(swing - 1) * n_corner : swing * n_corner], 0.0, np.inf, f"sole_above_ground@{k_label}")
-        add(ca.sumsqr(foot_xy[0:2] - foot_xy[2:4]), d_min**2, np.inf, f"foot_collision@{k_label}")
-        add(ca.sumsqr(cdd[0:3]), 0.0, (opt.rate_safety * lim.hip_acceleration_max) ** 2,
-            f"hip_acceleration@{k_label}")
-        return sole_z
-
-    global_target_prev = None
-    for k in range(n_int + 1):
-        xk = X[k]
-        sup = support[k]
-        swing = {"foot1": 2, "foot2": 1}.get(sup)
-        t_lab = f"t={times[k]:.3f}s"
-        if k < n_int:
-            moving = [b for b in range(3) if not (b in knot_footholds[k] and b in knot_footholds[k + 1])]
-            rows = [o + 6 * b + i for o in (0, 18, 36) for b in moving for i in range(6)]
-            add((X[k + 1] - _gap(xk, Jk[k], steps[k]))[rows], 0.0, 0.0, f"gap@{t_lab}")
-        sole_z = kinematic_rows(xk, t_lab, swing)
-        if opt.midpoints and k < n_int:
-            h = steps[k] / 2
-            c, cd, cdd = xk[:18], xk[18:36], xk[36:54]
-            xm = ca.vertcat(c + h * cd + h**2 / 2 * cdd + h**3 / 6 * Jk[k], cd + h * cdd + h**2 / 2 * Jk[k],
-                            cdd + h * Jk[k])
-            sw_mid = {"foot1": 2, "foot2": 1}.get(plan.phases[phase_of[k]].support)
-            kinematic_rows(xm, f"t={times[k] + h:.3f}s", sw_mid)
-        # dynamics
-        c, cd, cdd = xk[:18], xk[18:36], xk[36:54]
-        resid, rate = knots.dynamic(c, cd, cdd, T[k])
-        free = list(range(0, 6)) + ([6 * swing + i for i in range(6)] if swing else [])
-        # rows in newtons are divided by the robot's weight (or force_max) so that the
-        # solver's tolerances mean the same on every row
-        add(resid[free] / weight, 0.0, 0.0, f"dynamics@{t_lab}")
-        add((T[k] + knots.friction(rate)) / fmax, -1.0, 1.0, f"force@{t_lab}")
-        res.append(np.sqrt(opt.w_effort) * T[k] / fmax)
-        standing = [f for f in (1, 2) if f != swing]
-        wrench_world_sum = 0
-        for f in standing:
-            cols = list(range(6 * f, 6 * f + 6))
-            wr = -resid[cols]  # ground wrench on the standing foot
-            fo, n_o = wr[:3], wr[3:]
-            coords = knot_footholds[k][f]
-            poly, inward, target, z_s = _sole_geometry(model, f, coords)
-            origin = coords[:3]
-            rz = origin[2] - z_s
-            add(fo[2] / weight, opt.fz_min / weight, np.inf, f"foot{f}_vertical_load@{t_lab}")
-            mu = lim.friction_mu / np.sqrt(2.0)
-            add(ca.vertcat(mu * fo[2] - fo[0], mu * fo[2] + fo[0], mu * fo[2] - fo[1], mu * fo[2] + fo[1]) / weight,
-                0.0, np.inf, f"foot{f}_friction@{t_lab}")
-            rows = []
-            for m_e, v in zip(inward, poly):
-                px_f = origin[0] * fo[2] - (n_o[1] + rz * fo[0])  # f_z * FRI_x
-                py_f = origin[1] * fo[2] + (n_o[0] - rz * fo[1])
-                rows.append(m_e[0] * px_f + m_e[1] * py_f - (m_e @ v + fri_margin) * fo[2])
-            add(ca.vertcat(*rows) / weight, 0.0, np.inf, f"foot{f}_fri_in_sole@{t_lab}")
-            # moment about the target point on the sole plane, horizontal part
-            arm = ca.DM([origin[0] - target[0], origin[1] - target[1], rz])
-            m_t = n_o + ca.cross(arm, fo)
-            w_local = opt.w_fri if sup != "both" else 0.1 * opt.w_fri
-            res.append(np.sqrt(w_local) * m_t[:2] / weight)
-            wrench_world_sum = wrench_world_sum + ca.vertcat(fo, n_o + ca.cross(ca.DM(origin), fo))
-        if sup == "both":
-            ph = plan.phases[phase_of[min(k, n_int - 1)]]
-            tg = _phase_target(model, ph, knot_footholds[k])
-            ks = [kk for kk in range(n_int) if phase_of[kk] == phase_of[min(k, n_int - 1)]]
-            s = (k - ks[0]) / max(1, len(ks))
-            start_t = global_target_prev if global_target_prev is not None else tg
-            t_now = start_t + _smoothstep(min(1.0, s)) * (tg - start_t)
-            if k == ks[-1] + 1 or k == n_int:
-                global_target_prev = tg
-            fo, n_e = wrench_world_sum[:3], wrench_world_sum[3:]
-            z_s = np.mean([_sole_geometry(model, f, knot_footholds[k][f])[3] for f in (1, 2)])
-            if fri_range is None:
-                m_t = n_e - ca.cross(ca.DM([t_now[0], t_now[1], z_s]), fo)
-                res.append(np.sqrt(opt.w_fri) * m_t[:2] / weight)
-            else:
-                ctr = 0.5 * sum(_sole_geometry(model, f, knot_footholds[k][f])[2] for f in (1, 2))
-                m_c = n_e - ca.cross(ca.DM([ctr[0], ctr[1], z_s]), fo)
-                # |FRI - centre| <= fri_range  <=>  |m_c,xy| <= fri_range f_z  (f_z > 0)
-                add((m_c[0] ** 2 + m_c[1] ** 2) / weight**2 - (fri_range * fo[2] / weight) ** 2,
-                    -np.inf, 0.0, f"fri_range@{t_lab}")
-        # hip height and attitude
-        res.append(np.sqrt(opt.w_height) * (xk[2] - plan.hip_height))
-        res.append(np.sqrt(opt.w_attitude) * xk[3:5])
-        if k < n_int:
-            res.append(np.sqrt(opt.w_jerk * steps[k]) * Jk[k])
-    # swing specifics: clearance at mid-swing, vertical lift-off and touch-down
+    n_l, n_c = s.n_limits, s.n_corners
+    row_lo = np.concatenate([np.full(12, lmin), np.full(12, -vmax), np.full(12, -amax), np.full(n_l, -inf),
+                             np.full(n_c, -inf), [d_min**2], [0.0]])
+    row_hi = np.concatenate([np.full(12, lmax), np.full(12, vmax), np.full(12, amax),
+                             -opt.angle_margin * knots.angle_rows, np.full(n_c, inf), [inf],
+                             [(opt.rate_safety * lim.hip_acceleration_max) ** 2]])
+    point_swing = [{"foot1": 2, "foot2": 1}.get(support[k]) for k in range(n + 1)]
+    if opt.midpoints:
+        point_swing += [plan.phases[phase_of[k]].swing_foot for k in range(n)]
+    k_lo = np.tile(row_lo, (len(point_swing), 1))
+    k_hi = np.tile(row_hi, (len(point_swing), 1))
+    corner0 = 36 + n_l
+    half = n_c // 2
+    for i, f in enumerate(point_swing):
+        if f is not None:
+            k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = 0.0
+    # pyramid rows near lift-off and touch-down
+    y_lo = np.full((n + 1, 8), -inf)
     for p_idx, ph in enumerate(plan.phases):
-        if ph.swing_foot is None:
-            continue
         f = ph.swing_foot
-        ks = [k for k in range(n_int) if phase_of[k] == p_idx] + [max(k for k in range(n_int) if phase_of[k] == p_idx) + 1]
+        if f is None:
+            continue
+        k0, k1 = phase_knots[p_idx]
+        ks = list(range(k0, k1 + 1))
         k_mid = ks[len(ks) // 2]
-        c_mid = X[k_mid][:18]
-        sole_z = knots.kinematic(c_mid, X[k_mid][18:36], X[k_mid][36:54])[4]
-        add(sole_z[(f - 1) * n_corner : f * n_corner], lim.swing_clearance, np.inf, f"swing_clearance@foot{f}")
-        lift = knot_footholds[ks[0]][f]
-        land = knot_footholds[ks[-1]][f]
+        k_lo[k_mid, corner0 + (f - 1) * half : corner0 + f * half] = lim.swing_clearance
         n_edge = max(1, len(ks) // 4)
-        # near lift-off and touch-down the foot stays inside a pyramid above its foothold,
-        # |dx|, |dy| <= dz: linear rows (a cone written with squares has no gradient at its
-        # apex, which stalls the solver)
-        for kks, ref, name in ((ks[1 : 1 + n_edge], lift, "lift_off_vertical"),
-                               (ks[-1 - n_edge : -1], land, "touch_down_vertical")):
+        for kks, ref in ((ks[1 : 1 + n_edge], fh[k0][f]), (ks[-1 - n_edge : -1], fh[k1][f])):
+            x, y, z = ref[0:3]
             for kk in kks:
-                d = X[kk][6 * f : 6 * f + 3] - ca.DM(ref[:3])
-                add(ca.vertcat(d[2] - d[0], d[2] + d[0], d[2] - d[1], d[2] + d[1]), 0.0, np.inf,
-                    f"{name}@foot{f}")
-    if fri_range is not None:
-        res.append(np.sqrt(opt.w_range) * fri_range)
-    residuals = ca.vertcat(*[ca.vec(r) for r in res])
-    nlp = {"x": ca.vertcat(*w), "f": ca.sumsqr(residuals), "g": ca.vertcat(*g)}
+                y_lo[kk, 4 * (f - 1) : 4 * f] = [z - x, z + x, z - y, z + y]
+    lbg.append(k_lo.ravel()); ubg.append(k_hi.ravel())
+    lbg.append(y_lo.ravel()); ubg.append(np.full(8 * (n + 1), inf))
     problem = StepProblem(
-        plan=plan, options=opt, times=times, steps=steps, support=support, nlp=nlp,
-        lbx=np.concatenate(lbw), ubx=np.concatenate(ubw), lbg=np.concatenate(lbg),
-        ubg=np.concatenate(ubg), x0=np.zeros(offset), g_labels=labels, residuals=residuals,
-        index={"x": x_idx, "tau": t_idx, "j": j_idx, "phase_of": phase_of,
-               "footholds": knot_footholds},
+        plan=plan, options=opt, structure=s, times=times, steps=steps, support=support,
+        lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg), p=p, x0=np.zeros(s.n_w),
+        index={"phase_of": phase_of, "footholds": fh, "phase_knots": phase_knots, "loaded": loaded},
     )
+    assert len(problem.lbg) == s.n_g, (len(problem.lbg), s.n_g)
     problem.x0 = initial_guess(model, problem)
     return problem
 
@@ -509,5 +693,11 @@ def initial_guess(model: RobotModel, problem: StepProblem) -> np.ndarray:
     ddcoords = np.gradient(dcoords, times, axis=0)
     x = np.concatenate([coords, dcoords, ddcoords], axis=1)
     jerk = np.diff(ddcoords, axis=0) / problem.steps[:, None]
-    w = problem.pack(x, np.zeros((n, NT)), jerk)
+    # the weight shared by the standing feet
+    wrench = np.zeros((n, NW))
+    weight = model.total_mass * model.gravity
+    for k in range(n):
+        for f in problem.index["loaded"][k]:
+            wrench[k, 6 * (f - 1) + 2] = weight / len(problem.index["loaded"][k])
+    w = problem.pack(x, np.zeros((n, NT)), jerk, wrench)
     return np.clip(w, problem.lbx, problem.ubx)

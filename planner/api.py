@@ -1,0 +1,188 @@
+"""The planner's entry point for callers outside the package (the zenoh service, the CLI).
+
+>>> planner = Planner()                                            # doctest: +SKIP
+>>> plan = planner.plan_step({"kind": "straight", "length": 0.5})  # doctest: +SKIP
+>>> plan["schema"], plan["status"], plan["checks"]["ok"]           # doctest: +SKIP
+('centaurob.plan/1', 'ok', True)
+
+:meth:`Planner.plan_step` answers a step request (``centaurob.step-request/1``) and
+:meth:`Planner.plan_gait` a gait ``{"steps": [...], "rate_hz"?, "options"?, "start"?}`` with one
+plan (``centaurob.plan/1``) on one clock. Requests are validated and normalised by
+:mod:`planner.requests`; errors are :class:`planner.errors.PlannerError` subclasses with a
+``code`` and ``details`` of the error schema (``invalid_request`` naming the field,
+``infeasible`` naming the limit, limb or platform and time).
+
+How a step becomes a plan:
+
+1. a start with rates (twists) is first brought to rest by a Ruckig stop
+   (:func:`planner.timing.ruckig.stop`), and the step is planned from that rest state; a
+   ``stop`` request is that stop alone. The optimizer's steps start and end at rest, so
+   consecutive steps meet in pose, rate and acceleration;
+2. the step optimizer (:class:`planner.optimization.planner.StepPlanner`) finds the path and a
+   timing of the requested length, or of its default length when ``duration`` is omitted;
+3. when ``duration`` is omitted, or ``options.retime`` is true, TOPP-RA retimes that path to
+   the shortest timing within the limits (:func:`planner.timing.toppra.retime`, densely
+   checked); should no retiming pass the check, the optimizer's timing stays;
+4. the steps are chained on one clock, sampled at ``rate_hz`` and checked once more on every
+   sample (:func:`planner.optimization.verify.verify`), and the plan record is built from those
+   samples (:mod:`planner.profiles.schema`). A plan whose check fails is never returned.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from planner.errors import PlannerError
+from planner.model import RobotModel, load
+from planner.optimization.planner import Infeasible, StepPlanner
+from planner.optimization.verify import verify
+from planner.profiles.poses import State, pose_to_coords, state_from_request
+from planner.profiles.schema import build_plan, combine_solvers
+from planner.profiles.segments import OptimizedSegment, Segment, Timeline
+from planner.requests import InvalidRequest, normalize_gait, normalize_step
+from planner.timing import ruckig
+from planner.timing.toppra import RetimeFailed, retime
+
+__all__ = ["Planner", "Progress"]
+
+#: ``progress(done, total, label)`` called after each step of a gait
+Progress = Callable[[int, int, str], None]
+
+
+def _pose_tuple(pose: dict) -> tuple[np.ndarray, np.ndarray]:
+    c = pose_to_coords(pose)
+    return c[:3], c[3:]
+
+
+def _target(kind: str, target: dict | None) -> dict | None:
+    """A normalised request's ``target`` in the optimizer's ``(p, rpy)`` poses."""
+    if target is None:
+        return None
+    if kind == "swing":
+        return {"foot": int(target["foot"]), "pose": _pose_tuple(target["pose"])}
+    if kind in ("shift", "stand"):
+        return {"hip": _pose_tuple(target["hip"])}
+    if kind == "custom":
+        phases = []
+        for ph in target["phases"]:
+            item = {k: v for k, v in ph.items() if k not in ("foot_pose", "hip_pose")}
+            for key in ("foot_pose", "hip_pose"):
+                if ph.get(key) is not None:
+                    item[key] = _pose_tuple(ph[key])
+            phases.append(item)
+        return {"phases": phases}
+    return target
+
+
+class Planner:
+    """Plans steps and gaits for one robot model (built once, reused by every request).
+
+    Parameters
+    ----------
+    model
+        Robot description; the default model file when None.
+    """
+
+    def __init__(self, model: RobotModel | None = None) -> None:
+        self.model = model if model is not None else load()
+        self.steps = StepPlanner(self.model)
+        self.kin = self.steps.kin
+        self.idm = self.steps.idm
+
+    # ------------------------------------------------------------------ public
+
+    def plan_step(self, request: dict[str, Any]) -> dict[str, Any]:
+        """Plan one step request; returns a ``centaurob.plan/1`` record.
+
+        Raises
+        ------
+        planner.requests.InvalidRequest
+            The request breaks the contract (``details["field"]``).
+        planner.errors.PlannerError
+            ``infeasible`` and others, with ``code`` and ``details``.
+        """
+        req = normalize_step(request, self.model)
+        timeline = Timeline()
+        state = state_from_request(req["start"])
+        for seg in self._step_segments(req, state, float(req["rate_hz"])):
+            timeline.append(seg)
+        return self._finish(timeline, req, float(req["rate_hz"]), req.get("id"))
+
+    def plan_gait(self, gait: dict[str, Any], progress: Progress | None = None) -> dict[str, Any]:
+        """Plan a gait (a sequence of steps, each from the previous end state) as one plan.
+
+        Parameters
+        ----------
+        gait
+            ``{"steps": [step request...], "rate_hz"?, "options"?, "start"?, "id"?}``.
+        progress
+            Called as ``progress(done, total, label)`` after each step.
+        """
+        g = normalize_gait(gait, self.model)
+        rate = float(g["rate_hz"])
+        steps = g["steps"]
+        state = state_from_request(steps[0]["start"])
+        timeline = Timeline()
+        for i, step in enumerate(steps):
+            try:
+                segments = self._step_segments(step, state, rate)
+            except PlannerError as exc:
+                exc.details.setdefault("step", i)
+                raise
+            for seg in segments:
+                timeline.append(seg, prefix=f"step{i + 1}." if len(steps) > 1 else "")
+            if timeline.segments:
+                state = State.from_row(timeline.segments[-1].end_row())
+            if progress is not None:
+                progress(i + 1, len(steps), step["kind"])
+        return self._finish(timeline, g, rate, g.get("id"))
+
+    # ------------------------------------------------------------------ steps
+
+    def _step_segments(self, req: dict, state: State, rate_hz: float) -> list[Segment]:
+        """The segments of one normalised step from ``state``."""
+        out: list[Segment] = []
+        kind = req["kind"]
+        if not state.at_rest() or kind == "stop":
+            duration = req.get("duration") if kind == "stop" else None
+            tr = ruckig.stop(self.kin, self.idm, state, rate_hz=rate_hz, duration=duration)
+            if tr.segment.duration > 0.0 or kind == "stop":
+                out.append(tr.segment)
+            state = State.from_row(tr.segment.end_row())
+            state.cd[:], state.cdd[:] = 0.0, 0.0
+            if kind == "stop":
+                return out
+        feet = ruckig.standing_feet(self.kin, state)
+        if feet != [1, 2]:
+            raise InvalidRequest("start", f"a '{kind}' step starts with both feet on the ground at "
+                                          f"rest; foot {({1, 2} - set(feet)).pop()} is not")
+        opts = req.get("options") or {}
+        result = self.steps.plan(
+            kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
+            target=_target(kind, req.get("target")), duration=req.get("duration"),
+            hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
+            solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=rate_hz)
+        seg: Segment = OptimizedSegment.from_result(result)
+        if req.get("duration") is None or opts.get("retime"):
+            try:
+                rt = retime(self.kin, self.idm, seg, rate_hz=rate_hz)
+                if rt.duration < seg.duration:
+                    seg = rt.segment
+            except RetimeFailed:
+                pass  # the optimizer's own timing passed its dense check: keep it
+        out.append(seg)
+        return out
+
+    def _finish(self, timeline: Timeline, request: dict, rate_hz: float, plan_id: str | None) -> dict:
+        traj = timeline.sample(rate_hz)
+        ver = verify(self.kin, self.idm, traj)
+        if not ver.ok:
+            limit, where, t, value, bound = ver.first
+            raise Infeasible(f"the plan fails the dense check: {ver.violations[0]}", limit=limit,
+                             where=where, time=t, value=value, bound=bound)
+        solver = combine_solvers([s.solver for s in timeline.segments])
+        return build_plan(self.model, traj, ver, timeline.phases(rate_hz), request=request, rate_hz=rate_hz,
+                          solver=solver, plan_id=plan_id)

@@ -1,0 +1,137 @@
+"""Poses and states at the boundary between requests and the optimizer.
+
+Requests and plans carry a pose as ``{"p": [x, y, z], "q": [qx, qy, qz, qw]}`` (world frame,
+scalar-last quaternion) and a twist as ``[v, omega]`` (6, world frame, velocity of the frame
+origin then angular velocity). The optimizer's platform coordinates are ``c = [p, rpy]`` with
+``R = Rz(yaw) Ry(pitch) Rx(roll)`` (:mod:`planner.optimization.stage`). This module converts
+between them; the physics never goes through here.
+
+A :class:`State` is the full robot state in optimizer coordinates: ``c``, ``cd``, ``cdd``
+(18 each: hip, foot 1, foot 2), i.e. one 54-row of :class:`DenseTrajectory.coords`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.optimization.phases import Stance
+from planner.rotations import quat_from_rpy
+
+__all__ = [
+    "PLATFORMS", "State", "rpy_from_quat", "pose_to_coords", "coords_to_pose", "rpy_rate_matrix",
+    "state_from_request", "state_to_request", "stance_of",
+]
+
+#: Platform names in the order of every 18- and 21-vector.
+PLATFORMS: tuple[str, str, str] = ("hip", "foot1", "foot2")
+
+
+def _rotation_from_quat(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) of a quaternion ``[qx, qy, qz, qw]`` (normalised here)."""
+    x, y, z, w = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def rpy_from_quat(q: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw [rad] with ``R = Rz(yaw) Ry(pitch) Rx(roll)`` of a quaternion (4,).
+
+    Pitch is in [-pi/2, pi/2]; the inverse of :func:`planner.rotations.quat_from_rpy` away
+    from pitch = +-pi/2 (never reached by this robot's platforms).
+    """
+    r = _rotation_from_quat(q)
+    return np.array([np.arctan2(r[2, 1], r[2, 2]), -np.arcsin(np.clip(r[2, 0], -1.0, 1.0)),
+                     np.arctan2(r[1, 0], r[0, 0])])
+
+
+def rpy_rate_matrix(rpy: np.ndarray) -> np.ndarray:
+    """``E`` (3, 3) with ``omega_world = E(rpy) d(rpy)/dt`` for ``Rz Ry Rx``."""
+    _, p, y = rpy
+    return np.array([[np.cos(y) * np.cos(p), -np.sin(y), 0.0],
+                     [np.sin(y) * np.cos(p), np.cos(y), 0.0],
+                     [-np.sin(p), 0.0, 1.0]])
+
+
+def pose_to_coords(pose: dict) -> np.ndarray:
+    """``[p, rpy]`` (6,) of a ``{"p", "q"}`` pose."""
+    return np.concatenate([np.asarray(pose["p"], float), rpy_from_quat(np.asarray(pose["q"], float))])
+
+
+def coords_to_pose(c: np.ndarray) -> dict:
+    """``{"p", "q"}`` of ``[p, rpy]`` (6,)."""
+    return {"p": [float(v) for v in c[:3]], "q": [float(v) for v in quat_from_rpy(*c[3:6])]}
+
+
+@dataclass
+class State:
+    """Robot state in optimizer coordinates.
+
+    Attributes
+    ----------
+    c, cd, cdd
+        (18,) each: ``[p, rpy]`` of hip, foot 1, foot 2 [m, rad] and their first and second
+        time derivatives [m/s, rad/s, m/s^2, rad/s^2].
+    """
+
+    c: np.ndarray
+    cd: np.ndarray
+    cdd: np.ndarray
+
+    @classmethod
+    def from_row(cls, row: np.ndarray) -> State:
+        """From one 54-row ``[c, cd, cdd]``."""
+        row = np.asarray(row, float)
+        return cls(row[:18].copy(), row[18:36].copy(), row[36:54].copy())
+
+    @property
+    def row(self) -> np.ndarray:
+        return np.concatenate([self.c, self.cd, self.cdd])
+
+    def at_rest(self, tol: float = 1e-9) -> bool:
+        """All platform rates and accelerations below ``tol``."""
+        return bool(np.abs(self.cd).max() <= tol and np.abs(self.cdd).max() <= tol)
+
+    def stance(self) -> Stance:
+        """The poses as the optimizer's :class:`Stance` (rates ignored)."""
+        c = self.c
+        return Stance((c[0:3].copy(), c[3:6].copy()), (c[6:9].copy(), c[9:12].copy()),
+                      (c[12:15].copy(), c[15:18].copy()))
+
+
+def state_from_request(start: dict) -> State:
+    """State of a request's ``start`` ``{"hip", "foot1", "foot2"}`` poses with optional
+    twists ``"hip_v"``, ``"foot1_v"``, ``"foot2_v"`` ([v, omega], world). Accelerations are
+    taken as zero (the contract carries none)."""
+    c = np.concatenate([pose_to_coords(start[name]) for name in PLATFORMS])
+    cd = np.zeros(18)
+    for b, name in enumerate(PLATFORMS):
+        tw = start.get(f"{name}_v")
+        if tw is None:
+            continue
+        tw = np.asarray(tw, float)
+        rpy = c[6 * b + 3 : 6 * b + 6]
+        cd[6 * b : 6 * b + 3] = tw[:3]
+        cd[6 * b + 3 : 6 * b + 6] = np.linalg.solve(rpy_rate_matrix(rpy), tw[3:6])
+    return State(c, cd, np.zeros(18))
+
+
+def state_to_request(state: State) -> dict:
+    """The ``start`` record of a state (poses, and twists when moving)."""
+    out: dict = {}
+    for b, name in enumerate(PLATFORMS):
+        c = state.c[6 * b : 6 * b + 6]
+        out[name] = coords_to_pose(c)
+        if not state.at_rest():
+            w = rpy_rate_matrix(c[3:6]) @ state.cd[6 * b + 3 : 6 * b + 6]
+            out[f"{name}_v"] = [float(v) for v in np.concatenate([state.cd[6 * b : 6 * b + 3], w])]
+    return out
+
+
+def stance_of(state: State) -> Stance:
+    """Shorthand for :meth:`State.stance`."""
+    return state.stance()

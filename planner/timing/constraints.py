@@ -1,0 +1,285 @@
+"""Limits along a fixed geometric path as linear constraints in ``(s'', s'^2)``.
+
+Along a path ``c(s)`` traversed with ``s(t)``, every platform rate is ``c' s'`` and every
+acceleration ``c' s'' + c'' s'^2``. The quantities the robot's limits bound are therefore
+
+- actuator length rates ``l_dot = l_s s'`` (``l_s = dl/ds``): ``l_s^2 x <= v_max^2``;
+- actuator accelerations ``l_ddot = l_s u + l_ss x`` (``u = s''``, ``x = s'^2``);
+- the hip's linear acceleration (norm bound, here an inscribed 16-gon in the plane of its two
+  coefficient vectors) and its yaw rate;
+- actuator forces: the inverse dynamics (6.46)-(6.54) is linear in the platform accelerations
+  and quadratic in their rates, so ``tau = A(s) u + B(s) x + C(s)``, obtained by evaluating the
+  model's inverse dynamics three times per path point: at unit ``s''`` (rates zero), at unit
+  ``s'^2`` (with the matching rates), and gravity only (at rest), minus the gravity part;
+- the FRI in its support polygon, as ``f_z``-weighted rows linear in the ground wrench
+  (7.8)-(7.9): stance foot in single support, global FRI in the hull of both soles in double
+  support; vertical load positive and the friction pyramid.
+
+So every limit is a row ``a(s) u + b(s) x + c(s) <= 0`` (the form of TOPP with ZMP
+constraints), normalised to order one. Friction (6.55) is bounded conservatively: its sign is
+that of ``l_s`` (``s' >= 0``), its Coulomb/static part by its largest value over all speeds,
+and its viscous part ``b |l_s| s'`` by the tangent of the concave ``sqrt(x)`` at a reference
+``x0`` (``s' <= (x + x0) / (2 sqrt(x0))``), exact at ``x = x0``.
+
+In double support the forces are not unique (the load split chooses them); the rows use the
+least-norm split as a proxy, and the dense check after the retiming (with the QP split)
+decides.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner import stability as st
+from planner.casadi_tools import BatchFunction
+from planner.dynamics import InverseDynamics
+from planner.dynamics.friction import friction_force
+from planner.kinematics.robot import RobotKinematics
+from planner.optimization.stage import platform_map
+
+__all__ = ["PathRows", "path_rows", "static_friction_bound", "POLYGON_ROWS"]
+
+#: rows reserved for the FRI polygon (a two-sole hull has at most 8 edges)
+POLYGON_ROWS = 8
+_HIP_SIDES = 16
+
+_PM: BatchFunction | None = None
+
+
+def _pm() -> BatchFunction:
+    global _PM
+    if _PM is None:
+        _PM = BatchFunction(platform_map())
+    return _PM
+
+
+@dataclass
+class PathRows:
+    """Constraint rows ``a u + b x + c <= 0`` at path points.
+
+    Attributes
+    ----------
+    s
+        (N+1,) path points.
+    a, b, c
+        (N+1, m) coefficients (dimensionless, each row scaled by its bound).
+    labels
+        (m,) limit of each row: ``velocity``, ``hip_yaw_rate``, ``acceleration``,
+        ``hip_acceleration``, ``force``, ``fri_margin``, ``vertical_load``, ``friction``,
+        ``path_speed``.
+    support
+        (N+1,) support label used at each point.
+    """
+
+    s: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    labels: np.ndarray
+    support: np.ndarray
+
+    def values(self, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Row values (N+1, m) for path accelerations ``u`` and squared speeds ``x`` (N+1,)."""
+        return self.a * u[:, None] + self.b * x[:, None] + self.c
+
+
+def static_friction_bound(idm: InverseDynamics) -> float:
+    """Largest Coulomb-plus-breakaway part of the friction force over all speeds [N]:
+    ``max_v (f(v) - b v)`` with the model's friction function (6.55)."""
+    fr = idm.model.actuator.friction
+    v = np.linspace(0.0, 50.0 * fr.smooth_velocity, 5001)
+    return float(np.max(friction_force(fr, v) - fr.viscous * v))
+
+
+def _cop_matrix(origin: np.ndarray, sole_height: np.ndarray) -> np.ndarray:
+    """(N, 2, 6) ``P`` with ``f_z * FRI = P @ W`` for ground wrenches ``W = [f, n_origin]``
+    on the plane ``z = sole_height`` (the numerators of (7.8)-(7.9); see
+    :func:`planner.stability.fri_from_wrench`)."""
+    n = len(origin)
+    rz = origin[:, 2] - sole_height
+    p = np.zeros((n, 2, 6))
+    p[:, 0, 0], p[:, 0, 2], p[:, 0, 4] = -rz, origin[:, 0], -1.0
+    p[:, 1, 1], p[:, 1, 2], p[:, 1, 3] = -rz, origin[:, 1], 1.0
+    return p
+
+
+def _wrench_rows(wrenches: tuple[np.ndarray, np.ndarray, np.ndarray], cop: np.ndarray,
+                 polygons: list[np.ndarray], margin: float, fz_min: float, mu: float, weight: float):
+    """FRI-in-polygon, vertical-load and friction-pyramid rows of wrenches ``W = W_u u +
+    W_x x + W_g`` (each (N, 6)); returns (a, b, c) (N, k) and labels."""
+    n = len(cop)
+    rows = np.zeros((n, POLYGON_ROWS + 5, 6))
+    const = np.zeros((n, POLYGON_ROWS + 5))
+    scale = np.full(POLYGON_ROWS + 5, weight)
+    scale[:POLYGON_ROWS] = 0.1 * weight  # f_z times 10 cm
+    for i in range(n):
+        poly = polygons[i]
+        edges = np.roll(poly, -1, axis=0) - poly
+        inward = np.stack([-edges[:, 1], edges[:, 0]], 1) / np.linalg.norm(edges, axis=1)[:, None]
+        for k, (m, v) in enumerate(zip(inward, poly)):
+            # inside by `margin`:  m . (f_z FRI) - (m . v + margin) f_z >= 0
+            r = m @ cop[i] - (m @ v + margin) * np.array([0, 0, 1.0, 0, 0, 0])
+            rows[i, k] = -r
+        for k in range(len(poly), POLYGON_ROWS):
+            const[i, k] = -scale[k]  # unused slot: always satisfied
+    e = np.eye(6)
+    mu_p = mu / np.sqrt(2.0)
+    rows[:, POLYGON_ROWS] = -e[2]
+    const[:, POLYGON_ROWS] = fz_min
+    for j, r in enumerate((e[0] - mu_p * e[2], -e[0] - mu_p * e[2], e[1] - mu_p * e[2], -e[1] - mu_p * e[2])):
+        rows[:, POLYGON_ROWS + 1 + j] = r
+    w_u, w_x, w_g = wrenches
+    a = np.einsum("nkj,nj->nk", rows, w_u) / scale
+    b = np.einsum("nkj,nj->nk", rows, w_x) / scale
+    c = (np.einsum("nkj,nj->nk", rows, w_g) + const) / scale
+    labels = ["fri_margin"] * POLYGON_ROWS + ["vertical_load"] + ["friction"] * 4
+    return a, b, c, labels
+
+
+def path_rows(
+    kin: RobotKinematics,
+    idm: InverseDynamics,
+    path,
+    s: np.ndarray,
+    support: np.ndarray,
+    *,
+    safety: float = 0.97,
+    fri_margin: float | None = None,
+    x_ref: np.ndarray | None = None,
+    fz_min: float = 10.0,
+    max_path_speed: float = 50.0,
+) -> PathRows:
+    """Every rate-dependent limit at path points ``s`` (see the module docstring).
+
+    Parameters
+    ----------
+    kin, idm
+        The numeric model.
+    path
+        A segment whose own time is the path parameter: ``path.coords(s)`` gives
+        ``[c, c', c'']`` (N+1, 54).
+    s
+        (N+1,) path points [s of the path's own clock].
+    support
+        (N+1,) ``both``/``foot1``/``foot2`` at each point.
+    safety
+        Fraction of the velocity, acceleration, force, hip-acceleration and yaw-rate limits
+        imposed.
+    fri_margin
+        FRI margin inside the polygon [m] (model's ``fri_margin`` when None).
+    x_ref
+        (N+1,) reference squared path speeds for the viscous-friction tangent (the
+        velocity-limit curve when None).
+    fz_min
+        Smallest vertical load [N].
+    max_path_speed
+        Cap on ``s'`` (near the path's rest points the platforms barely move) [1].
+
+    Returns
+    -------
+    PathRows
+    """
+    model = kin.model
+    act = model.actuator
+    lim = model.limits
+    margin = lim.fri_margin if fri_margin is None else fri_margin
+    weight = model.total_mass * model.gravity
+    s = np.asarray(s, float)
+    n = len(s)
+    row = path.coords(s)
+    c, c1, c2 = row[:, :18], row[:, 18:36], row[:, 36:54]
+    z = np.zeros((n, 18))
+    pm = _pm()
+    pose = pm(c, z, z)["pose"]
+    tw1 = pm(c, c1, z)["twist"]  # twist per unit s'
+    acc_u = pm(c, z, c1)["accel"]  # acceleration per unit s''
+    acc_x = pm(c, c1, c2)["accel"]  # acceleration per unit s'^2
+    l_s = kin.motion(pose, tw1, z)["length_rate"]
+    la_u = kin.motion(pose, z, acc_u)["length_accel"]
+    la_x = kin.motion(pose, tw1, acc_x)["length_accel"]
+    vmax, amax, fmax = (safety * v for v in (act.velocity_max, act.acceleration_max, act.force_max))
+    blocks_a, blocks_b, blocks_c, labels = [], [], [], []
+
+    def add(a, b, c_, label):
+        blocks_a.append(a); blocks_b.append(b); blocks_c.append(c_)
+        labels.extend([label] * a.shape[1])
+
+    zero12 = np.zeros((n, 12))
+    add(zero12, (l_s / vmax) ** 2, zero12 - 1.0, "velocity")
+    yaw = tw1[:, 5:6] / (safety * lim.hip_yaw_rate_max)
+    add(np.zeros((n, 1)), yaw**2, -np.ones((n, 1)), "hip_yaw_rate")
+    add(la_u / amax, la_x / amax, zero12 - 1.0, "acceleration")
+    add(-la_u / amax, -la_x / amax, zero12 - 1.0, "acceleration")
+    # hip acceleration |G [u, x]| <= A: inscribed polygon in the plane of G's columns
+    g_mat = np.stack([acc_u[:, 0:3], acc_x[:, 0:3]], axis=2)  # (n, 3, 2)
+    r_mat = np.linalg.qr(g_mat, mode="r")  # (n, 2, 2), |G z| = |R z|
+    ang = 2 * np.pi * (np.arange(_HIP_SIDES) + 0.5) / _HIP_SIDES
+    normals = np.stack([np.cos(ang), np.sin(ang)], 1)
+    a_hip = safety * lim.hip_acceleration_max * np.cos(np.pi / _HIP_SIDES)
+    nr = np.einsum("kd,nde->nke", normals, r_mat) / a_hip
+    add(nr[:, :, 0], nr[:, :, 1], -np.ones((n, _HIP_SIDES)), "hip_acceleration")
+    # forces and ground wrenches, affine in (u, x)
+    tau = np.zeros((3, n, 12))  # u, x, gravity
+    wrench = np.zeros((3, n, 6))
+    pos = kin.positions(pose)
+    contacts = st.foot_contacts(model, pos)
+    cop = np.zeros((n, 2, 6))
+    polygons: list = [None] * n
+    for sup in ("foot1", "foot2", "both"):
+        rows = np.flatnonzero(support == sup)
+        if rows.size == 0:
+            continue
+        args = [(z[rows], z[rows]), (z[rows], acc_u[rows]), (tw1[rows], acc_x[rows])]
+        if sup == "both":
+            zero3 = np.zeros((len(rows), 3))
+            out = []
+            for tw, ac in args:
+                tw, ac = tw.copy(), ac.copy()
+                tw[:, 6:], ac[:, 6:] = 0.0, 0.0
+                ds = idm.double_support(pose[rows], tw, ac)
+                t_ = np.einsum("nij,nj->ni", np.linalg.pinv(ds.A), ds.b)
+                w = ds.ground_wrenches(t_)
+                w_sum = sum(st.transport_wrench(w[:, i], contacts.origin[rows, i], zero3) for i in range(2))
+                out.append((t_, w_sum))
+            h = contacts.sole_height[rows].mean(axis=1)
+            cop[rows] = _cop_matrix(np.zeros((len(rows), 3)), h)
+            for r_ in rows:
+                polygons[r_] = st.convex_hull(np.vstack([contacts.polygon[0][r_], contacts.polygon[1][r_]]))
+        else:
+            stance = int(sup[-1])
+            out = []
+            for tw, ac in args:
+                tw, ac = tw.copy(), ac.copy()
+                cols = slice(6 * stance, 6 * stance + 6)
+                tw[:, cols], ac[:, cols] = 0.0, 0.0
+                ss = idm.single_support(pose[rows], tw, ac, stance=stance)
+                out.append((ss.force, ss.ground_wrench))
+            cop[rows] = _cop_matrix(contacts.origin[rows, stance - 1], contacts.sole_height[rows, stance - 1])
+            for i_, r_ in enumerate(rows):
+                polygons[r_] = contacts.polygon[stance - 1][r_]
+        (t_g, w_g), (t_u, w_u), (t_x, w_x) = out
+        tau[0, rows], tau[1, rows], tau[2, rows] = t_u - t_g, t_x - t_g, t_g
+        wrench[0, rows], wrench[1, rows], wrench[2, rows] = w_u - w_g, w_x - w_g, w_g
+    # friction bound (conservative, see the module docstring)
+    visc = act.friction.viscous
+    f_s = static_friction_bound(idm)
+    if x_ref is None:
+        speed = np.abs(l_s).max(axis=1)
+        x_ref = np.where(speed > 1e-12, (act.velocity_max / np.maximum(speed, 1e-12)) ** 2, max_path_speed**2)
+    x0 = np.clip(np.asarray(x_ref, float), 1e-6, max_path_speed**2)[:, None]
+    moving = np.abs(l_s) > 1e-12
+    coef_x = visc * np.abs(l_s) / (2 * np.sqrt(x0))
+    coef_c = f_s + visc * np.abs(l_s) * np.sqrt(x0) / 2
+    pos_side = moving & (l_s > 0)
+    neg_side = moving & (l_s < 0)
+    add(tau[0] / fmax, (tau[1] + pos_side * coef_x) / fmax, (tau[2] + pos_side * coef_c) / fmax - 1.0, "force")
+    add(-tau[0] / fmax, (-tau[1] + neg_side * coef_x) / fmax, (-tau[2] + neg_side * coef_c) / fmax - 1.0, "force")
+    a_w, b_w, c_w, lab_w = _wrench_rows((wrench[0], wrench[1], wrench[2]), cop, polygons, margin, fz_min,
+                                        lim.friction_mu, weight)
+    add(a_w, b_w, c_w, "")
+    labels[-len(lab_w):] = lab_w
+    add(np.zeros((n, 1)), np.full((n, 1), 1.0 / max_path_speed**2), -np.ones((n, 1)), "path_speed")
+    return PathRows(s=s, a=np.hstack(blocks_a), b=np.hstack(blocks_b), c=np.hstack(blocks_c),
+                    labels=np.array(labels), support=np.asarray(support))

@@ -1,0 +1,127 @@
+"""Time laws ``s(t)``: how fast a geometric path is traversed.
+
+A time-optimal parametrization (TOPP-RA) comes as a path-speed profile on a grid of path
+points: ``x_i = s'_i^2`` at each, linear in ``s`` between (constant ``s''``).
+:func:`from_grid` turns it into ``s(t)`` (:class:`PiecewiseLaw`, piecewise quadratic in t).
+
+Its ``s''`` jumps at every switch between accelerating and braking, so the platforms'
+accelerations jump too. :func:`smooth_profile` rounds those corners in the phase plane
+``(s, x)``, where the limits live (every limit is linear in ``(s'', x)`` at a fixed ``s``):
+
+1. erosion: ``x_e(s) = min x`` over ``[s - w, s + w]``, so ``x_e <= x`` and a braking corner
+   at a bottleneck becomes a plateau at the bottleneck's speed;
+2. averaging: ``x~(s) = mean x_e`` over ``[s - w, s + w]``: ``x~ <= x`` everywhere and
+   ``s'' = x~'/2`` is an average of neighbouring path accelerations, i.e. continuous.
+
+The window half-width is ``w = min(window/2, s/2, (S - s)/2)``, so the law still starts and
+ends at rest. It is evaluated on a grid ``refine`` times finer than TOPP-RA's, where the
+remaining steps of ``s''`` are that much smaller than TOPP-RA's switches.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["PiecewiseLaw", "from_grid", "smooth_profile"]
+
+
+class PiecewiseLaw:
+    """``s(t)`` with constant ``s''`` on each interval.
+
+    Parameters
+    ----------
+    t, s, sd
+        (N+1,) knot times [s], path positions and path velocities at the knots.
+    sdd
+        (N,) path acceleration on each interval.
+    """
+
+    def __init__(self, t: np.ndarray, s: np.ndarray, sd: np.ndarray, sdd: np.ndarray) -> None:
+        self.t, self.s, self.sd, self.sdd = (np.asarray(a, float) for a in (t, s, sd, sdd))
+        self.duration = float(self.t[-1])
+        dt = np.diff(self.t)
+        # antiderivative of s at the knots (for SmoothedLaw)
+        inc = self.s[:-1] * dt + self.sd[:-1] * dt**2 / 2 + self.sdd * dt**3 / 6
+        self.integral = np.concatenate([[0.0], np.cumsum(inc)])
+
+    def _locate(self, t: np.ndarray):
+        k = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 2)
+        return k, t - self.t[k]
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(s, s', s'')`` at times ``t``; at rest (s' = s'' = 0) outside ``[0, duration]``."""
+        t = np.asarray(t, float)
+        tc = np.clip(t, 0.0, self.duration)
+        k, dt = self._locate(tc)
+        a = self.sdd[k]
+        s = self.s[k] + self.sd[k] * dt + a * dt**2 / 2
+        sd = self.sd[k] + a * dt
+        outside = (t < 0.0) | (t > self.duration)
+        return s, np.where(outside, 0.0, sd), np.where(outside, 0.0, a)
+
+    def antiderivative(self, t: np.ndarray) -> np.ndarray:
+        """``integral_0^t s`` with ``s = 0`` before 0 and ``s = s_end`` after the end."""
+        t = np.asarray(t, float)
+        tc = np.clip(t, 0.0, self.duration)
+        k, dt = self._locate(tc)
+        f = self.integral[k] + self.s[k] * dt + self.sd[k] * dt**2 / 2 + self.sdd[k] * dt**3 / 6
+        f = f + np.maximum(t - self.duration, 0.0) * self.s[-1]
+        return np.where(t < 0.0, 0.0, f)
+
+    def time_of(self, s_query: np.ndarray) -> np.ndarray:
+        """Times at which the law reaches path positions ``s_query`` (first passage)."""
+        s_query = np.asarray(s_query, float)
+        k = np.clip(np.searchsorted(self.s, s_query, side="right") - 1, 0, len(self.s) - 2)
+        a, v, ds = self.sdd[k], self.sd[k], s_query - self.s[k]
+        # solve a/2 dt^2 + v dt - ds = 0 for the smallest dt >= 0
+        disc = np.sqrt(np.maximum(v * v + 2 * a * ds, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dt = np.where(np.abs(a) > 1e-12, (disc - v) / a, ds / np.where(v > 0, v, np.inf))
+        dt = np.clip(np.nan_to_num(dt), 0.0, np.diff(self.t)[k])
+        return np.where(s_query >= self.s[-1], self.duration, self.t[k] + dt)
+
+
+def from_grid(s: np.ndarray, sd: np.ndarray) -> PiecewiseLaw:
+    """The law of a path-velocity profile on a grid: ``s'`` (N+1,) at path points ``s``
+    (N+1,), constant ``s''`` between (``s'^2`` linear in ``s``, as TOPP-RA's discretisation)."""
+    s, sd = np.asarray(s, float), np.maximum(np.asarray(sd, float), 0.0)
+    ds = np.diff(s)
+    vsum = sd[:-1] + sd[1:]
+    if np.any(vsum <= 0.0):
+        raise ValueError("the path velocity is zero on a whole interval")
+    dt = 2.0 * ds / vsum
+    sdd = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+    return PiecewiseLaw(t, s, sd, sdd)
+
+
+def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4) -> PiecewiseLaw:
+    """The smoothed law of a path-speed profile (see the module docstring).
+
+    Parameters
+    ----------
+    s, sd
+        (N+1,) path points and path speeds (TOPP-RA's output, rest at both ends).
+    window
+        Smoothing width along the path [units of s].
+    refine
+        Grid refinement of the result.
+
+    Returns
+    -------
+    PiecewiseLaw
+        Never faster than the input at any path point.
+    """
+    s, sd = np.asarray(s, float), np.asarray(sd, float)
+    fine = np.concatenate([np.linspace(a, b, refine, endpoint=False) for a, b in zip(s[:-1], s[1:])] + [s[-1:]])
+    x = np.interp(fine, s, sd**2)  # exact: x is linear in s between grid points
+    total = fine[-1]
+    half = np.minimum(0.5 * window, 0.5 * np.minimum(fine - fine[0], total - fine))
+    lo = np.searchsorted(fine, fine - half - 1e-12, side="left")
+    hi = np.searchsorted(fine, fine + half + 1e-12, side="right")
+    eroded = np.array([x[a:b].min() for a, b in zip(lo, hi)])
+    csum = np.concatenate([[0.0], np.cumsum(eroded)])
+    mean = (csum[hi] - csum[lo]) / (hi - lo)
+    mean = np.minimum(mean, x)
+    mean[0], mean[-1] = x[0], x[-1]
+    return from_grid(fine, np.sqrt(np.maximum(mean, 0.0)))

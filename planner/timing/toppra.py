@@ -1,0 +1,260 @@
+"""Time-optimal retiming of an optimized path with TOPP-RA.
+
+The optimizer returns a geometric path together with a timing. Keeping the path and
+re-choosing only the timing ``s(t)`` is a one-dimensional problem: every rate-dependent limit
+is linear in ``(s'', s'^2)`` along the path (:mod:`planner.timing.constraints`), so TOPP-RA
+(reachability analysis, one small LP per grid point) finds the fastest traversal. Position
+limits (lengths, joint ranges, singularity, hip tilt, sole clearance) depend on the path
+alone and stay as the optimizer left them.
+
+Steps of :func:`retime`:
+
+1. grid on the path (``grid_step`` of the path's own clock, plus every phase boundary; a
+   boundary instant is constrained as single support, the optimizer's convention);
+2. the rows at the grid, the viscous-friction tangent at the velocity-limit curve; TOPP-RA
+   (``seidel``, interpolation discretisation applied here, rest to rest);
+3. the rows again with the tangent at the first solution, TOPP-RA again (friction is then
+   bounded tightly where it matters);
+4. the time law: TOPP-RA's piecewise-constant ``s''`` (:class:`PiecewiseLaw`), and a version
+   smoothed in the phase plane (:func:`planner.timing.timelaw.smooth_profile`) whose
+   accelerations have no switching jumps;
+5. dense check at ``rate_hz`` with the numeric model
+   (:func:`planner.optimization.verify.verify`) of the smoothed law, else of TOPP-RA's own;
+   if both fail, the safety factor is lowered and the retiming repeated.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.dynamics import InverseDynamics
+from planner.errors import PlannerError
+from planner.kinematics.robot import RobotKinematics
+from planner.optimization.verify import Verification, verify
+from planner.profiles.segments import RetimedSegment, Segment, Timeline
+from planner.timing.constraints import PathRows, path_rows
+from planner.timing.timelaw import PiecewiseLaw, from_grid, smooth_profile
+
+__all__ = ["RetimeFailed", "Retiming", "retime", "parametrize", "path_grid"]
+
+
+class RetimeFailed(PlannerError):
+    """No retiming of the path passed the dense check (or TOPP-RA found none);
+    ``details`` name the limit, where and when."""
+
+    code = "infeasible"
+
+
+@dataclass
+class Retiming:
+    """Result of :func:`retime`.
+
+    Attributes
+    ----------
+    segment
+        The retimed segment (smoothed law), densely verified.
+    raw
+        The same path under TOPP-RA's own law (piecewise-constant ``s''``), not smoothed.
+    verification
+        Dense check of ``segment``.
+    rows
+        The constraint rows of the last TOPP-RA call.
+    sd
+        (N+1,) path speed at the grid (last call).
+    safety
+        Safety factor of the accepted attempt.
+    original_duration, duration
+        Path's own duration and the retimed one [s].
+    compute_time_s
+        Wall time of the whole retiming [s].
+    attempts
+        TOPP-RA runs with different safety factors.
+    smoothed
+        Whether ``segment`` uses the smoothed law (else TOPP-RA's own law passed the check
+        and the smoothed one did not).
+    """
+
+    segment: RetimedSegment
+    raw: RetimedSegment
+    verification: Verification
+    rows: PathRows
+    sd: np.ndarray
+    safety: float
+    original_duration: float
+    duration: float
+    compute_time_s: float
+    attempts: int
+    smoothed: bool = True
+
+
+def path_grid(path: Segment, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Grid points on a path's own clock (uniform ``step`` plus every phase boundary) and the
+    support label at each; a boundary takes the single-support label of a neighbour."""
+    bounds = np.array([p.t0 for p in path.phases] + [path.duration])
+    n = max(2, int(np.ceil(path.duration / step)))
+    uniform = np.linspace(0.0, path.duration, n + 1)
+    keep = np.min(np.abs(uniform[:, None] - bounds[None, :]), axis=1) > 0.3 * step
+    s = np.unique(np.concatenate([uniform[keep], bounds]))
+    idx = np.minimum(path.phase_index(s), len(path.phases) - 1)
+    support = np.array([path.phases[k].support for k in idx], dtype=object)
+    for k in range(1, len(path.phases)):
+        b = path.phases[k].t0
+        i = int(np.argmin(np.abs(s - b)))
+        pair = [path.phases[k - 1].support, path.phases[k].support]
+        single = [p for p in pair if p != "both"]
+        if single:
+            support[i] = single[0]
+    return s, support.astype(str)
+
+
+#: rows that could only bind beyond these path accelerations / squared speeds are dropped
+#: (the seidel LP fails on rows with tiny coefficients), and these bounds imposed instead
+_U_MAX, _X_MAX = 1e4, 2.5e3
+
+
+def _conditioned(rows: PathRows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows for the LP: coefficients so small that the row cannot bind within
+    ``|u| <= _U_MAX, x <= _X_MAX`` are zeroed, and the two bounds on ``u`` appended."""
+    a, b, c = rows.a.copy(), rows.b.copy(), rows.c.copy()
+    reach = np.abs(a) * _U_MAX + np.abs(b) * _X_MAX
+    idle = (reach + c <= 0.0) | (reach < 1e-9)
+    a[idle], b[idle] = 0.0, 0.0
+    c[idle] = np.minimum(c[idle], -1.0)
+    n = len(a)
+    bound = np.full((n, 1), 1.0 / _U_MAX)
+    a = np.hstack([a, bound, -bound])
+    b = np.hstack([b, np.zeros((n, 2))])
+    c = np.hstack([c, -np.ones((n, 2))])
+    return a, b, c
+
+
+def _toppra_profile(rows: PathRows) -> np.ndarray:
+    """Path speeds (N+1,) of the time-optimal rest-to-rest profile under ``rows``."""
+    import toppra
+    import toppra.algorithm as algo
+    from toppra import constraint
+    from toppra.interpolator import AbstractGeometricPath
+
+    toppra.setup_logging("ERROR")
+    logging.getLogger("toppra").setLevel(logging.ERROR)
+    s = rows.s
+    a, b, c = _conditioned(rows)
+
+    class _Rows(constraint.LinearConstraint):
+        def __init__(self) -> None:
+            super().__init__()
+            self.identical = True
+            self.set_discretization_type(constraint.DiscretizationType.Interpolation)
+
+        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            if len(gridpoints) != len(s) or not np.allclose(gridpoints, s):
+                raise ValueError("grid mismatch")
+            m = a.shape[1]
+            return constraint.canlinear_colloc_to_interpolate(
+                a, b, c, np.eye(m), np.zeros(m), None, None, gridpoints, identical=True)
+
+    class _Interval(AbstractGeometricPath):
+        # the rows carry the path; TOPP-RA only needs its interval here
+        @property
+        def dof(self):
+            return 1
+
+        @property
+        def path_interval(self):
+            return np.array([s[0], s[-1]])
+
+        def __call__(self, path_positions, order=0):
+            return np.zeros((np.size(path_positions), 1))
+
+    inst = algo.TOPPRA([_Rows()], _Interval(), gridpoints=s, solver_wrapper="seidel",
+                       parametrizer="ParametrizeConstAccel")
+    _, sd, _ = inst.compute_parameterization(0.0, 0.0)
+    if sd is None or np.any(~np.isfinite(sd)):
+        raise RetimeFailed("TOPP-RA found no parametrization of the path within the limits",
+                           limit="path", where="toppra")
+    return np.maximum(np.asarray(sd, float), 0.0)
+
+
+def parametrize(kin: RobotKinematics, idm: InverseDynamics, path: Segment, *, safety: float = 0.97,
+                grid_step: float = 0.02, fri_margin: float | None = None,
+                max_path_speed: float = 4.0) -> tuple[PiecewiseLaw, PathRows, np.ndarray]:
+    """TOPP-RA on a path (steps 1-3 of the module docstring): the time law, the rows of the
+    last pass and the grid speeds."""
+    s, support = path_grid(path, grid_step)
+    opts = dict(safety=safety, fri_margin=fri_margin, max_path_speed=max_path_speed)
+    rows = path_rows(kin, idm, path, s, support, **opts)
+    sd = _toppra_profile(rows)
+    rows = path_rows(kin, idm, path, s, support, x_ref=sd**2, **opts)
+    sd = _toppra_profile(rows)
+    return from_grid(s, sd), rows, sd
+
+
+def retime(
+    kin: RobotKinematics,
+    idm: InverseDynamics,
+    path: Segment,
+    *,
+    rate_hz: float = 200.0,
+    safety: float = 0.97,
+    grid_step: float = 0.02,
+    smoothing: float = 0.08,
+    fri_margin: float | None = None,
+    attempts: int = 4,
+    max_path_speed: float = 4.0,
+) -> Retiming:
+    """Shortest timing of a path that passes the dense check (see the module docstring).
+
+    Parameters
+    ----------
+    kin, idm
+        The numeric model.
+    path
+        A segment at rest at both ends whose own time is the path parameter (an
+        :class:`planner.profiles.segments.OptimizedSegment`).
+    rate_hz
+        Rate of the dense check [Hz].
+    safety
+        Initial fraction of the rate, acceleration and force limits imposed; lowered by 4 %
+        after each failed check.
+    grid_step
+        TOPP-RA grid step on the path's clock [s].
+    smoothing
+        Moving-average window of the time law [s] (0: keep TOPP-RA's law).
+    fri_margin
+        FRI margin of the TOPP-RA rows [m] (model's ``fri_margin`` when None); the dense
+        check demands the physical limit (margin 0).
+    attempts
+        Largest number of safety factors tried.
+    max_path_speed
+        Largest ``s'``: at most this many times faster than the path's own timing anywhere
+        (near the path's rest points the platforms barely move, and an unbounded ``s'``
+        there would make the time law jump).
+
+    Raises
+    ------
+    RetimeFailed
+        TOPP-RA found no parametrization, or no attempt passed the dense check.
+    """
+    t_start = time.perf_counter()
+    last = None
+    for k in range(attempts):
+        fac = safety * 0.96**k
+        law, rows, sd = parametrize(kin, idm, path, safety=fac, grid_step=grid_step, fri_margin=fri_margin,
+                                    max_path_speed=max_path_speed)
+        raw = RetimedSegment(path, law)
+        candidates = [RetimedSegment(path, smooth_profile(law.s, law.sd, smoothing))] if smoothing > 0 else []
+        for seg in candidates + [raw]:
+            ver = verify(kin, idm, Timeline([seg], [""]).sample(rate_hz))
+            if ver.ok:
+                return Retiming(segment=seg, raw=raw, verification=ver, rows=rows, sd=sd, safety=fac,
+                                original_duration=path.duration, duration=seg.duration,
+                                compute_time_s=time.perf_counter() - t_start, attempts=k + 1,
+                                smoothed=seg is not raw)
+            last = ver
+    limit, where, t, value, bound = last.first
+    raise RetimeFailed(f"no retiming passed the dense check: {last.violations[0]}", limit=limit,
+                       where=where, time=t, value=value, bound=bound)

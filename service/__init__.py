@@ -1,0 +1,21 @@
+"""The planner as a zenoh service, and the operator's client.
+
+Modules, one job each:
+
+- :mod:`service.config`: service settings and the zenoh session configurations;
+- :mod:`service.protocol`: key expressions, the error schema, plan templates (the id spliced
+  into a cached plan);
+- :mod:`service.cache`: the plan cache (LRU, bounded in entries and bytes);
+- :mod:`service.workers`: the pool of planner processes with a bounded queue and per-request
+  time limits;
+- :mod:`service.server`: the queryables, health, liveliness, logging and shutdown;
+- :mod:`service.client`: a small client for the three queryables;
+- :mod:`service.cli`: ``centaurob serve`` and ``centaurob request``;
+- :mod:`service.testing`: a fake planner for tests of the service mechanics.
+
+See ``docs/service.md``.
+"""
+
+__all__ = ["__version__"]
+
+__version__ = "0.1.0"

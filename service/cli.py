@@ -1,0 +1,225 @@
+"""``centaurob serve`` and ``centaurob request step|gait|health``.
+
+Registered by :mod:`planner.cli` through :func:`add_parser`. Exit codes of ``request``: 0 for
+a plan (or a health report), 1 for an error reply (printed to stderr), 2 for no reply (no
+service, access refused, or nothing within ``--timeout``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from planner.requests import STEP_KINDS
+from service.config import DEFAULT_PLANNER, DEFAULT_PREFIX, ServiceConfig
+
+__all__ = ["add_parser", "write_plan_files", "load_gait_problem"]
+
+
+# ---------------------------------------------------------------------------------- serve
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from service.server import serve
+
+    config = ServiceConfig(
+        prefix=args.prefix, workers=args.workers, queue_size=args.queue, time_limit_s=args.time_limit,
+        model=args.model, zenoh_config=args.config, listen=args.listen, cache_entries=args.cache_entries,
+        shutdown_grace_s=args.grace, log_file=args.log, planner_factory=args.planner,
+    )
+    try:
+        config.validate()
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return serve(config)
+
+
+# -------------------------------------------------------------------------------- request
+def write_plan_files(plan: dict[str, Any], out: Path) -> list[Path]:
+    """Write the offline CLI's files for a plan into ``out``: ``plan.json`` and, when
+    :mod:`planner.profiles` provides its writers, ``actuators.csv``, ``report.md`` and the
+    plots. Returns the files written."""
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        from planner.profiles.output import write_outputs  # the offline CLI's writers
+    except ImportError:
+        path = out / "plan.json"
+        path.write_text(json.dumps(plan), encoding="utf-8")
+        return [path]
+    return [Path(p) for p in write_outputs(plan, out)]
+
+
+def load_gait_problem(path: str) -> dict[str, Any]:
+    """The gait payload of a problem file (``problems/*.toml``; its ``model`` is the
+    service's business and is left out)."""
+    try:
+        from planner.profiles.problem import load_problem
+    except ImportError:
+        load_problem = None
+    if load_problem is not None:
+        _, gait = load_problem(path)
+        return dict(gait)
+    import tomllib
+
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    return {k: data[k] for k in ("rate_hz", "start", "options", "steps", "id") if k in data}
+
+
+def _summary(plan: dict[str, Any]) -> str:
+    t = plan.get("t") or [0.0]
+    req = plan.get("request") or {}
+    what = req.get("kind") or f"gait of {len(req.get('steps', []))} steps"
+    phases = plan.get("phases") or []
+    lines = [f"plan {plan.get('id') or '(no id)'}: {what}, {t[-1]:.2f} s, {len(t)} samples at "
+             f"{plan.get('rate_hz', 0):g} Hz, {len(phases)} phases"
+             + (f" ({', '.join(p.get('name', '?') for p in phases[:8])}{', ...' if len(phases) > 8 else ''})" if phases else "")]
+    solver = plan.get("solver") or {}
+    if solver:
+        lines.append(f"solver {solver.get('name')}: {solver.get('status')}, {solver.get('iterations')} iterations, "
+                     f"{float(solver.get('solve_time_s') or 0):.2f} s")
+    checks = plan.get("checks") or {}
+    if checks:
+        figures = ", ".join(f"{k} {v:.4g}" for k, v in checks.items() if isinstance(v, (int, float)) and not isinstance(v, bool))
+        lines.append(f"checks {'ok' if checks.get('ok') else 'FAILED'}" + (f": {figures}" if figures else ""))
+    return "\n".join(lines)
+
+
+def _print_error(exc: Exception) -> None:
+    from service.client import ServiceError
+
+    if isinstance(exc, ServiceError):
+        print(f"error: {exc.code}: {exc.message}", file=sys.stderr)
+        if exc.details:
+            print(f"details: {json.dumps(exc.details)}", file=sys.stderr)
+    else:
+        print(f"error: {exc}", file=sys.stderr)
+
+
+def _client(args: argparse.Namespace):
+    from service.client import PlannerClient
+
+    password = args.password if args.password is not None else os.environ.get("CENTAUROB_PASSWORD")
+    return PlannerClient(connect=args.connect, config=args.zenoh_config, prefix=args.prefix,
+                         user=args.user, password=password if args.user or password else None)
+
+
+def _run_request(args: argparse.Namespace, call) -> int:
+    from service.client import NoReply, ServiceError
+
+    try:
+        with _client(args) as client:
+            result = call(client)
+    except NoReply as exc:
+        _print_error(exc)
+        return 2
+    except ServiceError as exc:
+        _print_error(exc)
+        return 1
+    if args.json:
+        print(json.dumps(result, indent=1))
+    elif "schema" in result:
+        print(_summary(result))
+    else:
+        print(json.dumps(result, indent=1))
+    out = getattr(args, "out", None)
+    if out and "schema" in result:
+        for path in write_plan_files(result, Path(out)):
+            print(f"wrote {path}")
+    return 0
+
+
+def _step_payload(args: argparse.Namespace) -> dict[str, Any]:
+    req: dict[str, Any] = json.loads(Path(args.request).read_text()) if args.request else {}
+    fields = {"id": args.id, "kind": args.kind, "length": args.length, "angle": args.angle,
+              "duration": args.duration, "hip_height": args.hip_height, "lead_foot": args.lead_foot,
+              "rate_hz": args.rate, "target": json.loads(args.target) if args.target else None}
+    req.update({k: v for k, v in fields.items() if v is not None})
+    options = {"solver": args.solver, "time_limit_s": args.solver_time_limit}
+    if any(v is not None for v in options.values()):
+        req["options"] = {**req.get("options", {}), **{k: v for k, v in options.items() if v is not None}}
+    return req
+
+
+def _cmd_step(args: argparse.Namespace) -> int:
+    payload = _step_payload(args)
+    return _run_request(args, lambda c: c.step(payload, timeout=args.timeout))
+
+
+def _cmd_gait(args: argparse.Namespace) -> int:
+    try:
+        gait = load_gait_problem(args.problem)
+    except (OSError, ValueError) as exc:
+        print(f"error: {args.problem}: {exc}", file=sys.stderr)
+        return 2
+    if args.id:
+        gait["id"] = args.id
+    return _run_request(args, lambda c: c.gait(gait, timeout=args.timeout))
+
+
+def _cmd_health(args: argparse.Namespace) -> int:
+    args.json = True
+    return _run_request(args, lambda c: c.health(timeout=args.timeout))
+
+
+def _client_options(p: argparse.ArgumentParser, timeout: float) -> None:
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="service endpoint (repeatable; default tcp/127.0.0.1:7447)")
+    p.add_argument("--zenoh-config", metavar="F", help="zenoh JSON5 configuration of the client (e.g. credentials)")
+    p.add_argument("--user", help="zenoh user name (user/password authentication)")
+    p.add_argument("--password", help="zenoh password (default $CENTAUROB_PASSWORD)")
+    p.add_argument("--prefix", default=DEFAULT_PREFIX, help=f"key prefix (default {DEFAULT_PREFIX})")
+    p.add_argument("--timeout", type=float, default=timeout, metavar="S", help=f"seconds to wait (default {timeout:g})")
+    p.add_argument("--json", action="store_true", help="print the whole reply as JSON")
+
+
+def add_parser(subparsers: Any) -> None:
+    """Add ``serve`` and ``request`` to the ``centaurob`` command line."""
+    serve = subparsers.add_parser("serve", help="run the planner service on zenoh")
+    serve.add_argument("--config", metavar="F", help="zenoh JSON5 configuration (default: peer on tcp/127.0.0.1:7447)")
+    serve.add_argument("--prefix", default=DEFAULT_PREFIX, help=f"key prefix (default {DEFAULT_PREFIX})")
+    serve.add_argument("--workers", type=int, default=1, metavar="N", help="planner processes (default 1)")
+    serve.add_argument("--model", metavar="F", help="robot model file (default models/centaurob.toml)")
+    serve.add_argument("--listen", action="append", metavar="ENDPOINT",
+                       help="listen endpoint, replacing the configuration's (repeatable)")
+    serve.add_argument("--queue", type=int, default=8, metavar="N", help="requests that may wait for a worker (default 8)")
+    serve.add_argument("--time-limit", type=float, default=300.0, metavar="S",
+                       help="longest solve per request before 'timeout' (default 300)")
+    serve.add_argument("--cache-entries", type=int, default=256, metavar="N", help="plan cache size (0: off; default 256)")
+    serve.add_argument("--grace", type=float, default=30.0, metavar="S",
+                       help="on SIGINT/SIGTERM, how long running solves may finish (default 30)")
+    serve.add_argument("--log", metavar="F", help="append the JSON log lines to F (default stderr)")
+    serve.add_argument("--planner", default=DEFAULT_PLANNER, metavar="MODULE:CALLABLE",
+                       help="planner factory (tests use service.testing:FakePlanner)")
+    serve.set_defaults(func=_cmd_serve)
+
+    request = subparsers.add_parser("request", help="send a request to a running planner service")
+    which = request.add_subparsers(dest="request_kind", required=True)
+    step = which.add_parser("step", help="plan one step")
+    step.add_argument("--kind", required=True, choices=STEP_KINDS)
+    step.add_argument("--length", type=float, help="m (straight, side)")
+    step.add_argument("--angle", type=float, help="rad (turn)")
+    step.add_argument("--duration", type=float, help="s (default: the shortest that meets every limit)")
+    step.add_argument("--hip-height", type=float, help="m")
+    step.add_argument("--lead-foot", type=int, choices=(1, 2))
+    step.add_argument("--rate", type=float, help="Hz of the profiles (default 200)")
+    step.add_argument("--target", metavar="JSON", help='target object, e.g. \'{"hip": {"p": [0.1, 0, 1.05], "q": [0, 0, 0, 1]}}\'')
+    step.add_argument("--solver", choices=("ipopt", "fatrop"))
+    step.add_argument("--solver-time-limit", type=float, metavar="S", help="options.time_limit_s")
+    step.add_argument("--request", metavar="F", help="a JSON step request to start from (flags override it)")
+    step.add_argument("--id", help="request id (echoed)")
+    step.add_argument("--out", metavar="DIR", help="write plan.json, actuators.csv, report.md and plots into DIR")
+    _client_options(step, 300.0)
+    step.set_defaults(func=_cmd_step)
+    gait = which.add_parser("gait", help="plan the steps of a problem file")
+    gait.add_argument("problem", metavar="PROBLEM.toml")
+    gait.add_argument("--id", help="request id (echoed)")
+    gait.add_argument("--out", metavar="DIR", help="write plan.json, actuators.csv, report.md and plots into DIR")
+    _client_options(gait, 900.0)
+    gait.set_defaults(func=_cmd_gait)
+    health = which.add_parser("health", help="the service's health report")
+    _client_options(health, 5.0)
+    health.set_defaults(func=_cmd_health)

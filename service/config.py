@@ -1,0 +1,167 @@
+"""Service settings and zenoh session configurations.
+
+The session defaults follow the contract: peer mode, listening on ``tcp/127.0.0.1:7447``,
+multicast scouting off (so it works on a machine with no network). ``--config FILE`` replaces
+them with a standard zenoh JSON5 configuration (TLS, user/password authentication, access
+control come from zenoh itself); a relative ``transport/auth/usrpwd/dictionary_file`` in it is
+taken relative to the configuration file, so ``service/zenoh-auth.json5`` works from any
+working directory.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "DEFAULT_PREFIX",
+    "DEFAULT_ENDPOINT",
+    "DEFAULT_PLANNER",
+    "ServiceConfig",
+    "server_session_config",
+    "client_session_config",
+]
+
+DEFAULT_PREFIX = "centaurob/planner"
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: ``module:callable`` building the planner in each worker (called with the RobotModel)
+DEFAULT_PLANNER = "planner.api:Planner"
+
+
+@dataclass
+class ServiceConfig:
+    """Settings of one service instance.
+
+    Attributes
+    ----------
+    prefix
+        Key prefix of the queryables and the liveliness token.
+    workers
+        Number of planner processes.
+    queue_size
+        Requests that may wait for a worker; beyond them a request is answered ``busy`` at
+        once (requests identical to one already waiting or running join it and take no slot).
+    time_limit_s
+        Longest a worker may spend on one request [s]; then the request is answered
+        ``timeout`` and the worker replaced.
+    model
+        Robot description file; the shipped model when None.
+    zenoh_config
+        Standard zenoh JSON5 configuration file; the contract's default session when None.
+    listen
+        Endpoints to listen on, overriding the configuration's (None: keep them).
+    cache_entries, cache_mb
+        Bounds of the plan cache (entries, total size in MB); 0 entries disables it.
+    shutdown_grace_s
+        On SIGINT/SIGTERM, how long running solves may finish before they are abandoned
+        (their clients are told) [s].
+    log_file
+        Where the JSON log lines go; stderr when None.
+    planner_factory
+        ``module:callable`` that builds the planner in a worker from the RobotModel: the real
+        :class:`planner.api.Planner` unless a test injects a fake
+        (:mod:`service.testing`).
+    """
+
+    prefix: str = DEFAULT_PREFIX
+    workers: int = 1
+    queue_size: int = 8
+    time_limit_s: float = 300.0
+    model: str | None = None
+    zenoh_config: str | None = None
+    listen: list[str] | None = None
+    cache_entries: int = 256
+    cache_mb: float = 512.0
+    shutdown_grace_s: float = 30.0
+    log_file: str | None = None
+    planner_factory: str = DEFAULT_PLANNER
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the bad setting."""
+        if not self.prefix or self.prefix.startswith("/") or self.prefix.endswith("/") or any(
+            c in self.prefix for c in "*$?#"
+        ):
+            raise ValueError(f"prefix {self.prefix!r}: expected a plain key expression such as {DEFAULT_PREFIX}")
+        if not 1 <= self.workers <= 64:
+            raise ValueError(f"workers: expected 1..64, got {self.workers}")
+        if not 0 <= self.queue_size <= 10_000:
+            raise ValueError(f"queue_size: expected 0..10000, got {self.queue_size}")
+        if not self.time_limit_s > 0:
+            raise ValueError(f"time_limit_s: must be > 0, got {self.time_limit_s}")
+        if self.cache_entries < 0 or self.cache_mb < 0:
+            raise ValueError("cache_entries and cache_mb must be >= 0")
+        if ":" not in self.planner_factory:
+            raise ValueError(f"planner_factory {self.planner_factory!r}: expected 'module:callable'")
+
+
+def _resolve_dictionary_file(conf: Any, base: Path) -> None:
+    try:
+        raw = conf.get_json("transport/auth/usrpwd/dictionary_file")
+    except Exception:  # no such key in this configuration
+        return
+    value = json.loads(raw) if raw else None
+    if isinstance(value, str) and value and not os.path.isabs(value):
+        conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str((base / value).resolve())))
+
+
+def _base_config(path: str | None, mode: str) -> Any:
+    import zenoh
+
+    if path is not None:
+        p = Path(path)
+        if not p.is_file():
+            raise FileNotFoundError(f"zenoh configuration {path}: no such file")
+        conf = zenoh.Config.from_file(str(p))
+        _resolve_dictionary_file(conf, p.resolve().parent)
+        return conf
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return conf
+
+
+def server_session_config(path: str | None = None, listen: list[str] | None = None) -> Any:
+    """The zenoh configuration of the service.
+
+    Parameters
+    ----------
+    path
+        A zenoh JSON5 configuration file, or None for the contract's default session (peer,
+        listening on ``tcp/127.0.0.1:7447``, multicast scouting off).
+    listen
+        Listen endpoints that replace the configuration's.
+    """
+    conf = _base_config(path, "peer")
+    if listen is not None:
+        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    elif path is None:
+        conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_ENDPOINT]))
+    return conf
+
+
+def client_session_config(connect: list[str] | None = None, path: str | None = None,
+                          user: str | None = None, password: str | None = None) -> Any:
+    """The zenoh configuration of a client.
+
+    Parameters
+    ----------
+    connect
+        Endpoints of the service; ``tcp/127.0.0.1:7447`` when None and no file is given.
+    path
+        A zenoh JSON5 configuration file (e.g. ``service/zenoh-operator.json5`` with the
+        operator's credentials); client mode, multicast scouting off when None.
+    user, password
+        Credentials for zenoh user/password authentication (override the file's).
+    """
+    conf = _base_config(path, "client")
+    if connect is not None:
+        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    elif path is None:
+        conf.insert_json5("connect/endpoints", json.dumps([DEFAULT_ENDPOINT]))
+    if user is not None or password is not None:
+        conf.insert_json5("transport/auth/usrpwd", json.dumps({"user": user or "", "password": password or ""}))
+    return conf

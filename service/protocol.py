@@ -1,0 +1,99 @@
+"""What travels over zenoh: key expressions, the error schema, JSON encoding of plans.
+
+A plan is produced once by a worker as a *template*: its JSON with a placeholder where the
+request id goes (the plan's ``id`` and its ``request.id``). :func:`render_plan` splices the id
+of each request into it, so a cached plan answers an identical request (one that differs only
+in its id) without re-encoding megabytes of JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+__all__ = [
+    "ERROR_SCHEMA",
+    "ERROR_CODES",
+    "Keys",
+    "error_payload",
+    "dumps",
+    "make_template",
+    "render_plan",
+    "ID_PLACEHOLDER",
+]
+
+ERROR_SCHEMA = "centaurob.error/1"
+ERROR_CODES = ("invalid_request", "infeasible", "timeout", "busy", "internal")
+
+#: placeholder for the request id inside a plan template (never a valid request id: the
+#: validation rejects control characters)
+ID_PLACEHOLDER = "\x00centaurob-request-id\x00"
+_PLACEHOLDER_JSON = json.dumps(ID_PLACEHOLDER).encode()
+
+
+class Keys:
+    """The key expressions of one service instance under ``prefix``."""
+
+    def __init__(self, prefix: str) -> None:
+        self.prefix = prefix.rstrip("/")
+        self.step = f"{self.prefix}/step"
+        self.gait = f"{self.prefix}/gait"
+        self.health = f"{self.prefix}/health"
+        self.alive_all = f"{self.prefix}/alive/**"
+
+    def alive(self, instance_id: str) -> str:
+        return f"{self.prefix}/alive/{instance_id}"
+
+
+def _jsonable(value: Any) -> Any:
+    """Numpy scalars and arrays to Python, NaN/inf to None, recursively."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if hasattr(value, "tolist"):  # numpy array or scalar
+        return _jsonable(value.tolist())
+    if isinstance(value, (str, int, bool)) or value is None:
+        return value
+    return str(value)
+
+
+def dumps(obj: Any) -> bytes:
+    """Compact JSON bytes; numpy values converted, NaN/inf as null (JSON has neither)."""
+    try:
+        return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+    except (TypeError, ValueError):
+        return json.dumps(_jsonable(obj), separators=(",", ":"), allow_nan=False).encode()
+
+
+def error_payload(code: str, message: str, request_id: str | None = None,
+                  details: dict[str, Any] | None = None) -> bytes:
+    """A ``centaurob.error/1`` object as JSON bytes; an unknown code becomes ``internal``."""
+    if code not in ERROR_CODES:
+        details = {**(details or {}), "original_code": code}
+        code = "internal"
+    return dumps({"schema": ERROR_SCHEMA, "id": request_id, "code": code, "message": message,
+                  "details": details or {}})
+
+
+def make_template(plan: dict[str, Any]) -> bytes:
+    """JSON of a plan with :data:`ID_PLACEHOLDER` as its id and as the first key of its
+    ``request``, ready for :func:`render_plan`."""
+    body = {k: v for k, v in plan.items() if k != "id"}
+    out: dict[str, Any] = {"schema": body.pop("schema", "centaurob.plan/1"), "id": ID_PLACEHOLDER}
+    request = body.get("request")
+    if isinstance(request, dict):
+        body["request"] = {"id": ID_PLACEHOLDER, **{k: v for k, v in request.items() if k != "id"}}
+    out.update(body)
+    return dumps(out)
+
+
+def render_plan(template: bytes, request_id: str | None) -> bytes:
+    """The plan for a request with ``request_id`` (None: no id; ``request`` then has none)."""
+    if request_id is None:
+        template = template.replace(b'{"id":' + _PLACEHOLDER_JSON + b",", b"{", 1)
+        return template.replace(_PLACEHOLDER_JSON, b"null")
+    return template.replace(_PLACEHOLDER_JSON, json.dumps(request_id).encode())

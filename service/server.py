@@ -1,0 +1,335 @@
+"""The planner service: queryables ``<prefix>/step``, ``/gait``, ``/health`` and a liveliness
+token ``<prefix>/alive/<instance-id>``.
+
+zenoh delivers the queries of a queryable on one thread, so each queryable is declared with a
+channel (FIFO) handler and read by its own receiver thread, which only validates, looks in the
+plan cache and hands the work to the :class:`service.workers.WorkerPool`; the answer is sent
+from the runner thread that got it. Identical requests (equal once normalised, ids aside)
+share one solve: a request identical to one waiting or running joins it, and a finished plan
+answers later ones from the cache.
+
+Answers: a plan with encoding ``application/json``, or a ``centaurob.error/1`` object with
+``reply_err``: ``invalid_request`` (the field named, at once), ``busy`` (at once, when the
+queue is full or the service stops), ``timeout``, ``infeasible`` or ``internal`` (the
+planner raised something it should not have, or its process died; the service keeps serving).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from typing import Any
+
+from planner.model import RobotModel, load
+from planner.requests import MAX_PAYLOAD_BYTES, InvalidRequest, normalize_gait, normalize_step
+from service.cache import CachedAnswer, PlanCache, cache_key
+from service.config import ServiceConfig, server_session_config
+from service.logs import JsonLog
+from service.protocol import Keys, dumps, error_payload, render_plan
+from service.workers import Job, Outcome, WorkerPool
+
+__all__ = ["PlannerService", "serve"]
+
+
+@dataclass
+class _Waiter:
+    query: Any
+    request_id: str | None
+    arrived: float
+
+
+@dataclass
+class _Pending:
+    """A job and every query waiting for it."""
+
+    key: str
+    kind: str
+    waiters: list[_Waiter] = field(default_factory=list)
+
+
+def _id_and_kind(raw: bytes) -> tuple[str | None, str]:
+    """The id and kind of a payload that failed validation, where they can be read (for the
+    error's id and the log line)."""
+    if len(raw) > MAX_PAYLOAD_BYTES:
+        return None, "?"
+    try:
+        obj = json.loads(raw)
+    except (ValueError, RecursionError):
+        return None, "?"
+    if not isinstance(obj, dict):
+        return None, "?"
+    rid, kind = obj.get("id"), obj.get("kind")
+    rid = rid if isinstance(rid, str) and len(rid) <= 256 and rid.isprintable() else None
+    kind = kind if isinstance(kind, str) and len(kind) <= 16 and kind.isprintable() else "?"
+    return rid, kind
+
+
+class PlannerService:
+    """One service instance.
+
+    Parameters
+    ----------
+    config
+        Settings (prefix, workers, queue, time limit, zenoh configuration, ...).
+    log
+        Log writer; one is made from ``config.log_file`` when None.
+    """
+
+    def __init__(self, config: ServiceConfig, log: JsonLog | None = None) -> None:
+        config.validate()
+        self.config = config
+        self.log = log or JsonLog(config.log_file)
+        self.model: RobotModel = load(config.model)
+        self.keys = Keys(config.prefix)
+        self.instance_id = uuid.uuid4().hex[:12]
+        self.cache = PlanCache(config.cache_entries, int(config.cache_mb * (1 << 20)))
+        self.pool = WorkerPool(config.workers, config.queue_size, config.time_limit_s, config.model,
+                               config.planner_factory, self.log)
+        self.state = "starting"
+        self.served = 0
+        self.errors = 0
+        self.started_at = time.monotonic()
+        self._lock = threading.Lock()
+        self._pending: dict[str, _Pending] = {}
+        self._session: Any = None
+        self._queryables: dict[str, Any] = {}
+        self._threads: list[threading.Thread] = []
+        self._token: Any = None
+        self._stopped = threading.Event()
+
+    # ------------------------------------------------------------------ life cycle
+    def start(self) -> None:
+        """Start the workers, open the session, declare the queryables; the liveliness token
+        follows once every worker has built its planner."""
+        import zenoh
+
+        zenoh.init_log_from_env_or("error")
+        self.pool.start()
+        self._session = zenoh.open(server_session_config(self.config.zenoh_config, self.config.listen))
+        for name, key in (("step", self.keys.step), ("gait", self.keys.gait), ("health", self.keys.health)):
+            queryable = self._session.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
+            self._queryables[name] = queryable
+            thread = threading.Thread(target=self._receive, args=(name, queryable.handler),
+                                      name=f"receive-{name}", daemon=True)
+            thread.start()
+            self._threads.append(thread)
+        self.log.event("start", instance=self.instance_id, prefix=self.keys.prefix, workers=self.config.workers,
+                       queue_size=self.config.queue_size, time_limit_s=self.config.time_limit_s,
+                       model=self.model.name, planner=self.config.planner_factory)
+        threading.Thread(target=self._become_ready, name="ready", daemon=True).start()
+
+    def _become_ready(self) -> None:
+        while not self.pool.wait_ready(1.0):
+            if self.state == "stopping":
+                return
+        with self._lock:
+            if self.state != "starting":
+                return
+            self._token = self._session.liveliness().declare_token(self.keys.alive(self.instance_id))
+            self.state = "ok"
+        self.log.event("ready", instance=self.instance_id, setup_s=round(time.monotonic() - self.started_at, 3),
+                       **({"failures": self.pool.failures} if self.pool.failures else {}))
+
+    def stop(self) -> None:
+        """Graceful stop: withdraw the liveliness token, answer waiting requests ``busy``, let
+        running ones finish (at most ``shutdown_grace_s``, then tell them ``busy``), close."""
+        with self._lock:
+            if self.state == "stopping":
+                return
+            self.state = "stopping"
+            token, self._token = self._token, None
+        self.log.event("stop", instance=self.instance_id, in_flight=self.pool.in_flight, queued=self.pool.queued)
+        if token is not None:
+            token.undeclare()
+        self.pool.stop(self.config.shutdown_grace_s)
+        for queryable in self._queryables.values():
+            queryable.undeclare()
+        for thread in self._threads:
+            thread.join(5.0)
+        self._session.close()
+        self.log.event("stopped", instance=self.instance_id, served=self.served, errors=self.errors)
+        self._stopped.set()
+
+    # ------------------------------------------------------------------ queries
+    def _receive(self, name: str, handler: Any) -> None:
+        while True:
+            try:
+                query = handler.recv()
+            except Exception:  # the channel closed: the queryable was undeclared
+                return
+            try:
+                if name == "health":
+                    self._reply(query, self.keys.health, dumps(self.health()))
+                else:
+                    self._handle(name, query)
+            except Exception as exc:  # never let one query stop the receiver
+                self.log.event("error", where=f"receive-{name}", error=f"{type(exc).__name__}: {exc}")
+                self._reply_error(query, "internal", f"service error: {type(exc).__name__}: {exc}", None)
+
+    def _handle(self, op: str, query: Any) -> None:
+        arrived = time.monotonic()
+        payload = query.payload
+        raw = payload.to_bytes() if payload is not None else b""
+        try:
+            if not raw:
+                raise InvalidRequest("payload", f"empty: expected a JSON {'step request' if op == 'step' else 'gait'}")
+            request = normalize_step(raw, self.model) if op == "step" else normalize_gait(raw, self.model)
+        except InvalidRequest as exc:
+            rid, kind = _id_and_kind(raw)
+            self._finish(query, rid, kind if op == "step" else "gait", arrived, None,
+                         Outcome(False, code=exc.code, message=exc.message, details=exc.details))
+            return
+        rid = request.pop("id", None)
+        kind = request["kind"] if op == "step" else "gait"
+        waiter = _Waiter(query, rid, arrived)
+        if self.state == "stopping":
+            self._finish(query, rid, kind, arrived, None, Outcome(False, code="busy", message="the service is shutting down",
+                                                                  details={"reason": "shutdown"}))
+            return
+        key = cache_key(op, request)
+        cached = self.cache.get(key)
+        if cached is not None:
+            self._answer_cached(waiter, kind, cached)
+            return
+        with self._lock:
+            pending = self._pending.get(key)
+            if pending is not None:  # the same request is being planned: wait for it
+                pending.waiters.append(waiter)
+                return
+            pending = _Pending(key, kind, [waiter])
+            job = Job(op, request, self._job_done, context=pending)
+            if not self.pool.submit(job):
+                outcome = Outcome(False, code="busy", details={"queue_size": self.config.queue_size,
+                                                               "in_flight": self.pool.in_flight},
+                                  message=f"all {self.config.workers} workers are busy and the queue "
+                                          f"({self.config.queue_size}) is full; try again later")
+            else:
+                self._pending[key] = pending
+                return
+        self._finish(query, rid, kind, arrived, None, outcome)
+
+    def _job_done(self, job: Job, outcome: Outcome) -> None:
+        pending: _Pending = job.context
+        if outcome.cacheable:
+            self.cache.put(pending.key, CachedAnswer(outcome.ok, outcome.template, outcome.code, outcome.message,
+                                                     outcome.details))
+        with self._lock:
+            self._pending.pop(pending.key, None)
+            waiters = list(pending.waiters)
+        queue_s = None if job.started is None else job.started - job.submitted
+        for n, w in enumerate(waiters):
+            self._finish(w.query, w.request_id, pending.kind, w.arrived, queue_s, outcome, shared=n > 0)
+
+    def _answer_cached(self, waiter: _Waiter, kind: str, cached: CachedAnswer) -> None:
+        outcome = Outcome(cached.ok, template=cached.template, code=cached.code, message=cached.message,
+                          details=dict(cached.details or {}))
+        self._finish(waiter.query, waiter.request_id, kind, waiter.arrived, None, outcome, cached=True)
+
+    def _finish(self, query: Any, rid: str | None, kind: str, arrived: float, queue_s: float | None,
+                outcome: Outcome, cached: bool = False, shared: bool = False) -> None:
+        """Send the answer and write the request's log line."""
+        key_expr = self.keys.prefix + ("/gait" if kind == "gait" else "/step")
+        if outcome.ok:
+            self._reply(query, key_expr, render_plan(outcome.template, rid))
+        else:
+            self._reply_error(query, outcome.code, outcome.message, rid, outcome.details)
+        with self._lock:
+            if outcome.ok:
+                self.served += 1
+            else:
+                self.errors += 1
+        fields: dict[str, Any] = {"id": rid, "kind": kind, "status": "ok" if outcome.ok else outcome.code,
+                                  "solve_s": None if outcome.solve_s is None or cached else round(outcome.solve_s, 4),
+                                  "total_s": round(time.monotonic() - arrived, 4), "cached": cached}
+        if queue_s is not None:
+            fields["queue_s"] = round(queue_s, 4)
+        if shared:
+            fields["shared"] = True
+        if not outcome.ok:
+            fields["message"] = outcome.message
+            if outcome.details.get("field"):
+                fields["field"] = outcome.details["field"]
+        self.log.event("request", **fields)
+
+    def _reply(self, query: Any, key_expr: str, body: bytes) -> None:
+        import zenoh
+
+        try:
+            query.reply(key_expr, body, encoding=zenoh.Encoding.APPLICATION_JSON)
+        except Exception as exc:  # the client went away
+            self.log.event("reply_failed", error=f"{type(exc).__name__}: {exc}")
+        finally:
+            query.drop()
+
+    def _reply_error(self, query: Any, code: str, message: str, rid: str | None,
+                     details: dict[str, Any] | None = None) -> None:
+        import zenoh
+
+        try:
+            query.reply_err(error_payload(code, message, rid, details), encoding=zenoh.Encoding.APPLICATION_JSON)
+        except Exception as exc:
+            self.log.event("reply_failed", error=f"{type(exc).__name__}: {exc}")
+        finally:
+            query.drop()
+
+    # ------------------------------------------------------------------ health
+    def health(self) -> dict[str, Any]:
+        """``{"status", "version", "model", "uptime_s", "in_flight", "queued", "served",
+        "errors"}`` plus ``instance``, ``workers`` and ``cache`` figures.
+
+        ``status``: ``starting`` (workers still building their planners), ``ok``, ``busy``
+        (a new request would be refused), ``degraded`` (a worker could not build its
+        planner; every request gets ``internal``), ``stopping``.
+        """
+        from planner import __version__
+
+        state = self.state
+        if state == "ok" and self.pool.failures:
+            state = "degraded"
+        elif state == "ok" and self.pool.full:
+            state = "busy"
+        out: dict[str, Any] = {
+            "status": state,
+            "version": __version__,
+            "model": {"name": self.model.name, "sha256": self.model.sha256},
+            "uptime_s": round(time.monotonic() - self.started_at, 3),
+            "in_flight": self.pool.in_flight,
+            "queued": self.pool.queued,
+            "served": self.served,
+            "errors": self.errors,
+            "instance": self.instance_id,
+            "workers": {"total": self.pool.size, "ready": self.pool.ready, "replaced": self.pool.replaced},
+            "cache": {"entries": len(self.cache), "hits": self.cache.hits, "bytes": self.cache.nbytes},
+        }
+        if self.pool.failures:
+            out["failures"] = self.pool.failures
+        return out
+
+
+def serve(config: ServiceConfig) -> int:
+    """Run a service until SIGINT or SIGTERM (a second one stops at once); returns 0."""
+    service = PlannerService(config)
+    stop = threading.Event()
+    hits = [0]
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        hits[0] += 1
+        if hits[0] > 1:
+            service.pool.abandon.set()  # second signal: do not wait for running solves
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        service.start()
+        while not stop.wait(0.5):
+            pass
+        service.stop()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        service.log.close()
+    return 0

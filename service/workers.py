@@ -1,0 +1,393 @@
+"""A pool of planner processes behind a bounded queue.
+
+The solver holds the GIL for seconds, so each worker is a process (``spawn``: the service
+process runs a zenoh runtime, which must not be forked) that builds its planner once at
+start-up and then answers one request at a time over a pipe. In the service process, one
+*runner* thread per worker takes jobs from the shared queue, sends them, and waits for the
+answer at most ``time_limit_s``: past it the request is answered ``timeout`` and the worker
+is killed and replaced; a worker that dies gets ``internal`` for its request and is replaced.
+
+Admission is bounded: at most ``workers + queue_size`` jobs are admitted (running or
+waiting); :meth:`WorkerPool.submit` refuses the rest at once and the caller answers ``busy``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import multiprocessing as mp
+import os
+import queue
+import signal
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from service.logs import JsonLog
+
+__all__ = ["Job", "Outcome", "WorkerPool", "worker_main", "load_factory"]
+
+
+@dataclass
+class Outcome:
+    """How a job ended.
+
+    ``ok`` with a plan ``template`` (JSON bytes, see :func:`service.protocol.make_template`),
+    or an error ``code`` (contract codes) with ``message`` and ``details``. ``solve_s`` is the
+    time the worker spent on it [s]; ``cacheable`` says whether the answer depends only on the
+    request (a plan, ``infeasible``, ``invalid_request``).
+    """
+
+    ok: bool
+    template: bytes = b""
+    code: str = ""
+    message: str = ""
+    details: dict[str, Any] = field(default_factory=dict)
+    solve_s: float | None = None
+    worker: int | None = None
+
+    @property
+    def cacheable(self) -> bool:
+        return self.ok or self.code in ("infeasible", "invalid_request")
+
+
+@dataclass
+class Job:
+    """A normalised request (without id) for ``op`` (``step`` or ``gait``)."""
+
+    op: str
+    request: dict[str, Any]
+    on_done: Callable[[Job, Outcome], None]
+    submitted: float = field(default_factory=time.monotonic)
+    started: float | None = None
+    context: Any = None  #: the caller's (the service keeps the waiting queries here)
+
+
+def load_factory(spec: str) -> Callable[[Any], Any]:
+    """The callable named by ``module:attribute``."""
+    module, _, attr = spec.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _die_with_parent() -> None:
+    """Linux: ask the kernel to kill this process when its parent dies."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def worker_main(conn: Any, model_path: str | None, factory_spec: str) -> None:
+    """Body of a worker process: build the planner, then answer ``(seq, op, request)``
+    messages with ``(seq, "ok", template, solve_s)`` or ``(seq, "error", code, message,
+    details, solve_s)`` until it receives None or the pipe closes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service process decides when to stop
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from planner.errors import PlannerError
+    from planner.model import load
+    from service.protocol import ERROR_CODES, _jsonable, make_template
+
+    t0 = time.perf_counter()
+    planner: Any = None
+    failure = ""
+    try:
+        model = load(model_path)
+        planner = load_factory(factory_spec)(model)
+    except Exception as exc:  # the worker stays up and answers 'internal' with the reason
+        failure = f"the planner could not be built ({factory_spec}): {type(exc).__name__}: {exc}"
+    conn.send(("ready", os.getpid(), time.perf_counter() - t0, failure))
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        seq, op, request = msg
+        t = time.perf_counter()
+        try:
+            if planner is None:
+                raise RuntimeError(failure)
+            plan = planner.plan_step(request) if op == "step" else planner.plan_gait(request)
+            checks = plan.get("checks") if isinstance(plan, dict) else None
+            if not isinstance(plan, dict) or plan.get("status", "ok") != "ok":
+                raise RuntimeError(f"the planner returned no plan with status 'ok' ({type(plan).__name__})")
+            if isinstance(checks, dict) and checks.get("ok") is False:
+                reply: tuple = (seq, "error", "infeasible", "the plan fails its own checks",
+                                {"limit": "checks", "checks": _jsonable(checks)}, time.perf_counter() - t)
+            else:
+                reply = (seq, "ok", make_template(plan), time.perf_counter() - t)
+        except PlannerError as exc:
+            code = exc.code if exc.code in ERROR_CODES else "internal"
+            reply = (seq, "error", code, exc.message, _jsonable(exc.details), time.perf_counter() - t)
+        except Exception as exc:
+            tb = traceback.extract_tb(exc.__traceback__)
+            where = f"{tb[-1].filename}:{tb[-1].lineno}" if tb else ""
+            reply = (seq, "error", "internal", f"{type(exc).__name__}: {exc}",
+                     {"exception": type(exc).__name__, "where": where}, time.perf_counter() - t)
+        try:
+            conn.send(reply)
+        except (BrokenPipeError, OSError):
+            return
+
+
+_STOP = object()
+
+
+class _Slot:
+    """One worker process and the runner thread that feeds it."""
+
+    def __init__(self, pool: WorkerPool, index: int) -> None:
+        self.pool = pool
+        self.index = index
+        self.proc: Any = None
+        self.conn: Any = None
+        self.ready = False
+        self.failure = ""
+        self.job: Job | None = None
+        self.seq = 0
+        self.thread = threading.Thread(target=self._run, name=f"planner-runner-{index}", daemon=True)
+
+    # ---- process life
+    def _spawn(self) -> None:
+        ctx = self.pool.ctx
+        parent, child = ctx.Pipe(duplex=True)
+        self.proc = ctx.Process(target=worker_main, args=(child, self.pool.model_path, self.pool.factory),
+                                name=f"planner-worker-{self.index}", daemon=True)
+        self.proc.start()
+        child.close()
+        self.conn = parent
+        self.ready = False
+
+    def _await_ready(self) -> bool:
+        """Wait for the worker's start-up message; False if the pool is stopping."""
+        while not self.pool.stopping:
+            try:
+                if self.conn.poll(0.2):
+                    _, pid, setup_s, failure = self.conn.recv()
+                    self.ready, self.failure = True, failure
+                    self.pool.log.event("worker", worker=self.index, pid=pid, state="ready",
+                                        setup_s=round(setup_s, 3), **({"failure": failure} if failure else {}))
+                    return True
+            except (EOFError, OSError):
+                pass
+            if not self.proc.is_alive() and not self.conn.poll(0):
+                self.pool.log.event("worker", worker=self.index, state="died at start-up",
+                                    exitcode=self.proc.exitcode)
+                time.sleep(1.0)  # do not spin if it can never start
+                self._spawn()
+        return False
+
+    def _kill(self) -> None:
+        self.ready = False
+        if self.proc is not None and self.proc.is_alive():
+            self.proc.kill()
+        if self.proc is not None:
+            self.proc.join(5.0)
+        if self.conn is not None:
+            self.conn.close()
+
+    def _replace(self, reason: str) -> None:
+        pid = self.proc.pid if self.proc is not None else None
+        self._kill()
+        self.pool.log.event("worker", worker=self.index, pid=pid, state="replaced", reason=reason)
+        self.pool.replaced += 1
+        if not self.pool.stopping:
+            self._spawn()
+            self._await_ready()
+
+    def stop(self) -> None:
+        """Ask the worker process to exit, kill it if it does not."""
+        if self.proc is None:
+            return
+        try:
+            self.conn.send(None)
+        except (OSError, ValueError):
+            pass
+        self.proc.join(2.0)
+        self._kill()
+
+    # ---- runner thread
+    def _run(self) -> None:
+        self._spawn()
+        if not self._await_ready():
+            return
+        while True:
+            job = self.pool._queue.get()
+            if job is _STOP:
+                return
+            self.job = job
+            try:
+                outcome = self._execute(job)
+            except Exception as exc:  # a bug here must not lose the request
+                outcome = Outcome(False, code="internal", message=f"service error: {type(exc).__name__}: {exc}")
+            self.job = None
+            self.pool._finished(job, outcome)
+            if self.pool.stopping and not self.ready:
+                return
+
+    def _execute(self, job: Job) -> Outcome:
+        job.started = time.monotonic()
+        self.seq += 1
+        pid = self.proc.pid
+        try:
+            self.conn.send((self.seq, job.op, job.request))
+        except (OSError, ValueError):
+            self._replace("pipe broken")
+            return Outcome(False, code="internal", message="the worker process was gone; try again", worker=pid)
+        deadline = job.started + self.pool.time_limit_s
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                self._replace("time limit")
+                return Outcome(False, code="timeout", worker=pid, solve_s=time.monotonic() - job.started,
+                               message=f"no plan within the service's time limit of {self.pool.time_limit_s:g} s",
+                               details={"time_limit_s": self.pool.time_limit_s})
+            if self.pool.abandon.is_set():
+                self._replace("shutdown")
+                return Outcome(False, code="busy", worker=pid, message="the service is shutting down; the solve was abandoned",
+                               details={"reason": "shutdown"})
+            try:
+                if self.conn.poll(min(remaining, 0.25)):
+                    msg = self.conn.recv()
+                    break
+            except (EOFError, OSError):
+                msg = None
+                break
+            if not self.proc.is_alive() and not self.conn.poll(0):
+                msg = None
+                break
+        if msg is None or msg[0] != self.seq:
+            self.proc.join(1.0)
+            code = self.proc.exitcode
+            self._replace(f"died (exit code {code})")
+            return Outcome(False, code="internal", worker=pid, solve_s=time.monotonic() - job.started,
+                           message=f"the planner process died while planning (exit code {code}); it was replaced",
+                           details={"exitcode": code})
+        if msg[1] == "ok":
+            return Outcome(True, template=msg[2], solve_s=msg[3], worker=pid)
+        _, _, code, message, details, solve_s = msg
+        return Outcome(False, code=code, message=message, details=details, solve_s=solve_s, worker=pid)
+
+
+class WorkerPool:
+    """N planner processes fed from one bounded queue.
+
+    Parameters
+    ----------
+    size
+        Number of worker processes.
+    queue_size
+        Jobs that may wait beyond those running.
+    time_limit_s
+        Longest time a worker may spend on one job [s].
+    model_path
+        Robot description each worker loads (None: the shipped model).
+    factory
+        ``module:callable`` building the planner from the model in each worker.
+    log
+        Where lifecycle events go.
+    """
+
+    def __init__(self, size: int, queue_size: int, time_limit_s: float, model_path: str | None,
+                 factory: str, log: JsonLog) -> None:
+        self.size = size
+        self.queue_size = queue_size
+        self.time_limit_s = time_limit_s
+        self.model_path = model_path
+        self.factory = factory
+        self.log = log
+        self.ctx = mp.get_context("spawn")
+        self._queue: queue.Queue[Any] = queue.Queue()
+        self._lock = threading.Lock()
+        self._admitted = 0
+        self.stopping = False
+        self.abandon = threading.Event()
+        self.replaced = 0
+        self.slots = [_Slot(self, i) for i in range(size)]
+
+    def start(self) -> None:
+        """Start the worker processes (they build their planners in the background)."""
+        for slot in self.slots:
+            slot.thread.start()
+
+    @property
+    def ready(self) -> int:
+        """Workers that have built their planner."""
+        return sum(s.ready for s in self.slots)
+
+    @property
+    def failures(self) -> list[str]:
+        """Why workers could not build their planner (empty when all could)."""
+        return sorted({s.failure for s in self.slots if s.ready and s.failure})
+
+    @property
+    def in_flight(self) -> int:
+        return sum(s.job is not None for s in self.slots)
+
+    @property
+    def queued(self) -> int:
+        return self._queue.qsize()
+
+    @property
+    def full(self) -> bool:
+        return self._admitted >= self.size + self.queue_size
+
+    def wait_ready(self, timeout: float) -> bool:
+        """Wait until every worker is ready; False on timeout."""
+        end = time.monotonic() + timeout
+        while self.ready < self.size:
+            if time.monotonic() > end or self.stopping:
+                return False
+            time.sleep(0.05)
+        return True
+
+    def submit(self, job: Job) -> bool:
+        """Admit a job; False (not admitted) when full or stopping."""
+        with self._lock:
+            if self.stopping or self.full:
+                return False
+            self._admitted += 1
+        self._queue.put(job)
+        return True
+
+    def _finished(self, job: Job, outcome: Outcome) -> None:
+        with self._lock:
+            self._admitted -= 1
+        try:
+            job.on_done(job, outcome)
+        except Exception as exc:  # the caller's bug must not stop the runner
+            self.log.event("error", where="on_done", error=f"{type(exc).__name__}: {exc}")
+
+    def stop(self, grace_s: float) -> None:
+        """Refuse new jobs, answer the waiting ones ``busy``, let running ones finish for up to
+        ``grace_s`` (then abandon them: ``busy``), and end the processes."""
+        with self._lock:
+            self.stopping = True
+        while True:
+            try:
+                job = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if job is not _STOP:
+                self._finished(job, Outcome(False, code="busy", message="the service is shutting down",
+                                            details={"reason": "shutdown"}))
+        for _ in self.slots:
+            self._queue.put(_STOP)
+        end = time.monotonic() + grace_s
+        for slot in self.slots:
+            slot.thread.join(max(0.0, end - time.monotonic()))
+        self.abandon.set()
+        for slot in self.slots:
+            slot.thread.join(10.0)
+        for slot in self.slots:
+            slot.stop()

@@ -212,7 +212,8 @@ def sweep_hip_ellipse(
         for r, s in designs:
             b = s * ell.b
             a = r * b
-            variant = with_hip_ellipse(model, a, b)
+            reference = math.isclose(r, ell.ratio) and math.isclose(s, 1.0)
+            variant = model if reference else with_hip_ellipse(model, a, b)  # the file's joints as they are
             sampler = LegSampler(variant, leg_id, compiled=compiled)
             ws = search_workspace(variant, ranges, leg_id, sampler=sampler, refine=False,
                                   progress=False)
@@ -223,7 +224,7 @@ def sweep_hip_ellipse(
                 kappa_min=float(finite.min()) if len(finite) else math.nan,
                 kappa_max=float(finite.max()) if len(finite) else math.nan,
                 agile_volume=ws.volume("agile"), samples=len(cond.kappa),
-                reference=math.isclose(r, ell.ratio) and math.isclose(s, 1.0)))
+                reference=reference))
             bar.advance()
     return DesignSweep(ellipse=ell, points=tuple(out), ranges=ranges,
                        seconds=time.perf_counter() - start)

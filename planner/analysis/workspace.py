@@ -94,13 +94,14 @@ class SearchRanges:
         return cls(**values)
 
     def grid(self) -> CylinderGrid:
-        """The cylindrical grid of these ranges."""
-        nz = int(round((self.z_max - self.z_min) / self.step)) + 1
-        nr = int(math.floor(self.rho_max / self.step + 1e-9)) + 1
-        nphi = max(int(round(2.0 * math.pi / self.phi_step)), 1)
+        """The cylindrical grid of these ranges: both ends of every range are nodes, and the
+        spacing is ``step`` (``phi_step``) or the next finer one that divides the range."""
+        nz = math.ceil((self.z_max - self.z_min) / self.step - 1e-9) + 1
+        nr = math.ceil(self.rho_max / self.step - 1e-9) + 1
+        nphi = max(math.ceil(2.0 * math.pi / self.phi_step - 1e-9), 1)
         return CylinderGrid(
             z=np.linspace(self.z_min, self.z_max, nz),
-            rho=self.step * np.arange(nr),
+            rho=np.linspace(0.0, self.rho_max, nr),
             phi=2.0 * math.pi * np.arange(nphi) / nphi,
         )
 
@@ -383,7 +384,8 @@ def search_workspace(
                    standing_tilted=standing_tilted)
     if refine:
         for which, quats in (("constant", IDENTITY[None]), ("agile", tilts.quaternions)):
-            p_in, p_out, axes = _extreme_edges(grid, ws.mask(which), ranges.step)
+            spacing = max(np.diff(grid.z).max(initial=0.0), np.diff(grid.rho).max(initial=0.0))
+            p_in, p_out, axes = _extreme_edges(grid, ws.mask(which), spacing)
             lo, hi = _bisect(sampler, p_in, p_out, quats, ranges.refine_tol)
             ws.edges[which] = BoundaryEdges(inside=lo, outside=hi, axis=axes)
     ws.evaluations = sampler.evaluations - ev0

@@ -114,7 +114,7 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in pairs:
         if key in out:
-            raise InvalidRequest(key, "appears twice in the same object")
+            raise InvalidRequest(_key_name(key), "appears twice in the same object")
         out[key] = value
     return out
 
@@ -223,12 +223,19 @@ def _string(value: Any, field: str, max_len: int) -> str:
     return value
 
 
+def _key_name(key: Any) -> str:
+    """A key as it appears in a field path: quoted when empty or not a plain name."""
+    key = str(key)
+    plain = key and len(key) <= 64 and all(c.isalnum() or c in "_-" for c in key)
+    return key if plain else json.dumps(key[:64])
+
+
 def _object(value: Any, field: str, allowed: tuple[str, ...] | frozenset[str]) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise InvalidRequest(field, f"expected an object, got {_json_type(value)}")
     for key in value:
         if key not in allowed:
-            name = f"{field}.{key}" if field else str(key)
+            name = f"{field}.{_key_name(key)}" if field else _key_name(key)
             raise InvalidRequest(name, f"unknown field (expected one of {sorted(allowed)})")
     return value
 
@@ -428,7 +435,7 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
     f: Callable[[str], str] = lambda name: f"{prefix}{name}"
     for key in obj:
         if key not in _ALL_FIELDS:
-            raise InvalidRequest(f(str(key)), f"unknown field (expected one of {sorted(_ALL_FIELDS)})")
+            raise InvalidRequest(f(_key_name(key)), f"unknown field (expected one of {sorted(_ALL_FIELDS)})")
     if "kind" not in obj or obj["kind"] is None:
         raise InvalidRequest(f("kind"), f"missing (one of {list(STEP_KINDS)})")
     kind = obj["kind"]

@@ -13,18 +13,28 @@ except:
   reply, for memory tests).
 
 ``CENTAUROB_FAKE_SETUP_S`` delays the start-up (to observe the ``starting`` state).
+:class:`EchoPlanner` answers every request with a fake plan at once (for fuzzing the
+service's input handling). :class:`ServiceProcess` runs ``centaurob serve`` in a subprocess on
+a free loopback port, for tests and benchmarks.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import signal
+import socket
+import subprocess
+import sys
 import time
+import uuid
+from pathlib import Path
 from typing import Any
 
 from planner.errors import PlannerError
 from planner.model import RobotModel
 
-__all__ = ["FakePlanner", "FakeInfeasible"]
+__all__ = ["FakePlanner", "FakeInfeasible", "EchoPlanner", "ServiceProcess", "free_port"]
 
 
 class FakeInfeasible(PlannerError):
@@ -76,3 +86,123 @@ class FakePlanner:
         """A fake plan covering every step (one second each)."""
         self.calls += 1
         return self._plan({**gait}, float(len(gait["steps"])))
+
+
+class EchoPlanner(FakePlanner):
+    """Answers every request with a fake plan at once."""
+
+    def plan_step(self, request: dict[str, Any]) -> dict[str, Any]:
+        self.calls += 1
+        return self._plan(request, 0.1)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _rss_kb(pid: int) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+def _children(pid: int) -> list[int]:
+    out: list[int] = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            pass
+    return out
+
+
+class ServiceProcess:
+    """``centaurob serve`` in a subprocess, listening on a free loopback port.
+
+    Parameters
+    ----------
+    args
+        Further ``serve`` arguments (``--workers``, ``--planner``, ``--config`` ...).
+    port
+        Port to listen on (a free one when None); not used when ``listen=False`` (the
+        arguments, e.g. a ``--config`` file, then say where to listen).
+    prefix
+        Key prefix (a unique one when None, so services never answer each other's tests).
+    log
+        File for the service's JSON log lines.
+    env
+        Extra environment variables.
+    """
+
+    def __init__(self, *args: str, port: int | None = None, prefix: str | None = None,
+                 log: str | Path | None = None, env: dict[str, str] | None = None, listen: bool = True) -> None:
+        self.port = port or free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.prefix = prefix or f"test/{uuid.uuid4().hex[:8]}/planner"
+        self.log = Path(log) if log is not None else None
+        cmd = [sys.executable, "-m", "service", "serve", "--prefix", self.prefix, *args]
+        if listen:
+            cmd += ["--listen", self.endpoint]
+        if self.log is not None:
+            cmd += ["--log", str(self.log)]
+        full_env = {**os.environ, "OMP_NUM_THREADS": "1", **(env or {})}
+        self.proc = subprocess.Popen(cmd, env=full_env, stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.DEVNULL, stderr=None if self.log is None else subprocess.DEVNULL)
+
+    def client(self, **kwargs: Any) -> Any:
+        """A :class:`service.client.PlannerClient` connected to this service."""
+        from service.client import PlannerClient
+
+        kwargs.setdefault("connect", [self.endpoint])
+        return PlannerClient(prefix=self.prefix, **kwargs)
+
+    def wait_until(self, status: str = "ok", timeout: float = 120.0, **client_kwargs: Any) -> dict[str, Any]:
+        """Poll the health report until its status is ``status``; the report."""
+        from service.client import ServiceError
+
+        end = time.monotonic() + timeout
+        last: Any = None
+        while time.monotonic() < end:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"the service exited with {self.proc.returncode}")
+            try:
+                with self.client(**client_kwargs) as c:
+                    last = c.health(timeout=2.0)
+                    if last["status"] == status:
+                        return last
+            except ServiceError as exc:
+                last = exc
+            time.sleep(0.1)
+        raise TimeoutError(f"service not '{status}' within {timeout} s (last: {last})")
+
+    def rss_mb(self, children: bool = True) -> float:
+        """Resident memory of the service process (and its workers) [MB]."""
+        pids = [self.proc.pid] + (_children(self.proc.pid) if children else [])
+        return sum(_rss_kb(p) for p in pids) / 1024.0
+
+    def worker_pids(self) -> list[int]:
+        return _children(self.proc.pid)
+
+    def log_lines(self) -> list[dict[str, Any]]:
+        """The JSON log lines written so far."""
+        if self.log is None or not self.log.exists():
+            return []
+        return [json.loads(line) for line in self.log.read_text().splitlines() if line.strip()]
+
+    def stop(self, sig: int = signal.SIGTERM, timeout: float = 60.0) -> int:
+        """Send ``sig`` and wait for the exit; the return code (killed after ``timeout``)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10)
+        return int(self.proc.returncode)

@@ -23,7 +23,7 @@ from planner.analysis.design import hip_ellipse, sweep_hip_ellipse, with_hip_ell
 from planner.analysis.ellipsoids import ellipsoid_survey
 from planner.analysis.orientations import quat_product, rotvec_quaternions, tilt_set, yaw_quaternions
 from planner.analysis.progress import Progress
-from planner.analysis.sampling import JOINT_LIMITS, LegSampler
+from planner.analysis.sampling import LegSampler
 from planner.analysis.singularity import singularity_map, singularity_scenarios
 from planner.analysis.workspace import IDENTITY, SearchRanges, search_workspace
 from planner.kinematics import limits

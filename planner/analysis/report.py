@@ -60,6 +60,14 @@ def workspace_text(ws: Workspace) -> str:
         else:
             lines.append(f"  standing spin |yaw| <= {math.degrees(r.yaw_max):.0f} deg ({label}): "
                          "at no height")
+    for values, what, full in ((ws.standing_tilt, "largest tilt with the whole yaw range",
+                                r.tilt_max), (ws.standing_yaw, "largest |yaw| with every tilt", r.yaw_max)):
+        if np.all(np.isnan(values)):
+            continue
+        best = np.nanmax(values)
+        at = z[values == best]
+        lines.append(f"  standing, {what}: {math.degrees(best):.0f} of {math.degrees(full):.0f} deg "
+                     f"(at z {1e3 * at.min():.0f} .. {1e3 * at.max():.0f} mm)")
     return "\n".join(lines)
 
 
@@ -84,7 +92,9 @@ def write_workspace(ws: Workspace, out: Path) -> list[Path]:
     files.append(write_csv(out / "workspace_extremes.csv", rows))
     files.append(write_csv(out / "workspace_standing.csv",
                            {"z_m": ws.grid.z, "spin_level": ws.standing_level.astype(int),
-                            "spin_tilted": ws.standing_tilted.astype(int)}))
+                            "spin_tilted": ws.standing_tilted.astype(int),
+                            "spin_tilt_max_deg": np.degrees(ws.standing_tilt),
+                            "tilted_yaw_max_deg": np.degrees(ws.standing_yaw)}))
     cols: dict[str, list] = {k: [] for k in ("set", "axis", "inside_x_m", "inside_y_m", "inside_z_m",
                                              "outside_x_m", "outside_y_m", "outside_z_m")}
     for which, e in ws.edges.items():

@@ -64,6 +64,16 @@ _COLUMNS = {"length_min": 6, "length_max": 6, "cardan_sum": 6, "cardan_af_curve"
             "dcj_section": 6, "flare": 3, "singularity_indicator": 1}
 
 
+def _columns(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """``hstack([left, right])`` in Fortran order: the margins computed from it keep that
+    layout, and their per-sample minima (reductions along a row) then run over contiguous
+    memory, about 20 times faster than over short C-order rows."""
+    out = np.empty((len(left), left.shape[1] + right.shape[1]), order="F")
+    out[:, : left.shape[1]] = left
+    out[:, left.shape[1] :] = right
+    return out
+
+
 class LegSampler:
     """Limits, singularity indicator and inverse Jacobian of one leg over foot poses.
 
@@ -219,8 +229,7 @@ class LegSampler:
                     b[:, [0, 5]] *= self._af_flip
                 second[k] = b
             pair = (first, second) if self.index == 0 else (second, first)
-            full = {k: np.hstack([pair[0][k], pair[1][k]]) for k in pos}
-            mg = limits.margins(self.model, full)
+            mg = limits.margins(self.model, {k: _columns(pair[0][k], pair[1][k]) for k in pos})
             return np.concatenate([self._select(mg, self.index, h),
                                    self._select(mg, 1 - self.index, h)[: n - h]])
         if self._other_columns is None:
@@ -229,7 +238,7 @@ class LegSampler:
             self._other_columns = {k: ref[k][:, _WIDTH[k] * o : _WIDTH[k] * (o + 1)] for k in _KEYS}
         other = {k: np.broadcast_to(v, (n, v.shape[1])) for k, v in self._other_columns.items()}
         pair = (pos, other) if self.index == 0 else (other, pos)
-        full = {k: np.hstack([pair[0][k], pair[1][k]]) for k in pos}
+        full = {k: _columns(pair[0][k], pair[1][k]) for k in pos}
         return self._select(limits.margins(self.model, full), self.index, n)
 
     def limit_margins(self, d: np.ndarray, q: np.ndarray, progress=None) -> np.ndarray:

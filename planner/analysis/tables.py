@@ -44,6 +44,5 @@ def write_csv(path: Path, columns: Mapping[str, np.ndarray | list], fmt: str = "
     rows = np.column_stack(cells) if cells and len(data[0]) else np.zeros((0, len(names)), str)
     with path.open("w", encoding="utf-8") as fh:
         fh.write(",".join(names) + "\n")
-        for row in rows:
-            fh.write(",".join(row) + "\n")
+        fh.writelines(",".join(row) + "\n" for row in rows.tolist())
     return path

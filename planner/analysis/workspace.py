@@ -200,7 +200,13 @@ class Workspace:
         Yaw samples of the standing mode [rad].
     standing_level, standing_tilted
         (nz,) on the ``rho = 0`` column: every yaw passes with the level foot / with every
-        tilt as well.
+        tilt of the agile set as well.
+    standing_tilt
+        (nz,) the largest tilt [rad] up to which every yaw passes with every tilt (0: only
+        the level foot; NaN: not even that), on a finer ring spacing (``yaw_step``).
+    standing_yaw
+        (nz,) the largest ``|yaw|`` [rad] up to which both turning directions pass with every
+        tilt of the agile set (NaN: the foot cannot tilt there).
     edges
         Refined boundary edges per set (``"constant"``, ``"agile"``).
     evaluations
@@ -218,6 +224,8 @@ class Workspace:
     yaws: np.ndarray
     standing_level: np.ndarray
     standing_tilted: np.ndarray
+    standing_tilt: np.ndarray
+    standing_yaw: np.ndarray
     edges: dict[str, BoundaryEdges] = field(default_factory=dict)
     evaluations: int = 0
     seconds: float = 0.0
@@ -317,6 +325,42 @@ def _extreme_edges(grid: CylinderGrid, mask: np.ndarray, step: float) -> tuple[n
     return p_in[keep], p_out[keep], np.array(axes)[keep]
 
 
+def _standing_tilt(sampler: LegSampler, column: np.ndarray, level: np.ndarray,
+                   yaw_q: np.ndarray, ranges: SearchRanges) -> np.ndarray:
+    """Per height of the axis column: the largest tilt [rad], in steps of ``yaw_step``, up
+    to which every yaw with every tilt (axes every ``tilt_step`` of arc) passes; 0 where
+    only the level foot spins, NaN where not even that."""
+    out = np.where(level, 0.0, np.nan)
+    fine = tilt_set(ranges.tilt_max, ranges.yaw_step, ranges.tilt_step)
+    alive = np.nonzero(level)[0]
+    for g in np.unique(fine.tilt[fine.tilt > 0]):  # rings from the inside out
+        if len(alive) == 0:
+            break
+        ring = fine.quaternions[np.isclose(fine.tilt, g)]
+        spin = quat_product(yaw_q[:, None, :], ring[None, :, :]).reshape(-1, 4)
+        ok = sampler.feasible_for_all(column[alive], spin)
+        alive = alive[ok]
+        out[alive] = g
+    return out
+
+
+def _standing_yaw(sampler: LegSampler, column: np.ndarray, tilts: TiltSet,
+                  yaws: np.ndarray) -> np.ndarray:
+    """Per height of the axis column: the largest ``|yaw|`` [rad] of the yaw samples up to
+    which both turning directions pass with every tilt of the agile set (NaN where the foot
+    cannot even tilt there)."""
+    out = np.full(len(column), np.nan)
+    alive = np.arange(len(column))
+    for psi in np.unique(np.abs(yaws)):  # from 0 outwards
+        if len(alive) == 0:
+            break
+        turn = yaw_quaternions(np.array([psi, -psi]) if psi > 0 else np.zeros(1))
+        spin = quat_product(turn[:, None, :], tilts.quaternions[None, :, :]).reshape(-1, 4)
+        alive = alive[sampler.feasible_for_all(column[alive], spin)]
+        out[alive] = psi
+    return out
+
+
 def search_workspace(
     model: RobotModel,
     ranges: SearchRanges | None = None,
@@ -381,7 +425,9 @@ def search_workspace(
     standing_tilted[standing_level] = sampler.feasible_for_all(column[standing_level], spin)
     ws = Workspace(ranges=ranges, grid=grid, leg_id=leg_id, constant=constant, agile=agile,
                    tilts=tilts, yaws=yaws, standing_level=standing_level,
-                   standing_tilted=standing_tilted)
+                   standing_tilted=standing_tilted,
+                   standing_tilt=_standing_tilt(sampler, column, standing_level, yaw_q, ranges),
+                   standing_yaw=_standing_yaw(sampler, column, tilts, yaws))
     if refine:
         for which, quats in (("constant", IDENTITY[None]), ("agile", tilts.quaternions)):
             spacing = max(np.diff(grid.z).max(initial=0.0), np.diff(grid.rho).max(initial=0.0))

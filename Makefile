@@ -27,3 +27,13 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build *.egg-info
+
+# the planner service on zenoh (peer, tcp/127.0.0.1:7447); try it from another terminal with
+#   .venv/bin/centaurob request step --kind straight --length 0.3
+.PHONY: serve demo
+serve: $(STAMP)
+	$(BIN)/centaurob serve
+
+# start a service, send a straight step, write plan.json/actuators.csv/report.md/plots to out/demo, stop it
+demo: $(STAMP)
+	$(BIN)/python -m service.demo --out out/demo

@@ -195,6 +195,15 @@ def test_workspace_extremes_and_standing(model, sampler, ws) -> None:
     assert set(np.nonzero(~ws.standing_level)[0]) == bad
     assert ws.standing_level.sum() >= 5
     assert np.all(ws.standing_level[ws.standing_tilted])
+    # the largest yaw with every tilt: passes there, the next yaw sample fails somewhere
+    iz = int(np.nanargmax(ws.standing_yaw))
+    psi = ws.standing_yaw[iz]
+    assert 0 < psi < ws.ranges.yaw_max
+    nxt = np.min(np.abs(ws.yaws)[np.abs(ws.yaws) > psi + 1e-12])
+    for angle, expect_fail in ((psi, False), (nxt, True)):
+        q = quat_product(yaw_quaternions([angle, -angle])[:, None, :], ws.tilts.quaternions[None]).reshape(-1, 4)
+        d = np.tile([0.0, 0.0, z[iz]], (len(q), 1))
+        assert bool(joint_violations(model, sampler.kin, sampler.state(d, q))) == expect_fail
 
 
 # ----------------------------------------------------------------------------- ellipsoids, condition

@@ -58,9 +58,9 @@ def main() -> None:
     setup = time.perf_counter() - t0
     ranges = SearchRanges.table_5_2(model)  # 10 mm, 2 deg
     load_before = os.getloadavg()[0]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ws = search_workspace(model, ranges, args.leg, sampler=sampler)
-    full = time.perf_counter() - t0
+    full, cpu = time.perf_counter() - t0, time.process_time() - c0
     unique, _ = ws.grid.unique_points()
     rng = np.random.default_rng(0)
     subset = unique[rng.choice(len(unique), min(args.subset, len(unique)), replace=False)]
@@ -96,11 +96,12 @@ inner rings every {math.degrees(ranges.tilt_step):.0f} deg), standing spin with 
 
 | run | positions | wall time [s] | per position [us] |
 |---|---:|---:|---:|
-| full search (batched) | {len(unique):,} | {full:.1f} | {1e6 * full / len(unique):.1f} |
+| full search (batched) | {len(unique):,} | {full:.1f} (CPU {cpu:.1f}) | {1e6 * full / len(unique):.1f} |
 | subset, batched | {len(subset):,} | {t_batch:.2f} | {1e6 * t_batch / len(subset):.1f} |
 | subset, per-point Python loop | {len(subset):,} | {t_loop:.2f} | {1e6 * per_point_loop:.1f} |
 
-- target <= 60 s for the full search: **{status}** ({full:.1f} s, {ws.evaluations:,} leg evaluations)
+- target <= 60 s for the full search: **{status}** ({full:.1f} s wall, {cpu:.1f} s of CPU time in this
+  process, {ws.evaluations:,} leg evaluations; on a shared machine the wall time exceeds the CPU time)
 - batched vs loop on the same random subset: **{t_loop / t_batch:.0f}x**; the loop extrapolated to the
   full grid would take {extrapolated:.0f} s, **{extrapolated / full:.0f}x** the batched search
 - loop and batched classification of the subset agree: {"yes" if same else "NO"}

@@ -109,7 +109,9 @@ class LegSampler:
         other = model.legs[1 - self.index]
         depth = model.nominal_hip_height - other.sole_offset
         self.other_foot = other.origin_in_hip + np.array([0.0, 0.0, -depth])
-        self._function = self._build(compiled)
+        self._function = self._build(compiled, _KEYS)
+        # the joint limits need everything but I_s, about a sixth of the instructions
+        self._joint_function = self._build(compiled, _KEYS[:-1])
         signs = [leg.cardan_af_alpha_sign for leg in model.legs]
         self._af_flip = signs[self.index] * signs[1 - self.index]
         self._other_columns: dict[str, np.ndarray] | None = None
@@ -118,7 +120,7 @@ class LegSampler:
         #: whether two samples share a margins row (see the module docstring)
         self.packed = self._self_check()
 
-    def _build(self, compiled: bool) -> BatchFunction:
+    def _build(self, compiled: bool, keys: tuple[str, ...]) -> BatchFunction:
         d = ca.SX.sym("d", 3)
         q = ca.SX.sym("q", 4)
         hip = (ca.DM.zeros(3), ca.DM.eye(3))
@@ -128,11 +130,12 @@ class LegSampler:
         ex = robot_expressions(self.model, hip, feet, self.kin.dcj_frames_in_foot)
         out = self.kin.position_outputs(ex)
         outs = []
-        for k in _KEYS:
+        for k in keys:
             w = _WIDTH[k]
             outs.append(ca.densify(out[k][w * self.index : w * self.index + w]))
-        fn = ca.Function(f"centaurob_leg{self.leg_id}_limits", [d, q], outs, ["d", "q"],
-                         list(_KEYS), {"cse": True})
+        name = "limits" if "singularity_indicator" in keys else "joint_limits"
+        fn = ca.Function(f"centaurob_leg{self.leg_id}_{name}", [d, q], outs, ["d", "q"],
+                         list(keys), {"cse": True})
         if compiled:
             fn = compile_function(fn)
         return BatchFunction(fn)
@@ -152,10 +155,14 @@ class LegSampler:
         mg = limits.margins(self.model, pos)
         want = self._select(mg, self.index, n)
         pos_leg = self._function(d, q)
+        joint = self._joint_function(d, q)
+        k = len(JOINT_LIMITS)
         for packed in (True, False):
             self._packed = packed
             got = self._leg_margins(pos_leg)
-            if np.allclose(got, want, rtol=1e-9, atol=1e-9):
+            got_joint = self._leg_margins(joint)[:, :k]
+            if (np.allclose(got, want, rtol=1e-9, atol=1e-9)
+                    and np.allclose(got_joint, want[:, :k], rtol=1e-9, atol=1e-9)):
                 return packed
         raise RuntimeError("the leg's position function disagrees with RobotKinematics.positions")
 
@@ -193,7 +200,8 @@ class LegSampler:
     # ------------------------------------------------------------------ evaluation
 
     def _blocks(self, d: np.ndarray, q: np.ndarray, fn: Callable[[dict], np.ndarray],
-                width: int, progress=None) -> np.ndarray:
+                width: int, progress=None, function: BatchFunction | None = None) -> np.ndarray:
+        function = function or self._function
         d = np.atleast_2d(np.asarray(d, float))
         q = np.asarray(q, float)
         n = len(d)
@@ -201,7 +209,7 @@ class LegSampler:
         for s in range(0, n, self.chunk):
             e = min(s + self.chunk, n)
             qs = q if q.ndim == 1 else q[s:e]
-            out[s:e] = fn(self._function(np.ascontiguousarray(d[s:e]), qs))
+            out[s:e] = fn(function(np.ascontiguousarray(d[s:e]), qs))
             self.evaluations += e - s
             if progress is not None:
                 progress.advance(e - s)
@@ -216,6 +224,8 @@ class LegSampler:
 
     def _leg_margins(self, pos: dict[str, np.ndarray]) -> np.ndarray:
         n = len(pos["length"])
+        if "singularity_indicator" not in pos:  # from the joint-limit function: not needed
+            pos = dict(pos, singularity_indicator=np.zeros((n, 1)))
         if self._packed and n > 1:
             h = (n + 1) // 2
             first, second = {}, {}
@@ -254,7 +264,7 @@ class LegSampler:
         lengths, Cardan ranges and (5.1), Table 5.1 sections, flare angle)."""
         k = len(JOINT_LIMITS)
         return self._blocks(d, q, lambda p: self._leg_margins(p)[:, :k].min(axis=1) > 0.0, 1,
-                            progress).astype(bool)
+                            progress, self._joint_function).astype(bool)
 
     def feasible_for_all(self, d: np.ndarray, quaternions: np.ndarray, progress=None) -> np.ndarray:
         """(N,) True where the position ``d`` passes every joint limit at *every* orientation.

@@ -31,6 +31,7 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
+from planner.analysis.orientations import rotvec_quaternions
 from planner.casadi_tools import BatchFunction, compile_function
 from planner.kinematics import limits
 from planner.kinematics.robot import RobotKinematics
@@ -147,10 +148,7 @@ class LegSampler:
         n = 64
         d = np.column_stack([rng.uniform(-0.7, 0.7, n), rng.uniform(-0.7, 0.7, n),
                              rng.uniform(-1.3, -0.8, n)])
-        rv = rng.normal(0.0, 0.4, (n, 3))
-        from planner.analysis.orientations import rotvec_quaternions
-
-        q = rotvec_quaternions(rv)
+        q = rotvec_quaternions(rng.normal(0.0, 0.4, (n, 3)))
         pos = self.kin.positions(self.state(d, q))
         mg = limits.margins(self.model, pos)
         want = self._select(mg, self.index, n)

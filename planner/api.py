@@ -46,7 +46,7 @@ from planner.requests import InvalidRequest, normalize_gait, normalize_step
 from planner.timing import ruckig
 from planner.timing.toppra import RetimeFailed, retime
 
-__all__ = ["Planner", "Progress"]
+__all__ = ["Planner", "Progress", "shared_planner"]
 
 #: ``progress(done, total, label)`` called after each step of a gait
 Progress = Callable[[int, int, str], None]
@@ -109,7 +109,7 @@ class Planner:
         state = state_from_request(req["start"])
         for seg in self._step_segments(req, state, float(req["rate_hz"])):
             timeline.append(seg)
-        return self._finish(timeline, req, float(req["rate_hz"]), req.get("id"))
+        return self.record(timeline, req)
 
     def plan_gait(self, gait: dict[str, Any], progress: Progress | None = None) -> dict[str, Any]:
         """Plan a gait (a sequence of steps, each from the previous end state) as one plan.
@@ -121,6 +121,12 @@ class Planner:
         progress
             Called as ``progress(done, total, label)`` after each step.
         """
+        timeline, g = self.gait_timeline(gait, progress)
+        return self.record(timeline, g)
+
+    def gait_timeline(self, gait: dict[str, Any], progress: Progress | None = None) -> tuple[Timeline, dict]:
+        """The continuous segments of a gait on one clock, and the normalised gait; phase
+        names carry the step (``step2.swing_foot1``) when there is more than one."""
         g = normalize_gait(gait, self.model)
         rate = float(g["rate_hz"])
         steps = g["steps"]
@@ -138,7 +144,21 @@ class Planner:
                 state = State.from_row(timeline.segments[-1].end_row())
             if progress is not None:
                 progress(i + 1, len(steps), step["kind"])
-        return self._finish(timeline, g, rate, g.get("id"))
+        return timeline, g
+
+    def record(self, timeline: Timeline, request: dict[str, Any]) -> dict[str, Any]:
+        """The plan record of a timeline: sampled at the request's ``rate_hz``, checked on
+        every sample (raises :class:`Infeasible` naming the first violation)."""
+        rate_hz = float(request["rate_hz"])
+        traj = timeline.sample(rate_hz)
+        ver = verify(self.kin, self.idm, traj)
+        if not ver.ok:
+            limit, where, t, value, bound = ver.first
+            raise Infeasible(f"the plan fails the dense check: {ver.violations[0]}", limit=limit,
+                             where=where, time=t, value=value, bound=bound)
+        solver = combine_solvers([s.solver for s in timeline.segments])
+        return build_plan(self.model, traj, ver, timeline.phases(rate_hz), request=request, rate_hz=rate_hz,
+                          solver=solver, plan_id=request.get("id"))
 
     # ------------------------------------------------------------------ steps
 
@@ -166,7 +186,8 @@ class Planner:
             hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
             solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=rate_hz)
         seg: Segment = OptimizedSegment.from_result(result)
-        if req.get("duration") is None or opts.get("retime"):
+        # custom phases carry their own durations: retimed only on request
+        if (kind != "custom" and req.get("duration") is None) or opts.get("retime"):
             try:
                 rt = retime(self.kin, self.idm, seg, rate_hz=rate_hz)
                 if rt.duration < seg.duration:
@@ -176,13 +197,15 @@ class Planner:
         out.append(seg)
         return out
 
-    def _finish(self, timeline: Timeline, request: dict, rate_hz: float, plan_id: str | None) -> dict:
-        traj = timeline.sample(rate_hz)
-        ver = verify(self.kin, self.idm, traj)
-        if not ver.ok:
-            limit, where, t, value, bound = ver.first
-            raise Infeasible(f"the plan fails the dense check: {ver.violations[0]}", limit=limit,
-                             where=where, time=t, value=value, bound=bound)
-        solver = combine_solvers([s.solver for s in timeline.segments])
-        return build_plan(self.model, traj, ver, timeline.phases(rate_hz), request=request, rate_hz=rate_hz,
-                          solver=solver, plan_id=plan_id)
+
+_SHARED: dict[str, Planner] = {}
+
+
+def shared_planner(model: RobotModel | None = None) -> Planner:
+    """One :class:`Planner` per model file content (sha256) in this process, so that callers
+    in one process (command line, tests) share its built functions and warm starts."""
+    model = model if model is not None else load()
+    key = model.sha256
+    if key not in _SHARED:
+        _SHARED[key] = Planner(model)
+    return _SHARED[key]

@@ -71,6 +71,9 @@ class PathRows:
         ``path_speed``.
     support
         (N+1,) support label used at each point.
+    force
+        (3, N+1, 12) the rigid-body actuator forces as ``force[0] u + force[1] x + force[2]``
+        [N] (double support: the least-norm split).
     """
 
     s: np.ndarray
@@ -79,6 +82,7 @@ class PathRows:
     c: np.ndarray
     labels: np.ndarray
     support: np.ndarray
+    force: np.ndarray
 
     def values(self, u: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Row values (N+1, m) for path accelerations ``u`` and squared speeds ``x`` (N+1,)."""
@@ -282,4 +286,4 @@ def path_rows(
     labels[-len(lab_w):] = lab_w
     add(np.zeros((n, 1)), np.full((n, 1), 1.0 / max_path_speed**2), -np.ones((n, 1)), "path_speed")
     return PathRows(s=s, a=np.hstack(blocks_a), b=np.hstack(blocks_b), c=np.hstack(blocks_c),
-                    labels=np.array(labels), support=np.asarray(support))
+                    labels=np.array(labels), support=np.asarray(support), force=tau)

@@ -7,8 +7,9 @@ optimizer's platform coordinates ``c = [p, rpy]`` (hip, foot 1, foot 2). The rob
 are not per coordinate (actuator rates, accelerations and forces, the FRI, the workspace), so
 every transition is searched over one scale ``k`` of a base set of coordinate limits: the
 largest ``k`` (the fastest motion) whose trajectory passes the dense check
-(:func:`planner.optimization.verify.verify`) at the plan's rate, found by halving from a fast
-start and then bisecting. Nothing is returned that has not passed the check.
+(:func:`planner.optimization.verify.verify`, with the planner's FRI margin) at the plan's
+rate, found by halving from a fast start and then bisecting. Nothing is returned that has not
+passed the check.
 
 - :func:`stop`: from any state (platforms moving, accelerations given) to rest, each platform
   braking along its own velocity (phase-synchronised where Ruckig can), standing feet fixed.
@@ -164,43 +165,50 @@ def _segment(traj: Trajectory, dofs: np.ndarray, state: State, name: str, suppor
 
 
 def _search(kin, idm, make, rate_hz: float) -> Transition:
-    """The largest scale whose transition passes the dense check (see the module docstring)."""
+    """The largest scale whose transition passes the dense check (see the module docstring).
+
+    The check demands the planner's FRI margin (``limits.fri_margin``), so that the motion
+    also holds between the samples; if no scale achieves it (a start already close to the
+    edge), the physical limit (margin 0) is demanded instead.
+    """
     t0 = time.perf_counter()
     tries = 0
-    best: tuple[float, SampledSegment, Verification] | None = None
-    failed_above: float | None = None
-    last_fail: Verification | None = None
 
-    def attempt(k: float):
+    def attempt(k: float, margin: float):
         nonlocal tries
         tries += 1
         seg = make(k)
-        ver = verify(kin, idm, Timeline([seg], [""]).sample(rate_hz))
-        return seg, ver
+        return seg, verify(kin, idm, Timeline([seg], [""]).sample(rate_hz), fri_margin=margin)
 
-    for k in _SCALES:
-        seg, ver = attempt(k)
-        if ver.ok:
-            best = (k, seg, ver)
-            break
-        failed_above, last_fail = k, ver
-    if best is None:
-        assert last_fail is not None
-        limit, where, t, value, bound = last_fail.first
-        raise TransitionFailed(f"no jerk-limited transition within the limits: {last_fail.violations[0]}",
-                               limit=limit, where=where, time=t, value=value, bound=bound)
-    if failed_above is not None:
-        lo, hi = best[0], failed_above
-        for _ in range(4):
-            mid = np.sqrt(lo * hi)
-            seg, ver = attempt(mid)
+    last_fail: Verification | None = None
+    for margin in (kin.model.limits.fri_margin, 0.0):
+        best: tuple[float, SampledSegment, Verification] | None = None
+        failed_above: float | None = None
+        for k in _SCALES:
+            seg, ver = attempt(k, margin)
             if ver.ok:
-                best, lo = (mid, seg, ver), mid
-            else:
-                hi = mid
-    k, seg, ver = best
-    seg.solver.update(iterations=tries, solve_time_s=time.perf_counter() - t0)
-    return Transition(segment=seg, verification=ver, scale=k, tries=tries, compute_time_s=time.perf_counter() - t0)
+                best = (k, seg, ver)
+                break
+            failed_above, last_fail = k, ver
+        if best is None:
+            continue
+        if failed_above is not None:
+            lo, hi = best[0], failed_above
+            for _ in range(4):
+                mid = float(np.sqrt(lo * hi))
+                seg, ver = attempt(mid, margin)
+                if ver.ok:
+                    best, lo = (mid, seg, ver), mid
+                else:
+                    hi = mid
+        k, seg, ver = best
+        seg.solver.update(iterations=tries, solve_time_s=time.perf_counter() - t0)
+        return Transition(segment=seg, verification=ver, scale=k, tries=tries,
+                          compute_time_s=time.perf_counter() - t0)
+    assert last_fail is not None
+    limit, where, t, value, bound = last_fail.first
+    raise TransitionFailed(f"no jerk-limited transition within the limits: {last_fail.violations[0]}",
+                           limit=limit, where=where, time=t, value=value, bound=bound)
 
 
 def stop(kin: RobotKinematics, idm: InverseDynamics, state: State, *, rate_hz: float = 200.0,

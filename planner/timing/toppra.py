@@ -19,8 +19,13 @@ Steps of :func:`retime`:
    smoothed in the phase plane (:func:`planner.timing.timelaw.smooth_profile`) whose
    accelerations have no switching jumps;
 5. dense check at ``rate_hz`` with the numeric model
-   (:func:`planner.optimization.verify.verify`) of the smoothed law, else of TOPP-RA's own;
-   if both fail, the safety factor is lowered and the retiming repeated.
+   (:func:`planner.optimization.verify.verify`). The smoothed law is preferred: if it fails,
+   the safety factor is lowered by 4 % and steps 2-5 repeated (up to ``attempts`` times);
+   only if no smoothed law passes is TOPP-RA's own law returned (the fastest that passed).
+
+The limits TOPP-RA does not model exactly are the reason for step 5: the load split in double
+support (local FRIs in their own soles: TOPP-RA bounds the global FRI and a least-norm split)
+and the smoothing's small departures from the grid's (u, x) pairs.
 """
 
 from __future__ import annotations
@@ -39,7 +44,7 @@ from planner.profiles.segments import RetimedSegment, Segment, Timeline
 from planner.timing.constraints import PathRows, path_rows
 from planner.timing.timelaw import PiecewiseLaw, from_grid, smooth_profile
 
-__all__ = ["RetimeFailed", "Retiming", "retime", "parametrize", "path_grid"]
+__all__ = ["RetimeFailed", "Retiming", "Parametrization", "retime", "parametrize", "path_grid"]
 
 
 class RetimeFailed(PlannerError):
@@ -61,10 +66,8 @@ class Retiming:
         The same path under TOPP-RA's own law (piecewise-constant ``s''``), not smoothed.
     verification
         Dense check of ``segment``.
-    rows
-        The constraint rows of the last TOPP-RA call.
-    sd
-        (N+1,) path speed at the grid (last call).
+    toppra
+        The TOPP-RA solution behind ``raw`` (grid, rows, speeds, controllable sets).
     safety
         Safety factor of the accepted attempt.
     original_duration, duration
@@ -81,8 +84,7 @@ class Retiming:
     segment: RetimedSegment
     raw: RetimedSegment
     verification: Verification
-    rows: PathRows
-    sd: np.ndarray
+    toppra: Parametrization
     safety: float
     original_duration: float
     duration: float
@@ -132,8 +134,10 @@ def _conditioned(rows: PathRows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return a, b, c
 
 
-def _toppra_profile(rows: PathRows) -> np.ndarray:
-    """Path speeds (N+1,) of the time-optimal rest-to-rest profile under ``rows``."""
+def _toppra_profile(rows: PathRows) -> tuple[np.ndarray, np.ndarray]:
+    """Path speeds (N+1,) of the time-optimal rest-to-rest profile under ``rows``, and the
+    controllable sets (N+1, 2) of squared speeds (bounds from which rest at the end is still
+    reachable)."""
     import toppra
     import toppra.algorithm as algo
     from toppra import constraint
@@ -172,25 +176,47 @@ def _toppra_profile(rows: PathRows) -> np.ndarray:
 
     inst = algo.TOPPRA([_Rows()], _Interval(), gridpoints=s, solver_wrapper="seidel",
                        parametrizer="ParametrizeConstAccel")
-    _, sd, _ = inst.compute_parameterization(0.0, 0.0)
+    _, sd, _, controllable = inst.compute_parameterization(0.0, 0.0, return_data=True)
     if sd is None or np.any(~np.isfinite(sd)):
         raise RetimeFailed("TOPP-RA found no parametrization of the path within the limits",
                            limit="path", where="toppra")
-    return np.maximum(np.asarray(sd, float), 0.0)
+    return np.maximum(np.asarray(sd, float), 0.0), np.asarray(controllable, float)
+
+
+@dataclass
+class Parametrization:
+    """One TOPP-RA solution.
+
+    Attributes
+    ----------
+    law
+        The time law (:class:`PiecewiseLaw` on the grid).
+    rows
+        The constraint rows of the grid.
+    sd
+        (N+1,) path speeds at the grid.
+    controllable
+        (N+1, 2) TOPP-RA's controllable sets of ``s'^2``: the forward pass takes the
+        largest ``s'^2`` at each stage that its own limits and this set allow.
+    """
+
+    law: PiecewiseLaw
+    rows: PathRows
+    sd: np.ndarray
+    controllable: np.ndarray
 
 
 def parametrize(kin: RobotKinematics, idm: InverseDynamics, path: Segment, *, safety: float = 0.97,
                 grid_step: float = 0.02, fri_margin: float | None = None,
-                max_path_speed: float = 4.0) -> tuple[PiecewiseLaw, PathRows, np.ndarray]:
-    """TOPP-RA on a path (steps 1-3 of the module docstring): the time law, the rows of the
-    last pass and the grid speeds."""
+                max_path_speed: float = 4.0) -> Parametrization:
+    """TOPP-RA on a path (steps 1-3 of the module docstring)."""
     s, support = path_grid(path, grid_step)
     opts = dict(safety=safety, fri_margin=fri_margin, max_path_speed=max_path_speed)
     rows = path_rows(kin, idm, path, s, support, **opts)
-    sd = _toppra_profile(rows)
+    sd, _ = _toppra_profile(rows)
     rows = path_rows(kin, idm, path, s, support, x_ref=sd**2, **opts)
-    sd = _toppra_profile(rows)
-    return from_grid(s, sd), rows, sd
+    sd, controllable = _toppra_profile(rows)
+    return Parametrization(from_grid(s, sd), rows, sd, controllable)
 
 
 def retime(
@@ -201,9 +227,9 @@ def retime(
     rate_hz: float = 200.0,
     safety: float = 0.97,
     grid_step: float = 0.02,
-    smoothing: float = 0.08,
+    smoothing: float = 0.05,
     fri_margin: float | None = None,
-    attempts: int = 4,
+    attempts: int = 3,
     max_path_speed: float = 4.0,
 ) -> Retiming:
     """Shortest timing of a path that passes the dense check (see the module docstring).
@@ -219,11 +245,12 @@ def retime(
         Rate of the dense check [Hz].
     safety
         Initial fraction of the rate, acceleration and force limits imposed; lowered by 4 %
-        after each failed check.
+        after each attempt whose smoothed law failed the check.
     grid_step
         TOPP-RA grid step on the path's clock [s].
     smoothing
-        Moving-average window of the time law [s] (0: keep TOPP-RA's law).
+        Width of the phase-plane smoothing along the path [s of the path's clock] (0: keep
+        TOPP-RA's law).
     fri_margin
         FRI margin of the TOPP-RA rows [m] (model's ``fri_margin`` when None); the dense
         check demands the physical limit (margin 0).
@@ -241,20 +268,30 @@ def retime(
     """
     t_start = time.perf_counter()
     last = None
+    fallback = None  # the fastest TOPP-RA law that passed, should no smoothed one pass
     for k in range(attempts):
         fac = safety * 0.96**k
-        law, rows, sd = parametrize(kin, idm, path, safety=fac, grid_step=grid_step, fri_margin=fri_margin,
-                                    max_path_speed=max_path_speed)
+        par = parametrize(kin, idm, path, safety=fac, grid_step=grid_step, fri_margin=fri_margin,
+                          max_path_speed=max_path_speed)
+        law = par.law
         raw = RetimedSegment(path, law)
         candidates = [RetimedSegment(path, smooth_profile(law.s, law.sd, smoothing))] if smoothing > 0 else []
-        for seg in candidates + [raw]:
+        if fallback is None:
+            candidates.append(raw)
+        for seg in candidates:
             ver = verify(kin, idm, Timeline([seg], [""]).sample(rate_hz))
+            found = Retiming(segment=seg, raw=raw, verification=ver, toppra=par, safety=fac,
+                             original_duration=path.duration, duration=seg.duration,
+                             compute_time_s=0.0, attempts=k + 1, smoothed=seg is not raw)
+            if ver.ok and found.smoothed:
+                found.compute_time_s = time.perf_counter() - t_start
+                return found
             if ver.ok:
-                return Retiming(segment=seg, raw=raw, verification=ver, rows=rows, sd=sd, safety=fac,
-                                original_duration=path.duration, duration=seg.duration,
-                                compute_time_s=time.perf_counter() - t_start, attempts=k + 1,
-                                smoothed=seg is not raw)
+                fallback = found
             last = ver
+    if fallback is not None:
+        fallback.compute_time_s = time.perf_counter() - t_start
+        return fallback
     limit, where, t, value, bound = last.first
     raise RetimeFailed(f"no retiming passed the dense check: {last.violations[0]}", limit=limit,
                        where=where, time=t, value=value, bound=bound)

@@ -1,0 +1,141 @@
+"""``centaurob gait PROBLEM.toml --out DIR`` and ``centaurob check PLAN.json``.
+
+``gait`` plans a problem file offline (:func:`planner.profiles.problem.load_problem`, then
+:meth:`planner.api.Planner.plan_gait`, with a progress bar over the steps on stderr) and
+writes ``DIR/plan.json``, ``DIR/actuators.csv``, ``DIR/report.md`` and the plots
+``DIR/*.png`` (:mod:`planner.profiles.writers`, :mod:`planner.profiles.plots`).
+
+``check`` re-verifies a plan file on every sample (:func:`planner.profiles.check.check_plan`)
+and exits 0 if every limit holds, 1 listing each violation otherwise (2: the file cannot be
+read or checked).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["add_parser", "run_gait", "run_check", "ProgressBar"]
+
+
+class ProgressBar:
+    """A text progress bar over the steps of a gait, on a stream (stderr by default)."""
+
+    def __init__(self, total: int, stream=None, width: int = 30) -> None:
+        self.total = total
+        self.stream = stream or sys.stderr
+        self.width = width
+        self.t0 = time.perf_counter()
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.update(0, "planning")
+
+    def update(self, done: int, label: str = "") -> None:
+        filled = int(round(self.width * done / max(1, self.total)))
+        bar = "#" * filled + "." * (self.width - filled)
+        text = f"[{bar}] {done}/{self.total} steps  {time.perf_counter() - self.t0:6.1f} s  {label}"
+        if self.tty:
+            self.stream.write("\r" + text.ljust(self.width + 40))
+            if done == self.total:
+                self.stream.write("\n")
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def __call__(self, done: int, total: int, label: str) -> None:
+        self.update(done, f"step {done}: {label} done")
+
+
+def run_gait(problem: str | Path, out: str | Path, *, plots: bool = True, quiet: bool = False) -> dict:
+    """Plan a problem file and write the output files; returns the plan and wall times.
+
+    Returns
+    -------
+    dict
+        ``{"plan": plan, "timings": {label: seconds}, "files": [paths]}``.
+    """
+    from planner import model as model_mod
+    from planner.api import shared_planner
+    from planner.profiles.problem import load_problem
+    from planner.profiles.writers import write_actuators_csv, write_plan, write_report
+
+    t0 = time.perf_counter()
+    model_path, gait = load_problem(problem)
+    model = model_mod.load(model_path)
+    planner = shared_planner(model)
+    t1 = time.perf_counter()
+    bar = None if quiet else ProgressBar(len(gait["steps"]))
+    plan = planner.plan_gait(gait, progress=bar)
+    t2 = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = [out / "plan.json", out / "actuators.csv", out / "report.md"]
+    write_plan(plan, files[0])
+    write_actuators_csv(plan, files[1])
+    t3 = time.perf_counter()
+    timings = {"set-up (model, planner)": t1 - t0, "planning (all steps, profiles, dense check)": t2 - t1}
+    if plots:
+        from planner.profiles.plots import write_plots
+
+        files += write_plots(plan, model, out)
+    t4 = time.perf_counter()
+    timings["files"] = t3 - t2
+    if plots:
+        timings["plots"] = t4 - t3
+    write_report(plan, model, files[2], title=f"Gait: {Path(problem).name}", timings=timings, kin=planner.kin)
+    return {"plan": plan, "timings": timings, "files": files}
+
+
+def _cmd_gait(args: argparse.Namespace) -> int:
+    from planner.profiles.writers import summary
+
+    res = run_gait(args.problem, args.out, plots=not args.no_plots)
+    s = summary(res["plan"])
+    print(f"wrote {', '.join(str(f) for f in res['files'])}")
+    print(f"duration {s['duration_s']:.2f} s, distance {s['distance_m']:.3f} m, mean speed {s['speed_m_s']:.3f} m/s, "
+          f"dense check {'passed' if res['plan']['checks']['ok'] else 'FAILED'}")
+    return 0
+
+
+def run_check(plan_path: str | Path, model_path: str | Path | None = None):
+    """Load and check a plan file; returns a :class:`planner.profiles.check.CheckResult`."""
+    from planner import model as model_mod
+    from planner.profiles.check import check_plan
+
+    with open(plan_path) as fh:
+        plan = json.load(fh)
+    return check_plan(plan, model_mod.load(model_path))
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from planner.profiles.readback import PlanFormatError
+
+    try:
+        res = run_check(args.plan, args.model)
+    except (OSError, json.JSONDecodeError, PlanFormatError) as exc:
+        print(f"error: {args.plan}: {exc}", file=sys.stderr)
+        return 2
+    for w in res.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    if res.ok:
+        print(f"{args.plan}: every limit holds on all {res.samples} samples")
+        return 0
+    print(f"{args.plan}: {len(res.violations)} violation(s) on {res.samples} samples:")
+    for line in res.violations:
+        print(f"  {line}")
+    return 1
+
+
+def add_parser(subparsers) -> None:
+    """Register ``gait`` and ``check`` with the ``centaurob`` command line."""
+    g = subparsers.add_parser("gait", help="plan a problem file offline and write plan, CSV, report and plots")
+    g.add_argument("problem", help="problem file (problems/*.toml)")
+    g.add_argument("--out", required=True, help="output directory")
+    g.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    g.set_defaults(func=_cmd_gait)
+    c = subparsers.add_parser("check", help="re-verify a plan file against the model's limits on every sample")
+    c.add_argument("plan", help="plan file (plan.json)")
+    c.add_argument("--model", default=None, help="model file (default: models/centaurob.toml)")
+    c.set_defaults(func=_cmd_check)

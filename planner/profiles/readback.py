@@ -1,0 +1,83 @@
+"""A plan record read back into arrays: the sampled trajectory of its platforms.
+
+The inverse of the platform part of :func:`planner.profiles.schema.build_plan`: poses, twists
+and accelerations per sample, the support of each sample from the phases, and the optimizer
+coordinates ``[p, rpy]`` (the dense check reads the hip's roll and pitch from them). Only what
+the file says is used; nothing is taken from the planner that wrote it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.optimization.verify import DenseTrajectory
+from planner.profiles.poses import PLATFORMS, rpy_from_quat, rpy_rate_matrix
+
+__all__ = ["PlanFormatError", "trajectory_of", "support_of", "array"]
+
+
+class PlanFormatError(ValueError):
+    """A plan file that lacks a field or whose arrays have the wrong shape; names the field."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        super().__init__(f"plan field '{field}': {problem}")
+        self.field = field
+
+
+def array(plan: dict, path: str, shape: tuple[int | None, ...]) -> np.ndarray:
+    """The float array at a dotted ``path`` of the plan, checked against ``shape`` (None: any
+    length); ``null`` entries become NaN."""
+    obj = plan
+    for key in path.split("."):
+        if not isinstance(obj, dict) or key not in obj:
+            raise PlanFormatError(path, "missing")
+        obj = obj[key]
+    try:
+        a = np.array(obj, dtype=float)
+    except (TypeError, ValueError):
+        raise PlanFormatError(path, "not an array of numbers") from None
+    if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape)):
+        raise PlanFormatError(path, f"shape {a.shape}, expected {tuple('M' if s is None else s for s in shape)}")
+    return a
+
+
+def support_of(plan: dict, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Support label (``both``/``foot1``/``foot2``) and phase index of each sample time (a
+    boundary instant belongs to the phase that starts there)."""
+    phases = plan.get("phases")
+    if not isinstance(phases, list) or not phases:
+        raise PlanFormatError("phases", "missing or empty")
+    labels = []
+    for i, ph in enumerate(phases):
+        sup = ph.get("support") if isinstance(ph, dict) else None
+        if sup in (["foot1", "foot2"], ["foot2", "foot1"]):
+            labels.append("both")
+        elif sup in (["foot1"], ["foot2"]):
+            labels.append(sup[0])
+        else:
+            raise PlanFormatError(f"phases[{i}].support", f"expected ['foot1'], ['foot2'] or both, got {sup!r}")
+    starts = np.array([float(ph["t0"]) for ph in phases])
+    idx = np.clip(np.searchsorted(starts, t + 1e-9, side="right") - 1, 0, len(phases) - 1)
+    return np.array(labels)[idx], idx
+
+
+def trajectory_of(plan: dict) -> DenseTrajectory:
+    """The plan's samples as a :class:`DenseTrajectory`."""
+    t = array(plan, "t", (None,))
+    m = len(t)
+    pose, twist, accel, coords = np.zeros((m, 21)), np.zeros((m, 18)), np.zeros((m, 18)), np.zeros((m, 54))
+    for b, name in enumerate(PLATFORMS):
+        p = array(plan, f"platforms.{name}.p", (m, 3))
+        q = array(plan, f"platforms.{name}.q", (m, 4))
+        q = q / np.linalg.norm(q, axis=1, keepdims=True)
+        v = array(plan, f"platforms.{name}.v", (m, 6))
+        a = array(plan, f"platforms.{name}.a", (m, 6))
+        pose[:, 7 * b : 7 * b + 3], pose[:, 7 * b + 3 : 7 * b + 7] = p, q
+        twist[:, 6 * b : 6 * b + 6], accel[:, 6 * b : 6 * b + 6] = v, a
+        rpy = np.array([rpy_from_quat(qi) for qi in q])
+        coords[:, 6 * b : 6 * b + 3], coords[:, 6 * b + 3 : 6 * b + 6] = p, rpy
+        coords[:, 18 + 6 * b : 18 + 6 * b + 3] = v[:, :3]
+        coords[:, 18 + 6 * b + 3 : 18 + 6 * b + 6] = np.linalg.solve(
+            np.array([rpy_rate_matrix(r) for r in rpy]), v[:, 3:, None])[..., 0]
+    support, phase = support_of(plan, t)
+    return DenseTrajectory(t=t, coords=coords, pose=pose, twist=twist, accel=accel, support=support, phase=phase)

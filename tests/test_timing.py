@@ -1,0 +1,221 @@
+"""Time parametrization: the (s'', s'^2) rows, TOPP-RA retiming, time laws, Ruckig transitions.
+
+One straight 0.5 m step is optimized once (module fixture, shared planner: a warm start when
+the profile tests ran before) and retimed once; the other tests are cheap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner import stability as st
+from planner.api import shared_planner
+from planner.kinematics import limits
+from planner.optimization.verify import verify
+from planner.profiles.poses import State
+from planner.profiles.segments import OptimizedSegment, Timeline, to_dense
+from planner.timing import ruckig
+from planner.timing.constraints import _cop_matrix, path_rows
+from planner.timing.timelaw import from_grid, smooth_profile
+from planner.timing.toppra import path_grid, retime
+
+RATE = 200.0
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return shared_planner()
+
+
+@pytest.fixture(scope="module")
+def step(planner):
+    """A straight 0.5 m step as the optimizer timed it (default durations)."""
+    result = planner.steps.plan("straight", length=0.5)
+    return OptimizedSegment.from_result(result)
+
+
+@pytest.fixture(scope="module")
+def retimed(planner, step):
+    return retime(planner.kin, planner.idm, step, rate_hz=RATE)
+
+
+def _dense(segment, rate=RATE):
+    return Timeline([segment], [""]).sample(rate)
+
+
+def test_rows_are_the_model_at_any_timing(planner, step):
+    """At path points and arbitrary (s'', s'^2) the rows' affine forms equal the model: length
+    rates and accelerations of the retimed state, and the inverse dynamics (linear in s'' and
+    s'^2 along a path); the force rows bound the forces with friction from above."""
+    kin, idm = planner.kin, planner.idm
+    s, support = path_grid(step, 0.05)
+    rows = path_rows(kin, idm, step, s, support, safety=1.0)
+    rng = np.random.default_rng(0)
+    u, x = rng.uniform(-2.0, 2.0, len(s)), rng.uniform(0.2, 3.0, len(s))
+    row = step.coords(s)
+    c, c1, c2 = row[:, :18], row[:, 18:36], row[:, 36:54]
+    state = np.concatenate([c, c1 * np.sqrt(x)[:, None], c1 * u[:, None] + c2 * x[:, None]], axis=1)
+    dense = to_dense(s, state, support, np.zeros(len(s), int))
+    mot = kin.motion(dense.pose, dense.twist, dense.accel)
+    vals = rows.values(u, x)
+    act = kin.model.actuator
+    vel = vals[:, rows.labels == "velocity"]
+    assert np.allclose((vel + 1.0) * act.velocity_max**2, mot["length_rate"] ** 2, rtol=1e-9, atol=1e-12)
+    acc = vals[:, rows.labels == "acceleration"][:, :12]
+    assert np.allclose((acc + 1.0) * act.acceleration_max, mot["length_accel"], rtol=1e-8, atol=1e-9)
+    tau = rows.force[0] * u[:, None] + rows.force[1] * x[:, None] + rows.force[2]
+    for foot in (1, 2):
+        pts = np.flatnonzero(support == f"foot{foot}")
+        assert pts.size > 5
+        ss = idm.single_support(dense.pose[pts], *_zero_foot(dense, pts, foot), stance=foot)
+        assert np.allclose(tau[pts], ss.force, atol=1e-6 * act.force_max)
+        upper = (vals[pts][:, rows.labels == "force"][:, :12] + 1.0) * act.force_max
+        lower = -(vals[pts][:, rows.labels == "force"][:, 12:] + 1.0) * act.force_max
+        assert np.all(upper >= ss.force_friction - 1e-6) and np.all(lower <= ss.force_friction + 1e-6)
+    both = np.flatnonzero(support == "both")
+    tw, ac = dense.twist[both].copy(), dense.accel[both].copy()
+    tw[:, 6:], ac[:, 6:] = 0.0, 0.0
+    ds = idm.double_support(dense.pose[both], tw, ac)
+    assert np.abs(ds.residual(tau[both])).max() < 1e-6 * act.force_max  # a consistent split
+    print(f"{len(s)} path points, {rows.a.shape[1]} rows each")
+
+
+def _zero_foot(dense, rows, foot):
+    tw, ac = dense.twist[rows].copy(), dense.accel[rows].copy()
+    tw[:, 6 * foot : 6 * foot + 6] = 0.0
+    ac[:, 6 * foot : 6 * foot + 6] = 0.0
+    return tw, ac
+
+
+def test_cop_rows_match_the_fri():
+    """f_z * FRI = P @ W (the FRI rows' numerators) agrees with fri_from_wrench."""
+    rng = np.random.default_rng(1)
+    n = 50
+    w = rng.normal(0, 50, (n, 6))
+    w[:, 2] = rng.uniform(100, 800, n)
+    origin = rng.normal(0, 0.3, (n, 3))
+    h = origin[:, 2] - rng.uniform(0.05, 0.1, n)
+    fri = st.fri_from_wrench(w, origin, h)
+    lin = np.einsum("nij,nj->ni", _cop_matrix(origin, h), w)
+    assert np.allclose(lin, fri * w[:, 2:3], atol=1e-9)
+
+
+def test_toppra_is_no_slower_and_keeps_every_limit_densely(planner, step, retimed):
+    kin, idm = planner.kin, planner.idm
+    print(f"straight 0.5 m: optimizer {step.duration:.3f} s, TOPP-RA {retimed.raw.duration:.3f} s, "
+          f"delivered {retimed.duration:.3f} s ({'smoothed' if retimed.smoothed else 'TOPP-RA law'}, "
+          f"safety {retimed.safety:.3f}, {retimed.compute_time_s:.1f} s)")
+    assert retimed.duration <= step.duration
+    assert retimed.raw.duration <= retimed.duration + 1e-9
+    # the delivered timing, checked five times denser than the plan's rate
+    ver = verify(kin, idm, _dense(retimed.segment, 5 * RATE))
+    assert ver.ok, ver.violations[:3]
+    # TOPP-RA's own law too
+    assert verify(kin, idm, _dense(retimed.raw, 5 * RATE)).ok
+
+
+def _stage_use(rows, u, x):
+    """Largest row value per TOPP-RA stage i (0 = at the imposed bound): rows at s_i with
+    (u_i, x_i) and, as the interpolation scheme imposes them, at s_i+1 with (u_i, x_i+1)."""
+    here = rows.values(np.r_[u, 0.0], x)[:-1]
+    nxt = rows.values(np.r_[0.0, u], x)[1:]
+    return np.maximum(here.max(1), nxt.max(1))
+
+
+def test_toppra_has_a_limit_active_at_every_sample(planner, step, retimed):
+    """Time optimality: on TOPP-RA's grid some limit is at its bound (within 2 %) at every
+    stage, or the stage sits on the bound of what stays controllable (the braking curve
+    towards a later active limit). The rows are the model's limits (see the first test),
+    ``path_speed`` included (s' <= 4: at most four times the optimizer's pace anywhere). Along
+    the optimizer's own timing (s' = 1, s'' = 0) most stages have slack."""
+    rows, law = retimed.toppra.rows, retimed.raw.law
+    use = _stage_use(rows, law.sdd, law.sd**2)
+    # a stage at the upper bound of the next controllable set is on a braking curve towards a
+    # later bound (where the forward pass joins it)
+    at_reach = law.sd[1:] ** 2 >= retimed.toppra.controllable[1:, 1] * (1 - 1e-6)
+    binding = rows.labels[np.argmax(np.maximum(rows.values(np.r_[law.sdd, 0.0], law.sd**2)[:-1],
+                                               rows.values(np.r_[0.0, law.sdd], law.sd**2)[1:]), axis=1)]
+    names, counts = np.unique(binding, return_counts=True)
+    print(f"TOPP-RA stages: {len(use)}, binding limits " + ", ".join(f"{n} {c}" for n, c in zip(names, counts)))
+    assert use.max() <= 1e-6  # no row violated
+    active = (use >= -0.02) | at_reach
+    print(f"{np.sum(use < -0.02)} stages with slack at their own rows, all on the reach bound: {active.all()}")
+    assert active.all()
+    ones = np.ones(len(rows.s))
+    use_opt = _stage_use(rows, np.zeros(len(rows.s) - 1), ones)
+    print(f"optimizer timing: {np.mean(use_opt < -0.02):.0%} of the stages have slack")
+    assert np.mean(use_opt < -0.02) > 0.2
+
+
+def test_smoothed_law_never_outruns_toppra():
+    s = np.linspace(0.0, 2.0, 41)
+    sd = np.sqrt(np.minimum(4.0 * s, 4.0 * (2.0 - s)) * (1 + 0.3 * np.sin(9 * s)) + 0.0)
+    sd[0] = sd[-1] = 0.0
+    raw = from_grid(s, sd)
+    sm = smooth_profile(s, sd, 0.3)
+    x_sm = np.interp(s, sm.s, sm.sd**2)
+    assert np.all(x_sm <= sd**2 + 1e-12)
+    assert sm.sd[0] == 0.0 and sm.sd[-1] == 0.0
+    assert sm.duration >= raw.duration
+    assert np.abs(np.diff(sm.sdd)).max() < 0.5 * np.abs(np.diff(raw.sdd)).max()
+    # the law's own consistency: time_of inverts s(t), antiderivative integrates s
+    t = np.linspace(0.0, raw.duration, 200)
+    sv, sdv, _ = raw(t)
+    assert np.allclose(raw.time_of(sv), t, atol=1e-9)
+    f = raw.antiderivative(t)
+    assert np.allclose(np.gradient(f, t), sv, atol=2e-3)
+
+
+def test_ruckig_stop_from_a_moving_state(planner):
+    """The hip moving at 0.15 m/s forward, 0.05 m/s sideways and turning at 0.1 rad/s in
+    double support: the stop reaches rest within Ruckig's jerk, acceleration and velocity
+    limits, inside the leg workspace and every robot limit; a faster stop breaks a limit."""
+    kin, idm, model = planner.kin, planner.idm, planner.model
+    x = kin.nominal
+    c = np.concatenate([x[0:3], np.zeros(3), x[7:10], np.zeros(3), x[14:17], np.zeros(3)])
+    cd = np.zeros(18)
+    cd[0:3], cd[5] = [0.15, 0.05, 0.0], 0.1
+    state = State(c, cd, np.zeros(18))
+    tr = ruckig.stop(kin, idm, state, rate_hz=RATE)
+    seg = tr.segment
+    print(f"stop from 0.16 m/s: {seg.duration:.3f} s (scale {tr.scale:.3f}, {tr.tries} tries, "
+          f"{tr.compute_time_s * 1e3:.0f} ms)")
+    end = seg.end_row()
+    assert np.abs(end[18:]).max() < 1e-9  # at rest, no acceleration
+    t = np.linspace(0.0, seg.duration, 2001)
+    rows = seg.coords(t)
+    k = tr.scale
+    base = {n: np.tile(v, 3)[:6] for n, v in ruckig.BASE_LIMITS.items()}
+    assert np.all(np.abs(rows[:, 18:24]) <= np.maximum(k * base["velocity"], 1.01 * np.abs(cd[:6]) + 1e-6) + 1e-9)
+    assert np.all(np.abs(rows[:, 36:42]) <= k * base["acceleration"] + 1e-9)
+    jerk = np.diff(rows[:, 36:42], axis=0) / np.diff(t)[:, None]
+    assert np.all(np.abs(jerk) <= k * base["jerk"] * (1 + 1e-6) + 1e-6)
+    dense = _dense(seg, 1000.0)
+    assert not limits.check(model, kin.positions(dense.pose))  # inside the workspace
+    assert verify(kin, idm, dense).ok
+    assert np.all(dense.coords[:, 6:18] == dense.coords[0, 6:18])  # the feet stand
+    faster = ruckig._segment(ruckig._calculate(np.arange(6), state, 1.5 * k, target=None, duration=None),
+                             np.arange(6), state, "stop", "both")
+    assert faster.duration < seg.duration
+    assert not verify(kin, idm, _dense(faster), fri_margin=model.limits.fri_margin).ok
+
+
+def test_ruckig_jog_lowers_the_hip(planner):
+    kin, idm = planner.kin, planner.idm
+    x = kin.nominal
+    c = np.concatenate([x[0:3], np.zeros(3), x[7:10], np.zeros(3), x[14:17], np.zeros(3)])
+    state = State(c, np.zeros(18), np.zeros(18))
+    target = np.array([0.02, 0.0, 1.02, 0.0, 0.0, 0.05])
+    tr = ruckig.jog(kin, idm, state, target, rate_hz=RATE)
+    end = tr.segment.end_row()
+    assert np.allclose(end[:6], target, atol=1e-9)
+    assert np.abs(end[18:]).max() < 1e-9
+    assert tr.verification.ok
+    print(f"jog 5 cm down, 2 cm forward, 0.05 rad yaw: {tr.segment.duration:.3f} s")
+    # a join needs the same feet
+    moved = State(c.copy(), np.zeros(18), np.zeros(18))
+    moved.c[6] += 0.1
+    with pytest.raises(ruckig.TransitionFailed) as err:
+        ruckig.join(kin, idm, state, moved)
+    assert err.value.details["limit"] == "support"

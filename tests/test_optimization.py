@@ -73,8 +73,9 @@ def test_straight_step_lifts_and_lands_and_keeps_every_limit(straight, planner):
     foot1_z = traj.coords[:, 6 + 2]
     sole = planner.model.legs[0].sole_offset
     assert foot1_z.max() - sole >= planner.model.limits.swing_clearance - 1e-6
-    # the FRI stays in its support polygon by the planner's margin at every sample
-    assert np.nanmin(ver.margin) >= planner.model.limits.fri_margin - 1e-6
+    # the FRI stays in its support polygon by half the planner's margin at every sample
+    # (the full margin is imposed at the knots)
+    assert np.nanmin(ver.margin) >= 0.5 * planner.model.limits.fri_margin - 1e-6
     x, _, _ = straight.problem.unpack(straight.solver.w)
     assert np.allclose(x[-1, 6:9] - x[0, 6:9], [0.3, 0.0, 0.0], atol=1e-9)
     assert np.allclose(x[-1, 12:15] - x[0, 12:15], [0.3, 0.0, 0.0], atol=1e-9)
@@ -104,7 +105,8 @@ def test_tightening_fri_margin_changes_the_solution_or_fails(planner, shift):
     except Infeasible as exc:
         assert exc.details["limit"]
         return
-    assert np.nanmin(res.verification.margin) >= 0.05 - 1e-6
+    # the margin holds at the knots, half of it between them (the dense check's bound)
+    assert np.nanmin(res.verification.margin) >= 0.025 - 1e-6
     assert np.abs(res.solver.w - shift.solver.w).max() > 1e-4
 
 

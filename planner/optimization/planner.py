@@ -13,7 +13,7 @@ read off the solver's final iterate (its most violated constraint) or the dense 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -63,6 +63,40 @@ _PRIORITY = ("length", "joint_limits", "sole_above_ground", "swing_clearance", "
              "velocity", "acceleration", "hip_acceleration", "force")
 
 
+#: per model object and compilation: kinematics, dynamics, knot functions (planners of the
+#: same model share them, and the NLP structures built on them)
+_SHARED: dict[tuple[str, bool], tuple[RobotKinematics, InverseDynamics, KnotFunctions]] = {}
+
+#: re-solves with tightened margins when the dense check fails between knots
+_REFINEMENTS = 2
+
+
+def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
+    """Tighten, in place, the OCP margins of the limits the dense check found violated;
+    False if none of them has a margin to tighten."""
+    limits = {v.split(" (")[0] for v in ver.violations}
+    changed = False
+    if limits & {"velocity", "acceleration", "hip_acceleration", "hip_yaw_rate", "hip_tilt"}:
+        opt.rate_safety *= 0.96
+        changed = True
+    if limits & {"cardan_sum", "cardan_af_curve", "dcj_section", "flare", "singularity_indicator"}:
+        opt.angle_margin += 0.01
+        changed = True
+    if "length" in limits:
+        opt.length_margin_extra += 0.002
+        changed = True
+    if "fri_margin" in limits:
+        opt.fri_margin = (model.limits.fri_margin if opt.fri_margin is None else opt.fri_margin) + 0.005
+        changed = True
+    if "force" in limits:
+        opt.force_max = 0.97 * (model.actuator.force_max if opt.force_max is None else opt.force_max)
+        changed = True
+    if "leg_collision" in limits:
+        opt.leg_separation += 0.01
+        changed = True
+    return changed
+
+
 def _priority(group: str) -> int:
     return _PRIORITY.index(group) if group in _PRIORITY else len(_PRIORITY)
 
@@ -103,13 +137,16 @@ class StepPlanner:
 
     def __init__(self, model: RobotModel, options: OcpOptions | None = None, compiled: bool = False) -> None:
         self.model = model
-        self.kin = RobotKinematics(model, compiled=compiled)
-        self.idm = InverseDynamics(self.kin, compiled=compiled)
-        self.knots = KnotFunctions(self.kin, compiled=compiled)
+        shared = _SHARED.get((id(model), compiled))
+        if shared is None or shared[0].model is not model:  # built once per model object
+            kin = RobotKinematics(model, compiled=compiled)
+            shared = _SHARED[(id(model), compiled)] = (kin, InverseDynamics(kin, compiled=compiled),
+                                                       KnotFunctions(kin, compiled=compiled))
+        self.kin, self.idm, self.knots = shared
         self.options = options or OcpOptions()
         self._warm: dict[tuple, SolverResult] = {}
         #: NLP structures by size, shared by every step of that size
-        self.structures: dict = {}
+        self.structures: dict = self.knots.structures
         self.turn_segment_max = self._turn_segment_limit()
 
     def _turn_segment_limit(self) -> float:
@@ -134,6 +171,28 @@ class StepPlanner:
             best = max(best, (float(feasible), name))
         self.options.turn_limits = best[1]
         return float(min(lim, max(np.radians(5.0), best[0] - np.radians(1.0))))
+
+    def _solver_infeasible(self, kind: str, problem: StepProblem, result: SolverResult) -> Infeasible:
+        """The error for a failed solve: the most fundamental violated limit of its final iterate."""
+        gv = result.g if result.g is not None else problem.structure.constraint_values(result.w, problem.p)
+        viol = np.maximum(np.maximum(problem.lbg - gv, gv - problem.ubg), 0.0)
+        groups = np.array([problem.row_label(i).partition("@")[0] if viol[i] > 1e-5 else ""
+                           for i in range(len(viol))])
+        violated = sorted({g for g in groups[viol > 1e-5]}, key=_priority)
+        # report the most fundamental violated limit: the workspace before rates, rates
+        # before forces and balance (a step out of reach also overloads the actuators)
+        if violated:
+            rows = np.flatnonzero(groups == violated[0])
+            row = int(rows[np.argmax(viol[rows])])
+        else:
+            row = int(np.argmax(viol))
+        details = _describe(problem, row)
+        details["violated"] = [str(g) for g in violated]
+        return Infeasible(
+            f"step '{kind}' infeasible: the solver ended with '{result.status}' and "
+            f"{problem.row_label(row)} violated by {viol[row]:.3g}",
+            solver_status=result.status, violation=float(viol[row]), **details,
+        )
 
     def plan(
         self,
@@ -165,38 +224,30 @@ class StepPlanner:
         plan = phases_for(self.model, kind, start, length=length, angle=angle, target=target,
                           duration=duration, hip_height=hip_height, lead_foot=lead_foot,
                           turn_segment_max=self.turn_segment_max)
-        problem = build(self.model, self.knots, plan, options or self.options, self.structures)
-        key = (kind, len(problem.x0), len(problem.lbg))
-        warm = self._warm.get(key)
-        result = solve(problem, solver=solver, warm_start=warm, time_limit_s=time_limit_s, max_iter=max_iter)
-        if warm is not None and not result.success:  # a poor warm start: try again cold
-            result = solve(problem, solver=solver, time_limit_s=time_limit_s, max_iter=max_iter)
-        # a converged solve, or one stopped at its iteration/time limit at a feasible point
-        # (suboptimal but within every constraint; the dense check below is the arbiter)
-        if result.max_violation > 1e-6 or not (result.success or result.status in _FEASIBLE_STOPS):
-            # the violated rows of the final iterate
-            gv = result.g if result.g is not None else problem.structure.constraint_values(result.w, problem.p)
-            viol = np.maximum(np.maximum(problem.lbg - gv, gv - problem.ubg), 0.0)
-            groups = np.array([problem.row_label(i).partition("@")[0] if viol[i] > 1e-5 else ""
-                               for i in range(len(viol))])
-            violated = sorted({g for g in groups[viol > 1e-5]}, key=_priority)
-            # report the most fundamental violated limit: the workspace before rates, rates
-            # before forces and balance (a step out of reach also overloads the actuators)
-            if violated:
-                rows = np.flatnonzero(groups == violated[0])
-                row = int(rows[np.argmax(viol[rows])])
-            else:
-                row = int(np.argmax(viol))
-            details = _describe(problem, row)
-            details["violated"] = [str(g) for g in violated]
-            raise Infeasible(
-                f"step '{kind}' infeasible: the solver ended with '{result.status}' and "
-                f"{problem.row_label(row)} violated by {viol[row]:.3g}",
-                solver_status=result.status, violation=float(viol[row]), **details,
-            )
-        self._warm[key] = result
-        traj = sample(problem, result.w, rate_hz)
-        ver = verify(self.kin, self.idm, traj)
+        opt = replace(options or self.options)
+        warm = None
+        for attempt in range(1 + _REFINEMENTS):
+            problem = build(self.model, self.knots, plan, opt, self.structures)
+            key = (kind, len(problem.x0), len(problem.lbg))
+            if attempt == 0:
+                warm = self._warm.get(key)
+            result = solve(problem, solver=solver, warm_start=warm, time_limit_s=time_limit_s, max_iter=max_iter)
+            if warm is not None and not result.success:  # a poor warm start: try again cold
+                result = solve(problem, solver=solver, time_limit_s=time_limit_s, max_iter=max_iter)
+            # a converged solve, or one stopped at its iteration/time limit at a feasible point
+            # (suboptimal but within every constraint; the dense check below is the arbiter)
+            if result.max_violation > 1e-6 or not (result.success or result.status in _FEASIBLE_STOPS):
+                raise self._solver_infeasible(kind, problem, result)
+            self._warm[key] = result
+            traj = sample(problem, result.w, rate_hz)
+            # between the knots the FRI may use up to half of the OCP's margin
+            fri_margin = self.model.limits.fri_margin if opt.fri_margin is None else opt.fri_margin
+            ver = verify(self.kin, self.idm, traj, fri_margin=0.5 * fri_margin)
+            if ver.ok or attempt == _REFINEMENTS or not _tighten(opt, ver, self.model):
+                break
+            # the knots and midpoints kept every limit but the cubics between them did not:
+            # re-solve from this solution with the violated limits tightened
+            warm = result
         if not ver.ok:
             limit, where, t, value, bound = ver.first
             raise Infeasible(

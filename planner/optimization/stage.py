@@ -128,12 +128,16 @@ class KnotFunctions:
             for v in leg.sole:
                 corners.append((p_f + r_f @ ca.DM([v[0], v[1], -leg.sole_offset]))[2])
         foot_xy = ca.vertcat(ex.feet[0][0][:2], ex.feet[1][0][:2])
-        outs = [pos["length"], rate, lacc, g_lim, ca.vertcat(*corners), foot_xy, g_turn]
+        # joint centres of both legs (6 hip, 3 foot points each, world): their convex hulls
+        # contain the limbs, which keeps the legs apart when a plane separates the hulls
+        joints = ca.vertcat(*[pt for leg in ex.legs for pt in (*leg.hip_points, *leg.foot_points)])
+        outs = [pos["length"], rate, lacc, g_lim, ca.vertcat(*corners), foot_xy, g_turn, joints]
         outs = [kin.at_rest_point(o) for o in outs]
         inner = ca.Function("kin_inner", [s.pose, s.twist, s.accel], outs)
         kin_fn = ca.Function(
             "centaurob_knot_kinematic", [c, cd, cdd], inner(pose, twist, accel),
-            ["c", "cd", "cdd"], ["length", "rate", "accel", "limits", "sole_z", "foot_xy", "limits_turn"],
+            ["c", "cd", "cdd"], ["length", "rate", "accel", "limits", "sole_z", "foot_xy", "limits_turn",
+                                 "joint_points"],
             {"cse": True},
         )
         from planner.dynamics.generalized import GeneralizedForces
@@ -160,6 +164,8 @@ class KnotFunctions:
         self.friction = lambda v: friction_force(model.actuator.friction, v, xp=ca)
         self.compiled = compiled
         self._points: dict = {}
+        #: OCP structures built on these functions, by size (see transcription.build)
+        self.structures: dict = {}
 
     def point_functions(self, turn: bool = False) -> dict[str, ca.Function]:
         """Per-point constraint rows of the OCP with their Jacobians (built once, compiled to
@@ -170,7 +176,10 @@ class KnotFunctions:
           rows ``(tau + friction(l_dot)) / force_max`` (12); ``dynamics_jac(z)`` (30 x 78);
         - ``kinematics(x)``: lengths, rates, accelerations, smooth joint limits (the turning
           DCJ box if ``turn``), sole corner heights, squared distance of the feet, squared hip
-          acceleration; ``kinematics_jac(x)``.
+          acceleration; ``kinematics_jac(x)``;
+        - ``separation([x, theta, d])``: signed distances [m] of the 18 joint centres (leg 1
+          then leg 2) to the vertical plane ``cos(theta) x + sin(theta) y = d``;
+          ``separation_jac``.
         """
         if turn in self._points:
             return self._points[turn]
@@ -183,17 +192,28 @@ class KnotFunctions:
         resid, rate = dyn_sx(x[0:18], x[18:36], x[36:54], fmax * tau)
         dyn = ca.vertcat(resid / weight + ca.vertcat(ca.SX.zeros(6), wr), tau + self.friction(rate) / fmax)
         xs = ca.SX.sym("x", 54)
-        length, l_rate, l_acc, lim, sole_z, foot_xy, lim_turn = kin_sx(xs[0:18], xs[18:36], xs[36:54])
+        length, l_rate, l_acc, lim, sole_z, foot_xy, lim_turn, joints = kin_sx(xs[0:18], xs[18:36], xs[36:54])
+        # signed distances of the joint centres to a vertical plane (normal angle theta,
+        # offset d): leg 1 on the negative side, leg 2 on the positive one
+        zs = ca.SX.sym("zs", 56)
+        pts = kin_sx(zs[0:18], zs[18:36], zs[36:54])[7]
+        theta, d = zs[54], zs[55]
+        normal = ca.vertcat(ca.cos(theta), ca.sin(theta))
+        sep = ca.vertcat(*[ca.dot(normal, pts[3 * i : 3 * i + 2]) - d for i in range(18)])
         dist2 = (foot_xy[0] - foot_xy[2]) ** 2 + (foot_xy[1] - foot_xy[3]) ** 2
         kin = ca.vertcat(length, l_rate, l_acc, lim_turn if turn else lim, sole_z, dist2, ca.sumsqr(xs[36:39]))
         tag = "_turn" if turn else ""
+        # the common-subexpression pass on the Jacobians takes seconds for 13% fewer
+        # instructions: worth it only before a (minutes long, cached) compilation
+        jac_opts = {"cse": True} if self.compiled else {}
         fns = {
             "dynamics": ca.Function("centaurob_point_dynamics", [z], [dyn], {"cse": True}),
-            "dynamics_jac": ca.Function("centaurob_point_dynamics_jac", [z], [ca.jacobian(dyn, z)], {"cse": True}),
+            "dynamics_jac": ca.Function("centaurob_point_dynamics_jac", [z], [ca.jacobian(dyn, z)], jac_opts),
             "kinematics": ca.Function(f"centaurob_point_kinematics{tag}", [xs], [kin], {"cse": True}),
-            "kinematics_jac": ca.Function(f"centaurob_point_kinematics{tag}_jac", [xs], [ca.jacobian(kin, xs)],
-                                          {"cse": True}),
+            "kinematics_jac": ca.Function(f"centaurob_point_kinematics{tag}_jac", [xs], [ca.jacobian(kin, xs)], jac_opts),
         }
+        fns["separation"] = ca.Function("centaurob_point_separation", [zs], [sep], {"cse": True})
+        fns["separation_jac"] = ca.Function("centaurob_point_separation_jac", [zs], [ca.jacobian(sep, zs)], jac_opts)
         if self.compiled:
             fns = {k: compile_function(f, flags=("-O1",)) for k, f in fns.items()}
         self._points[turn] = fns

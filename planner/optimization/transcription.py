@@ -9,6 +9,7 @@ Decision variables, knot by knot (the stage-wise order structure-exploiting solv
   friction is added in the force limit);
 - ``W_k`` (12): ground wrench on each foot ``[f, n]`` (force, moment about the foot origin,
   world frame) divided by the robot's weight; zero for a foot in the air;
+- ``s_k`` (2): angle and offset [rad, m] of a vertical plane that separates the two legs;
 - ``j_k`` (18): constant jerk on the interval ``[t_k, t_k+1]``;
 - ``r``: the FRI range of the ``fri_range`` objective [m] (fixed to 0 otherwise).
 
@@ -32,7 +33,10 @@ Constraints, all of them written once for every knot:
   and I_s (5.1)-(5.5), sole corners of a swinging foot above the ground (``swing_clearance`` at
   mid swing), the two feet apart, hip acceleration;
 - near lift-off and touch-down the swinging foot stays in a pyramid above its foothold
-  (linear rows whose bounds carry the foothold).
+  (linear rows whose bounds carry the foothold);
+- the legs apart: at every knot the joint centres of leg 1 and of leg 2 (whose convex hulls
+  contain the limbs) lie on either side of the plane ``s_k`` by ``leg_separation``, so that
+  no limb of one leg comes nearer than ``2 leg_separation`` to a limb of the other.
 
 The cost is a sum of squares of residuals that are *linear* in the variables (FRI moment
 about its target from ``W``, hip height and attitude, jerk, effort), so the Gauss-Newton
@@ -52,8 +56,9 @@ from planner.optimization.stage import KnotFunctions
 
 __all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "state_at"]
 
-NX, NT, NW, NJ = 54, 12, 12, 18
-STAGE = NX + NT + NW + NJ
+NX, NT, NW, NS, NJ = 54, 12, 12, 2, 18
+NK = NX + NT + NW + NS  # variables of a knot (the jerk follows, but for the last knot)
+STAGE = NK + NJ
 
 
 @dataclass
@@ -89,6 +94,11 @@ class OcpOptions:
         larger hip yaw.
     fri_margin, force_max
         Override the model's values (None: the model's).
+    leg_separation
+        Distance of every joint centre from the plane separating the legs [m]; the limb axes
+        of the two legs then stay ``2 leg_separation`` apart.
+    length_margin_extra
+        Kept inside the model's ``length_margin`` as well [m].
     """
 
     knots_per_second: float = 8.0
@@ -107,6 +117,8 @@ class OcpOptions:
     angle_margin: float = 0.01
     fri_margin: float | None = None
     force_max: float | None = None
+    leg_separation: float = 0.03
+    length_margin_extra: float = 0.0
 
 
 def state_at(x: np.ndarray, j: np.ndarray, dt: float | np.ndarray) -> np.ndarray:
@@ -215,7 +227,7 @@ class OcpStructure:
         self.n_edges = max(len(leg.sole) for leg in model.legs)
         mu = model.limits.friction_mu / np.sqrt(2.0)  # pyramid inside the friction cone
         contact, contact_names, self.n_pc = _contact_function(self.n_edges, mu)
-        self.n_w = (n + 1) * (NX + NT + NW) + n * NJ + 1
+        self.n_w = (n + 1) * NK + n * NJ + 1
         self.n_p = n + (n + 1) * self.n_pc + 6
         w = ca.MX.sym("w", self.n_w)
         p = ca.MX.sym("p", self.n_p)
@@ -225,7 +237,8 @@ class OcpStructure:
             idx = (base[:count, None] + offset + np.arange(size)[None, :]).ravel()
             return ca.reshape(w[idx.tolist()], size, count)
 
-        X, TAU, WR, JJ = gather(0, NX, n + 1), gather(NX, NT, n + 1), gather(NX + NT, NW, n + 1), gather(NX + NT + NW, NJ, n)
+        X, TAU, WR = gather(0, NX, n + 1), gather(NX, NT, n + 1), gather(NX + NT, NW, n + 1)
+        SEP, JJ = gather(NX + NT + NW, NS, n + 1), gather(NK, NJ, n)
         r = w[self.n_w - 1]
         h = ca.reshape(p[0:n], 1, n)
         PC = ca.reshape(p[n : n + (n + 1) * self.n_pc], self.n_pc, n + 1)
@@ -277,6 +290,10 @@ class OcpStructure:
         kin_names = (["length"] * 12 + ["velocity"] * 12 + ["acceleration"] * 12 + ["joint_limits"] * self.n_limits
                      + ["sole_above_ground"] * self.n_corners + ["foot_collision", "hip_acceleration"])
         add(pf["kinematics"].map(S.shape[1])(S), kin_names, pts_all, chain(pf["kinematics_jac"], [], S))
+        # the legs apart
+        Zs = ca.vertcat(X, SEP)
+        add(pf["separation"].map(n + 1)(Zs), ["leg1_separation"] * 9 + ["leg2_separation"] * 9, knots_idx,
+            chain(pf["separation_jac"], [], Zs))
         # swing-foot pyramid rows (bounds carry the foothold)
         pyr = []
         for f in (1, 2):
@@ -369,16 +386,14 @@ class StepProblem:
     def _split(self, w: np.ndarray):
         n = len(self.times) - 1
         stages = w[: n * STAGE].reshape(n, STAGE)
-        last = w[n * STAGE : n * STAGE + NX + NT + NW]
-        x = np.vstack([stages[:, :NX], last[None, :NX]])
-        tau = np.vstack([stages[:, NX : NX + NT], last[None, NX : NX + NT]])
-        wr = np.vstack([stages[:, NX + NT : NX + NT + NW], last[None, NX + NT :]])
-        j = stages[:, NX + NT + NW :]
-        return x, tau, wr, j
+        knots = np.vstack([stages[:, :NK], w[n * STAGE : n * STAGE + NK][None, :]])
+        x, tau = knots[:, :NX], knots[:, NX : NX + NT]
+        wr, sep = knots[:, NX + NT : NX + NT + NW], knots[:, NX + NT + NW :]
+        return x, tau, wr, stages[:, NK:], sep
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """States (N+1, 54), forces (N+1, 12) [N] and jerks (N, 18) of a solution vector."""
-        x, tau, _, j = self._split(np.asarray(w, float))
+        x, tau, _, j, _ = self._split(np.asarray(w, float))
         return x, tau * self.structure.model.actuator.force_max, j
 
     def ground_wrenches(self, w: np.ndarray) -> np.ndarray:
@@ -386,15 +401,24 @@ class StepProblem:
         m = self.structure.model
         return self._split(np.asarray(w, float))[2] * m.total_mass * m.gravity
 
+    def separation(self, w: np.ndarray) -> np.ndarray:
+        """(N+1, 2) separating planes ``(theta, d)`` [rad, m] of a solution vector."""
+        return self._split(np.asarray(w, float))[4]
+
     def pack(self, x: np.ndarray, tau: np.ndarray, j: np.ndarray, wrench: np.ndarray | None = None,
-             r: float = 0.0) -> np.ndarray:
-        """Inverse of :meth:`unpack` (ground wrenches [N, N m] zero unless given)."""
+             r: float = 0.0, separation: np.ndarray | None = None) -> np.ndarray:
+        """Inverse of :meth:`unpack` (ground wrenches [N, N m] zero unless given; the
+        separating plane through the hip across its y axis unless given)."""
         m = self.structure.model
         n = len(self.times) - 1
         wr = np.zeros((n + 1, NW)) if wrench is None else np.asarray(wrench) / (m.total_mass * m.gravity)
         tau_s = np.asarray(tau) / m.actuator.force_max
-        stages = np.hstack([x[:n], tau_s[:n], wr[:n], j])
-        return np.concatenate([stages.ravel(), x[n], tau_s[n], wr[n], [r]])
+        if separation is None:
+            theta = x[:, 5] + np.pi / 2  # normal along the hip's y axis (towards leg 2)
+            separation = np.column_stack([theta, np.cos(theta) * x[:, 0] + np.sin(theta) * x[:, 1]])
+        knots = np.hstack([x, tau_s, wr, separation])
+        stages = np.hstack([knots[:n], j])
+        return np.concatenate([stages.ravel(), knots[n], [r]])
 
 
 def _coords(pose) -> np.ndarray:
@@ -525,10 +549,13 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     t_lo, t_hi = np.full((n + 1, NT), -2.0), np.full((n + 1, NT), 2.0)  # tau / force_max
     r_lo, r_hi = (0.0, inf) if opt.objective == "fri_range" else (0.0, 0.0)
 
-    def stack(xa, ta, wa, ja, ra):
-        return np.concatenate([np.hstack([xa[:n], ta[:n], wa[:n], ja]).ravel(), xa[n], ta[n], wa[n], [ra]])
+    s_lo, s_hi = np.full((n + 1, NS), -inf), np.full((n + 1, NS), inf)
 
-    lbx, ubx = stack(x_lo, t_lo, w_lo, j_lo, r_lo), stack(x_hi, t_hi, w_hi, j_hi, r_hi)
+    def stack(xa, ta, wa, sa, ja, ra):
+        knots_ = np.hstack([xa, ta, wa, sa])
+        return np.concatenate([np.hstack([knots_[:n], ja]).ravel(), knots_[n], [ra]])
+
+    lbx, ubx = stack(x_lo, t_lo, w_lo, s_lo, j_lo, r_lo), stack(x_hi, t_hi, w_hi, s_hi, j_hi, r_hi)
     # ---------------------------------------------------------------- parameters
     n_e = s.n_edges
     n_foot = 7 + 3 * n_e
@@ -588,7 +615,8 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             c_hi[k, -1] = 0.0
     lbg.append(c_lo.ravel()); ubg.append(c_hi.ravel())
     # kinematic rows per point
-    lmin, lmax = act.length_min + lim.length_margin, act.length_max - lim.length_margin
+    margin = lim.length_margin + opt.length_margin_extra
+    lmin, lmax = act.length_min + margin, act.length_max - margin
     vmax, amax = opt.rate_safety * act.velocity_max, opt.rate_safety * act.acceleration_max
     d_min = opt.foot_clearance_radius
     if d_min is None:
@@ -625,6 +653,9 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             for kk in kks:
                 y_lo[kk, 4 * (f - 1) : 4 * f] = [z - x, z + x, z - y, z + y]
     lbg.append(k_lo.ravel()); ubg.append(k_hi.ravel())
+    sep = opt.leg_separation
+    lbg.append(np.tile(np.r_[np.full(9, -inf), np.full(9, sep)], n + 1))
+    ubg.append(np.tile(np.r_[np.full(9, -sep), np.full(9, inf)], n + 1))
     lbg.append(y_lo.ravel()); ubg.append(np.full(8 * (n + 1), inf))
     problem = StepProblem(
         plan=plan, options=opt, structure=s, times=times, steps=steps, support=support,

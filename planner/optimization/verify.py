@@ -3,9 +3,10 @@
 The optimizer imposes its constraints at knots (and kinematic ones at midpoints); this module
 samples the exact piecewise-cubic platform trajectories at ``rate_hz`` and measures every
 limit with the numeric model: actuator lengths, rates, accelerations, joint ranges, flare,
-singularity indicator, actuator forces with friction (single support: the unique forces;
-double support: the ``qp`` load split at every sample), the FRI against its support polygon
-and the swing sole above the ground. A plan passes only if every sample does.
+singularity indicator, the distance between the two legs' limbs, actuator forces with
+friction (single support: the unique forces; double support: the ``qp`` load split at every
+sample), the FRI against its support polygon and the swing sole above the ground. A plan
+passes only if every sample does.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from planner import stability as st
 from planner.casadi_tools import BatchFunction
 from planner.dynamics import InverseDynamics
 from planner.kinematics import limits
+from planner.kinematics.clearance import LIMB_CLEARANCE, leg_distance
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.optimization.stage import platform_map
 from planner.optimization.transcription import StepProblem, state_at
@@ -154,6 +156,10 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
     a_hip = np.linalg.norm(traj.accel[:, 0:3], axis=1)
     for s_ in np.flatnonzero(a_hip > lim.hip_acceleration_max * tol)[:20]:
         report("hip_acceleration", "hip", s_, a_hip[s_], lim.hip_acceleration_max)
+    # the two legs apart
+    leg_gap = leg_distance(pos)
+    for s_ in np.flatnonzero(leg_gap < LIMB_CLEARANCE)[:20]:
+        report("leg_collision", "limbs", s_, leg_gap[s_], LIMB_CLEARANCE)
     force = np.zeros((m, 12))
     fric = idm.friction(rate)
     fri = np.full((m, 2), np.nan)
@@ -228,6 +234,7 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
         "min_flare_angle": float(pos["flare"].min()),
         "min_fri_margin": float(np.nanmin(margin)),
         "joint_ranges_ok": bool(joint_ok),
+        "min_leg_distance": float(leg_gap.min()),
     }
     text = [f"{f[0]} ({f[1]}) at t = {f[2]:.3f} s: {f[3]:.6g} vs bound {f[4]:.6g}" for f in found]
     return Verification(ok=not found, violations=text, first=found[0] if found else None,

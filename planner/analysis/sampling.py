@@ -164,6 +164,17 @@ class LegSampler:
                 return packed
         raise RuntimeError("the leg's position function disagrees with RobotKinematics.positions")
 
+    def _inside(self, mg: dict[str, np.ndarray], slot: int) -> np.ndarray:
+        """(rows,) every joint limit of the leg in ``slot`` holds (margins > 0)."""
+        ok = None
+        for name in JOINT_LIMITS:
+            if name not in mg:
+                continue
+            w = _COLUMNS[name]
+            part = mg[name][:, w * slot : w * slot + w].min(axis=1) > 0.0
+            ok = part if ok is None else ok & part
+        return ok
+
     def _select(self, mg: dict[str, np.ndarray], slot: int, n: int) -> np.ndarray:
         """(n, 7) smallest margin per group in the columns of leg ``slot``."""
         cols = []
@@ -220,7 +231,9 @@ class LegSampler:
         self.evaluations += len(d)
         return self._function(np.ascontiguousarray(d), np.asarray(q, float))
 
-    def _leg_margins(self, pos: dict[str, np.ndarray]) -> np.ndarray:
+    def _margins_rows(self, pos: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], int, int]:
+        """``limits.margins`` of this leg's samples and the row split: samples ``[:h]`` are
+        in this leg's columns, samples ``[h:]`` (if packed) in the other leg's."""
         n = len(pos["length"])
         if "singularity_indicator" not in pos:  # from the joint-limit function: not needed
             pos = dict(pos, singularity_indicator=np.zeros((n, 1)))
@@ -238,16 +251,28 @@ class LegSampler:
                 second[k] = b
             pair = (first, second) if self.index == 0 else (second, first)
             mg = limits.margins(self.model, {k: _columns(pair[0][k], pair[1][k]) for k in pos})
-            return np.concatenate([self._select(mg, self.index, h),
-                                   self._select(mg, 1 - self.index, h)[: n - h]])
+            return mg, h, n
         if self._other_columns is None:
             ref = self.kin.positions(self.state(np.array([[0.0, 0.0, -1.0]]), [0, 0, 0, 1.0]))
             o = 1 - self.index
             self._other_columns = {k: ref[k][:, _WIDTH[k] * o : _WIDTH[k] * (o + 1)] for k in _KEYS}
         other = {k: np.broadcast_to(v, (n, v.shape[1])) for k, v in self._other_columns.items()}
         pair = (pos, other) if self.index == 0 else (other, pos)
-        full = {k: _columns(pair[0][k], pair[1][k]) for k in pos}
-        return self._select(limits.margins(self.model, full), self.index, n)
+        return limits.margins(self.model, {k: _columns(pair[0][k], pair[1][k]) for k in pos}), n, n
+
+    def _leg_margins(self, pos: dict[str, np.ndarray]) -> np.ndarray:
+        mg, h, n = self._margins_rows(pos)
+        rows = self._select(mg, self.index, h)
+        if h == n:
+            return rows
+        return np.concatenate([rows, self._select(mg, 1 - self.index, h)[: n - h]])
+
+    def _leg_inside(self, pos: dict[str, np.ndarray]) -> np.ndarray:
+        mg, h, n = self._margins_rows(pos)
+        ok = self._inside(mg, self.index)
+        if h == n:
+            return ok
+        return np.concatenate([ok, self._inside(mg, 1 - self.index)[: n - h]])
 
     def limit_margins(self, d: np.ndarray, q: np.ndarray, progress=None) -> np.ndarray:
         """Smallest signed margin of each limit group of this leg, (N, 7) [m or rad].
@@ -260,9 +285,7 @@ class LegSampler:
     def feasible(self, d: np.ndarray, q: np.ndarray, progress=None) -> np.ndarray:
         """(N,) True where every joint limit of this leg holds (:data:`JOINT_LIMITS`:
         lengths, Cardan ranges and (5.1), Table 5.1 sections, flare angle)."""
-        k = len(JOINT_LIMITS)
-        return self._blocks(d, q, lambda p: self._leg_margins(p)[:, :k].min(axis=1) > 0.0, 1,
-                            progress, self._joint_function).astype(bool)
+        return self._blocks(d, q, self._leg_inside, 1, progress, self._joint_function).astype(bool)
 
     def feasible_for_all(self, d: np.ndarray, quaternions: np.ndarray, progress=None) -> np.ndarray:
         """(N,) True where the position ``d`` passes every joint limit at *every* orientation.

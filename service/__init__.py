@@ -11,7 +11,12 @@ Modules, one job each:
 - :mod:`service.server`: the queryables, health, liveliness, logging and shutdown;
 - :mod:`service.client`: a small client for the three queryables;
 - :mod:`service.cli`: ``centaurob serve`` and ``centaurob request``;
-- :mod:`service.testing`: a fake planner for tests of the service mechanics.
+- :mod:`service.testing`: fake planners and a service subprocess for tests and benchmarks;
+- :mod:`service.demo`: ``make demo``.
+
+Configuration files: ``zenoh-auth.json5`` (the service with user/password authentication and
+access control), ``zenoh-users.txt`` (its users), ``zenoh-operator.json5`` (the operator's
+client).
 
 See ``docs/service.md``.
 """

@@ -38,35 +38,58 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
 
 # -------------------------------------------------------------------------------- request
-def write_plan_files(plan: dict[str, Any], out: Path) -> list[Path]:
-    """Write the offline CLI's files for a plan into ``out``: ``plan.json`` and, when
-    :mod:`planner.profiles` provides its writers, ``actuators.csv``, ``report.md`` and the
-    plots. Returns the files written."""
+def write_plan_files(plan: dict[str, Any], out: Path, model_path: str | None = None,
+                     title: str = "Plan") -> list[Path]:
+    """Write the offline CLI's files for a plan into ``out``: ``plan.json``,
+    ``actuators.csv``, ``report.md`` and the plots (:mod:`planner.profiles.writers`,
+    :mod:`planner.profiles.plots`; only ``plan.json`` where they are missing). Returns the
+    files written."""
     out.mkdir(parents=True, exist_ok=True)
     try:
-        from planner.profiles.output import write_outputs  # the offline CLI's writers
-    except ImportError:
+        from planner.profiles.writers import write_actuators_csv, write_plan, write_report
+    except ImportError:  # the offline writers are not there: the plan alone
         path = out / "plan.json"
         path.write_text(json.dumps(plan), encoding="utf-8")
         return [path]
-    return [Path(p) for p in write_outputs(plan, out)]
+    from planner import model as model_mod
+
+    model = model_mod.load(model_path)
+    sha = (plan.get("model") or {}).get("sha256")
+    if sha and sha != model.sha256:
+        print(f"warning: the plan was made for model {sha[:12]}..., the files use {model.sha256[:12]}... "
+              "(pass --model)", file=sys.stderr)
+    files = [out / "plan.json", out / "actuators.csv", out / "report.md"]
+    write_plan(plan, files[0])
+    write_actuators_csv(plan, files[1])
+    try:
+        from planner.profiles.plots import write_plots
+    except ImportError:  # matplotlib is optional
+        print("warning: no plots (matplotlib missing)", file=sys.stderr)
+    else:
+        files += write_plots(plan, model, out)
+    write_report(plan, model, files[2], title=title)
+    return files
 
 
-def load_gait_problem(path: str) -> dict[str, Any]:
-    """The gait payload of a problem file (``problems/*.toml``; its ``model`` is the
-    service's business and is left out)."""
+def load_gait_problem(path: str) -> tuple[str | None, dict[str, Any]]:
+    """The model path (None: the default) and the gait payload of a problem file
+    (``problems/*.toml``). The service plans with its own model; the client uses the problem's
+    for the ``--out`` files."""
     try:
         from planner.profiles.problem import load_problem
     except ImportError:
         load_problem = None
     if load_problem is not None:
-        _, gait = load_problem(path)
-        return dict(gait)
+        model_path, gait = load_problem(path)
+        return (None if model_path is None else str(model_path)), dict(gait)
     import tomllib
 
     with open(path, "rb") as fh:
         data = tomllib.load(fh)
-    return {k: data[k] for k in ("rate_hz", "start", "options", "steps", "id") if k in data}
+    model = data.get("model")
+    if isinstance(model, str) and not os.path.isabs(model) and (Path(path).parent / model).is_file():
+        model = str(Path(path).parent / model)
+    return model, {k: data[k] for k in ("rate_hz", "start", "options", "steps", "id") if k in data}
 
 
 def _summary(plan: dict[str, Any]) -> str:
@@ -127,8 +150,8 @@ def _run_request(args: argparse.Namespace, call) -> int:
         print(json.dumps(result, indent=1))
     out = getattr(args, "out", None)
     if out and "schema" in result:
-        for path in write_plan_files(result, Path(out)):
-            print(f"wrote {path}")
+        files = write_plan_files(result, Path(out), getattr(args, "model", None), title=getattr(args, "title", "Plan"))
+        print(f"wrote {', '.join(str(p) for p in files)}")
     return 0
 
 
@@ -146,17 +169,21 @@ def _step_payload(args: argparse.Namespace) -> dict[str, Any]:
 
 def _cmd_step(args: argparse.Namespace) -> int:
     payload = _step_payload(args)
+    args.title = f"Step: {payload.get('kind')}"
     return _run_request(args, lambda c: c.step(payload, timeout=args.timeout))
 
 
 def _cmd_gait(args: argparse.Namespace) -> int:
     try:
-        gait = load_gait_problem(args.problem)
+        model_path, gait = load_gait_problem(args.problem)
     except (OSError, ValueError) as exc:
         print(f"error: {args.problem}: {exc}", file=sys.stderr)
         return 2
     if args.id:
         gait["id"] = args.id
+    if args.model is None:
+        args.model = model_path
+    args.title = f"Gait: {Path(args.problem).name}"
     return _run_request(args, lambda c: c.gait(gait, timeout=args.timeout))
 
 
@@ -212,12 +239,14 @@ def add_parser(subparsers: Any) -> None:
     step.add_argument("--request", metavar="F", help="a JSON step request to start from (flags override it)")
     step.add_argument("--id", help="request id (echoed)")
     step.add_argument("--out", metavar="DIR", help="write plan.json, actuators.csv, report.md and plots into DIR")
+    step.add_argument("--model", metavar="F", help="model file for the --out files (default models/centaurob.toml)")
     _client_options(step, 300.0)
     step.set_defaults(func=_cmd_step)
     gait = which.add_parser("gait", help="plan the steps of a problem file")
     gait.add_argument("problem", metavar="PROBLEM.toml")
     gait.add_argument("--id", help="request id (echoed)")
     gait.add_argument("--out", metavar="DIR", help="write plan.json, actuators.csv, report.md and plots into DIR")
+    gait.add_argument("--model", metavar="F", help="model file for the --out files (default: the problem's)")
     _client_options(gait, 900.0)
     gait.set_defaults(func=_cmd_gait)
     health = which.add_parser("health", help="the service's health report")

@@ -26,6 +26,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -34,7 +35,7 @@ from typing import Any
 from planner.errors import PlannerError
 from planner.model import RobotModel
 
-__all__ = ["FakePlanner", "FakeInfeasible", "EchoPlanner", "ServiceProcess", "free_port"]
+__all__ = ["FakePlanner", "FakeInfeasible", "EchoPlanner", "ServiceProcess", "free_port", "send_all"]
 
 
 class FakeInfeasible(PlannerError):
@@ -206,3 +207,35 @@ class ServiceProcess:
                 self.proc.kill()
                 self.proc.wait(10)
         return int(self.proc.returncode)
+
+
+def send_all(session: Any, key: str, payloads: list[bytes], timeout: float) -> list[tuple[str, dict[str, Any], float]]:
+    """Send every payload at once on ``key``; per payload, in order, ``("ok"|"err", reply
+    body, seconds after the first was sent)``. Raises ``AssertionError`` if a query gets no
+    reply at all (zenoh's own timeout reply counts as one: ``{"code": "Timeout"}``)."""
+    results: list[Any] = [None] * len(payloads)
+    done = threading.Semaphore(0)
+    t0 = time.monotonic()
+
+    def handler(i: int) -> Any:
+        def on_reply(reply: Any) -> None:
+            if results[i] is not None:
+                return
+            if reply.ok is not None:
+                results[i] = ("ok", json.loads(reply.ok.payload.to_bytes()), time.monotonic() - t0)
+            else:
+                raw = reply.err.payload.to_bytes()
+                try:
+                    body = json.loads(raw)
+                except ValueError:
+                    body = {"code": raw.decode("utf-8", "replace")}
+                results[i] = ("err", body, time.monotonic() - t0)
+            done.release()
+        return on_reply
+
+    for i, p in enumerate(payloads):
+        session.get(key, handler(i), payload=p, timeout=timeout)
+    for _ in payloads:
+        if not done.acquire(timeout=timeout + 5):
+            raise AssertionError("a query got no reply at all")
+    return results

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from planner.requests import STEP_KINDS
 from service.client import NoReply, ServiceError
-from service.testing import ServiceProcess
+from service.testing import ServiceProcess, send_all
 
 FAKE = ("--planner", "service.testing:FakePlanner")
 TIME_LIMIT = 2.0
@@ -46,34 +46,6 @@ def expect_error(fn, code: str) -> ServiceError:
         fn()
     assert err.value.code == code, err.value
     return err.value
-
-
-def async_get(session, key: str, payloads: list[bytes], timeout: float) -> list[tuple[str, dict, float]]:
-    """Send every payload at once; ``(ok|err, reply, seconds)`` per payload, in order."""
-    results: list = [None] * len(payloads)
-    done = threading.Semaphore(0)
-    t0 = time.monotonic()
-
-    def handler(i):
-        def on_reply(reply):
-            if results[i] is None:
-                if reply.ok is not None:
-                    results[i] = ("ok", json.loads(reply.ok.payload.to_bytes()), time.monotonic() - t0)
-                else:
-                    raw = reply.err.payload.to_bytes()
-                    try:
-                        body = json.loads(raw)
-                    except ValueError:
-                        body = {"code": raw.decode()}
-                    results[i] = ("err", body, time.monotonic() - t0)
-                done.release()
-        return on_reply
-
-    for i, p in enumerate(payloads):
-        session.get(key, handler(i), payload=p, timeout=timeout)
-    for _ in payloads:
-        assert done.acquire(timeout=timeout + 5), "a query got no reply at all"
-    return results
 
 
 def test_round_trip_echoes_ids_and_caches(fake, client):
@@ -122,7 +94,7 @@ def test_overload_gets_busy_at_once_and_memory_stays_bounded(fake, client):
                 for i in range(n)]
     # and oversize payloads among them
     payloads += [b'{"kind": "stop", "id": "' + b"x" * (1 << 20) + b'"}'] * 8
-    results = async_get(client.session, client.keys.step, payloads, timeout=15)
+    results = send_all(client.session, client.keys.step, payloads, timeout=15)
     busy = [r for r in results[:n] if r[0] == "err" and r[1]["code"] == "busy"]
     served = [r for r in results[:n] if r[0] == "ok"]
     assert len(busy) + len(served) == n
@@ -139,7 +111,7 @@ def test_overload_gets_busy_at_once_and_memory_stays_bounded(fake, client):
 def test_health_reflects_load(fake, client):
     payloads = [json.dumps({"kind": "side", "length": 0.2 + 0.01 * i, "duration": 1.5}).encode() for i in range(4)]
     box: dict = {}
-    sender = threading.Thread(target=lambda: box.update(r=async_get(client.session, client.keys.step, payloads, 20)))
+    sender = threading.Thread(target=lambda: box.update(r=send_all(client.session, client.keys.step, payloads, 20)))
     sender.start()
     time.sleep(0.5)
     health = client.health()
@@ -167,7 +139,7 @@ def test_start_load_and_shutdown(tmp_path):
             payloads = [json.dumps({"kind": "side", "length": 0.1, "duration": 1.0, "id": "finishes"}).encode(),
                         json.dumps({"kind": "side", "length": 0.2, "duration": 1.0, "id": "waits"}).encode()]
             box: dict = {}
-            sender = threading.Thread(target=lambda: box.update(r=async_get(c.session, c.keys.step, payloads, 20)))
+            sender = threading.Thread(target=lambda: box.update(r=send_all(c.session, c.keys.step, payloads, 20)))
             sender.start()
             time.sleep(0.4)
             assert c.health()["in_flight"] == 1 and c.health()["queued"] == 1
@@ -196,7 +168,7 @@ def test_abandoned_solves_are_told(tmp_path):
         with svc.client() as c:
             box: dict = {}
             payload = [json.dumps({"kind": "side", "length": 0.3, "duration": 20, "id": "long"}).encode()]
-            sender = threading.Thread(target=lambda: box.update(r=async_get(c.session, c.keys.step, payload, 30)))
+            sender = threading.Thread(target=lambda: box.update(r=send_all(c.session, c.keys.step, payload, 30)))
             sender.start()
             time.sleep(0.5)
             t0 = time.monotonic()

@@ -1,0 +1,155 @@
+"""Benchmark: latency and throughput of the planner service over loopback zenoh.
+
+Run ``python benchmarks/bench_service.py [--write docs/benchmarks.md] [--uncached N]``.
+
+For 1 and 2 workers, a service (real planner) is started in a subprocess and sent straight
+steps of 0.3 m at 200 Hz (default duration):
+
+- *cold*: the first request of a fresh worker (it builds the step NLP for that grid);
+- *uncached, warm*: new requests (lengths 0.300 + k mm, so the cache cannot answer) to a worker
+  that has planned a straight step before: a real solve every time;
+- *cached*: the same request again (a new id each time): the plan cache answers;
+
+each from 1 client sequentially and from 4 concurrent clients. Latency is measured by the
+client, from sending the query to having parsed the reply.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import threading
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_dynamics import machine, write_section  # noqa: E402
+
+from service.testing import ServiceProcess  # noqa: E402
+
+BASE = {"kind": "straight", "length": 0.3, "rate_hz": 200}
+
+
+def pct(values: list[float], q: float) -> float:
+    """Percentile by linear interpolation (``q`` in 0..100)."""
+    v = sorted(values)
+    if len(v) == 1:
+        return v[0]
+    k = (len(v) - 1) * q / 100.0
+    lo = int(k)
+    hi = min(lo + 1, len(v) - 1)
+    return v[lo] + (v[hi] - v[lo]) * (k - lo)
+
+
+def run(svc: ServiceProcess, clients: int, per_client: int, make) -> tuple[list[float], float]:
+    """``clients`` threads, each with its own session, each sending ``per_client`` requests
+    ``make(client, i)``; the latencies [s] and the wall time [s]."""
+    lat: list[float] = []
+    lock = threading.Lock()
+    errors: list[Exception] = []
+
+    def worker(k: int) -> None:
+        try:
+            with svc.client() as c:
+                for i in range(per_client):
+                    req = make(k, i)
+                    t = time.perf_counter()
+                    plan = c.step(req, timeout=900)
+                    dt = time.perf_counter() - t
+                    assert plan["id"] == req["id"]
+                    with lock:
+                        lat.append(dt)
+        except Exception as exc:
+            errors.append(exc)
+
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(clients)]
+    t0 = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    if errors:
+        raise errors[0]
+    return lat, time.perf_counter() - t0
+
+
+def row(label: str, workers: int, clients: int, lat: list[float], wall: float) -> str:
+    return (f"| {label} | {workers} | {clients} | {len(lat)} | {statistics.median(lat):.3f} | {pct(lat, 95):.3f} | "
+            f"{pct(lat, 99):.3f} | {len(lat) / wall:.2f} |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--write", type=Path, default=None)
+    parser.add_argument("--uncached", type=int, default=3, help="uncached requests per client (default 3)")
+    parser.add_argument("--cached", type=int, default=200, help="cached requests per client (default 200)")
+    args = parser.parse_args()
+    rows: list[str] = []
+    notes: list[str] = []
+    counter = iter(range(1, 10**6))
+    for workers in (1, 2):
+        svc = ServiceProcess("--workers", str(workers), "--queue", "32", "--time-limit", "900")
+        try:
+            t0 = time.perf_counter()
+            svc.wait_until("ok", timeout=600)
+            setup = time.perf_counter() - t0
+            # cold: the first solve of each worker (send one per worker at once)
+            lat, wall = run(svc, workers, 1, lambda k, i: {**BASE, "length": 0.3 + 0.0005 * (k + 1), "id": f"cold{k}"})
+            notes.append(f"{workers} worker(s): start-up until ready {setup:.1f} s; cold first solve "
+                         f"{', '.join(f'{x:.1f}' for x in sorted(lat))} s")
+            print(notes[-1], flush=True)
+            for clients in (1, 4):
+                n = args.uncached if clients == 1 else max(1, args.uncached // 2)
+                lat, wall = run(svc, clients, n, lambda k, i: {**BASE, "length": 0.3 + 0.001 * next(counter),
+                                                              "id": f"u{k}-{i}"})
+                rows.append(row("uncached, warm (real solve)", workers, clients, lat, wall))
+                print(rows[-1], flush=True)
+            with svc.client() as c:
+                c.step({**BASE, "id": "prime"}, timeout=900)  # the cached request's plan
+            for clients in (1, 4):
+                n = args.cached if clients == 1 else args.cached // 4
+                lat, wall = run(svc, clients, n, lambda k, i: {**BASE, "id": f"c{k}-{i}"})
+                rows.append(row("cached", workers, clients, lat, wall))
+                print(rows[-1], flush=True)
+        finally:
+            svc.stop()
+    plan_bytes = ""
+    svc = ServiceProcess("--workers", "1")
+    try:
+        svc.wait_until("ok", timeout=600)
+        with svc.client() as c:
+            raw = c.call(c.keys.step, __import__("json").dumps({**BASE, "id": "size"}), timeout=900)
+            plan_bytes = f"{len(raw) / 1e6:.2f} MB"
+    finally:
+        svc.stop()
+    text = "\n".join([
+        "## Service",
+        "",
+        f"Machine: {machine()}. Command: `python benchmarks/bench_service.py --write docs/benchmarks.md` "
+        f"(uncached {args.uncached} per client, cached {args.cached}).",
+        "",
+        "Straight step of 0.3 m at 200 Hz (default duration) over loopback zenoh (client session to the "
+        f"service's peer), the real planner in the workers; a plan is {plan_bytes} of JSON. Latency from sending "
+        "the query to the parsed reply, in seconds; throughput in answered requests per second of wall time.",
+        "",
+        "| requests | workers | clients | n | p50 [s] | p95 [s] | p99 [s] | throughput [1/s] |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        *rows,
+        "",
+        *[f"- {n}" for n in notes],
+        "- *uncached, warm*: every request a new length (0.3 m + k mm), so each is a real solve by a worker that has "
+        "planned a straight step before (its NLP is built); with 4 clients and fewer workers the requests queue, "
+        "which the latency includes. With so few samples p95/p99 are close to the maximum.",
+        "- *cached*: the same request with a new id each time: the service's plan cache answers "
+        "(the id spliced into the stored JSON); no worker is involved.",
+        "- Targets (issue 6): warm p50 <= 0.5 s and p99 <= 1.5 s from one client. The cached path meets them; the "
+        "uncached path is the optimizer's solve time (see the Optimizer section) and does not yet.",
+    ])
+    print(text)
+    if args.write:
+        write_section(args.write, "## Service", text)
+
+
+if __name__ == "__main__":
+    main()

@@ -239,3 +239,31 @@ def test_after_the_fuzz_the_service_is_healthy(echo):
     health = c.health()
     assert health["status"] == "ok" and health["served"] + health["errors"] >= 1000
     assert svc.proc.poll() is None
+
+
+# ------------------------------------------------------------------------ command line
+
+def cli(*args: str, timeout: float = 120):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "service", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_request_commands_print_and_exit_with_the_outcome(fake, tmp_path):
+    where = ("--connect", fake.endpoint, "--prefix", fake.prefix)
+    out = cli("request", "step", "--kind", "straight", "--length", "0.4", "--id", "cli1", *where)
+    assert out.returncode == 0, out.stderr
+    assert "plan cli1: straight" in out.stdout
+    out = cli("request", "step", "--kind", "straight", "--length", "0.4", "--lead-foot", "2", "--json", *where)
+    assert out.returncode == 0 and json.loads(out.stdout)["request"]["lead_foot"] == 2
+    out = cli("request", "step", "--kind", "turn", "--length", "0.4", *where)
+    assert out.returncode == 1 and "invalid_request" in out.stderr and '"field": "length"' in out.stderr
+    problem = tmp_path / "walk.toml"
+    problem.write_text('rate_hz = 100\n[[steps]]\nkind = "straight"\nlength = 0.2\n[[steps]]\nkind = "stop"\n')
+    out = cli("request", "gait", str(problem), "--id", "g-cli", "--json", *where)
+    assert out.returncode == 0, out.stderr
+    plan = json.loads(out.stdout)
+    assert plan["id"] == "g-cli" and plan["rate_hz"] == 100 and len(plan["request"]["steps"]) == 2
+    out = cli("request", "step", "--kind", "stop", "--connect", fake.endpoint, "--prefix", "nobody/here", "--timeout", "2")
+    assert out.returncode == 2 and "no reply" in out.stderr

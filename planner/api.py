@@ -30,6 +30,8 @@ How a step becomes a plan:
 
 from __future__ import annotations
 
+import json
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
@@ -86,11 +88,15 @@ class Planner:
         Robot description; the default model file when None.
     """
 
+    #: how many recent gaits are remembered (an unchanged request is not planned again)
+    MEMORY = 4
+
     def __init__(self, model: RobotModel | None = None) -> None:
         self.model = model if model is not None else load()
         self.steps = StepPlanner(self.model)
         self.kin = self.steps.kin
         self.idm = self.steps.idm
+        self._recent: OrderedDict[str, Timeline] = OrderedDict()
 
     # ------------------------------------------------------------------ public
 
@@ -126,8 +132,17 @@ class Planner:
 
     def gait_timeline(self, gait: dict[str, Any], progress: Progress | None = None) -> tuple[Timeline, dict]:
         """The continuous segments of a gait on one clock, and the normalised gait; phase
-        names carry the step (``step2.swing_foot1``) when there is more than one."""
+        names carry the step (``step2.swing_foot1``) when there is more than one. The last
+        :attr:`MEMORY` gaits are remembered by their normalised request, so an unchanged
+        request is answered without planning again."""
         g = normalize_gait(gait, self.model)
+        key = json.dumps({k: v for k, v in g.items() if k != "id"}, sort_keys=True)
+        if key in self._recent:
+            self._recent.move_to_end(key)
+            known = self._recent[key]
+            if progress is not None:
+                progress(len(g["steps"]), len(g["steps"]), "unchanged request")
+            return Timeline(list(known.segments), list(known.names)), g
         rate = float(g["rate_hz"])
         steps = g["steps"]
         state = state_from_request(steps[0]["start"])
@@ -144,6 +159,9 @@ class Planner:
                 state = State.from_row(timeline.segments[-1].end_row())
             if progress is not None:
                 progress(i + 1, len(steps), step["kind"])
+        self._recent[key] = Timeline(list(timeline.segments), list(timeline.names))
+        while len(self._recent) > self.MEMORY:
+            self._recent.popitem(last=False)
         return timeline, g
 
     def record(self, timeline: Timeline, request: dict[str, Any]) -> dict[str, Any]:

@@ -109,17 +109,19 @@ def limit_margins(model: RobotModel, plan: dict, kin: RobotKinematics | None = N
     pos = kin.positions(traj.pose)
     mg = limits.margins(model, pos)
     dcj = [f"{leg}{d}" for leg in (1, 2) for d in DCJ_NAMES]
-    for key, label, unit, scale in (("cardan_sum", "Cardan |alpha|+|beta|", "deg", np.degrees(1.0)),
-                                    ("cardan_af_curve", "Cardan A/F curve (5.1)", "deg", np.degrees(1.0)),
-                                    ("dcj_section", "double Cardan sections (Table 5.1)", "deg", np.degrees(1.0)),
-                                    ("flare", "flare angle", "deg", np.degrees(1.0))):
+    deg = np.degrees(1.0)
+    for key, label in (("cardan_sum", "Cardan |alpha|+|beta| (1:1 range)"), ("cardan_af_curve", "Cardan A/F curve (5.1)"),
+                       ("dcj_section", "double Cardan sections (Table 5.1)"), ("flare", "flare angle")):
         if key not in mg:
             continue
         arr = np.asarray(mg[key])
         where = {12: names, 6: dcj, 4: ["1A", "1F", "2A", "2F"]}[arr.shape[1]]
-        value = pos["flare"] if key == "flare" else arr
-        bound = lim.flare_min if key == "flare" else 0.0
-        out.append(_worst(label, arr, value, bound, where, t, unit, scale))
+        if key == "flare":
+            out.append(_worst(label, arr, pos["flare"], lim.flare_min, where, t, "deg", deg))
+        elif key == "cardan_sum":
+            out.append(_worst(label, arr, lim.cardan_sum_max - arr, lim.cardan_sum_max, where, t, "deg", deg))
+        else:  # a distance to a curved or sectioned boundary: no single value and bound
+            out.append(_worst(label, arr, np.full(arr.shape, np.nan), np.nan, where, t, "deg", deg))
     ind = pos["singularity_indicator"]
     out.append(_worst("singularity indicator I_s", ind - lim.singularity_min, ind, lim.singularity_min,
                       ["leg 1", "leg 2"], t, "m"))
@@ -180,10 +182,13 @@ def write_report(plan: dict, model: RobotModel, path: Path, *, title: str = "Gai
     for label, sec in (timings or {}).items():
         lines.append(f"| {label} | {sec:.2f} s |")
     lines += ["", "## Smallest margin to every limit", "",
-              "Margin = bound - value (positive: within the limit), at the worst sample.", "",
+              "Margin = bound - value (positive: within the limit), at the worst sample; values and bounds "
+              "in the margin's unit (joint sections and the (5.1) curve: distance to the boundary only).", "",
               "| limit | margin | value | bound | where | when [s] |", "|---|---:|---:|---:|---|---:|"]
     for r in limit_margins(model, plan, kin):
-        lines.append(f"| {r.limit} | {r.margin:.4g} {r.unit} | {r.value:.4g} | {r.bound:.4g} | {r.where} | {r.time:.3f} |")
+        value = "-" if not np.isfinite(r.value) else f"{r.value:.4g}"
+        bound = "-" if not np.isfinite(r.bound) else f"{r.bound:.4g}"
+        lines.append(f"| {r.limit} | {r.margin:.4g} {r.unit} | {value} | {bound} | {r.where} | {r.time:.3f} |")
     lines += ["", "## Phases", "", "| phase | support | moving | t0 [s] | t1 [s] |", "|---|---|---|---:|---:|"]
     for ph in plan["phases"]:
         lines.append(f"| {ph['name']} | {', '.join(ph['support'])} | {', '.join(ph['moving'])} | {ph['t0']:.3f} | {ph['t1']:.3f} |")

@@ -14,15 +14,16 @@ accelerations jump too. :func:`smooth_profile` rounds those corners in the phase
    ``s'' = x~'/2`` is an average of neighbouring path accelerations, i.e. continuous.
 
 The window half-width is ``w = min(window/2, s/2, (S - s)/2)``, so the law still starts and
-ends at rest. It is evaluated on a grid ``refine`` times finer than TOPP-RA's, where the
-remaining steps of ``s''`` are that much smaller than TOPP-RA's switches.
+ends at rest. It is evaluated on a grid ``refine`` times finer than TOPP-RA's and turned into
+a time law by quintic Hermite interpolation of ``(s, s', s'')`` at those points
+(:class:`HermiteLaw`): ``s''`` is continuous, so the platforms' accelerations are too.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["PiecewiseLaw", "from_grid", "smooth_profile"]
+__all__ = ["PiecewiseLaw", "HermiteLaw", "from_grid", "smooth_profile"]
 
 
 class PiecewiseLaw:
@@ -81,6 +82,54 @@ class PiecewiseLaw:
         return np.where(s_query >= self.s[-1], self.duration, self.t[k] + dt)
 
 
+class HermiteLaw:
+    """``s(t)`` quintic between knots, matching ``s``, ``s'`` and ``s''`` at each: twice
+    continuously differentiable.
+
+    Parameters
+    ----------
+    t, s, sd, sdd
+        (N+1,) knot times [s], path positions, speeds and accelerations.
+    """
+
+    def __init__(self, t: np.ndarray, s: np.ndarray, sd: np.ndarray, sdd: np.ndarray) -> None:
+        self.t, self.s, self.sd, self.sdd = (np.asarray(a, float) for a in (t, s, sd, sdd))
+        self.duration = float(self.t[-1])
+        h = np.diff(self.t)
+        p0, v0, a0 = self.s[:-1], self.sd[:-1], self.sdd[:-1]
+        d = self.s[1:] - (p0 + v0 * h + a0 * h**2 / 2)
+        dv = self.sd[1:] - (v0 + a0 * h)
+        da = self.sdd[1:] - a0
+        self._coef = np.stack([p0, v0, a0 / 2,
+                               (10 * d - 4 * dv * h + da * h**2 / 2) / h**3,
+                               (-15 * d + 7 * dv * h - da * h**2) / h**4,
+                               (6 * d - 3 * dv * h + da * h**2 / 2) / h**5], axis=1)
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(s, s', s'')`` at times ``t`` (clamped to ``[0, duration]``; at rest outside)."""
+        t = np.asarray(t, float)
+        tc = np.clip(t, 0.0, self.duration)
+        k = np.clip(np.searchsorted(self.t, tc, side="right") - 1, 0, len(self.t) - 2)
+        x = tc - self.t[k]
+        c = self._coef[k]
+        s = c[:, 0] + x * (c[:, 1] + x * (c[:, 2] + x * (c[:, 3] + x * (c[:, 4] + x * c[:, 5]))))
+        sd = c[:, 1] + x * (2 * c[:, 2] + x * (3 * c[:, 3] + x * (4 * c[:, 4] + x * 5 * c[:, 5])))
+        sdd = 2 * c[:, 2] + x * (6 * c[:, 3] + x * (12 * c[:, 4] + x * 20 * c[:, 5]))
+        outside = (t < 0.0) | (t > self.duration)
+        return s, np.where(outside, 0.0, sd), np.where(outside, 0.0, sdd)
+
+    def time_of(self, s_query: np.ndarray) -> np.ndarray:
+        """Times at which the law reaches ``s_query`` (monotone: bisection)."""
+        s_query = np.asarray(s_query, float)
+        lo = np.zeros_like(s_query)
+        hi = np.full_like(s_query, self.duration)
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            below = self(mid)[0] < s_query
+            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        return np.where(s_query <= self.s[0], 0.0, np.where(s_query >= self.s[-1], self.duration, hi))
+
+
 def from_grid(s: np.ndarray, sd: np.ndarray) -> PiecewiseLaw:
     """The law of a path-velocity profile on a grid: ``s'`` (N+1,) at path points ``s``
     (N+1,), constant ``s''`` between (``s'^2`` linear in ``s``, as TOPP-RA's discretisation)."""
@@ -95,7 +144,7 @@ def from_grid(s: np.ndarray, sd: np.ndarray) -> PiecewiseLaw:
     return PiecewiseLaw(t, s, sd, sdd)
 
 
-def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4) -> PiecewiseLaw:
+def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4) -> HermiteLaw:
     """The smoothed law of a path-speed profile (see the module docstring).
 
     Parameters
@@ -109,8 +158,8 @@ def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4
 
     Returns
     -------
-    PiecewiseLaw
-        Never faster than the input at any path point.
+    HermiteLaw
+        Never faster than the input at any grid point.
     """
     s, sd = np.asarray(s, float), np.asarray(sd, float)
     fine = np.concatenate([np.linspace(a, b, refine, endpoint=False) for a, b in zip(s[:-1], s[1:])] + [s[-1:]])
@@ -124,4 +173,6 @@ def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4
     mean = (csum[hi] - csum[lo]) / (hi - lo)
     mean = np.minimum(mean, x)
     mean[0], mean[-1] = x[0], x[-1]
-    return from_grid(fine, np.sqrt(np.maximum(mean, 0.0)))
+    mean = np.maximum(mean, 0.0)
+    knots = from_grid(fine, np.sqrt(mean))  # knot times of the smoothed profile
+    return HermiteLaw(knots.t, fine, knots.sd, np.gradient(mean, fine) / 2)

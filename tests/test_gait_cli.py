@@ -1,0 +1,178 @@
+"""``centaurob gait`` and ``centaurob check`` end to end, and the problem-file loader.
+
+The issue asks for ``problems/straight_walk.toml``; its four steps take minutes on this
+machine, so the suite plans its first two steps (the same file with the later [[steps]]
+dropped; one step boundary, every phase kind of the walk). ``CENTAUROB_FULL_WALK=1`` plans
+the whole file instead.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import tomllib
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.cli import main
+from planner.profiles.problem import ProblemError, load_problem
+from planner.profiles.writers import summary
+from planner.requests import InvalidRequest, normalize_gait
+from planner.model import load
+
+ROOT = Path(__file__).resolve().parent.parent
+WALK = ROOT / "problems" / "straight_walk.toml"
+SOURCE_SPEED = 0.28  # m/s, source 7.5 (700 mm in 1 s of swing and 1.5 s of hip motion)
+
+
+def _walk_problem(tmp: Path) -> Path:
+    """straight_walk.toml, cut to two steps unless CENTAUROB_FULL_WALK is set, with the model
+    path made absolute (the copy lives elsewhere)."""
+    text = WALK.read_text()
+    head, *steps = text.split("[[steps]]")
+    if not os.environ.get("CENTAUROB_FULL_WALK"):
+        steps = steps[:2]
+    model = tomllib.loads(text)["model"]
+    head = head.replace(f'model = "{model}"', f'model = "{(WALK.parent / model).resolve()}"')
+    out = tmp / "straight_walk.toml"
+    out.write_text(head + "".join("[[steps]]" + s for s in steps))
+    return out
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("walk")
+    problem = _walk_problem(tmp)
+    out = tmp / "out"
+    code = main(["gait", str(problem), "--out", str(out)])
+    return {"code": code, "out": out, "problem": problem, "n_steps": len(tomllib.loads(problem.read_text())["steps"])}
+
+
+def _png_pixels(path: Path) -> tuple[int, int, np.ndarray]:
+    """Width, height and decoded pixels (rows x bytes, filter bytes stripped) of a PNG."""
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n", f"{path.name} is not a PNG"
+    pos, idat, width, height, channels = 8, b"", 0, 0, 0
+    while pos < len(data):
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind = data[pos + 4 : pos + 8]
+        body = data[pos + 8 : pos + 8 + length]
+        assert zlib.crc32(kind + body) == struct.unpack(">I", data[pos + 8 + length : pos + 12 + length])[0]
+        if kind == b"IHDR":
+            width, height, depth, color = struct.unpack(">IIBB", body[:10])
+            assert depth == 8
+            channels = {2: 3, 6: 4, 0: 1, 4: 2}[color]
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + length
+    raw = np.frombuffer(zlib.decompress(idat), np.uint8).reshape(height, 1 + width * channels)
+    return width, height, raw[:, 1:]
+
+
+def test_gait_writes_every_file(walk):
+    assert walk["code"] == 0
+    out = walk["out"]
+    for name in ("plan.json", "actuators.csv", "report.md", "fri.png", "lengths.png", "velocities.png",
+                 "forces.png", "paths.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["schema"] == "centaurob.plan/1" and plan["status"] == "ok" and plan["checks"]["ok"]
+    assert plan["id"] == "straight-walk"
+    assert len(plan["request"]["steps"]) == walk["n_steps"]
+    # the CSV: t, then length_cmd, velocity, force_friction per actuator
+    lines = (out / "actuators.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[:4] == ["t", "1A_length_cmd", "1A_velocity", "1A_force_friction"] and len(header) == 37
+    assert len(lines) == 1 + len(plan["t"])
+    row = np.array(lines[10].split(","), float)
+    assert row[1] == pytest.approx(plan["actuators"]["length_cmd"][9][0], abs=1e-8)
+    assert row[36] == pytest.approx(plan["actuators"]["force_friction"][9][11], abs=1e-5)
+    report = (out / "report.md").read_text()
+    for text in ("duration", "distance", "mean speed", "max force (with friction)", "solver iterations",
+                 "velocity", "acceleration", "singularity indicator", "FRI in support polygon", "flare angle",
+                 "hip acceleration"):
+        assert text in report, text
+
+
+def test_plots_are_valid_and_not_blank(walk):
+    for name in ("fri.png", "lengths.png", "velocities.png", "forces.png", "paths.png"):
+        width, height, pixels = _png_pixels(walk["out"] / name)
+        assert width >= 400 and height >= 300, name
+        # drawn: many distinct byte values and a good share of non-background pixels
+        assert len(np.unique(pixels)) > 20, name
+        assert np.mean(pixels < 250) > 0.02, name
+
+
+def test_straight_walk_speed(walk):
+    plan = json.loads((walk["out"] / "plan.json").read_text())
+    s = summary(plan)
+    print(f"straight walk ({walk['n_steps']} steps of 0.5 m): {s['distance_m']:.3f} m in {s['duration_s']:.2f} s, "
+          f"mean speed {s['speed_m_s']:.3f} m/s (source: {SOURCE_SPEED} m/s with 0.7 m steps and faster actuators)")
+    assert s["distance_m"] == pytest.approx(0.5 * walk["n_steps"], abs=1e-6)
+    # of the order of the source's speed (this model's actuators are limited to 0.25 m/s)
+    assert SOURCE_SPEED / 4 < s["speed_m_s"] < 2 * SOURCE_SPEED
+
+
+def test_check_passes_and_catches_a_length_out_of_range(walk, tmp_path):
+    plan_path = walk["out"] / "plan.json"
+    assert main(["check", str(plan_path)]) == 0
+    plan = json.loads(plan_path.read_text())
+    k = len(plan["t"]) // 3
+    plan["actuators"]["length"][k][8] = 1.3  # actuator 2C, beyond length_max = 1.28 m
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(plan))
+    exe = shutil.which("centaurob", path=str(Path(sys.executable).parent)) or "centaurob"
+    run = subprocess.run([exe, "check", str(bad)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 1, run.stdout + run.stderr
+    t = plan["t"][k]
+    assert f"actuators.length of 2C at t = {t:.3f} s: 1.3 m outside [0.86, 1.28] m" in run.stdout, run.stdout
+    assert "recorded 1.3" in run.stdout  # also inconsistent with the platform poses
+    print(run.stdout.strip().splitlines()[0])
+
+
+def test_problem_errors_name_the_key(tmp_path):
+    model = load()
+    good = "[[steps]]\nkind = \"straight\"\nlength = 0.5\n"
+    cases = {
+        "speed = 1\n" + good: "speed",
+        "rate_hz = 200\n": "steps",
+        'model = "nowhere.toml"\n' + good: "model",
+        "[[steps]]\nkind = \"straight\"\nid = \"a\"\nlength = 0.5\n": "steps[0].id",
+        "steps = 3\n": "steps",
+        "[start\n": "file",
+    }
+    for text, key in cases.items():
+        p = tmp_path / "p.toml"
+        p.write_text(text)
+        with pytest.raises(ProblemError) as err:
+            load_problem(p)
+        assert err.value.details["key"] == key, (text, err.value)
+    # step fields are checked by the request validation, with the same key names
+    p = tmp_path / "p.toml"
+    p.write_text(good + "[[steps]]\nkind = \"side\"\nlenght = 0.5\n")
+    _, gait = load_problem(p)
+    with pytest.raises(InvalidRequest) as err:
+        normalize_gait(gait, model)
+    assert err.value.details["field"] == "steps[1].lenght"
+    # and the command line says so, exit code 2
+    assert main(["gait", str(p), "--out", str(tmp_path / "o")]) == 2
+
+
+def test_shipped_problems_load(tmp_path):
+    model = load()
+    files = sorted((ROOT / "problems").glob("*.toml"))
+    names = {f.name for f in files}
+    assert {"straight_walk.toml", "side_walk.toml", "turn_90.toml", "seed_hip_shift.toml"} <= names
+    assert sum(n.startswith("seed_table67_") for n in names) == 4
+    for f in files:
+        model_path, gait = load_problem(f)
+        assert model_path is not None and model_path.is_file()
+        g = normalize_gait(gait, model)
+        assert g["steps"], f.name

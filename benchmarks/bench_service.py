@@ -17,6 +17,7 @@ client, from sending the query to having parsed the reply.
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import threading
@@ -88,6 +89,7 @@ def main() -> None:
     rows: list[str] = []
     notes: list[str] = []
     counter = iter(range(1, 10**6))
+    plan_bytes = "?"
     for workers in (1, 2):
         svc = ServiceProcess("--workers", str(workers), "--queue", "32", "--time-limit", "900")
         try:
@@ -106,7 +108,8 @@ def main() -> None:
                 rows.append(row("uncached, warm (real solve)", workers, clients, lat, wall))
                 print(rows[-1], flush=True)
             with svc.client() as c:
-                c.step({**BASE, "id": "prime"}, timeout=900)  # the cached request's plan
+                raw = c.call(c.keys.step, json.dumps({**BASE, "id": "prime"}), timeout=900)  # the cached plan
+                plan_bytes = f"{len(raw) / 1e6:.2f} MB"
             for clients in (1, 4):
                 n = args.cached if clients == 1 else args.cached // 4
                 lat, wall = run(svc, clients, n, lambda k, i: {**BASE, "id": f"c{k}-{i}"})
@@ -114,15 +117,6 @@ def main() -> None:
                 print(rows[-1], flush=True)
         finally:
             svc.stop()
-    plan_bytes = ""
-    svc = ServiceProcess("--workers", "1")
-    try:
-        svc.wait_until("ok", timeout=600)
-        with svc.client() as c:
-            raw = c.call(c.keys.step, __import__("json").dumps({**BASE, "id": "size"}), timeout=900)
-            plan_bytes = f"{len(raw) / 1e6:.2f} MB"
-    finally:
-        svc.stop()
     text = "\n".join([
         "## Service",
         "",

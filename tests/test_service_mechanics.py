@@ -267,3 +267,15 @@ def test_request_commands_print_and_exit_with_the_outcome(fake, tmp_path):
     assert plan["id"] == "g-cli" and plan["rate_hz"] == 100 and len(plan["request"]["steps"]) == 2
     out = cli("request", "step", "--kind", "stop", "--connect", fake.endpoint, "--prefix", "nobody/here", "--timeout", "2")
     assert out.returncode == 2 and "no reply" in out.stderr
+
+
+def test_a_planner_that_cannot_be_built_degrades_the_service(tmp_path):
+    svc = ServiceProcess("--planner", "service.no_such_module:Planner", log=tmp_path / "degraded.log")
+    try:
+        health = svc.wait_until("degraded", timeout=60)
+        assert "no_such_module" in health["failures"][0]
+        with svc.client() as c:
+            err = expect_error(lambda: c.step({"kind": "stop", "id": "d1"}, timeout=10), "internal")
+            assert "could not be built" in err.message and err.id == "d1"
+    finally:
+        assert svc.stop() == 0

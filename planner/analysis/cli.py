@@ -146,7 +146,9 @@ _COMMANDS = {
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Add ``analyze`` and its subcommands to the ``centaurob`` command line."""
     parser = subparsers.add_parser("analyze", help="kinematic analysis of one leg (Ch. 5)",
-                                   description=__doc__.splitlines()[0])
+                                   description="Kinematic analysis of one leg (Ch. 5 of the source): "
+                                   "workspace, velocity ellipsoids, condition number, singularity, "
+                                   "hip-layout design sweep.")
     sub = parser.add_subparsers(dest="analysis", required=True, metavar="ANALYSIS")
     for name, func in _COMMANDS.items():
         coarse = name == "design"  # one workspace per design: a coarser default grid

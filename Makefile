@@ -37,3 +37,8 @@ serve: $(STAMP)
 # start a service, send a straight step, write plan.json/actuators.csv/report.md/plots to out/demo, stop it
 demo: $(STAMP)
 	$(BIN)/python -m service.demo --out out/demo
+
+# offline gait: plan, actuator CSV, report and plots of the straight walk into out/straight_walk
+.PHONY: gait
+gait: $(STAMP)
+	$(BIN)/centaurob gait problems/straight_walk.toml --out out/straight_walk

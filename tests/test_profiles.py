@@ -162,3 +162,25 @@ def test_continuity_across_phases_and_steps(planned):
         assert np.abs(np.diff(v, axis=0)).max() <= np.abs(acc).max() * dt * 1.05 + 1e-9
     sample_rows = Timeline([a, b], ["", ""]).sample(plan["rate_hz"])
     assert np.allclose(sample_rows.pose, trajectory_of(plan).pose, atol=2e-9)
+
+
+def test_stop_request_and_request_errors(planned):
+    """A ``stop`` from a moving start is a checked Ruckig stop ending at rest; a bad request
+    names its field."""
+    planner = planned[0]
+    x = planner.kin.nominal
+    pose = lambda b: {"p": x[7 * b : 7 * b + 3].tolist(), "q": x[7 * b + 3 : 7 * b + 7].tolist()}
+    start = {"hip": pose(0), "foot1": pose(1), "foot2": pose(2), "hip_v": [0.1, -0.05, 0.02, 0.0, 0.0, 0.05]}
+    plan = planner.plan_step({"id": "halt", "kind": "stop", "start": start})
+    assert plan["status"] == "ok" and plan["checks"]["ok"] and plan["id"] == "halt"
+    assert plan["solver"]["name"] == "ruckig"
+    assert [p["name"] for p in plan["phases"]] == ["stop"] and plan["phases"][0]["moving"] == ["hip"]
+    v = _a(plan, "platforms", "hip", "v")
+    assert np.allclose(v[0], start["hip_v"], atol=1e-9) and np.abs(v[-1]).max() < 1e-9
+    assert np.abs(_a(plan, "platforms", "foot1", "v")).max() == 0.0  # the feet stand
+    print(f"stop from 0.11 m/s: {plan['t'][-1]:.3f} s")
+    from planner.requests import InvalidRequest
+
+    with pytest.raises(InvalidRequest) as err:
+        planner.plan_step({"kind": "straight", "length": 0.5, "duraton": 3.0})
+    assert err.value.code == "invalid_request" and err.value.details["field"] == "duraton"

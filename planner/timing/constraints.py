@@ -39,10 +39,8 @@ from planner.dynamics.friction import friction_force
 from planner.kinematics.robot import RobotKinematics
 from planner.optimization.stage import platform_map
 
-__all__ = ["PathRows", "path_rows", "static_friction_bound", "POLYGON_ROWS"]
+__all__ = ["PathRows", "path_rows", "static_friction_bound"]
 
-#: rows reserved for the FRI polygon (a two-sole hull has at most 8 edges)
-POLYGON_ROWS = 8
 _HIP_SIDES = 16
 
 _PM: BatchFunction | None = None
@@ -112,12 +110,14 @@ def _cop_matrix(origin: np.ndarray, sole_height: np.ndarray) -> np.ndarray:
 def _wrench_rows(wrenches: tuple[np.ndarray, np.ndarray, np.ndarray], cop: np.ndarray,
                  polygons: list[np.ndarray], margin: float, fz_min: float, mu: float, weight: float):
     """FRI-in-polygon, vertical-load and friction-pyramid rows of wrenches ``W = W_u u +
-    W_x x + W_g`` (each (N, 6)); returns (a, b, c) (N, k) and labels."""
+    W_x x + W_g`` (each (N, 6)); returns (a, b, c) (N, k) and labels. Every point gets as many
+    polygon rows as the largest polygon has edges (unused ones always hold)."""
     n = len(cop)
-    rows = np.zeros((n, POLYGON_ROWS + 5, 6))
-    const = np.zeros((n, POLYGON_ROWS + 5))
-    scale = np.full(POLYGON_ROWS + 5, weight)
-    scale[:POLYGON_ROWS] = 0.1 * weight  # f_z times 10 cm
+    n_poly = max(len(p) for p in polygons)
+    rows = np.zeros((n, n_poly + 5, 6))
+    const = np.zeros((n, n_poly + 5))
+    scale = np.full(n_poly + 5, weight)
+    scale[:n_poly] = 0.1 * weight  # f_z times 10 cm
     for i in range(n):
         poly = polygons[i]
         edges = np.roll(poly, -1, axis=0) - poly
@@ -126,19 +126,19 @@ def _wrench_rows(wrenches: tuple[np.ndarray, np.ndarray, np.ndarray], cop: np.nd
             # inside by `margin`:  m . (f_z FRI) - (m . v + margin) f_z >= 0
             r = m @ cop[i] - (m @ v + margin) * np.array([0, 0, 1.0, 0, 0, 0])
             rows[i, k] = -r
-        for k in range(len(poly), POLYGON_ROWS):
+        for k in range(len(poly), n_poly):
             const[i, k] = -scale[k]  # unused slot: always satisfied
     e = np.eye(6)
     mu_p = mu / np.sqrt(2.0)
-    rows[:, POLYGON_ROWS] = -e[2]
-    const[:, POLYGON_ROWS] = fz_min
+    rows[:, n_poly] = -e[2]
+    const[:, n_poly] = fz_min
     for j, r in enumerate((e[0] - mu_p * e[2], -e[0] - mu_p * e[2], e[1] - mu_p * e[2], -e[1] - mu_p * e[2])):
-        rows[:, POLYGON_ROWS + 1 + j] = r
+        rows[:, n_poly + 1 + j] = r
     w_u, w_x, w_g = wrenches
     a = np.einsum("nkj,nj->nk", rows, w_u) / scale
     b = np.einsum("nkj,nj->nk", rows, w_x) / scale
     c = (np.einsum("nkj,nj->nk", rows, w_g) + const) / scale
-    labels = ["fri_margin"] * POLYGON_ROWS + ["vertical_load"] + ["friction"] * 4
+    labels = ["fri_margin"] * n_poly + ["vertical_load"] + ["friction"] * 4
     return a, b, c, labels
 
 

@@ -33,7 +33,7 @@ from planner.errors import PlannerError
 from planner.kinematics.robot import RobotKinematics
 from planner.optimization.verify import Verification, verify
 from planner.profiles.poses import PLATFORMS, State
-from planner.profiles.segments import PhaseSpan, SampledSegment, Timeline
+from planner.profiles.segments import PhaseSpan, SampledSegment, Timeline, to_dense
 
 __all__ = ["TransitionFailed", "Transition", "stop", "jog", "join", "standing_feet", "BASE_LIMITS"]
 
@@ -96,8 +96,6 @@ def standing_feet(kin: RobotKinematics, state: State, tol: float = 1e-3) -> list
 
 
 def _pose(state: State) -> np.ndarray:
-    from planner.profiles.segments import to_dense
-
     return to_dense([0.0], state.row[None], np.array(["both"]), np.array([0])).pose
 
 

@@ -1,20 +1,30 @@
-"""The source's heuristic searches (baselines for the optimizer) reproduce its findings."""
+"""The source's heuristic searches (baselines for the optimizer): faithful to its equations and
+its findings."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from planner import stability as st
 from planner.dynamics import InverseDynamics
 from planner.kinematics.robot import RobotKinematics
 from planner.model import load
 from planner.optimization.baselines import (
     HipShiftSetup,
+    SwingSetup,
+    balanced_hip,
+    fold_line_min_period,
     fold_line_profile,
     fold_line_search,
     fri_range,
+    hip_compensation_search,
+    polar_grid,
     sinusoid_profile,
+    support_polygon,
+    table_6_7_case3,
 )
+from planner.optimization.minimum_time import rest_to_rest_time
 
 
 @pytest.fixture(scope="module")
@@ -51,3 +61,92 @@ def test_fold_line_beats_the_sinusoid_at_the_same_time(model_fns):
     sin_range, _ = fri_range(kin, idm, HipShiftSetup(), t, *sinusoid_profile(t, 1.5, 0.5))
     fold = fold_line_search(kin, idm, 1.5, HipShiftSetup())
     assert fold.fri_range < sin_range
+
+
+def test_table_6_7_case3_motion_goes_out_and_back():
+    t = np.linspace(0.0, 4.0, 4001)
+    x, v, a = table_6_7_case3(t)
+    assert x.max() == pytest.approx(0.5) and x[2000] == pytest.approx(0.5)  # 0.5 m at T / 2
+    assert abs(x[-1]) < 1e-12 and abs(v[0]) < 1e-12 and abs(v[-1]) < 1e-9
+    assert np.allclose(np.gradient(x, t, edge_order=2), v, atol=1e-5)
+    assert np.allclose(np.gradient(v, t, edge_order=2), a, atol=1e-4)
+    x1, v1, _ = table_6_7_case3(t, out_and_back=False)
+    assert x1[-1] == pytest.approx(0.5) and abs(v1[-1]) < 1e-9 and np.all(np.diff(x1) >= 0)
+
+
+def test_balanced_hip_puts_the_static_fri_on_the_target(model_fns):
+    kin, idm = model_fns
+    setup = SwingSetup()
+    pose = setup.base_pose(kin)
+    pose[0:2] = balanced_hip(kin, idm, pose, setup.stance_foot)
+    z = np.zeros(18)
+    ss = idm.single_support(pose, z, z, stance=2)
+    contacts = st.foot_contacts(kin.model, kin.positions(pose))
+    fri = st.fri_from_wrench(ss.ground_wrench, contacts.origin[:, 1], contacts.sole_height[:, 1])
+    assert np.linalg.norm(fri[0] - contacts.target[0, 1]) < 1e-6
+    assert pose[1] > 0.1  # the hip leans over foot 2 (left)
+
+
+def test_hip_search_integrates_7_12_and_picks_the_nearest_candidate(model_fns):
+    """Short swing (1 s, 5 steps): positions, velocities and accelerations obey Table 7.1,
+    every step stays within rho_max, and the chosen FRI is at least as near the target as
+    holding the hip where it is."""
+    kin, idm = model_fns
+    setup = SwingSetup(amp=0.1, period=1.0, out_and_back=False)
+    rho = 2e-3
+    res = hip_compensation_search(kin, idm, setup, dt=0.2, rho_max=rho)
+    dt = np.diff(res.t)
+    x, v, a = res.hip, res.hip_velocity, res.hip_acceleration
+    assert np.allclose(x[1:], x[:-1] + v[:-1] * dt[:, None] + 0.5 * a[1:] * dt[:, None] ** 2, atol=1e-12)
+    assert np.allclose(v[1:], v[:-1] + a[1:] * dt[:, None], atol=1e-12)
+    assert np.all(np.linalg.norm(np.diff(x, axis=0), axis=1) <= rho * (1 + 1e-9))
+    assert res.evaluated >= len(dt) * len(polar_grid(3, 8))
+    dist = np.linalg.norm(res.fri - res.target, axis=1)
+    # the dense metric includes the grid points
+    assert res.fri_metric >= dist.max() - 1e-12
+    # step 1: the search beats staying put (the centre of the first grid)
+    pose, twist, accel = setup.base_pose(kin), np.zeros(18), np.zeros(18)
+    pose[0:2] = x[0]
+    fp, fv, fa = setup.foot_motion(res.t[1:2])
+    pose[7:10] += fp[0]
+    twist[6:9], accel[6:9] = fv[0], fa[0]
+    twist[0:2] = v[0]
+    accel[0:2] = -2 * v[0] / dt[0]
+    ss = idm.single_support(pose, twist, accel, stance=2)
+    contacts = st.foot_contacts(kin.model, kin.positions(pose))
+    still = st.fri_from_wrench(ss.ground_wrench, contacts.origin[:, 1], contacts.sole_height[:, 1])[0]
+    assert dist[1] <= np.linalg.norm(still - res.target) + 1e-12
+
+
+def test_hip_search_is_still_with_a_still_foot(model_fns):
+    kin, idm = model_fns
+    res = hip_compensation_search(kin, idm, SwingSetup(amp=0.0, lift=0.0, period=0.6), dt=0.2)
+    assert np.abs(res.hip - res.hip[0]).max() < 1e-12
+    assert res.fri_metric < 1e-6 and res.fri_metric_uncompensated < 1e-6
+
+
+def test_fold_line_limits_and_period_bisection(model_fns):
+    """With the actuator and joint limits the admissible profiles are a subset (never a
+    smaller FRI range); the bisection brackets the shortest feasible T within its tolerance."""
+    kin, idm = model_fns
+    setup = HipShiftSetup(amp=0.4)
+    scan = fold_line_min_period(kin, idm, setup, t_lo=1.375, t_hi=1.5, tol=0.2)
+    free = scan.results[1.5]
+    limited = fold_line_search(kin, idm, 1.5, setup, actuator_limits=True)
+    assert limited.evaluated <= free.evaluated
+    assert limited.fri_range >= free.fri_range and limited.best_margin <= free.best_margin
+    print(f"fold-line, 0.4 m shift: shortest feasible T in ({scan.lower:.3f}, {scan.best_period:.3f}] s")
+    assert scan.results[scan.best_period].feasible and not scan.results[scan.lower].feasible
+    assert scan.best_period - scan.lower <= 0.2
+    hull = support_polygon(kin, setup)
+    best = scan.results[scan.best_period]
+    assert best.best_margin >= 0.0
+    assert np.all(st.polygon_margin(best.fri, hull) >= best.margin - 1e-12)
+
+
+def test_rest_to_rest_time():
+    assert rest_to_rest_time(0.4, np.inf, 4.0) == pytest.approx(2 * np.sqrt(0.1))
+    # bang-bang below the speed limit, cruise above it; continuous at the switch
+    assert rest_to_rest_time(0.25, 0.5, 1.0) == pytest.approx(1.0)
+    assert rest_to_rest_time(1.0, 0.5, 1.0) == pytest.approx(2.5)
+    assert rest_to_rest_time(0.25 + 1e-9, 0.5, 1.0) == pytest.approx(1.0, abs=1e-6)

@@ -3,11 +3,18 @@
 - :func:`fold_line_search` (7.4.5): the double-support hip shift with a fold-line
   acceleration profile (7.25), peak at ``t_p``, zero at ``t_0``, valley at ``t_v``, chosen by a
   grid search that minimises the "FRI range" (largest distance of the global FRI from the
-  centre of the two feet), with the peak acceleration limited to ``g / 2``.
-- :func:`sinusoid_hip_shift` (7.24): the reference profile ``amp (t/T - sin(2 pi t/T)/(2 pi))``.
+  centre of the two feet), with the peak acceleration limited to ``g / 2``;
+  :func:`fold_line_min_period` bisects on the motion time for the shortest T at which some
+  profile keeps the FRI inside the support polygon.
+- :func:`sinusoid_profile` (7.24): the reference profile ``amp (t/T - sin(2 pi t/T)/(2 pi))``.
+- :func:`hip_compensation_search` (7.3.2, figs. 7.5-7.6, (7.10)-(7.12)): a hip trajectory
+  searched time step by time step on a shrinking polar grid, keeping the stance foot's FRI
+  near its target while the other foot swings (:func:`table_6_7_case3`).
+- :func:`plan_stance_fri_metric`, :func:`plan_fri_range`: the same metrics measured on an
+  optimized plan's dense check, for the comparison.
 
-Both evaluate the exact global FRI with the batched inverse dynamics (it does not depend on
-the load split).
+All evaluate the exact FRI with the batched inverse dynamics, every candidate of a search
+step in one call (the global FRI of double support does not depend on the load split).
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ from planner.kinematics.robot import RobotKinematics
 __all__ = ["HipShiftSetup", "fold_line_profile", "sinusoid_profile", "fri_range", "fold_line_search",
            "BaselineResult", "table_6_7_case3", "SwingSetup", "SwingBaselineResult", "balanced_hip",
            "polar_grid", "hip_compensation_search", "support_polygon", "fold_line_min_period", "kinematic_limits_ok",
-           "PeriodScan"]
+           "PeriodScan", "plan_stance_fri_metric", "plan_fri_range"]
 
 
 @dataclass(frozen=True)
@@ -646,3 +653,39 @@ def hip_compensation_search(
         t=t, hip=hip, hip_velocity=vel, hip_acceleration=acc, fri=fri_knots, target=foot.target,
         dense_t=dense_t, dense_fri=dense_fri, wall_time_s=wall, evaluated=evaluated, start_pose=base,
     )
+
+
+# ------------------------------------------------------------------ the same metrics on a plan
+
+
+def plan_stance_fri_metric(kin: RobotKinematics, verification, support: np.ndarray) -> float:
+    """The 7.3.2 metric (7.10) of an optimized step: largest distance [m] of the standing
+    foot's FRI from its target (the sole centroid) over the single-support samples.
+
+    Parameters
+    ----------
+    verification
+        :class:`planner.optimization.verify.Verification` of the plan (its ``fri`` is the
+        stance FRI in single support, ``positions`` the kinematics per sample).
+    support
+        (M,) support per sample (``DenseTrajectory.support``).
+    """
+    targets = st.foot_targets(kin.model, verification.positions)
+    dist = []
+    for foot in (1, 2):
+        rows = np.flatnonzero(support == f"foot{foot}")
+        dist.append(np.linalg.norm(verification.fri[rows] - targets[rows, foot - 1], axis=1))
+    d = np.concatenate(dist)
+    if d.size == 0:
+        raise ValueError("the plan has no single-support sample")
+    return float(np.max(d))
+
+
+def plan_fri_range(kin: RobotKinematics, verification, support: np.ndarray) -> float:
+    """The 7.4.5 "FRI range" of an optimized step: largest distance [m] of the global FRI from
+    the centre of the two feet's targets over the double-support samples."""
+    rows = np.flatnonzero(support == "both")
+    if rows.size == 0:
+        raise ValueError("the plan has no double-support sample")
+    centre = st.foot_targets(kin.model, verification.positions)[rows].mean(axis=1)
+    return float(np.max(np.linalg.norm(verification.fri[rows] - centre, axis=1)))

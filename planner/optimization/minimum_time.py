@@ -9,9 +9,11 @@ grid intervals (the knot density is scaled with ``1 / T``), so all trials share 
 structure and each solve warm-starts from the previous successful one of that size (the
 planner does that by itself).
 
-For the double-support hip shift of 7.4.4-7.4.5 the hip acceleration bound gives a lower
-bound without any solve: a rest-to-rest motion of length ``d`` with ``|a| <= a_max`` takes at
-least ``2 sqrt(d / a_max)`` (bang-bang), see :func:`shift_time_lower_bound`.
+Two lower bounds need no solve (:func:`rest_to_rest_time`): a rest-to-rest motion over ``d``
+with ``|v| <= v_max`` and ``|a| <= a_max`` takes at least ``d / v_max + v_max / a_max``
+(``2 sqrt(d / a_max)`` when the speed limit is not reached); it applies to the hip's travel
+under ``hip_acceleration_max`` and to every actuator's change of length under its velocity
+and acceleration limits (:func:`shift_time_lower_bound`).
 
 The result is the shortest *feasible* duration found, within ``tol`` of the infeasible one
 below it: the true minimum lies in ``(duration - tol, duration]`` if feasibility is monotone
@@ -27,11 +29,14 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from planner.kinematics.robot import RobotKinematics
 from planner.optimization.phases import Stance
 from planner.optimization.planner import Infeasible, StepPlanner, StepResult
 from planner.optimization.transcription import OcpOptions
+from planner.rotations import quat_from_rpy
 
-__all__ = ["Trial", "MinimumTimeResult", "minimum_duration", "minimum_time_shift", "shift_time_lower_bound"]
+__all__ = ["Trial", "MinimumTimeResult", "minimum_duration", "minimum_time_shift", "shift_time_lower_bound",
+           "rest_to_rest_time"]
 
 
 @dataclass(frozen=True)
@@ -73,10 +78,37 @@ class MinimumTimeResult:
     wall_time_s: float = 0.0
 
 
-def shift_time_lower_bound(distance: float, a_max: float) -> float:
-    """Shortest rest-to-rest time over ``distance`` [m] with ``|a| <= a_max`` [m/s^2]:
-    ``2 sqrt(d / a_max)`` [s] (accelerate half way, brake half way)."""
-    return 2.0 * math.sqrt(abs(distance) / a_max)
+def rest_to_rest_time(distance: float, v_max: float, a_max: float) -> float:
+    """Shortest time [s] to cover ``distance`` [m] from rest to rest with ``|v| <= v_max``
+    [m/s] and ``|a| <= a_max`` [m/s^2] (bang-bang, with a cruise phase if ``v_max`` is reached)."""
+    d = abs(distance)
+    if d * a_max <= v_max**2:
+        return 2.0 * math.sqrt(d / a_max)
+    return d / v_max + v_max / a_max
+
+
+def _pose_vector(stance: Stance, hip: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """The (21,) state of a stance (``hip`` replacing its hip pose)."""
+    parts = []
+    for p, rpy in (hip or stance.hip, stance.foot1, stance.foot2):
+        parts += [np.asarray(p, float), quat_from_rpy(*np.asarray(rpy, float))]
+    return np.concatenate(parts)
+
+
+def shift_time_lower_bound(kin: RobotKinematics, start: Stance, hip: tuple[np.ndarray, np.ndarray]) -> float:
+    """A duration [s] below which no hip shift from ``start`` to ``hip`` can pass the dense check.
+
+    The larger of the hip's rest-to-rest time over its travel under ``hip_acceleration_max``
+    and each actuator's rest-to-rest time over its change of length under the actuator's
+    velocity and acceleration limits (both ends at rest, every limit a hard bound).
+    """
+    model = kin.model
+    travel = float(np.linalg.norm(np.asarray(hip[0], float) - np.asarray(start.hip[0], float)))
+    bound = rest_to_rest_time(travel, np.inf, model.limits.hip_acceleration_max)
+    lengths = kin.positions(np.stack([_pose_vector(start), _pose_vector(start, hip)]))["length"]
+    act = model.actuator
+    stroke = float(np.abs(lengths[1] - lengths[0]).max())
+    return max(bound, rest_to_rest_time(stroke, act.velocity_max, act.acceleration_max))
 
 
 def _trial(planner: StepPlanner, kind: str, duration: float, intervals: int, options: OcpOptions,
@@ -186,7 +218,8 @@ def minimum_time_shift(
 
     The hip acceleration bound in force is the model's ``hip_acceleration_max`` (the OCP
     imposes ``rate_safety`` times it at knots and midpoints, the dense check the bound itself);
-    ``t_lo`` defaults to :func:`shift_time_lower_bound` of the hip's travel under it.
+    ``t_lo`` defaults to :func:`shift_time_lower_bound` (hip acceleration, actuator velocity
+    and acceleration), so it needs no solve.
 
     Parameters
     ----------
@@ -206,7 +239,6 @@ def minimum_time_shift(
     MinimumTimeResult
     """
     if t_lo is None:
-        distance = float(np.linalg.norm(np.asarray(hip[0], float) - np.asarray(start.hip[0], float)))
-        t_lo = shift_time_lower_bound(distance, planner.model.limits.hip_acceleration_max)
+        t_lo = shift_time_lower_bound(planner.kin, start, hip)
     return minimum_duration(planner, "shift", t_lo=t_lo, t_hi=t_hi, tol=tol, intervals=intervals,
                             options=options, start=start, target={"hip": hip}, **kwargs)

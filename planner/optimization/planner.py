@@ -12,6 +12,7 @@ read off the solver's final iterate (its most violated constraint) or the dense 
 
 from __future__ import annotations
 
+import logging
 import re
 from dataclasses import dataclass, replace
 
@@ -24,7 +25,7 @@ from planner.model import RobotModel
 from planner.optimization.phases import Stance, StepPlan, phases_for
 from planner.optimization.solve import SolverResult, solve
 from planner.optimization.stage import KnotFunctions
-from planner.optimization.transcription import OcpOptions, StepProblem, build
+from planner.optimization.transcription import OcpOptions, StepProblem, build, initial_guess
 from planner.optimization.verify import DenseTrajectory, Verification, sample, verify
 
 __all__ = ["StepPlanner", "StepResult", "Infeasible", "nominal_stance"]
@@ -63,6 +64,8 @@ _PRIORITY = ("length", "joint_limits", "sole_above_ground", "swing_clearance", "
              "velocity", "acceleration", "hip_acceleration", "force")
 
 
+_log = logging.getLogger(__name__)
+
 #: per model object and compilation: kinematics, dynamics, knot functions (planners of the
 #: same model share them, and the NLP structures built on them)
 _SHARED: dict[tuple[str, bool], tuple[RobotKinematics, InverseDynamics, KnotFunctions]] = {}
@@ -95,6 +98,11 @@ def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
         opt.leg_separation += 0.01
         changed = True
     return changed
+
+
+def _same(a: StepProblem, b: StepProblem | None) -> bool:
+    """Whether two problems of one structure have the same numbers."""
+    return b is not None and all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("p", "lbx", "ubx", "lbg", "ubg"))
 
 
 def _priority(group: str) -> int:
@@ -145,6 +153,8 @@ class StepPlanner:
         self.kin, self.idm, self.knots = shared
         self.options = options or OcpOptions()
         self._warm: dict[tuple, SolverResult] = {}
+        self._refined: dict[tuple, OcpOptions] = {}
+        self._warm_problem: dict[tuple, StepProblem] = {}
         #: NLP structures by size, shared by every step of that size
         self.structures: dict = self.knots.structures
         self.turn_segment_max = self._turn_segment_limit()
@@ -171,6 +181,11 @@ class StepPlanner:
             best = max(best, (float(feasible), name))
         self.options.turn_limits = best[1]
         return float(min(lim, max(np.radians(5.0), best[0] - np.radians(1.0))))
+
+    @staticmethod
+    def _size(plan: StepPlan, options: OcpOptions) -> int:
+        """Number of intervals of a plan's grid."""
+        return sum(max(3, int(np.ceil(ph.duration * options.knots_per_second - 1e-9))) for ph in plan.phases)
 
     def _solver_infeasible(self, kind: str, problem: StepProblem, result: SolverResult) -> Infeasible:
         """The error for a failed solve: the most fundamental violated limit of its final iterate."""
@@ -224,27 +239,40 @@ class StepPlanner:
         plan = phases_for(self.model, kind, start, length=length, angle=angle, target=target,
                           duration=duration, hip_height=hip_height, lead_foot=lead_foot,
                           turn_segment_max=self.turn_segment_max)
-        opt = replace(options or self.options)
+        base = options or self.options
+        # margins tightened by earlier plans of this kind and size are kept
+        opt = replace(self._refined.get((kind, id(base), self._size(plan, base)), base))
         warm = None
         for attempt in range(1 + _REFINEMENTS):
             problem = build(self.model, self.knots, plan, opt, self.structures)
             key = (kind, len(problem.x0), len(problem.lbg))
             if attempt == 0:
                 warm = self._warm.get(key)
-            result = solve(problem, solver=solver, warm_start=warm, time_limit_s=time_limit_s, max_iter=max_iter)
-            if warm is not None and not result.success:  # a poor warm start: try again cold
+            if warm is not None and _same(problem, self._warm_problem.get(key)) and solver == warm.name:
+                result = warm  # the same problem again: its solution
+            else:
+                if warm is not None:
+                    # interior-point warm starts barely help a changed problem (measured: more
+                    # iterations than a cold start); the previous solution is the initial guess
+                    problem.x0 = np.clip(warm.w, problem.lbx, problem.ubx)
                 result = solve(problem, solver=solver, time_limit_s=time_limit_s, max_iter=max_iter)
+                if warm is not None and not (result.success or result.status in _FEASIBLE_STOPS):
+                    problem.x0 = initial_guess(self.model, problem)  # a poor guess: the default one
+                    result = solve(problem, solver=solver, time_limit_s=time_limit_s, max_iter=max_iter)
             # a converged solve, or one stopped at its iteration/time limit at a feasible point
             # (suboptimal but within every constraint; the dense check below is the arbiter)
             if result.max_violation > 1e-6 or not (result.success or result.status in _FEASIBLE_STOPS):
                 raise self._solver_infeasible(kind, problem, result)
             self._warm[key] = result
+            self._warm_problem[key] = problem
             traj = sample(problem, result.w, rate_hz)
             # between the knots the FRI may use up to half of the OCP's margin
             fri_margin = self.model.limits.fri_margin if opt.fri_margin is None else opt.fri_margin
             ver = verify(self.kin, self.idm, traj, fri_margin=0.5 * fri_margin)
             if ver.ok or attempt == _REFINEMENTS or not _tighten(opt, ver, self.model):
                 break
+            _log.debug("dense check of '%s' failed (%s): re-solving with tighter margins", kind, ver.violations[0])
+            self._refined[(kind, id(base), self._size(plan, base))] = replace(opt)
             # the knots and midpoints kept every limit but the cubics between them did not:
             # re-solve from this solution with the violated limits tightened
             warm = result

@@ -56,8 +56,8 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
         return cache[key]
     if name == "ipopt":
         ipopt = {
-            "print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": 1e-6,
-            "acceptable_tol": 1e-4, "acceptable_iter": 5,
+            "print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": 1e-4,
+            "acceptable_tol": 1e-3, "acceptable_iter": 3,
             "mu_strategy": "adaptive", "constr_viol_tol": 1e-6,
         }
         if hessian == "limited-memory":
@@ -67,8 +67,11 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
         if warm:
             ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-4,
                           "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6})
+        # the constraint Jacobian comes from the per-point Jacobians (compiled functions have
+        # no derivatives of their own, so no multipliers w.r.t. the parameters either)
         opts = {"ipopt": ipopt, "print_time": False, "record_time": True,
-                "jac_g": structure.jacobian_function()}
+                "jac_g": structure.jacobian_function(), "calc_lam_p": False, "calc_lam_x": False,
+                "no_nlp_grad": True}
         if hessian == "gauss-newton":
             opts["hess_lag"] = structure.gauss_newton_hessian()
         solver = ca.nlpsol("step", "ipopt", structure.nlp, opts)

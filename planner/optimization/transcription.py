@@ -39,7 +39,7 @@ Constraints, all of them written once for every knot:
   no limb of one leg comes nearer than ``2 leg_separation`` to a limb of the other.
 
 The cost is a sum of squares of residuals that are *linear* in the variables (FRI moment
-about its target from ``W``, hip height and attitude, jerk, effort), so the Gauss-Newton
+about its target from ``W``, hip height, roll, pitch and yaw rate, jerk, effort), so the Gauss-Newton
 Hessian ``2 J_r^T J_r`` is exact for the cost and cheap.
 """
 
@@ -69,8 +69,9 @@ class OcpOptions:
     ----------
     knots_per_second
         Grid density (at least 3 intervals per phase).
-    w_fri, w_height, w_attitude, w_jerk, w_effort
-        Cost weights (dimensionless after scaling by the robot's weight, metres, radians).
+    w_fri, w_height, w_attitude, w_jerk, w_effort, w_yaw_rate
+        Cost weights (dimensionless after scaling by the robot's weight, metres, radians,
+        radians per second for the hip's yaw rate).
     fz_min
         Smallest vertical load of a standing foot [N].
     foot_clearance_radius
@@ -107,10 +108,11 @@ class OcpOptions:
     w_attitude: float = 30.0
     w_jerk: float = 1e-4
     w_effort: float = 1e-3
+    w_yaw_rate: float = 3.0
     fz_min: float = 20.0
     foot_clearance_radius: float | None = None
     midpoints: bool = True
-    rate_safety: float = 0.97
+    rate_safety: float = 0.95
     objective: str = "track"
     turn_limits: str = "limits_turn"
     w_range: float = 100.0
@@ -228,7 +230,7 @@ class OcpStructure:
         mu = model.limits.friction_mu / np.sqrt(2.0)  # pyramid inside the friction cone
         contact, contact_names, self.n_pc = _contact_function(self.n_edges, mu)
         self.n_w = (n + 1) * NK + n * NJ + 1
-        self.n_p = n + (n + 1) * self.n_pc + 6
+        self.n_p = n + (n + 1) * self.n_pc + 7
         w = ca.MX.sym("w", self.n_w)
         p = ca.MX.sym("p", self.n_p)
         base = np.arange(n + 1) * STAGE
@@ -242,7 +244,7 @@ class OcpStructure:
         r = w[self.n_w - 1]
         h = ca.reshape(p[0:n], 1, n)
         PC = ca.reshape(p[n : n + (n + 1) * self.n_pc], self.n_pc, n + 1)
-        sw_h, sw_a, w_j, sw_e, sw_r, hip_h = (p[self.n_p - 6 + i] for i in range(6))
+        sw_h, sw_a, w_j, sw_e, sw_r, hip_h, sw_y = (p[self.n_p - 7 + i] for i in range(7))
         fmax = model.actuator.force_max
         weight = model.total_mass * model.gravity
         g, jac, groups, points, subs = [], [], [], [], []
@@ -304,6 +306,7 @@ class OcpStructure:
         res = [ca.vec(res_c),
                sw_h * (X[2, :] - hip_h).T,
                sw_a * ca.vec(X[3:5, :]),
+               sw_y * X[23, :].T,  # hip yaw rate: no needless turning of the passengers
                ca.vec(ca.repmat(ca.sqrt(w_j * h), NJ, 1) * JJ),
                sw_e * ca.vec(TAU),
                sw_r * r]
@@ -586,7 +589,8 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             sg = np.sqrt(opt.w_fri) if opt.objective == "track" else 0.0
             pc[k, 2 * n_foot :] = [t_now[0], t_now[1], z_s, sg, ctr[0], ctr[1]]
     weights = [np.sqrt(opt.w_height), np.sqrt(opt.w_attitude), opt.w_jerk, np.sqrt(opt.w_effort),
-               np.sqrt(opt.w_range) if opt.objective == "fri_range" else 0.0, plan.hip_height]
+               np.sqrt(opt.w_range) if opt.objective == "fri_range" else 0.0, plan.hip_height,
+               np.sqrt(opt.w_yaw_rate)]
     p = np.concatenate([steps, pc.ravel(), weights])
     # ---------------------------------------------------------------- constraint bounds
     lbg, ubg = [], []

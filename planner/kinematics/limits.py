@@ -19,6 +19,8 @@ the optimizer (linear in the joint angles where the exact limit is piecewise).
 
 from __future__ import annotations
 
+import functools
+
 import math
 from dataclasses import dataclass
 
@@ -117,7 +119,7 @@ def _dcj_section_margin(model: RobotModel, gx: np.ndarray, gz: np.ndarray, gy: n
             terms.append(hi - np.abs(angle))
             if lo > 0.0:  # a zero lower bound of an |angle| range is no limit
                 terms.append(np.abs(angle) - lo)
-        best = np.maximum(best, np.minimum.reduce(terms))
+        best = np.maximum(best, functools.reduce(np.minimum, terms))  # no stacked copy
     return best
 
 

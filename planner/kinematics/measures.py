@@ -8,7 +8,8 @@ columns ``[v; omega]`` of the foot relative to the hip, in {H}.
   where the rotation columns are scaled by the inverse of a characteristic length ``L``.
   Following 5.3.2 we take ``L`` = the current leg length, the distance from the leg frame
   {Hi} origin (centroid of the six hip joints) to the foot frame {Fi} origin, so ``kappa`` is
-  dimensionless and comparable with the source's figures (103-256, GCI 155).
+  dimensionless, of the same kind as the source's figures (103-256, GCI 155; this
+  reconstructed geometry gives 31-56, GCI 41, see docs/analysis.md).
 - Velocity ellipsoids (5.7): with joint rates bounded by ``|q_dot| <= 1``, the reachable
   platform velocities of the translational ("swing", omega = 0) and rotational ("landing",
   v = 0) ellipsoids have semi-axes ``1 / sqrt(lambda_k)`` of ``J_t^T J_t`` and ``J_r^T J_r``

@@ -20,7 +20,6 @@ the optimizer (linear in the joint angles where the exact limit is piecewise).
 from __future__ import annotations
 
 import functools
-
 import math
 from dataclasses import dataclass
 

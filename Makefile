@@ -21,9 +21,15 @@ kinematics: run
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
+# every benchmark; each rewrites its own section of docs/benchmarks.md (machine and date included)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_kinematics.py --write docs/benchmarks.md
 	$(BIN)/python benchmarks/bench_forward.py --write docs/benchmarks.md
+	$(BIN)/python benchmarks/bench_dynamics.py --write docs/benchmarks.md
+	$(BIN)/python benchmarks/bench_workspace.py --write docs/benchmarks.md
+	$(BIN)/python benchmarks/bench_optimizer.py --write docs/benchmarks.md
+	$(BIN)/python benchmarks/bench_gait.py --write docs/benchmarks.md
+	$(BIN)/python benchmarks/bench_service.py --write docs/benchmarks.md
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
+import tempfile
 import sys
 import threading
 import time
@@ -91,7 +93,8 @@ def main() -> None:
     counter = iter(range(1, 10**6))
     plan_bytes = "?"
     for workers in (1, 2):
-        svc = ServiceProcess("--workers", str(workers), "--queue", "32", "--time-limit", "900")
+        log = Path(tempfile.mkdtemp()) / "service.log"  # the request log lines, out of the way
+        svc = ServiceProcess("--workers", str(workers), "--queue", "32", "--time-limit", "900", log=log)
         try:
             t0 = time.perf_counter()
             svc.wait_until("ok", timeout=600)
@@ -136,7 +139,10 @@ def main() -> None:
         "planned a straight step before (its NLP is built); with 4 clients and fewer workers the requests queue, "
         "which the latency includes. With so few samples p95/p99 are close to the maximum.",
         "- *cached*: the same request with a new id each time: the service's plan cache answers "
-        "(the id spliced into the stored JSON); no worker is involved.",
+        "(the id spliced into the stored JSON); no worker is involved. The 4 clients are threads of one process, "
+        "so they share one GIL for parsing the 1-2 MB replies; the service's step queryable is read by one thread.",
+        f"- Load average (1, 5, 15 min) at the end of the run: {', '.join(f'{x:.1f}' for x in os.getloadavg())} "
+        "on 2 cores; other jobs running on the machine slow the solves accordingly.",
         "- Targets (issue 6): warm p50 <= 0.5 s and p99 <= 1.5 s from one client. The cached path meets them; the "
         "uncached path is the optimizer's solve time (see the Optimizer section) and does not yet.",
     ])

@@ -44,11 +44,11 @@ from planner.optimization.transcription import OcpOptions
 SWING_DURATION = 6.0
 SWING_KNOTS_PER_SECOND = 6.0
 SWING_LENGTH = 0.5
-#: The optimizer's vertical plane between the legs' joint centres cannot exist with the hip
-#: over a standing foot (joint centres of the two legs overlap in every horizontal direction
-#: from a lateral hip offset of about 0.13 m; over foot 2 it is 0.25 m), which keeps the FRI
-#: on the sole's edge: we switch it off; the dense check still measures the real distance
-#: between the two legs' limbs (>= LIMB_CLEARANCE).
+#: The optimizer's vertical plane between the legs' joint centres keeps the hip within about
+#: 0.07 m of the centre sideways (no separating plane at all beyond 0.13 m: the joint centres
+#: of the two legs overlap in every horizontal direction), while the hip balanced over foot 2
+#: is 0.25 m to the side; with it the FRI rides the sole's inner edge (154 mm). We switch it
+#: off; the dense check still measures the real distance between the legs' limbs.
 SWING_OPTIONS = OcpOptions(knots_per_second=SWING_KNOTS_PER_SECOND, leg_separation=-0.2)
 #: 7.4.5 hip shift (see the module docstring for 0.4 m)
 SHIFT = HipShiftSetup(amp=0.4, hip_height=1.0)

@@ -29,10 +29,12 @@ from planner.dynamics import InverseDynamics
 from planner.kinematics import limits
 from planner.kinematics.robot import RobotKinematics
 
-__all__ = ["HipShiftSetup", "fold_line_profile", "sinusoid_profile", "fri_range", "fold_line_search",
-           "BaselineResult", "table_6_7_case3", "SwingSetup", "SwingBaselineResult", "balanced_hip",
-           "polar_grid", "hip_compensation_search", "support_polygon", "fold_line_min_period", "kinematic_limits_ok",
-           "PeriodScan", "plan_stance_fri_metric", "plan_fri_range"]
+__all__ = [
+    "HipShiftSetup", "BaselineResult", "PeriodScan", "fold_line_profile", "sinusoid_profile", "fri_range",
+    "fold_line_search", "fold_line_min_period", "support_polygon", "kinematic_limits_ok",
+    "SwingSetup", "SwingBaselineResult", "table_6_7_case3", "balanced_hip", "polar_grid",
+    "hip_compensation_search", "plan_stance_fri_metric", "plan_fri_range",
+]
 
 
 @dataclass(frozen=True)
@@ -590,7 +592,8 @@ def hip_compensation_search(
     ``t(n+1) = t(n) + v(n) dt + a dt^2 / 2``, so we use ``a = 2 (t(n+1) - t(n) - v(n) dt) / dt^2``.
     Candidates stay within ``rho_max`` of the present position through the refinements
     (``rho <= rho_max`` in (7.11)). The source gives neither ``dt`` nor ``rho_max``; the
-    defaults are the best of a small scan (docs/optimization.md, "Baselines"). The search
+    defaults are the best radius at ``dt = 0.2 s`` of a small scan (docs/optimization.md,
+    "Baselines"). The search
     is greedy (no look-ahead): with a large radius it tracks the target for a while and then
     diverges, the hip running away like an inverted pendulum; with a small one it cannot
     compensate much.

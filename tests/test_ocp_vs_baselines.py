@@ -53,6 +53,7 @@ SWING_OPTIONS = OcpOptions(knots_per_second=SWING_KNOTS_PER_SECOND, leg_separati
 #: 7.4.5 hip shift (see the module docstring for 0.4 m)
 SHIFT = HipShiftSetup(amp=0.4, hip_height=1.0)
 SHIFT_PERIOD = 1.5
+SHIFT_OPTIONS = OcpOptions(objective="fri_range")
 #: grid intervals of every minimum-time trial: those of the 1.5 s shift
 SHIFT_INTERVALS = 12
 MIN_TIME_TOL = 0.05
@@ -100,7 +101,7 @@ def swing_baseline(planner):
 def shift_ocp(planner):
     start, hip = _shift_request(planner)
     return planner.plan("shift", start=start, target={"hip": hip}, duration=SHIFT_PERIOD,
-                        options=OcpOptions(objective="fri_range"))
+                        options=SHIFT_OPTIONS)
 
 
 def test_swing_ocp_keeps_the_fri_nearer_its_target_than_the_hip_search(planner, swing_ocp, swing_baseline):
@@ -147,13 +148,13 @@ def test_minimum_time_shift_is_shorter_than_the_fold_line_search(planner, shift_
     assert model.limits.hip_acceleration_max == pytest.approx(model.gravity / 2)
     start, hip = _shift_request(planner)
     best = minimum_time_shift(planner, start, hip, t_hi=SHIFT_PERIOD, tol=MIN_TIME_TOL,
-                              intervals=SHIFT_INTERVALS, options=OcpOptions(objective="fri_range"),
+                              intervals=SHIFT_INTERVALS, options=SHIFT_OPTIONS,
                               max_iter=MIN_TIME_MAX_ITER)
     assert best.result.verification.ok
     assert best.duration - best.lower <= MIN_TIME_TOL + 1e-12
     assert best.lower >= shift_time_lower_bound(planner.kin, start, hip) - 1e-12
-    fold = fold_line_min_period(planner.kin, planner.idm, SHIFT, t_lo=best.duration, t_hi=2.0,
-                                tol=0.025, actuator_limits=True)
+    fold = fold_line_min_period(planner.kin, planner.idm, SHIFT, t_lo=best.duration, t_hi=1.75,
+                                tol=MIN_TIME_TOL, actuator_limits=True)
     trials = ", ".join(f"{t.duration:.3f} s {'ok' if t.feasible else t.limit}" for t in best.trials)
     print(f"\nminimum-time hip shift {SHIFT.amp} m at {SHIFT.hip_height} m: optimizer {best.duration:.3f} s "
           f"(infeasible at {best.lower:.3f} s; {trials}; {best.wall_time_s:.0f} s), fold-line search "

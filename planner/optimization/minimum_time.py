@@ -112,9 +112,14 @@ def shift_time_lower_bound(kin: RobotKinematics, start: Stance, hip: tuple[np.nd
 
 
 def _trial(planner: StepPlanner, kind: str, duration: float, intervals: int, options: OcpOptions,
-           request: dict, trials: list[Trial]) -> StepResult | None:
-    """Plan at ``duration`` on ``intervals`` grid intervals; None when infeasible."""
+           request: dict, trials: list[Trial], alive: list[OcpOptions]) -> StepResult | None:
+    """Plan at ``duration`` on ``intervals`` grid intervals; None when infeasible.
+
+    The trial's options are kept in ``alive`` for the whole search: the planner remembers
+    refined options by the identity of the options object, which must not be recycled.
+    """
     opts = replace(options, knots_per_second=intervals / duration)
+    alive.append(opts)
     start = time.perf_counter()
     try:
         result = planner.plan(kind, duration=duration, options=opts, **request)
@@ -176,24 +181,25 @@ def minimum_duration(
     options = options or planner.options
     n = intervals or max(3, int(math.ceil(t_hi * options.knots_per_second)))
     trials: list[Trial] = []
+    alive: list[OcpOptions] = []
     wall = time.perf_counter()
-    best = _trial(planner, kind, t_hi, n, options, request, trials)
+    best = _trial(planner, kind, t_hi, n, options, request, trials, alive)
     for _ in range(max_grow):
         if best is not None:
             break
         t_lo, t_hi = t_hi, t_hi * grow
-        best = _trial(planner, kind, t_hi, n, options, request, trials)
+        best = _trial(planner, kind, t_hi, n, options, request, trials, alive)
     if best is None:
         raise Infeasible(f"step '{kind}': no feasible duration up to {t_hi:.3f} s",
                          limit=trials[-1].limit, duration=t_hi)
     while check_lower:
-        low = _trial(planner, kind, t_lo, n, options, request, trials)
+        low = _trial(planner, kind, t_lo, n, options, request, trials, alive)
         if low is None:
             break
         best, t_hi, t_lo = low, t_lo, t_lo / grow
     while t_hi - t_lo > tol:
         mid = 0.5 * (t_lo + t_hi)
-        res = _trial(planner, kind, mid, n, options, request, trials)
+        res = _trial(planner, kind, mid, n, options, request, trials, alive)
         if res is None:
             t_lo = mid
         else:

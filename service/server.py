@@ -231,12 +231,10 @@ class PlannerService:
 
     def _finish(self, query: Any, rid: str | None, kind: str, arrived: float, queue_s: float | None,
                 outcome: Outcome, cached: bool = False, shared: bool = False) -> None:
-        """Send the answer and write the request's log line."""
+        """Count the answer, write the request's log line, send the answer (in this order,
+        so that a client holding its answer finds it in the health figures and the log)."""
         key_expr = self.keys.prefix + ("/gait" if kind == "gait" else "/step")
-        if outcome.ok:
-            self._reply(query, key_expr, render_plan(outcome.template, rid))
-        else:
-            self._reply_error(query, outcome.code, outcome.message, rid, outcome.details)
+        body = render_plan(outcome.template, rid) if outcome.ok else b""
         with self._lock:
             if outcome.ok:
                 self.served += 1
@@ -254,6 +252,10 @@ class PlannerService:
             if outcome.details.get("field"):
                 fields["field"] = outcome.details["field"]
         self.log.event("request", **fields)
+        if outcome.ok:
+            self._reply(query, key_expr, body)
+        else:
+            self._reply_error(query, outcome.code, outcome.message, rid, outcome.details)
 
     def _reply(self, query: Any, key_expr: str, body: bytes) -> None:
         import zenoh

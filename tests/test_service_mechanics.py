@@ -133,7 +133,10 @@ def test_start_load_and_shutdown(tmp_path):
             svc.wait_until("ok", timeout=30)
             token = watch.recv()
             assert token.kind == zenoh.SampleKind.PUT
-            (instance,) = c.alive()
+            alive, end = [], time.monotonic() + 5
+            while not alive and time.monotonic() < end:  # a liveliness query may trail the token a little
+                alive = c.alive()
+            (instance,) = alive
             assert str(token.key_expr).endswith(instance) and c.health()["instance"] == instance
             # one solve that finishes within the grace, one that does not, one waiting
             payloads = [json.dumps({"kind": "side", "length": 0.1, "duration": 1.0, "id": "finishes"}).encode(),

@@ -44,12 +44,9 @@ from planner.optimization.transcription import OcpOptions
 SWING_DURATION = 6.0
 SWING_KNOTS_PER_SECOND = 6.0
 SWING_LENGTH = 0.5
-#: The optimizer's vertical plane between the legs' joint centres keeps the hip within about
-#: 0.07 m of the centre sideways (no separating plane at all beyond 0.13 m: the joint centres
-#: of the two legs overlap in every horizontal direction), while the hip balanced over foot 2
-#: is 0.25 m to the side; with it the FRI rides the sole's inner edge (154 mm). We switch it
-#: off; the dense check still measures the real distance between the legs' limbs.
-SWING_OPTIONS = OcpOptions(knots_per_second=SWING_KNOTS_PER_SECOND, leg_separation=-0.2)
+#: (the optimizer's separating plane between the legs is off by default: the dense check
+#: measures the real distance between the legs' limbs)
+SWING_OPTIONS = OcpOptions(knots_per_second=SWING_KNOTS_PER_SECOND)
 #: 7.4.5 hip shift (see the module docstring for 0.4 m)
 SHIFT = HipShiftSetup(amp=0.4, hip_height=1.0)
 SHIFT_PERIOD = 1.5

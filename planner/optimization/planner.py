@@ -94,8 +94,11 @@ def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
     if "force" in limits:
         opt.force_max = 0.97 * (model.actuator.force_max if opt.force_max is None else opt.force_max)
         changed = True
+    if "sole_above_ground" in limits:
+        opt.sole_margin += 0.002
+        changed = True
     if "leg_collision" in limits:
-        opt.leg_separation += 0.01
+        opt.leg_separation = 0.025 if opt.leg_separation is None else opt.leg_separation + 0.01
         changed = True
     return changed
 

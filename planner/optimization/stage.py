@@ -177,9 +177,9 @@ class KnotFunctions:
         - ``kinematics(x)``: lengths, rates, accelerations, smooth joint limits (the turning
           DCJ box if ``turn``), sole corner heights, squared distance of the feet, squared hip
           acceleration; ``kinematics_jac(x)``;
-        - ``separation([x, theta, d])``: signed distances [m] of the 18 joint centres (leg 1
-          then leg 2) to the vertical plane ``cos(theta) x + sin(theta) y = d``;
-          ``separation_jac``.
+        - ``separation([x, theta, phi, d])``: signed distances [m] of the 18 joint centres
+          (leg 1 then leg 2) to the plane of unit normal ``(cos theta cos phi, sin theta cos
+          phi, sin phi)`` and offset ``d``; ``separation_jac``.
         """
         if turn in self._points:
             return self._points[turn]
@@ -193,13 +193,14 @@ class KnotFunctions:
         dyn = ca.vertcat(resid / weight + ca.vertcat(ca.SX.zeros(6), wr), tau + self.friction(rate) / fmax)
         xs = ca.SX.sym("x", 54)
         length, l_rate, l_acc, lim, sole_z, foot_xy, lim_turn, joints = kin_sx(xs[0:18], xs[18:36], xs[36:54])
-        # signed distances of the joint centres to a vertical plane (normal angle theta,
-        # offset d): leg 1 on the negative side, leg 2 on the positive one
-        zs = ca.SX.sym("zs", 56)
+        # signed distances of the joint centres to a plane (normal azimuth theta, elevation
+        # phi, offset d): leg 1 on the negative side, leg 2 on the positive one (when the hip
+        # stands over one foot the plane leans: no vertical one separates the legs then)
+        zs = ca.SX.sym("zs", 57)
         pts = kin_sx(zs[0:18], zs[18:36], zs[36:54])[7]
-        theta, d = zs[54], zs[55]
-        normal = ca.vertcat(ca.cos(theta), ca.sin(theta))
-        sep = ca.vertcat(*[ca.dot(normal, pts[3 * i : 3 * i + 2]) - d for i in range(18)])
+        theta, phi, d = zs[54], zs[55], zs[56]
+        normal = ca.vertcat(ca.cos(theta) * ca.cos(phi), ca.sin(theta) * ca.cos(phi), ca.sin(phi))
+        sep = ca.vertcat(*[ca.dot(normal, pts[3 * i : 3 * i + 3]) - d for i in range(18)])
         dist2 = (foot_xy[0] - foot_xy[2]) ** 2 + (foot_xy[1] - foot_xy[3]) ** 2
         kin = ca.vertcat(length, l_rate, l_acc, lim_turn if turn else lim, sole_z, dist2, ca.sumsqr(xs[36:39]))
         tag = "_turn" if turn else ""

@@ -9,7 +9,8 @@ Decision variables, knot by knot (the stage-wise order structure-exploiting solv
   friction is added in the force limit);
 - ``W_k`` (12): ground wrench on each foot ``[f, n]`` (force, moment about the foot origin,
   world frame) divided by the robot's weight; zero for a foot in the air;
-- ``s_k`` (2): angle and offset [rad, m] of a vertical plane that separates the two legs;
+- ``s_k`` (3): azimuth and elevation of the normal and offset [rad, rad, m] of a plane that
+  separates the two legs;
 - ``j_k`` (18): constant jerk on the interval ``[t_k, t_k+1]``;
 - ``r``: the FRI range of the ``fri_range`` objective [m] (fixed to 0 otherwise).
 
@@ -34,9 +35,10 @@ Constraints, all of them written once for every knot:
   mid swing), the two feet apart, hip acceleration;
 - near lift-off and touch-down the swinging foot stays in a pyramid above its foothold
   (linear rows whose bounds carry the foothold);
-- the legs apart: at every knot the joint centres of leg 1 and of leg 2 (whose convex hulls
-  contain the limbs) lie on either side of the plane ``s_k`` by ``leg_separation``, so that
-  no limb of one leg comes nearer than ``2 leg_separation`` to a limb of the other.
+- the legs apart (when ``leg_separation`` is set): at every knot the joint centres of leg 1
+  and of leg 2 (whose convex hulls contain the limbs) lie on either side of the plane ``s_k``
+  by ``leg_separation``, so that no limb of one leg comes nearer than ``2 leg_separation``
+  to a limb of the other.
 
 The cost is a sum of squares of residuals that are *linear* in the variables (FRI moment
 about its target from ``W``, hip height, roll, pitch and yaw rate, jerk, effort), so the Gauss-Newton
@@ -56,7 +58,7 @@ from planner.optimization.stage import KnotFunctions
 
 __all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "state_at"]
 
-NX, NT, NW, NS, NJ = 54, 12, 12, 2, 18
+NX, NT, NW, NS, NJ = 54, 12, 12, 3, 18
 NK = NX + NT + NW + NS  # variables of a knot (the jerk follows, but for the last knot)
 STAGE = NK + NJ
 
@@ -97,9 +99,15 @@ class OcpOptions:
         Override the model's values (None: the model's).
     leg_separation
         Distance of every joint centre from the plane separating the legs [m]; the limb axes
-        of the two legs then stay ``2 leg_separation`` apart.
+        of the two legs then stay ``2 leg_separation`` apart. None (default): no plane (it is
+        conservative: a hip standing over one foot leaves little room for one); the dense
+        check measures the limbs' true distance, and the planner turns the plane on when that
+        check finds the legs too close.
     length_margin_extra
         Kept inside the model's ``length_margin`` as well [m].
+    sole_margin
+        Height the swinging sole's corners keep above the ground at knots and midpoints [m]
+        (raised when the dense check finds a corner below the ground between them).
     """
 
     knots_per_second: float = 8.0
@@ -119,8 +127,9 @@ class OcpOptions:
     angle_margin: float = 0.01
     fri_margin: float | None = None
     force_max: float | None = None
-    leg_separation: float = 0.03
+    leg_separation: float | None = None
     length_margin_extra: float = 0.0
+    sole_margin: float = 0.0
 
 
 def state_at(x: np.ndarray, j: np.ndarray, dt: float | np.ndarray) -> np.ndarray:
@@ -405,7 +414,7 @@ class StepProblem:
         return self._split(np.asarray(w, float))[2] * m.total_mass * m.gravity
 
     def separation(self, w: np.ndarray) -> np.ndarray:
-        """(N+1, 2) separating planes ``(theta, d)`` [rad, m] of a solution vector."""
+        """(N+1, 3) separating planes ``(theta, phi, d)`` [rad, rad, m] of a solution vector."""
         return self._split(np.asarray(w, float))[4]
 
     def pack(self, x: np.ndarray, tau: np.ndarray, j: np.ndarray, wrench: np.ndarray | None = None,
@@ -418,7 +427,8 @@ class StepProblem:
         tau_s = np.asarray(tau) / m.actuator.force_max
         if separation is None:
             theta = x[:, 5] + np.pi / 2  # normal along the hip's y axis (towards leg 2)
-            separation = np.column_stack([theta, np.cos(theta) * x[:, 0] + np.sin(theta) * x[:, 1]])
+            separation = np.column_stack([theta, np.zeros(len(x)),
+                                          np.cos(theta) * x[:, 0] + np.sin(theta) * x[:, 1]])
         knots = np.hstack([x, tau_s, wr, separation])
         stages = np.hstack([knots[:n], j])
         return np.concatenate([stages.ravel(), knots[n], [r]])
@@ -553,6 +563,8 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     r_lo, r_hi = (0.0, inf) if opt.objective == "fri_range" else (0.0, 0.0)
 
     s_lo, s_hi = np.full((n + 1, NS), -inf), np.full((n + 1, NS), inf)
+    if opt.leg_separation is None:
+        s_lo[:], s_hi[:] = 0.0, 0.0  # unused: fixed, its rows free
 
     def stack(xa, ta, wa, sa, ja, ra):
         knots_ = np.hstack([xa, ta, wa, sa])
@@ -639,8 +651,9 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     corner0 = 36 + n_l
     half = n_c // 2
     for i, f in enumerate(point_swing):
-        if f is not None:
-            k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = 0.0
+        if f is not None:  # (at lift-off and touch-down the sole is on the ground)
+            on_ground = i <= n and f in fh[i]
+            k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = 0.0 if on_ground else opt.sole_margin
     # pyramid rows near lift-off and touch-down
     y_lo = np.full((n + 1, 8), -inf)
     for p_idx, ph in enumerate(plan.phases):
@@ -657,9 +670,12 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             for kk in kks:
                 y_lo[kk, 4 * (f - 1) : 4 * f] = [z - x, z + x, z - y, z + y]
     lbg.append(k_lo.ravel()); ubg.append(k_hi.ravel())
-    sep = opt.leg_separation
-    lbg.append(np.tile(np.r_[np.full(9, -inf), np.full(9, sep)], n + 1))
-    ubg.append(np.tile(np.r_[np.full(9, -sep), np.full(9, inf)], n + 1))
+    if opt.leg_separation is None:
+        lbg.append(np.full(18 * (n + 1), -inf)); ubg.append(np.full(18 * (n + 1), inf))
+    else:
+        sep = opt.leg_separation
+        lbg.append(np.tile(np.r_[np.full(9, -inf), np.full(9, sep)], n + 1))
+        ubg.append(np.tile(np.r_[np.full(9, -sep), np.full(9, inf)], n + 1))
     lbg.append(y_lo.ravel()); ubg.append(np.full(8 * (n + 1), inf))
     problem = StepProblem(
         plan=plan, options=opt, structure=s, times=times, steps=steps, support=support,
@@ -734,5 +750,16 @@ def initial_guess(model: RobotModel, problem: StepProblem) -> np.ndarray:
     for k in range(n):
         for f in problem.index["loaded"][k]:
             wrench[k, 6 * (f - 1) + 2] = weight / len(problem.index["loaded"][k])
-    w = problem.pack(x, np.zeros((n, NT)), jerk, wrench)
+    # the separating plane: through the midpoint of the two legs' joint centroids, normal
+    # along the line between them
+    from planner.casadi_tools import BatchFunction
+
+    kin_out = BatchFunction(problem.structure.knots.kinematic)(x[:, :18], x[:, 18:36], x[:, 36:54])
+    joints = np.asarray(kin_out["joint_points"]).reshape(n, 18, 3)
+    c1, c2 = joints[:, :9].mean(axis=1), joints[:, 9:].mean(axis=1)
+    normal = (c2 - c1) / np.linalg.norm(c2 - c1, axis=1, keepdims=True)
+    theta = np.arctan2(normal[:, 1], normal[:, 0])
+    phi = np.arcsin(np.clip(normal[:, 2], -1.0, 1.0))
+    offset = np.einsum("ij,ij->i", normal, 0.5 * (c1 + c2))
+    w = problem.pack(x, np.zeros((n, NT)), jerk, wrench, separation=np.column_stack([theta, phi, offset]))
     return np.clip(w, problem.lbx, problem.ubx)

@@ -30,10 +30,13 @@ from planner.optimization.verify import DenseTrajectory, Verification
 from planner.profiles.poses import PLATFORMS
 from planner.profiles.segments import PhaseSpan, support_list
 
-__all__ = ["SCHEMA", "build_plan", "to_json_array", "unwrapped_passive", "combine_solvers"]
+__all__ = ["SCHEMA", "CHECK_KEYS", "build_plan", "to_json_array", "unwrapped_passive", "combine_solvers"]
 
 SCHEMA = "centaurob.plan/1"
 _DECIMALS = 9
+#: the ``checks`` record of the contract (the dense check may measure more; ``ok`` covers all)
+CHECK_KEYS = ("ok", "min_length_margin", "max_abs_velocity", "max_abs_force", "min_singularity_indicator",
+              "min_flare_angle", "min_fri_margin", "joint_ranges_ok")
 
 
 def to_json_array(a) -> list:
@@ -145,6 +148,6 @@ def build_plan(
             "support_polygon": [to_json_array(p) for p in ver.polygons],
             "margin": to_json_array(ver.margin),
         },
-        "checks": dict(ver.checks),
+        "checks": {k: ver.checks[k] for k in CHECK_KEYS},
         "solver": dict(solver),
     }

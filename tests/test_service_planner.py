@@ -36,7 +36,7 @@ def kinds(model) -> dict[str, dict]:
     step: those are the ones kept working)."""
     return {
         "straight": {"kind": "straight", "length": 0.3, "duration": 3.5},
-        "side": {"kind": "side", "length": 0.3},
+        "side": {"kind": "side", "length": 0.2},
         "turn": {"kind": "turn", "angle": 0.4363},  # 25 deg, one segment
         "swing": {"kind": "swing", "target": {"foot": 2, "pose": {"p": [0.05, 0.211, 0.07], "q": [0, 0, 0, 1]}}},
         "shift": {"kind": "shift", "target": {"hip": {"p": [0.1, 0.0, 1.05], "q": [0, 0, 0, 1]}}, "duration": 1.5},

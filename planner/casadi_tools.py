@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shutil
@@ -49,6 +50,23 @@ def _cpu_id() -> str:
     return platform.machine()
 
 
+@contextlib.contextmanager
+def _file_lock(path: Path):
+    """An exclusive lock between processes (POSIX ``flock``; a no-op where it is missing), so
+    that service workers and test runners compile a library once, not side by side."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    with open(path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
 def compile_function(
     fn: ca.Function, flags: Sequence[str] = ("-O3", "-march=native"), with_jacobian: bool = False
 ) -> ca.Function:
@@ -84,7 +102,7 @@ def compile_function(
     salt = " ".join(flags) + ca.__version__ + _cpu_id()
     key = hashlib.sha256(source + salt.encode()).hexdigest()[:16]
     lib = cache_dir() / f"{name}_{key}.so"
-    with _LOCK:
+    with _LOCK, _file_lock(cache_dir() / f"{lib.name}.lock"):  # threads, then processes
         if not lib.exists():
             with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
                 src = Path(tmp, f"{name}.c")

@@ -141,3 +141,14 @@ def test_turn_segment_solves_and_turns_everything(planner):
     assert np.abs(res.trajectory.twist[:, 5]).max() <= planner.model.limits.hip_yaw_rate_max * (1 + 1e-6)
     print(f"turn 25 deg: {res.solver.iterations} iterations, {res.solver.solve_time_s:.1f} s; "
           f"segments of at most {np.degrees(planner.turn_segment_max):.2f} deg in this geometry")
+
+
+def test_turn_honours_the_lead_foot(planner):
+    """A turn swings foot 2 first (7.5.3) unless the request names foot 1."""
+    start = nominal_stance(planner.kin)
+    default = phases_for(planner.model, "turn", start, angle=np.radians(20))
+    led = phases_for(planner.model, "turn", start, angle=np.radians(20), lead_foot=1)
+    assert [p.support for p in default.phases[:4]] == ["both", "foot1", "both", "foot2"]
+    assert [p.support for p in led.phases[:4]] == ["both", "foot2", "both", "foot1"]
+    assert np.allclose(led.goal.foot1[0], default.goal.foot1[0])  # same footholds either way
+    assert np.allclose(led.goal.foot2[0], default.goal.foot2[0])

@@ -8,7 +8,8 @@ that stand are fixed. A step kind maps onto phases with boundary conditions:
   hip; every lift-off is preceded by a weight shift, since at rest the FRI is the GCoM,
   between the feet.
 - ``turn``: per segment of at most ``turn_segment_max`` (7.5.3): turn the hip, then swing foot
-  2 and foot 1 to their turned footholds (each preceded by a weight shift).
+  2 and foot 1 (or foot 1 first with ``lead_foot = 1``) to their turned footholds (each
+  preceded by a weight shift).
 - ``swing``: weight shift, one foot to a pose, weight back.
 - ``shift`` / ``stand``: the hip to a pose in double support.
 - ``custom``: phases listed explicitly.
@@ -211,6 +212,9 @@ def phases_for(
             t_turn = max(1.0, 2.0 * abs(seg) / model.limits.hip_yaw_rate_max)
             t_swing, t_shift, t_centre = 1.4, 0.8, 0.6
         phases: list[Phase] = []
+        first = lead_foot or 2  # 7.5.3: hip, foot 2, foot 1 per segment
+        if first not in (1, 2):
+            raise InvalidStep("lead_foot must be 1 or 2", field="lead_foot")
         stance = start.copy()
         hip_p = start.hip[0].copy()
         hip_p[2] = hip_h
@@ -224,11 +228,12 @@ def phases_for(
                 turned[i] = (hip_p + rot @ (p - hip_p), np.array([r[0], r[1], r[2] + seg]))
             turned[1][0][2] = stance.foot1[0][2]
             turned[2][0][2] = stance.foot2[0][2]
+            a, b = first, 3 - first  # the foot that swings first, the other
             phases += [
-                Phase(f"turn_hip_{k + 1}", "both", t_turn, hip_end=hip_pose, fri_target="foot1"),
-                Phase(f"swing_foot2_{k + 1}", "foot1", t_swing, foot_end=turned[2], fri_target="foot1"),
-                Phase(f"shift_{k + 1}", "both", t_shift, fri_target="foot2"),
-                Phase(f"swing_foot1_{k + 1}", "foot2", t_swing, foot_end=turned[1], fri_target="foot2"),
+                Phase(f"turn_hip_{k + 1}", "both", t_turn, hip_end=hip_pose, fri_target=f"foot{b}"),
+                Phase(f"swing_foot{a}_{k + 1}", f"foot{b}", t_swing, foot_end=turned[a], fri_target=f"foot{b}"),
+                Phase(f"shift_{k + 1}", "both", t_shift, fri_target=f"foot{a}"),
+                Phase(f"swing_foot{b}_{k + 1}", f"foot{a}", t_swing, foot_end=turned[b], fri_target=f"foot{a}"),
             ]
             stance = stance.with_foot(1, turned[1]).with_foot(2, turned[2])
             stance.hip = hip_pose

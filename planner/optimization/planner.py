@@ -71,7 +71,8 @@ _log = logging.getLogger(__name__)
 _SHARED: dict[tuple[str, bool], tuple[RobotKinematics, InverseDynamics, KnotFunctions]] = {}
 
 #: re-solves with tightened margins when the dense check fails between knots
-_REFINEMENTS = 2
+_REFINEMENTS = 3
+_RATE_LIMITS = {"velocity", "acceleration", "hip_acceleration", "hip_yaw_rate", "hip_tilt"}
 
 
 def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
@@ -79,7 +80,7 @@ def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
     False if none of them has a margin to tighten."""
     limits = {v.split(" (")[0] for v in ver.violations}
     changed = False
-    if limits & {"velocity", "acceleration", "hip_acceleration", "hip_yaw_rate", "hip_tilt"}:
+    if limits & _RATE_LIMITS:
         opt.rate_safety *= 0.96
         changed = True
     if limits & {"cardan_sum", "cardan_af_curve", "dcj_section", "flare", "singularity_indicator"}:
@@ -246,11 +247,14 @@ class StepPlanner:
         # margins tightened by earlier plans of this kind and size are kept
         opt = replace(self._refined.get((kind, id(base), self._size(plan, base)), base))
         warm = None
+        ver = None
         for attempt in range(1 + _REFINEMENTS):
             problem = build(self.model, self.knots, plan, opt, self.structures)
             key = (kind, len(problem.x0), len(problem.lbg))
             if attempt == 0:
                 warm = self._warm.get(key)
+            if warm is not None and len(warm.w) != len(problem.x0):
+                warm = None  # (a stretched plan has another grid)
             if warm is not None and _same(problem, self._warm_problem.get(key)) and solver == warm.name:
                 result = warm  # the same problem again: its solution
             else:
@@ -265,7 +269,9 @@ class StepPlanner:
             # a converged solve, or one stopped at its iteration/time limit at a feasible point
             # (suboptimal but within every constraint; the dense check below is the arbiter)
             if result.max_violation > 1e-6 or not (result.success or result.status in _FEASIBLE_STOPS):
-                raise self._solver_infeasible(kind, problem, result)
+                if ver is None:
+                    raise self._solver_infeasible(kind, problem, result)
+                break  # a tightened re-solve failed: the last plan's dense check is the answer
             self._warm[key] = result
             self._warm_problem[key] = problem
             traj = sample(problem, result.w, rate_hz)
@@ -274,6 +280,9 @@ class StepPlanner:
             ver = verify(self.kin, self.idm, traj, fri_margin=0.5 * fri_margin)
             if ver.ok or attempt == _REFINEMENTS or not _tighten(opt, ver, self.model):
                 break
+            if duration is None and {v.split(" (")[0] for v in ver.violations} & _RATE_LIMITS:
+                for ph in plan.phases:  # the timing is the planner's to choose: slow down a little
+                    ph.duration *= 1.1
             _log.debug("dense check of '%s' failed (%s): re-solving with tighter margins", kind, ver.violations[0])
             self._refined[(kind, id(base), self._size(plan, base))] = replace(opt)
             # the knots and midpoints kept every limit but the cubics between them did not:

@@ -115,8 +115,6 @@ def test_a_reply_passes_the_check_command(first_batch, tmp_path):
     path.write_text(json.dumps(plan))
     out = subprocess.run([sys.executable, "-m", "planner.cli", "check", str(path)], capture_output=True, text=True,
                          timeout=300)
-    if "invalid choice: 'check'" in out.stderr:
-        pytest.skip("centaurob check is not there yet")
     assert out.returncode == 0, out.stdout + out.stderr
 
 

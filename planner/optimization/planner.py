@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import logging
 import re
-from dataclasses import dataclass, replace
+from dataclasses import astuple, dataclass, replace
 
 import numpy as np
 
@@ -245,7 +245,7 @@ class StepPlanner:
                           turn_segment_max=self.turn_segment_max)
         base = options or self.options
         # margins tightened by earlier plans of this kind and size are kept
-        opt = replace(self._refined.get((kind, id(base), self._size(plan, base)), base))
+        opt = replace(self._refined.get((kind, astuple(base), self._size(plan, base)), base))
         warm = None
         ver = None
         for attempt in range(1 + _REFINEMENTS):
@@ -284,7 +284,7 @@ class StepPlanner:
                 for ph in plan.phases:  # the timing is the planner's to choose: slow down a little
                     ph.duration *= 1.1
             _log.debug("dense check of '%s' failed (%s): re-solving with tighter margins", kind, ver.violations[0])
-            self._refined[(kind, id(base), self._size(plan, base))] = replace(opt)
+            self._refined[(kind, astuple(base), self._size(plan, base))] = replace(opt)
             # the knots and midpoints kept every limit but the cubics between them did not:
             # re-solve from this solution with the violated limits tightened
             warm = result

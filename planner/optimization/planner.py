@@ -25,7 +25,7 @@ from planner.model import RobotModel
 from planner.optimization.phases import Stance, StepPlan, phases_for
 from planner.optimization.solve import SolverResult, solve
 from planner.optimization.stage import KnotFunctions
-from planner.optimization.transcription import OcpOptions, StepProblem, build, initial_guess
+from planner.optimization.transcription import OcpOptions, StepProblem, build, grid, initial_guess
 from planner.optimization.verify import DenseTrajectory, Verification, sample, verify
 
 __all__ = ["StepPlanner", "StepResult", "Infeasible", "nominal_stance"]
@@ -189,7 +189,7 @@ class StepPlanner:
     @staticmethod
     def _size(plan: StepPlan, options: OcpOptions) -> int:
         """Number of intervals of a plan's grid."""
-        return sum(max(3, int(np.ceil(ph.duration * options.knots_per_second - 1e-9))) for ph in plan.phases)
+        return len(grid(plan, options)[1])
 
     def _solver_infeasible(self, kind: str, problem: StepProblem, result: SolverResult) -> Infeasible:
         """The error for a failed solve: the most fundamental violated limit of its final iterate."""

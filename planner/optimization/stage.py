@@ -21,7 +21,7 @@ from planner.dynamics.friction import friction_force
 from planner.kinematics.limits import smooth_limits
 from planner.kinematics.robot import RobotKinematics
 
-__all__ = ["platform_map", "KnotFunctions", "rpy_rotation"]
+__all__ = ["platform_map", "KnotFunctions", "rpy_rotation", "rpy_rate_matrix"]
 
 
 def rpy_rotation(rpy: ca.SX) -> ca.SX:
@@ -46,7 +46,7 @@ def _rpy_quaternion(rpy: ca.SX) -> ca.SX:
     )
 
 
-def _rpy_rate_matrix(rpy: ca.SX) -> ca.SX:
+def rpy_rate_matrix(rpy: ca.SX) -> ca.SX:
     """E with omega_world = E(rpy) d(rpy)/dt for Rz Ry Rx."""
     p, y = rpy[1], rpy[2]
     return ca.horzcat(
@@ -65,7 +65,7 @@ def platform_map() -> ca.Function:
         p, r = c[6 * b : 6 * b + 3], c[6 * b + 3 : 6 * b + 6]
         pd, rd = cd[6 * b : 6 * b + 3], cd[6 * b + 3 : 6 * b + 6]
         pdd, rdd = cdd[6 * b : 6 * b + 3], cdd[6 * b + 3 : 6 * b + 6]
-        e = _rpy_rate_matrix(r)
+        e = rpy_rate_matrix(r)
         e_dot = ca.jtimes(e, r, rd)
         pose += [p, _rpy_quaternion(r)]
         twist += [pd, e @ rd]

@@ -56,7 +56,7 @@ from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
 from planner.optimization.stage import KnotFunctions
 
-__all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "state_at"]
+__all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "grid", "state_at"]
 
 NX, NT, NW, NS, NJ = 54, 12, 12, 3, 18
 NK = NX + NT + NW + NS  # variables of a knot (the jerk follows, but for the last knot)
@@ -455,7 +455,9 @@ def _sole_geometry(model: RobotModel, foot: int, coords: np.ndarray):
     return poly, inward, target, coords[2] - leg.sole_offset
 
 
-def _grid(plan: StepPlan, opt: OcpOptions):
+def grid(plan: StepPlan, opt: OcpOptions) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """Knot times (N+1,) [s], interval lengths (N,) [s] and the phase of each interval: at
+    least 3 intervals per phase, ``knots_per_second`` otherwise."""
     times, steps, phase_of = [0.0], [], []
     for p_idx, ph in enumerate(plan.phases):
         n = max(3, int(np.ceil(ph.duration * opt.knots_per_second - 1e-9)))
@@ -496,7 +498,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     weight = model.total_mass * model.gravity
     if opt.objective not in ("track", "fri_range"):
         raise ValueError(f"unknown objective '{opt.objective}' (track, fri_range)")
-    times, steps, phase_of = _grid(plan, opt)
+    times, steps, phase_of = grid(plan, opt)
     n = len(steps)
     turn = plan.kind == "turn" and opt.turn_limits == "limits_turn"
     key = (n, turn, opt.midpoints)

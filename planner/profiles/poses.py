@@ -14,9 +14,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
+from planner.kinematics.symbolic import quat_to_rotation
 from planner.optimization.phases import Stance
+from planner.optimization.stage import rpy_rate_matrix as stage_rpy_rate_matrix
 from planner.rotations import quat_from_rpy
 
 __all__ = [
@@ -28,14 +31,17 @@ __all__ = [
 PLATFORMS: tuple[str, str, str] = ("hip", "foot1", "foot2")
 
 
+_QUAT = ca.SX.sym("q", 4)
+_RPY = ca.SX.sym("rpy", 3)
+#: the kinematics' quaternion-to-rotation map and the optimizer's rpy-rate matrix, evaluated
+#: numerically (one definition of each, in the CasADi model)
+_ROTATION = ca.Function("rotation_from_quat", [_QUAT], [quat_to_rotation(_QUAT)])
+_RATE_MATRIX = ca.Function("rpy_rate_matrix", [_RPY], [stage_rpy_rate_matrix(_RPY)])
+
+
 def _rotation_from_quat(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) of a quaternion ``[qx, qy, qz, qw]`` (normalised here)."""
-    x, y, z, w = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    """Rotation matrix (3, 3) of a quaternion ``[qx, qy, qz, qw]`` (normalised first)."""
+    return np.asarray(_ROTATION(np.asarray(q, float)))
 
 
 def rpy_from_quat(q: np.ndarray) -> np.ndarray:
@@ -51,10 +57,7 @@ def rpy_from_quat(q: np.ndarray) -> np.ndarray:
 
 def rpy_rate_matrix(rpy: np.ndarray) -> np.ndarray:
     """``E`` (3, 3) with ``omega_world = E(rpy) d(rpy)/dt`` for ``Rz Ry Rx``."""
-    _, p, y = rpy
-    return np.array([[np.cos(y) * np.cos(p), -np.sin(y), 0.0],
-                     [np.sin(y) * np.cos(p), np.cos(y), 0.0],
-                     [-np.sin(p), 0.0, 1.0]])
+    return np.asarray(_RATE_MATRIX(np.asarray(rpy, float)))
 
 
 def pose_to_coords(pose: dict) -> np.ndarray:

@@ -86,7 +86,9 @@ def expected_violations(p: dict, singularity_min: float = 0.0) -> dict:
             flare = np.arccos(np.clip(np.sum(e[:, 6 * i + pp] * e[:, 6 * i + ss], -1), -1, 1))
             for s in np.nonzero(flare < FLARE_MIN * DEG)[0]:
                 out[(s, DCJS[3 * i + k], "flare")] = (flare[s], FLARE_MIN * DEG)
-    ind = p["singularity_indicator"]
+    # I_s = num / den, measured on the nominal side of its zero: through its pole (den = 0,
+    # the three planes parallel) the distance from the singularity stays large
+    ind = p["singularity_numerator"] / np.abs(p["singularity_denominator"])
     for s, c in zip(*np.nonzero(ind < singularity_min)):
         out[(s, f"leg{c + 1}", "singularity_indicator")] = (ind[s, c], singularity_min)
     return out
@@ -369,7 +371,6 @@ FAMILIES = {
     "cardan_af_curve": ("cardan_af_curve",),
     "dcj_section": ("dcj_section",),
     "flare": ("flare",),
-    "singularity_indicator": ("singularity_indicator",),
 }
 
 
@@ -383,5 +384,60 @@ def test_smooth_limits_are_conservative_per_family(model, smooth_eval, family: s
     assert (~exact_ok).sum() >= 10 and smooth_ok.sum() >= 10
     assert not np.any(smooth_ok & ~exact_ok), np.nonzero(smooth_ok & ~exact_ok)[0][:10]
     # where the smooth form is exact (not a conservative approximation), it agrees both ways
-    if family in ("length", "cardan_sum", "flare", "singularity_indicator"):
+    if family in ("length", "cardan_sum", "flare"):
         np.testing.assert_array_equal(smooth_ok, exact_ok)
+
+
+def test_smooth_singularity_row_is_conservative_through_the_pole(model, kin, smooth_eval) -> None:
+    """The smooth I_s row on its numerator and denominator: satisfied => the exact distance
+    from the singularity is >= the bound, equal to it but where the denominator is near its
+    pole, and continuous where I_s itself jumps through infinity."""
+    x, _, p = smooth_eval
+    dist = limits.singularity_distance(p)
+    raw = p["singularity_indicator"]
+    # the states where I_s flipped sign through its pole: far from any singularity
+    pole = (raw < 0) & (dist > 0)
+    assert pole.sum() >= 10 and np.all(np.sign(p["singularity_denominator"][pole]) < 0)
+    np.testing.assert_allclose(np.abs(raw), np.abs(dist), rtol=1e-9)
+    expr = kin.position_outputs(kin.expr)
+    s_min = float(np.quantile(dist, 0.3))  # a bound that a third of the states break
+    row = limits.smooth_limits(model, expr, singularity_min=s_min)["singularity_indicator"]
+    f = ca.Function("row", [kin._sym.pose], [kin.at_rest_point(row)])
+    g = np.asarray(f.map(len(x))(x.T)).T
+    smooth_ok, exact_ok = np.all(g <= 0.0, axis=1), np.all(dist >= s_min, axis=1)
+    assert (~exact_ok).sum() > 100 and smooth_ok.sum() > 100
+    assert not np.any(smooth_ok & ~exact_ok)
+    # they differ only within the smoothing: s_min (sqrt(den^2 + eps^2) - |den|) of num
+    den = np.abs(p["singularity_denominator"])
+    slack = s_min * (np.sqrt(den**2 + limits.SINGULARITY_POLE_EPS**2) - den)
+    close = np.any(np.abs(p["singularity_numerator"] - s_min * den) <= slack, axis=1)
+    assert close.sum() < 0.01 * len(x)
+    np.testing.assert_array_equal(smooth_ok[~close], exact_ok[~close])
+
+
+def test_paired_smooth_limits_are_the_same_set(model, kin, smooth_eval) -> None:
+    """The paired rows (one ``(u^2 - c^2) / 2c`` per two-sided bound, the optimizer's form)
+    admit exactly the states the two linear rows admit, family by family, and read in the
+    bound's units near the bound."""
+    x, res, _ = smooth_eval
+    expr = kin.position_outputs(kin.expr)
+    g = limits.smooth_limits(model, expr, length_margin=0.0, singularity_min=0.0, paired=True)
+    names = list(g)
+    f = ca.Function("paired", [kin._sym.pose], [kin.at_rest_point(g[k]) for k in names])
+    vals = f.map(len(x))(x.T)
+    paired = {k: np.asarray(v).T for k, v in zip(names, vals)}
+    for family in ("length", "cardan_sum", "dcj_section"):
+        assert paired[family].shape[1] * 2 == res[family].shape[1]
+        same = np.all(paired[family] <= 0.0, axis=1) == np.all(res[family] <= 0.0, axis=1)
+        assert same.all(), (family, np.flatnonzero(~same)[:5])
+        # near the bound the paired row equals the linear row that is binding, to first order
+        sizes = {"length": [12] * 2, "cardan_sum": [12] * 4,
+                 "dcj_section": [expr[k].numel() for k in ("shaft_gamma_x", "dcj_gamma_z", "dcj_gamma_y") for _ in "+-"]}
+        blocks = np.split(res[family], np.cumsum(sizes[family])[:-1], axis=1)
+        pairs = {"length": [(0, 1)], "cardan_sum": [(0, 3), (1, 2)], "dcj_section": [(0, 1), (2, 3), (4, 5)]}
+        lin = np.hstack([np.maximum(blocks[i], blocks[j]) for i, j in pairs[family]])
+        near = np.abs(lin) < 1e-3
+        assert near.sum() > 0
+        np.testing.assert_allclose(paired[family][near], lin[near], atol=1e-5)  # (second order: lin^2 / 2c)
+    for family in ("cardan_af_curve", "flare", "singularity_indicator"):
+        np.testing.assert_array_equal(paired[family], res[family])

@@ -54,11 +54,12 @@ LIMIT_QUANTITIES: tuple[str, ...] = (
 JOINT_LIMITS: tuple[str, ...] = LIMIT_QUANTITIES[:-1]
 
 _KEYS = ("length", "cardan_alpha", "cardan_beta", "dcj_gamma_y", "dcj_gamma_z", "shaft_gamma_x",
-         "flare", "singularity_indicator")
+         "flare", "singularity_indicator", "singularity_numerator", "singularity_denominator")
 
 #: per-leg width of each position output
 _WIDTH = {"length": 6, "cardan_alpha": 6, "cardan_beta": 6, "dcj_gamma_y": 3, "dcj_gamma_z": 3,
-          "shaft_gamma_x": 6, "flare": 3, "singularity_indicator": 1}
+          "shaft_gamma_x": 6, "flare": 3, "singularity_indicator": 1, "singularity_numerator": 1,
+          "singularity_denominator": 1}
 
 #: per-leg width of each margin array
 _COLUMNS = {"length_min": 6, "length_max": 6, "cardan_sum": 6, "cardan_af_curve": 2,
@@ -112,7 +113,7 @@ class LegSampler:
         self.other_foot = other.origin_in_hip + np.array([0.0, 0.0, -depth])
         self._function = self._build(compiled, _KEYS)
         # the joint limits need everything but I_s, about a sixth of the instructions
-        self._joint_function = self._build(compiled, _KEYS[:-1])
+        self._joint_function = self._build(compiled, _KEYS[:-3])
         signs = [leg.cardan_af_alpha_sign for leg in model.legs]
         self._af_flip = signs[self.index] * signs[1 - self.index]
         self._other_columns: dict[str, np.ndarray] | None = None

@@ -9,7 +9,8 @@ Limits, per the model file:
 - each shaft of a DCJ inside at least one section of Table 5.1 (|gamma_x| axis 3, |gamma_z|
   axis 2, |gamma_y| axis 1), and the flare angle between the two limbs of a DCJ
   ``>= flare_min`` (5.2.3);
-- the screw singularity indicator ``I_s > 0`` (5.4.1), or a planner margin.
+- the screw singularity indicator ``I_s > 0`` (5.4.1), or a planner margin, measured as
+  :func:`singularity_distance` (the sign kept through the pole where the planes are parallel).
 
 :func:`margins` gives the signed margin of every limit (positive inside, radians or metres),
 :func:`check` every violation with its limb, quantity, value and bound, and
@@ -34,6 +35,8 @@ __all__ = [
     "margins",
     "check",
     "smooth_limits",
+    "singularity_distance",
+    "SINGULARITY_POLE_EPS",
     "cardan_af_upper",
     "dcj_boxes",
     "DCJ_LABELS",
@@ -171,7 +174,7 @@ def margins(
         positions["dcj_gamma_y"][:, dcj_of_limb],
     )
     out["flare"] = positions["flare"] - lim.flare_min
-    out["singularity_indicator"] = positions["singularity_indicator"] - singularity_min
+    out["singularity_indicator"] = singularity_distance(positions) - singularity_min
     return out
 
 
@@ -221,7 +224,7 @@ def check(
         add("cardan_af_curve", AF_LABELS, beta[:, _AF_INDEX], upper)
     add("dcj_section", ACTUATOR_NAMES, -mg["dcj_section"], 0.0)
     add("flare", DCJ_LABELS, positions["flare"], lim.flare_min)
-    add("singularity_indicator", ("leg1", "leg2"), positions["singularity_indicator"], singularity_min)
+    add("singularity_indicator", ("leg1", "leg2"), singularity_distance(positions), singularity_min)
     found.sort(key=lambda v: (v.sample, v.quantity, v.limb))
     return found
 
@@ -251,12 +254,37 @@ def dcj_boxes(model: RobotModel) -> list[np.ndarray]:
     return boxes
 
 
+#: smoothing of ``|den|`` in the smooth singularity row (the denominator is 1 at the nominal stance)
+SINGULARITY_POLE_EPS = 1e-2
+
+
+def singularity_distance(positions: dict[str, np.ndarray]) -> np.ndarray:
+    """(N, 2) distance from the screw singularity [m]: ``num / |den|`` of ``I_s`` (5.4.1).
+
+    ``I_s = num / den`` is the height of the intersection of the three limb-pair planes of a
+    leg above its foot plane. It changes sign through zero at a singularity (``num = 0``),
+    and also through infinity where the three planes become parallel (``den = 0``), which is
+    no singularity (det J keeps its sign; see the singularity analysis). Dividing by ``|den|``
+    keeps the sign through the pole: positive on the nominal side of the singular surface,
+    zero on it, and ``I_s`` itself wherever ``den`` has its nominal sign. Falls back to
+    ``singularity_indicator`` when the numerator and denominator are not given.
+    """
+    if "singularity_numerator" not in positions:
+        return np.asarray(positions["singularity_indicator"])
+    num = np.asarray(positions["singularity_numerator"])
+    den = np.abs(np.asarray(positions["singularity_denominator"]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = num / den
+    return np.where(den > 0.0, out, np.where(num >= 0.0, np.inf, -np.inf))
+
+
 def smooth_limits(
     model: RobotModel,
     positions: dict[str, ca.SX],
     length_margin: float | None = None,
     singularity_min: float | None = None,
     dcj_box: np.ndarray | None = None,
+    paired: bool = False,
 ) -> dict[str, ca.SX]:
     """Smooth, conservative inequalities ``g <= 0`` for the optimizer.
 
@@ -271,7 +299,15 @@ def smooth_limits(
     - DCJ: a box on |gamma_x|, |gamma_z|, |gamma_y| inside the union of the sections
       (``dcj_box``, default Section 1; see :func:`dcj_boxes`);
     - flare: ``cos(flare_min) - e_p . e_s <= 0`` written as ``flare_min - flare <= 0``;
-    - singularity: ``singularity_min - I_s <= 0``.
+    - singularity: ``singularity_min sqrt(den^2 + eps^2) - num <= 0`` on the numerator and
+      denominator of ``I_s`` (continuous through the pole ``den = 0``, see
+      :func:`singularity_distance`), or ``singularity_min - I_s <= 0`` when they are not given.
+
+    With ``paired`` every two-sided bound ``|u| <= c`` (lengths about the middle of their range,
+    the diamond's ``a + b`` and ``a - b``, the DCJ box) is one row ``(u^2 - c^2) / (2 c) <= 0``
+    instead of two: the same set, half the rows, and the row still reads in the units of ``u``
+    near its bound (its gradient there is that of ``|u|``). The optimizer uses this form: its
+    linear algebra grows faster than linearly with the number of rows.
 
     Returns
     -------
@@ -284,9 +320,19 @@ def smooth_limits(
     smin = lim.singularity_min if singularity_min is None else singularity_min
     l = positions["length"]
     a, b = positions["cardan_alpha"], positions["cardan_beta"]
+
+    def two_sided(u, lo, hi):
+        """``lo <= u <= hi`` as rows ``<= 0``: two linear ones, or one paired."""
+        if paired:
+            mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+            return ((u - mid) ** 2 - half**2) / (2.0 * half)
+        return ca.vertcat(lo - u, u - hi)
+
+    c_sum = lim.cardan_sum_max
     g: dict[str, ca.SX] = {
-        "length": ca.vertcat(act.length_min + lm - l, l - act.length_max + lm),
-        "cardan_sum": ca.vertcat(a + b, a - b, -a + b, -a - b) - lim.cardan_sum_max,
+        "length": two_sided(l, act.length_min + lm, act.length_max - lm),
+        "cardan_sum": (ca.vertcat(two_sided(a + b, -c_sum, c_sum), two_sided(a - b, -c_sum, c_sum)) if paired
+                       else ca.vertcat(a + b, a - b, -a + b, -a - b) - c_sum),
     }
     if lim.cardan_af_curve:
         signs = np.concatenate([leg.cardan_af_alpha_sign for leg in model.legs])
@@ -304,8 +350,17 @@ def smooth_limits(
         g["cardan_af_curve"] = ca.vertcat(*rows)
     box = dcj_boxes(model)[0] if dcj_box is None else dcj_box
     gx, gz, gy = positions["shaft_gamma_x"], positions["dcj_gamma_z"], positions["dcj_gamma_y"]
-    g["dcj_section"] = ca.vertcat(gx - box[0], -gx - box[0], gz - box[1], -gz - box[1],
-                                  gy - box[2], -gy - box[2])
+    if paired:
+        g["dcj_section"] = ca.vertcat(*[two_sided(u, -c, c) for u, c in zip((gx, gz, gy), box)])
+    else:
+        g["dcj_section"] = ca.vertcat(gx - box[0], -gx - box[0], gz - box[1], -gz - box[1],
+                                      gy - box[2], -gy - box[2])
     g["flare"] = lim.flare_min - positions["flare"]
-    g["singularity_indicator"] = smin - positions["singularity_indicator"]
+    if "singularity_numerator" in positions:
+        # (5.4.1) as num / den >= smin with den allowed through zero (a pole, no singularity):
+        # smin sqrt(den^2 + eps^2) - num <= 0, conservative by at most smin * eps
+        num, den = positions["singularity_numerator"], positions["singularity_denominator"]
+        g["singularity_indicator"] = smin * ca.sqrt(den**2 + SINGULARITY_POLE_EPS**2) - num
+    else:
+        g["singularity_indicator"] = smin - positions["singularity_indicator"]
     return g

@@ -124,7 +124,8 @@ class RobotKinematics:
             delta=ca.SX.sym("delta", 18),
         )
         self.nominal = nominal_pose(model)
-        self.dcj_frames_in_foot, self.passive_nominal, self.singularity_sign = self._nominal_constants()
+        (self.dcj_frames_in_foot, self.passive_nominal, self.singularity_sign,
+         self.singularity_scale) = self._nominal_constants()
         self.expr = self._expressions(perturbed=True)
 
     # ------------------------------------------------------------------ construction
@@ -155,8 +156,10 @@ class RobotKinematics:
         axes = _vcat([_rowmajor(ca.horzcat(*leg.common_axes)) for leg in ex.legs])
         raw = _vcat([_vcat(leg.passive_raw) for leg in ex.legs])
         ind = _vcat([leg.singularity_indicator for leg in ex.legs])
-        f = ca.Function("nominal", [self._sym.pose], [axes, raw, ind])
-        axes_v, raw_v, ind_v = (np.asarray(v).ravel() for v in f(self.nominal))
+        num = _vcat([leg.singularity_numerator for leg in ex.legs])
+        det = _vcat([leg.singularity_denominator for leg in ex.legs])
+        f = ca.Function("nominal", [self._sym.pose], [axes, raw, ind, num, det])
+        axes_v, raw_v, ind_v, num_v, det_v = (np.asarray(v).ravel() for v in f(self.nominal))
         frames = []
         for i, leg in enumerate(self.model.legs):
             cols = axes_v[9 * i : 9 * i + 9].reshape(3, 3)  # rows: x,y,z ; columns: DCJ k
@@ -170,7 +173,10 @@ class RobotKinematics:
                 z = np.array([0.0, 0.0, 1.0])
                 per.append(np.column_stack([x, np.cross(z, x), z]))
             frames.append(np.array(per))
-        return (frames[0], frames[1]), raw_v, np.where(ind_v >= 0, 1.0, -1.0)
+        # numerator and denominator of I_s, each positive at the nominal stance, the
+        # denominator 1 there: (sign(num)/|det|, sign(det)/|det|) per leg
+        scale = np.column_stack([np.sign(num_v), np.sign(det_v)]) / np.abs(det_v)[:, None]
+        return (frames[0], frames[1]), raw_v, np.where(ind_v >= 0, 1.0, -1.0), scale
 
     # ------------------------------------------------------------------ expressions
 
@@ -201,6 +207,10 @@ class RobotKinematics:
             "length_cmd": lengths - shift,
             "singularity_indicator": ca.DM(self.singularity_sign)
             * _vcat([leg.singularity_indicator for leg in legs]),
+            "singularity_numerator": ca.DM(self.singularity_scale[:, 0])
+            * _vcat([leg.singularity_numerator for leg in legs]),
+            "singularity_denominator": ca.DM(self.singularity_scale[:, 1])
+            * _vcat([leg.singularity_denominator for leg in legs]),
             "common_axis": _vcat([_vcat(leg.common_axes) for leg in legs]),
         }
 
@@ -333,7 +343,10 @@ class RobotKinematics:
             ``flare`` (N, 6) [rad]; ``passive_rotation`` (N, 12) [rad] (4.84, wrapped to
             (-pi, pi], zero at the nominal stance; unwrap over time with
             :func:`numpy.unwrap`); ``passive_shift`` and ``length_cmd`` (N, 12) [m];
-            ``singularity_indicator`` (N, 2) [m] (5.4.1); ``common_axis`` (N, 6, 3);
+            ``singularity_indicator`` (N, 2) [m] (5.4.1, signed positive at the nominal
+            stance); ``singularity_numerator`` (N, 2) [m] and ``singularity_denominator``
+            (N, 2) [-], its numerator and denominator scaled by the nominal denominator (both
+            positive at the nominal stance; the indicator is their ratio); ``common_axis`` (N, 6, 3);
             ``body_origin``, ``body_com`` (N, 27, 3) [m]; ``body_rotation`` (N, 27, 3, 3).
         """
         return self._positions(pose)

@@ -148,6 +148,8 @@ class LegExpressions:
     flare: list[Expr]
     passive_raw: list[Expr]
     singularity_indicator: Expr
+    singularity_numerator: Expr
+    singularity_denominator: Expr
     foot_normal: Expr
 
 
@@ -267,6 +269,8 @@ def leg_expressions(
         flare=flare,
         passive_raw=passive,
         singularity_indicator=indicator,
+        singularity_numerator=numerator,
+        singularity_denominator=det,
         foot_normal=nf,
     )
 

@@ -114,10 +114,15 @@ class KnotFunctions:
         rate, lacc = kin.derivatives(pos["length"])
         from planner.kinematics.limits import dcj_boxes
 
-        limits = smooth_limits(model, pos)
+        # paired two-sided rows (half the rows, the same set); the actuator lengths are rows of
+        # their own with the planner's margins, so not repeated here
+        limits = smooth_limits(model, pos, paired=True)
+        limits.pop("length")
         boxes = dcj_boxes(model)
         #: smooth limits with the DCJ box that reaches furthest on axis 1 (turning)
-        g_turn = ca.vertcat(*smooth_limits(model, pos, dcj_box=max(boxes, key=lambda b: b[2])).values())
+        turning = smooth_limits(model, pos, dcj_box=max(boxes, key=lambda b: b[2]), paired=True)
+        turning.pop("length")
+        g_turn = ca.vertcat(*turning.values())
         self.limit_names = [f"{name}[{i}]" for name, g in limits.items() for i in range(g.numel())]
         #: 1 on rows that are angles [rad], 0 on the singularity rows [m]
         self.angle_rows = np.array([0.0 if n.startswith("singularity") else 1.0 for n in self.limit_names])

@@ -132,6 +132,10 @@ class OcpOptions:
     sole_margin: float = 0.0
 
 
+#: threads evaluating the compiled per-point Jacobians (the machines here have two cores)
+_JAC_THREADS = 2
+
+
 def state_at(x: np.ndarray, j: np.ndarray, dt: float | np.ndarray) -> np.ndarray:
     """Exact state after ``dt`` of constant jerk ``j`` from ``x`` (54,) (cubic in dt)."""
     c, cd, cdd = x[..., :18], x[..., 18:36], x[..., 36:54]
@@ -275,7 +279,8 @@ class OcpStructure:
             """Jacobian of a per-point function mapped over the columns of ``z`` (its first
             argument): block-diagonal per-point Jacobians times ``d vec(z) / d w``."""
             m, nz = z.shape[1], z.shape[0]
-            blocks = jac_fn.map(m)(z, *args)
+            # compiled per-point Jacobians are thread-safe C: evaluate them on two threads
+            blocks = (jac_fn.map(m, "thread", _JAC_THREADS) if knots.compiled else jac_fn.map(m))(z, *args)
             return ca.diagcat(*ca.horzsplit(blocks, nz)) @ ca.jacobian(ca.vec(z), w)
 
         knots_idx = np.arange(n + 1)

@@ -122,7 +122,7 @@ def limit_margins(model: RobotModel, plan: dict, kin: RobotKinematics | None = N
             out.append(_worst(label, arr, lim.cardan_sum_max - arr, lim.cardan_sum_max, where, t, "deg", deg))
         else:  # a distance to a curved or sectioned boundary: no single value and bound
             out.append(_worst(label, arr, np.full(arr.shape, np.nan), np.nan, where, t, "deg", deg))
-    ind = pos["singularity_indicator"]
+    ind = limits.singularity_distance(pos)
     out.append(_worst("singularity indicator I_s", ind - lim.singularity_min, ind, lim.singularity_min,
                       ["leg 1", "leg 2"], t, "m"))
     margin = array(plan, "stability.margin", (m,))[:, None]

@@ -12,17 +12,19 @@ Keyframes, the ones the default guess interpolates between:
 - hip: the start pose, the pose of every phase that fixes its end (``hip_end``), the goal, and
   at the middle of every single-support phase the lean towards the stance foot (the default
   guess leans the hip by ``0.6 sin(pi s)`` of the way to the stance foot; here the keyframe
-  is ``lean`` of the way from the interpolated hip to the stance sole's FRI target, at the
-  plan's hip height);
+  is ``lean`` (default :data:`HIP_LEAN` = 0.8) of the way from the hip interpolated between
+  the fixed keyframes to the stance sole's FRI target, at the plan's hip height);
 - swing foot: its foothold at lift-off and at touch-down, and at mid swing a lift of
   ``swing_clearance + SWING_LIFT_EXTRA_M`` above the footholds' mean height (the default
   guess's parabola reaches the same height).
 
-Every keyframe is a rest state, and every motion between two keyframes is one rest-to-rest
-Ruckig trajectory that ends exactly at the later keyframe's time: the hip's six coordinates
-together, the swing foot's horizontal position and attitude together over the whole phase,
-its height up to the apex in the first half and down in the second (phase synchronisation,
-i.e. a straight line in coordinate space, where Ruckig can; time synchronisation otherwise).
+Every keyframe is a rest state (but for the swing foot's apex: no vertical velocity, a
+downward acceleration of :data:`APEX_DECELERATION` of its bound), and every motion between
+two keyframes is one Ruckig trajectory that ends exactly at the later keyframe's time: the
+hip's six coordinates together, the swing foot's horizontal position and attitude together
+over the whole phase, its height up to the apex in the first half and down in the second
+(phase synchronisation, i.e. a straight line in coordinate space, where Ruckig can; time
+synchronisation otherwise).
 The hip at rest at mid swing is what the optimizer's solutions of straight steps do too (the
 hip sways over the stance foot and its forward speed is nearly zero there).
 
@@ -75,16 +77,21 @@ from planner.optimization.transcription import (NT, StepProblem, _coords, _smoot
 from planner.profiles.poses import PLATFORMS
 
 __all__ = ["CoordinateLimits", "Motion", "GuessResult", "coordinate_limits", "ruckig_initial_guess",
-           "JERK_RAMP_TIME_S", "SWING_LIFT_EXTRA_M", "HIP_LEAN"]
+           "JERK_RAMP_TIME_S", "SWING_LIFT_EXTRA_M", "HIP_LEAN", "APEX_DECELERATION",
+           "hip_keyframes", "check_leg_limits"]
 
 #: time for the acceleration to reach its bound at the jerk bound [s] (jerk = acceleration / this)
 JERK_RAMP_TIME_S = 0.1
 #: the swing foot's apex above the footholds' mean height: ``swing_clearance`` plus this [m]
 #: (the default guess's lift)
 SWING_LIFT_EXTRA_M = 0.03
+#: the swing foot's downward acceleration at its apex, as a fraction of its bound (a rounded top:
+#: 8 cm up in half of a 1.05 s swing then fit the model-derived limits, with a stop at the apex not)
+APEX_DECELERATION = 0.8
 #: fraction of the way from the interpolated hip to the stance sole's FRI target at mid swing
-#: (the default guess's lean)
-HIP_LEAN = 0.6
+#: (the default guess leans 0.6 of the way; the optimizer's straight and side steps lean
+#: further, and 0.8 took the fewest Ipopt iterations over the straight, shift and side steps)
+HIP_LEAN = 0.8
 
 _RUCKIG_OK = (Result.Working, Result.Finished)
 _HORIZONTAL = np.array([0, 1, 3, 4, 5])  # a swing foot's coordinates but its height
@@ -110,7 +117,7 @@ class CoordinateLimits:
 
 @dataclass
 class Motion:
-    """One rest-to-rest Ruckig trajectory of some coordinates of one platform.
+    """One Ruckig trajectory of some coordinates of one platform, without velocity at its ends.
 
     Attributes
     ----------
@@ -121,7 +128,7 @@ class Motion:
     t0, t1
         Start and end on the step's clock [s]; the trajectory lasts ``t1 - t0``.
     start, target
-        Coordinates at ``t0`` and ``t1`` [m, rad] (both at rest).
+        Coordinates at ``t0`` and ``t1`` [m, rad] (no velocity at either).
     trajectory
         The Ruckig trajectory (local time from 0).
     limits
@@ -133,6 +140,9 @@ class Motion:
         Ruckig's time-optimal duration at the model-derived limits [s].
     synchronization
         ``phase`` or ``time``.
+    accel
+        Accelerations at ``t0`` and ``t1`` as fractions of the acceleration bounds used (0:
+        at rest; the swing foot's height at its apex: ``-APEX_DECELERATION``).
     """
 
     platform: str
@@ -146,6 +156,7 @@ class Motion:
     scale: float
     minimum_duration_s: float
     synchronization: str
+    accel: tuple[float, float] = (0.0, 0.0)
 
     def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, velocities and accelerations (len(t), len(dofs)) at step times ``t`` [s]
@@ -263,14 +274,17 @@ def coordinate_limits(model: RobotModel, kin: RobotKinematics, knots: KnotFuncti
 # ---------------------------------------------------------------------------- Ruckig
 
 
-def _calculate(start: np.ndarray, target: np.ndarray, lim: CoordinateLimits,
-               duration: float | None) -> tuple[Trajectory, str]:
-    """A rest-to-rest Ruckig trajectory (phase-synchronised if possible) lasting at least ``duration``."""
+def _calculate(start: np.ndarray, target: np.ndarray, lim: CoordinateLimits, duration: float | None,
+               accel: tuple[float, float] = (0.0, 0.0)) -> tuple[Trajectory, str]:
+    """A Ruckig trajectory from ``start`` to ``target`` without velocity, with accelerations
+    ``accel`` (start, target) times the acceleration bounds, lasting at least ``duration``
+    (phase-synchronised if possible)."""
     n = len(start)
     inp = InputParameter(n)
     inp.current_position, inp.target_position = start, target
-    inp.current_velocity = inp.current_acceleration = np.zeros(n)
-    inp.target_velocity = inp.target_acceleration = np.zeros(n)
+    inp.current_velocity = inp.target_velocity = np.zeros(n)
+    inp.current_acceleration = accel[0] * lim.acceleration
+    inp.target_acceleration = accel[1] * lim.acceleration
     inp.max_velocity, inp.max_acceleration, inp.max_jerk = lim.velocity, lim.acceleration, lim.jerk
     if duration is not None:
         inp.minimum_duration = float(duration)
@@ -283,11 +297,13 @@ def _calculate(start: np.ndarray, target: np.ndarray, lim: CoordinateLimits,
 
 
 def _motion(platform: str, dofs: np.ndarray, start: np.ndarray, target: np.ndarray, t0: float, t1: float,
-            limits: CoordinateLimits, fit: str, notes: list[str]) -> Motion:
-    """The rest-to-rest motion of ``dofs`` from ``start`` at ``t0`` to ``target`` at ``t1`` exactly."""
+            limits: CoordinateLimits, fit: str, notes: list[str], accel: tuple[float, float] = (0.0, 0.0)) -> Motion:
+    """The motion of ``dofs`` from ``start`` at ``t0`` to ``target`` at ``t1`` exactly, without
+    velocity at either end and with accelerations ``accel`` times the bounds used (which scale
+    with the limits, so that the time scaling stays exact)."""
     base = limits.select(dofs)
     span = t1 - t0
-    t_min = float(_calculate(start, target, base, None)[0].duration)
+    t_min = float(_calculate(start, target, base, None, accel)[0].duration)
     if t_min <= 1e-12:
         scale = 1.0  # nothing moves
     elif fit == "scale" or t_min > span:
@@ -295,7 +311,7 @@ def _motion(platform: str, dofs: np.ndarray, start: np.ndarray, target: np.ndarr
     else:
         scale = 1.0
     used = base.scaled(scale)
-    traj, sync = _calculate(start, target, used, span)
+    traj, sync = _calculate(start, target, used, span, accel)
     if abs(traj.duration - span) > 1e-6 * max(1.0, span):
         raise RuntimeError(f"{platform} motion {t0:.3f}-{t1:.3f} s: Ruckig gave {traj.duration:.6f} s")
     if scale > 1.0 + 1e-9:
@@ -303,7 +319,7 @@ def _motion(platform: str, dofs: np.ndarray, start: np.ndarray, target: np.ndarr
                      f"{span:.3f} s available: limits scaled by {scale:.3f} (velocity), {scale**2:.3f} "
                      f"(acceleration), {scale**3:.3f} (jerk)")
     return Motion(platform, np.asarray(dofs), t0, t1, np.asarray(start, float), np.asarray(target, float),
-                  traj, used, scale, t_min, sync)
+                  traj, used, scale, t_min, sync, accel)
 
 
 def _sample(start: np.ndarray, motions: list[Motion], t: np.ndarray) -> np.ndarray:
@@ -394,8 +410,8 @@ def _swing_motions(model: RobotModel, problem: StepProblem, limits: CoordinateLi
         apex = np.array([0.5 * (a[2] + b[2]) + lift])
         out += [
             _motion(name, 6 * f + _HORIZONTAL, a[_HORIZONTAL], b[_HORIZONTAL], t0, t1, limits, fit, notes),
-            _motion(name, z_dof, a[2:3], apex, t0, t_mid, limits, fit, notes),
-            _motion(name, z_dof, apex, b[2:3], t_mid, t1, limits, fit, notes),
+            _motion(name, z_dof, a[2:3], apex, t0, t_mid, limits, fit, notes, (0.0, -APEX_DECELERATION)),
+            _motion(name, z_dof, apex, b[2:3], t_mid, t1, limits, fit, notes, (-APEX_DECELERATION, 0.0)),
         ]
     return out
 

@@ -1,0 +1,55 @@
+"""The source's walking motions (7.5) planned by the OCP from the nominal stance with default
+parameters: the 0.5 m side step (7.5.2) and the 90 deg turn (7.5.3), each through the dense
+check. (The 0.7 m straight step of 7.5.1: docs/optimization.md.)
+
+These are the longest solves of the suite (a minute or two each on the CasADi VM); they sit
+in a file of their own so that the test workers run them beside the rest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.kinematics import limits
+from planner.model import load
+from planner.optimization.planner import StepPlanner
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return StepPlanner(load())
+
+
+def test_side_step_of_half_a_metre(planner):
+    """7.5.2: 0.5 m to the left, default timing. On the way the solver's iterates cross poles
+    of I_s (the three limb-pair planes of a leg parallel, no singularity), which the smooth row
+    on its numerator and denominator passes without a jump; the plan keeps its distance from
+    the singularity above ``singularity_min`` on every sample."""
+    res = planner.plan("side", length=0.5)
+    assert res.verification.ok, res.verification.violations[:3]
+    x, _, _ = res.problem.unpack(res.solver.w)
+    for f in (1, 2):
+        assert np.allclose(x[-1, 6 * f : 6 * f + 3] - x[0, 6 * f : 6 * f + 3], [0.0, 0.5, 0.0], atol=1e-9)
+    pos = planner.kin.positions(res.trajectory.pose)
+    dist = limits.singularity_distance(pos)
+    assert dist.min() >= planner.model.limits.singularity_min
+    print(f"\nside 0.5 m: duration {res.plan.duration:.2f} s, {res.solver.iterations} iterations, "
+          f"{res.solver.solve_time_s:.1f} s; I_s from {pos['singularity_indicator'].min():.1f} m, "
+          f"distance from the singularity >= {dist.min():.2f} m")
+
+
+def test_turn_of_ninety_degrees(planner):
+    """7.5.3: 90 deg to the left in segments no larger than the leg's joint ranges admit,
+    each hip, foot 2, foot 1; every platform ends turned by 90 deg, the yaw rate within its limit."""
+    res = planner.plan("turn", angle=np.radians(90.0))
+    assert res.verification.ok, res.verification.violations[:3]
+    x, _, _ = res.problem.unpack(res.solver.w)
+    for b in range(3):
+        assert x[-1, 6 * b + 5] == pytest.approx(np.radians(90.0), abs=1e-9)
+    n_seg = int(np.ceil(90.0 / np.degrees(planner.turn_segment_max) - 1e-9))
+    swings = [p for p in res.plan.phases if p.swing_foot is not None]
+    assert len(swings) == 2 * n_seg
+    assert np.abs(res.trajectory.twist[:, 5]).max() <= planner.model.limits.hip_yaw_rate_max * (1 + 1e-6)
+    print(f"\nturn 90 deg: {n_seg} segments, duration {res.plan.duration:.1f} s, "
+          f"{res.solver.iterations} iterations, {res.solver.solve_time_s:.1f} s")

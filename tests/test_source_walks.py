@@ -22,10 +22,11 @@ def planner():
 
 
 def test_side_step_of_half_a_metre(planner):
-    """7.5.2: 0.5 m to the left, default timing. On the way the solver's iterates cross poles
-    of I_s (the three limb-pair planes of a leg parallel, no singularity), which the smooth row
-    on its numerator and denominator passes without a jump; the plan keeps its distance from
-    the singularity above ``singularity_min`` on every sample."""
+    """7.5.2: 0.5 m to the left, default timing. The smooth I_s row on its numerator and
+    denominator has no jump where I_s passes through infinity (the three limb-pair planes of a
+    leg parallel, no singularity); with the row on I_s itself this step ended at the solver's
+    iteration limit on those rows. The plan keeps its distance from the singularity above
+    ``singularity_min`` on every sample."""
     res = planner.plan("side", length=0.5)
     assert res.verification.ok, res.verification.violations[:3]
     x, _, _ = res.problem.unpack(res.solver.w)

@@ -13,18 +13,24 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import os
 import shutil
 import subprocess
 import tempfile
 import threading
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["BatchFunction", "compile_function", "cache_dir"]
+__all__ = ["BatchFunction", "compile_function", "cache_dir", "COMPILE_RECORDS"]
+
+#: per compiled function name loaded in this process: what its one-time compilation took
+#: (``compile_s`` [s], ``flags``, ``c_bytes``), when the cache kept a record of it
+COMPILE_RECORDS: dict[str, dict] = {}
 
 _LOCK = threading.Lock()
 
@@ -108,13 +114,21 @@ def compile_function(
                 src = Path(tmp, f"{name}.c")
                 src.write_bytes(source)
                 out = Path(tmp, lib.name)
+                t0 = time.perf_counter()
                 subprocess.run(
                     [compiler, *flags, "-fPIC", "-shared", str(src), "-o", str(out), "-lm"],
                     check=True,
                     capture_output=True,
                 )
                 os.replace(out, lib)  # atomic: concurrent processes never see half a file
+                # the one-time cost, for the benchmarks
+                Path(f"{lib}.json").write_text(json.dumps(
+                    {"compile_s": time.perf_counter() - t0, "flags": list(flags), "c_bytes": len(source)}))
+    record = Path(f"{lib}.json")
+    COMPILE_RECORDS[name] = json.loads(record.read_text()) if record.exists() else {"c_bytes": len(source)}
     return ca.external(name, str(lib))
+
+
 
 
 class BatchFunction:

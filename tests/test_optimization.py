@@ -152,3 +152,15 @@ def test_turn_honours_the_lead_foot(planner):
     assert [p.support for p in led.phases[:4]] == ["both", "foot2", "both", "foot1"]
     assert np.allclose(led.goal.foot1[0], default.goal.foot1[0])  # same footholds either way
     assert np.allclose(led.goal.foot2[0], default.goal.foot2[0])
+
+
+def test_fatrop_is_refused_at_once_naming_the_field(planner):
+    """fatrop cannot take this OCP (see solve.check_solver): the request is refused before
+    anything is built, as an invalid request naming options.solver."""
+    from planner.optimization.solve import SolverUnavailable
+
+    built = len(planner.structures)
+    with pytest.raises(SolverUnavailable) as err:
+        planner.plan("straight", length=0.43, solver="fatrop")
+    assert len(planner.structures) == built
+    assert err.value.code == "invalid_request" and err.value.details["field"] == "options.solver"

@@ -87,7 +87,9 @@ def test_actuator_profiles_are_consistent(planned):
           f"99th percentile {np.percentile(err_a.max(1), 99):.4f} m/s^2")
     assert err_v.max() < 0.005 * act.velocity_max
     assert err_a.max() < 0.05 * act.acceleration_max
-    assert np.percentile(err_a.max(1), 99) < 0.02 * act.acceleration_max
+    # (the quintic time law's jerk changes at its knots show as about dt * (jerk change) / 8,
+    # a few percent of the bound on the steepest samples)
+    assert np.percentile(err_a.max(1), 99) < 0.03 * act.acceleration_max
     for name in ("hip", "foot1", "foot2"):
         p, v, a = (_a(plan, "platforms", name, k) for k in ("p", "v", "a"))
         assert _trapezoid_error(p, v[:, :3], dt).max() < 1e-3, name  # m/s

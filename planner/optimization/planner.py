@@ -23,7 +23,8 @@ from planner.errors import PlannerError
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.model import RobotModel
 from planner.optimization.phases import Stance, StepPlan, phases_for
-from planner.optimization.solve import SolverResult, solve
+from planner.optimization.ruckig_guess import ruckig_initial_guess
+from planner.optimization.solve import SolverResult, check_solver, solve
 from planner.optimization.stage import KnotFunctions
 from planner.optimization.transcription import OcpOptions, StepProblem, build, grid, initial_guess
 from planner.optimization.verify import DenseTrajectory, Verification, sample, verify
@@ -186,6 +187,19 @@ class StepPlanner:
         self.options.turn_limits = best[1]
         return float(min(lim, max(np.radians(5.0), best[0] - np.radians(1.0))))
 
+    def _initial_guess(self, problem: StepProblem, opt: OcpOptions) -> np.ndarray:
+        """The solver's start for a problem without a previous solution: the Ruckig guess when
+        ``opt.initial_guess`` asks for it and its poses keep every leg limit (checked densely),
+        else the default smoothstep guess."""
+        if opt.initial_guess == "ruckig":
+            guess = ruckig_initial_guess(self.model, self.kin, problem)
+            if guess.ok:
+                return guess.x0
+            _log.debug("Ruckig initial guess breaks the leg limits (%s): default guess", guess.violations[0])
+        elif opt.initial_guess != "default":
+            raise ValueError(f"OcpOptions.initial_guess: '{opt.initial_guess}' (ruckig, default)")
+        return initial_guess(self.model, problem)
+
     @staticmethod
     def _size(plan: StepPlan, options: OcpOptions) -> int:
         """Number of intervals of a plan's grid."""
@@ -238,7 +252,10 @@ class StepPlanner:
             Bad request fields.
         Infeasible
             No plan meets the limits (details: limit, limb/platform, time).
+        planner.optimization.solve.SolverUnavailable
+            ``solver`` cannot solve this OCP (fatrop).
         """
+        check_solver(solver)  # at once, before anything is built
         start = start or nominal_stance(self.kin)
         plan = phases_for(self.model, kind, start, length=length, angle=angle, target=target,
                           duration=duration, hip_height=hip_height, lead_foot=lead_foot,
@@ -262,9 +279,11 @@ class StepPlanner:
                     # interior-point warm starts barely help a changed problem (measured: more
                     # iterations than a cold start); the previous solution is the initial guess
                     problem.x0 = np.clip(warm.w, problem.lbx, problem.ubx)
+                else:
+                    problem.x0 = self._initial_guess(problem, opt)
                 result = solve(problem, solver=solver, time_limit_s=time_limit_s, max_iter=max_iter)
                 if warm is not None and not (result.success or result.status in _FEASIBLE_STOPS):
-                    problem.x0 = initial_guess(self.model, problem)  # a poor guess: the default one
+                    problem.x0 = self._initial_guess(problem, opt)  # a poor guess: a fresh one
                     result = solve(problem, solver=solver, time_limit_s=time_limit_s, max_iter=max_iter)
             # a converged solve, or one stopped at its iteration/time limit at a feasible point
             # (suboptimal but within every constraint; the dense check below is the arbiter)

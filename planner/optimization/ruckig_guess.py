@@ -32,7 +32,11 @@ Limits, per platform coordinate ``[x, y, z, roll, pitch, yaw]`` (:func:`coordina
 the rate of a coordinate alone that drives the most sensitive actuator at ``rate_safety``
 times its velocity (acceleration) limit, from the length Jacobian at the plan's start stance;
 for the hip also ``rate_safety`` times ``hip_acceleration_max / sqrt(3)`` per axis (so the
-acceleration's norm keeps the bound) and ``hip_yaw_rate_max``. The model has no jerk limit:
+acceleration's norm keeps the bound) and ``hip_yaw_rate_max``. These bound each coordinate
+alone: when the hip and a swing foot move together an actuator can see more (the straight
+0.3 m step's guess reaches 0.39 m/s on limbs 1A and 2F at some knots, the OCP allows 0.24
+m/s, and the default guess 0.26 m/s); the guess is a start, not a plan, and only its poses are
+checked. The model has no jerk limit:
 the jerk bound is the acceleration bound over ``jerk_ramp_time_s`` (default
 :data:`JERK_RAMP_TIME_S` = 0.1 s, the time to reach the acceleration bound; the ratio of
 :data:`planner.timing.ruckig.BASE_LIMITS`).
@@ -89,8 +93,9 @@ SWING_LIFT_EXTRA_M = 0.03
 #: 8 cm up in half of a 1.05 s swing then fit the model-derived limits, with a stop at the apex not)
 APEX_DECELERATION = 0.8
 #: fraction of the way from the interpolated hip to the stance sole's FRI target at mid swing
-#: (the default guess leans 0.6 of the way; the optimizer's straight and side steps lean
-#: further, and 0.8 took the fewest Ipopt iterations over the straight, shift and side steps)
+#: (the default guess leans 0.6 of the way; the optimizer's straight steps lean further, and
+#: 0.8 took slightly fewer Ipopt iterations than 0.6 or 1.0 over the straight, shift and side
+#: steps: 88 against 91 and 107 in all, measured before the rounded apex)
 HIP_LEAN = 0.8
 
 _RUCKIG_OK = (Result.Working, Result.Finished)

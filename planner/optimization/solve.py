@@ -1,4 +1,4 @@
-"""Solving a transcribed step: Ipopt (default) or fatrop, warm starts, a time limit."""
+"""Solving a transcribed step: Ipopt, warm starts, a time limit (fatrop: see :func:`check_solver`)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,40 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from planner.errors import PlannerError
 from planner.optimization.transcription import StepProblem
 
-__all__ = ["SolverResult", "solve"]
+__all__ = ["SolverResult", "SolverUnavailable", "solve", "SOLVERS"]
+
+#: solvers a request may name (CONTRACT), and those this OCP can use
+SOLVERS = ("ipopt", "fatrop")
+
+
+class SolverUnavailable(PlannerError):
+    """A solver the request names cannot solve the step OCP; ``details['field']`` is
+    ``options.solver``."""
+
+    code = "invalid_request"
+
+
+def check_solver(name: str) -> None:
+    """Raise :class:`SolverUnavailable` unless ``name`` can solve the step OCP.
+
+    fatrop cannot: CasADi's interface detects its stage structure from the NLP itself, so it
+    needs the variables laid out stage by stage (this NLP groups them by kind) and takes
+    neither the assembled constraint Jacobian nor the Gauss-Newton Hessian, which would leave it
+    the exact Hessian of the 27-body dynamics expanded over every knot. Measured: its structure
+    detection rejects the NLP after about 70 s and 3 GB of expansion, so the request is refused
+    at once instead.
+    """
+    if name == "ipopt":
+        return
+    if name == "fatrop":
+        raise SolverUnavailable(
+            "options.solver: 'fatrop' cannot solve the step OCP here (CasADi's fatrop interface "
+            "needs the variables stage by stage and takes neither the planner's constraint "
+            "Jacobian nor its Gauss-Newton Hessian); use 'ipopt'", field="options.solver", value=name)
+    raise SolverUnavailable(f"options.solver: unknown solver '{name}' (ipopt)", field="options.solver", value=name)
 
 
 @dataclass
@@ -75,11 +106,6 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
         if hessian == "gauss-newton":
             opts["hess_lag"] = structure.gauss_newton_hessian()
         solver = ca.nlpsol("step", "ipopt", structure.nlp, opts)
-    elif name == "fatrop":
-        eq = list(np.asarray(problem.lbg == problem.ubg))
-        opts = {"expand": True, "structure_detection": "auto", "equality": eq, "print_time": False,
-                "record_time": True, "fatrop": {"print_level": 0, "max_iter": max_iter}}
-        solver = ca.nlpsol("step", "fatrop", structure.nlp, opts)
     else:
         raise ValueError(f"unknown solver '{name}' (ipopt, fatrop)")
     if len(cache) >= 6:
@@ -103,7 +129,7 @@ def solve(
     problem
         The transcribed step.
     solver
-        ``ipopt`` (default) or ``fatrop``.
+        ``ipopt`` (``fatrop`` raises :class:`SolverUnavailable`, see :func:`check_solver`).
     warm_start
         A previous result of a problem of the same shape (primal and dual start).
     time_limit_s
@@ -119,6 +145,7 @@ def solve(
     SolverResult
         Also when the solver fails; ``success`` says whether it converged.
     """
+    check_solver(solver)
     warm = warm_start is not None and len(warm_start.w) == len(problem.x0)
     s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian)
     x0 = np.clip(warm_start.w, problem.lbx, problem.ubx) if warm else problem.x0

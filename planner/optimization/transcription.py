@@ -108,6 +108,12 @@ class OcpOptions:
     sole_margin
         Height the swinging sole's corners keep above the ground at knots and midpoints [m]
         (raised when the dense check finds a corner below the ground between them).
+    initial_guess
+        ``ruckig`` (default): jerk-limited Ruckig motions between the phase keyframes
+        (:mod:`planner.optimization.ruckig_guess`), used when its poses keep every leg limit,
+        else the default; ``default``: quintic smoothsteps between the same keyframes
+        (:func:`initial_guess`). A changed step of a known size starts from the previous
+        solution instead.
     """
 
     knots_per_second: float = 8.0
@@ -130,6 +136,7 @@ class OcpOptions:
     leg_separation: float | None = None
     length_margin_extra: float = 0.0
     sole_margin: float = 0.0
+    initial_guess: str = "ruckig"
 
 
 #: threads evaluating the compiled per-point Jacobians (the machines here have two cores)

@@ -17,13 +17,22 @@ The window half-width is ``w = min(window/2, s/2, (S - s)/2)``, so the law still
 ends at rest. It is evaluated on a grid ``refine`` times finer than TOPP-RA's and turned into
 a time law by quintic Hermite interpolation of ``(s, s', s'')`` at those points
 (:class:`HermiteLaw`): ``s''`` is continuous, so the platforms' accelerations are too.
+
+3. ramps at rest: the window shrinks to nothing at the ends, where TOPP-RA's law leaves rest
+   at full path acceleration; near an end at rest ``x`` is also capped by a start at constant
+   path jerk (``s = j t^3 / 6``, ``j`` the end's path acceleration over ``ramp_time``), so the
+   acceleration rises from zero over about ``ramp_time`` and a retimed step joins the rest
+   before and after it without a step in acceleration.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["PiecewiseLaw", "HermiteLaw", "from_grid", "smooth_profile"]
+__all__ = ["PiecewiseLaw", "HermiteLaw", "from_grid", "smooth_profile", "JERK_RAMP_TIME_S"]
+
+#: time over which a smoothed law's path acceleration ramps up from rest (and down to it) [s]
+JERK_RAMP_TIME_S = 0.1
 
 
 class PiecewiseLaw:
@@ -144,7 +153,19 @@ def from_grid(s: np.ndarray, sd: np.ndarray) -> PiecewiseLaw:
     return PiecewiseLaw(t, s, sd, sdd)
 
 
-def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4) -> HermiteLaw:
+def _jerk_ramp_cap(x: np.ndarray, grid: np.ndarray, distance: np.ndarray, ramp_time: float) -> np.ndarray:
+    """``x = s'^2`` of a start from rest at constant path jerk ``j``: ``s = j t^3 / 6``, so
+    ``x = (j^2 / 4) (6 d / j)^(4/3)`` at path distance ``d`` from the rest point, with ``j``
+    the profile's own path acceleration at the rest point over ``ramp_time``."""
+    a0 = abs(x[1] - x[0]) / (2.0 * abs(grid[1] - grid[0]))  # x = 2 a0 d next to the rest point
+    if a0 <= 0.0:
+        return np.full_like(x, np.inf)
+    j = a0 / ramp_time
+    return 0.25 * j**2 * (6.0 * np.maximum(distance, 0.0) / j) ** (4.0 / 3.0)
+
+
+def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4,
+                   ramp_time: float = JERK_RAMP_TIME_S) -> HermiteLaw:
     """The smoothed law of a path-speed profile (see the module docstring).
 
     Parameters
@@ -155,6 +176,9 @@ def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4
         Smoothing width along the path [units of s].
     refine
         Grid refinement of the result.
+    ramp_time
+        At an end at rest, the path acceleration ramps up (down) at constant jerk over about
+        this time [s] instead of starting (stopping) at once (0: no ramp).
 
     Returns
     -------
@@ -163,6 +187,10 @@ def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4
     """
     s, sd = np.asarray(s, float), np.asarray(sd, float)
     fine = np.concatenate([np.linspace(a, b, refine, endpoint=False) for a, b in zip(s[:-1], s[1:])] + [s[-1:]])
+    if ramp_time > 0.0:  # resolve the ramps: geometric points towards the ends
+        span = fine[1] - fine[0], fine[-1] - fine[-2]
+        geo = np.geomspace(1e-4, 1.0, 24, endpoint=False)
+        fine = np.unique(np.concatenate([fine, fine[0] + span[0] * geo, fine[-1] - span[1] * geo]))
     x = np.interp(fine, s, sd**2)  # exact: x is linear in s between grid points
     total = fine[-1]
     half = np.minimum(0.5 * window, 0.5 * np.minimum(fine - fine[0], total - fine))
@@ -173,6 +201,11 @@ def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4
     mean = (csum[hi] - csum[lo]) / (hi - lo)
     mean = np.minimum(mean, x)
     mean[0], mean[-1] = x[0], x[-1]
+    if ramp_time > 0.0:  # no acceleration step where the law leaves or reaches rest
+        if x[0] == 0.0:
+            mean = np.minimum(mean, _jerk_ramp_cap(x, fine, fine - fine[0], ramp_time))
+        if x[-1] == 0.0:
+            mean = np.minimum(mean, _jerk_ramp_cap(x[::-1], fine[::-1], total - fine, ramp_time))
     mean = np.maximum(mean, 0.0)
     knots = from_grid(fine, np.sqrt(mean))  # knot times of the smoothed profile
     return HermiteLaw(knots.t, fine, knots.sd, np.gradient(mean, fine) / 2)

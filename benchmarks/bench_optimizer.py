@@ -1,8 +1,19 @@
-"""Benchmark: step OCP solve times, cold, changed and unchanged re-plans, in one run.
+"""Benchmark: the step OCP, cold and warm, both initial guesses, and the source's searches on
+the same problems, in one run.
 
-Run ``python benchmarks/bench_optimizer.py [--compiled] [--write docs/benchmarks.md]``.
-``--compiled`` measures the C-compiled per-point functions as well (same run, same problems);
-their first compilation takes minutes (the dynamics Jacobian) and is cached on disk.
+Run ``python benchmarks/bench_optimizer.py [--compiled] [--vm] [--write docs/benchmarks.md]``.
+``--compiled`` (default) uses the C-compiled per-point functions (cached on disk; their first
+compilation takes minutes, the dynamics Jacobian 10-20 min), ``--vm`` CasADi's virtual machine
+as well (what the tests use).
+
+- step kinds: solves from the nominal stance with default parameters, "cold" (no previous
+  solution: the initial guess), "changed" (the previous solution of a 5 cm shorter step of the
+  same grid as the start), "unchanged" (the same request again);
+- initial guesses: the same cold solves from the quintic smoothstep guess and from the Ruckig
+  guess;
+- baselines: the 7.3.2 hip-compensation search and the 7.4.5 fold-line grid search against
+  the OCP on the same problems, wall time and FRI metric;
+- one-time compile times of the per-point libraries, from the records the disk cache keeps.
 """
 
 from __future__ import annotations
@@ -11,6 +22,7 @@ import argparse
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,72 +30,149 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_dynamics import machine, write_section  # noqa: E402
 
+from planner.casadi_tools import COMPILE_RECORDS  # noqa: E402
 from planner.model import load  # noqa: E402
-from planner.optimization.planner import StepPlanner  # noqa: E402
+from planner.optimization.baselines import (  # noqa: E402
+    HipShiftSetup,
+    SwingSetup,
+    fold_line_search,
+    hip_compensation_search,
+    plan_fri_range,
+    plan_stance_fri_metric,
+)
+from planner.optimization.phases import Stance, phases_for  # noqa: E402
+from planner.optimization.planner import StepPlanner, nominal_stance  # noqa: E402
+from planner.optimization.transcription import OcpOptions  # noqa: E402
 
+SHIFT_TARGET = {"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}
+
+#: (label, kind, request, role): role "cold" on a fresh planner, "changed"/"unchanged" after
+#: the row before it
 CASES = [
-    ("shift 0.1 m, 1.5 s", dict(kind="shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}, duration=1.5)),
-    ("straight 0.3 m, 3.5 s (first of its size)", dict(kind="straight", length=0.3, duration=3.5)),
-    ("straight 0.35 m, 3.5 s (changed step, same size)", dict(kind="straight", length=0.35, duration=3.5)),
-    ("straight 0.35 m, 3.5 s (unchanged re-plan)", dict(kind="straight", length=0.35, duration=3.5)),
-    ("side 0.3 m (default timing)", dict(kind="side", length=0.3)),
+    ("shift 0.1 m, 1.5 s", "shift", dict(target=SHIFT_TARGET, duration=1.5), "cold"),
+    ("straight 0.3 m, 3.5 s", "straight", dict(length=0.3, duration=3.5), "cold"),
+    ("straight 0.35 m, 3.5 s", "straight", dict(length=0.35, duration=3.5), "changed"),
+    ("straight 0.35 m, 3.5 s", "straight", dict(length=0.35, duration=3.5), "unchanged"),
+    ("side 0.3 m (default timing)", "side", dict(length=0.3), "cold"),
+    ("side 0.5 m (default timing, 7.5.2)", "side", dict(length=0.5), "cold"),
+    ("turn 90 deg (default timing, 7.5.3)", "turn", dict(angle=np.radians(90.0)), "cold"),
 ]
 
+#: 7.3.2 and 7.4.5 problems (as tests/test_ocp_vs_baselines.py)
+SWING_LENGTH, SWING_DURATION = 0.5, 6.0
+SWING_OPTIONS = OcpOptions(knots_per_second=6.0)
+SHIFT = HipShiftSetup(amp=0.4, hip_height=1.0)
+SHIFT_PERIOD = 1.5
+SHIFT_OPTIONS = OcpOptions(objective="fri_range")
 
-def run(compiled: bool) -> tuple[float, list[str]]:
-    t0 = time.perf_counter()
-    planner = StepPlanner(load(), compiled=compiled)
-    planner.knots.point_functions(False)
-    setup = time.perf_counter() - t0
+
+def _row(tag: str, label: str, role: str, res, total: float) -> str:
+    s = res.solver
+    return (f"| {tag} | {label} | {role} | {res.problem.n_knots} | {len(res.problem.lbx)} / {len(res.problem.lbg)} | "
+            f"{s.iterations} | {s.solve_time_s:.2f} | {s.stats.get('t_wall_nlp_jac_g', 0.0):.2f} | {total:.2f} | "
+            f"{s.objective:.4g} | {'yes' if res.verification.ok else 'NO'} |")
+
+
+def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES) -> list[str]:
+    """One table row per case; a fresh planner (no previous solutions) for every cold case."""
+    tag = ("C" if compiled else "VM") + ("" if guess == "ruckig" else f", {guess} guess")
     rows = []
-    for label, kw in CASES:
-        kw = dict(kw)
-        kind = kw.pop("kind")
+    planner = None
+    for label, kind, kw, role in cases:
+        if role == "cold" or planner is None:
+            planner = StepPlanner(model, options=OcpOptions(initial_guess=guess), compiled=compiled)
         t0 = time.perf_counter()
         try:
             res = planner.plan(kind, **kw)
         except Exception as exc:  # report, keep measuring the others
-            rows.append(f"| {'C' if compiled else 'VM'} | {label} | - | - | - | - | - | {time.perf_counter() - t0:.1f} | failed: {exc} |")
+            rows.append(f"| {tag} | {label} | {role} | - | - | - | - | - | {time.perf_counter() - t0:.1f} | - | failed: {exc} |")
             continue
-        total = time.perf_counter() - t0
-        s = res.solver
-        jac = s.stats.get("t_wall_nlp_jac_g", 0.0)
-        rows.append(f"| {'C' if compiled else 'VM'} | {label} | {res.problem.n_knots} | {len(res.problem.lbx)} / "
-                    f"{len(res.problem.lbg)} | {s.iterations} | {s.solve_time_s:.2f} | {jac:.2f} | {total:.1f} | "
-                    f"{'yes' if res.verification.ok else 'NO'} |")
-    return setup, rows
+        rows.append(_row(tag, label, role, res, time.perf_counter() - t0))
+    return rows
+
+
+def baseline_rows(model, compiled: bool) -> list[str]:
+    """The source's searches and the OCP on the same problems."""
+    planner = StepPlanner(model, compiled=compiled)
+    kin, idm = planner.kin, planner.idm
+    rows = []
+    # 7.3.2: foot 1 swings 0.5 m along x
+    start = nominal_stance(kin)
+    target = {"foot": 1, "pose": (start.foot1[0] + [SWING_LENGTH, 0.0, 0.0], np.zeros(3))}
+    t0 = time.perf_counter()
+    ocp = planner.plan("swing", start=start, target=target, duration=SWING_DURATION, options=SWING_OPTIONS)
+    t_ocp = time.perf_counter() - t0
+    plan = phases_for(model, "swing", start, target=target, duration=SWING_DURATION)
+    single = sum(p.duration for p in plan.phases if p.support != "both")
+    search = hip_compensation_search(kin, idm, SwingSetup(amp=SWING_LENGTH, period=single, out_and_back=False))
+    m_ocp = plan_stance_fri_metric(kin, ocp.verification, ocp.trajectory.support)
+    rows.append(f"| 7.3.2 swing of foot 1 by 0.5 m, max stance-FRI distance from its target | "
+                f"{1e3 * search.fri_metric_uncompensated:.1f} mm (hip still) | {1e3 * search.fri_metric:.1f} mm, "
+                f"{search.wall_time_s:.2f} s ({search.evaluated} candidates) | {1e3 * m_ocp:.1f} mm, "
+                f"{t_ocp:.2f} s ({ocp.solver.iterations} it.) | 98 -> 36 mm |")
+    # 7.4.5: the double-support hip shift, FRI range
+    base = SHIFT.base_pose(kin)
+    zero = np.zeros(3)
+    start = Stance((base[0:3].copy(), zero), (base[7:10].copy(), zero), (base[14:17].copy(), zero))
+    hip = (base[0:3] + [SHIFT.amp, 0.0, 0.0], zero)
+    t0 = time.perf_counter()
+    ocp = planner.plan("shift", start=start, target={"hip": hip}, duration=SHIFT_PERIOD, options=SHIFT_OPTIONS)
+    t_ocp = time.perf_counter() - t0
+    fold = fold_line_search(kin, idm, SHIFT_PERIOD, SHIFT)
+    r_ocp = plan_fri_range(kin, ocp.verification, ocp.trajectory.support)
+    rows.append(f"| 7.4.5 hip shift 0.4 m at 1 m in 1.5 s, FRI range | - | {1e3 * fold.fri_range:.1f} mm, "
+                f"{fold.wall_time_s:.2f} s ({fold.evaluated} profiles) | {1e3 * r_ocp:.1f} mm, {t_ocp:.2f} s "
+                f"({ocp.solver.iterations} it.) | 318 mm at 1.5 s |")
+    return rows
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--write", type=Path, default=None)
-    parser.add_argument("--compiled", action="store_true", help="also the compiled per-point functions")
+    parser.add_argument("--vm", action="store_true", help="also CasADi's VM functions (slower)")
     args = parser.parse_args()
-    setup_vm, rows = run(False)
-    notes = [f"set-up (model functions, per-point Jacobians): VM {setup_vm:.1f} s"]
-    if args.compiled:
-        setup_c, rows_c = run(True)
-        rows += rows_c
-        notes.append(f"compiled {setup_c:.1f} s (loading the cached libraries)")
+    model = load()
+    t0 = time.perf_counter()
+    StepPlanner(model, compiled=True).knots.point_functions(False)
+    setup_c = time.perf_counter() - t0
+    rows = step_rows(model, True)
+    cold = [c for c in CASES if c[3] == "cold" and c[1] != "turn"]
+    rows += step_rows(model, True, guess="default", cases=cold)
+    if args.vm:
+        rows += step_rows(model, False, cases=CASES[:4])
+    base = baseline_rows(model, True)
+    compile_notes = ", ".join(f"{name} {rec['compile_s']:.0f} s ({rec['c_bytes'] / 1e6:.1f} MB of C)"
+                              for name, rec in sorted(COMPILE_RECORDS.items()) if "compile_s" in rec
+                              and name.startswith("centaurob_point"))
     load_avg = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     text = "\n".join([
         "## Optimizer",
         "",
-        f"Machine: {machine()}; load average at the end {load_avg:.1f} (other jobs share the 2 cores).",
-        "Command: `python benchmarks/bench_optimizer.py [--compiled] --write docs/benchmarks.md`.",
+        f"Machine: {machine()}; load average at the end {load_avg:.1f}.",
+        "Command: `python benchmarks/bench_optimizer.py [--vm] --write docs/benchmarks.md`.",
         "Ipopt (MUMPS), Gauss-Newton Hessian, full 27-body dynamics at every knot, one NLP per grid "
-        "size with footholds, supports and targets as bounds and parameters; " + "; ".join(notes) + ".",
+        f"size; compiled per-point functions loaded from the disk cache in {setup_c:.1f} s"
+        + (f"; their one-time compilation: {compile_notes}" if compile_notes else
+           " (compiled before the cache kept compile times: the dynamics Jacobian took 10-20 min at -O1)")
+        + ". fatrop is refused for this OCP (docs/optimization.md).",
         "",
-        "| functions | problem | knots | variables / rows | iterations | solve [s] | of which Jacobian [s] | plan total [s] | dense check |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "A cold solve starts from the initial guess (Ruckig unless marked), on a planner without "
+        "previous solutions; the first rows of a grid size include building its NLP in \"plan total\" "
+        "(a running service has built it), the solve time does not; "
+        "\"changed\" starts from the previous solution of a 5 cm shorter step; \"unchanged\" "
+        "reuses it. \"plan total\" adds the guess, the dense check at 200 Hz and any re-solve with "
+        "tightened margins.",
+        "",
+        "| functions | problem | start | knots | variables / rows | iterations | solve [s] | of which Jacobian [s] | plan total [s] | objective | dense check |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
-        "\"plan total\" includes building the NLP structure the first time a grid size is seen, the "
-        "dense check at 200 Hz and any re-solve with tightened margins. Targets (issue 4): <= 1 s "
-        "cold, <= 0.5 s warm, <= 0.15 s unchanged re-plan for a full straight step: the unchanged "
-        "re-plan is met (the solution is reused); cold and changed solves are not. About half of "
-        "each iteration is the constraint Jacobian (VM), the rest ipopt's own linear algebra on "
-        "about 15k rows; compiling the per-point functions does not remove the second half.",
+        "Targets (issue 4) for a full straight step: <= 1 s cold, <= 0.5 s changed, <= 0.15 s "
+        "unchanged. Baselines on the same problems (compiled functions):",
+        "",
+        "| problem | no compensation | source's search | optimizer | source |",
+        "|---|---|---|---|---|",
+        *base,
         "",
     ])
     print(text)

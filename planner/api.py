@@ -169,7 +169,9 @@ class Planner:
         every sample (raises :class:`Infeasible` naming the first violation)."""
         rate_hz = float(request["rate_hz"])
         traj = timeline.sample(rate_hz)
-        ver = verify(self.kin, self.idm, traj)
+        # the forces of double support as the request asks (the QP split unless "source")
+        split = (request.get("options") or {}).get("load_split", "qp")
+        ver = verify(self.kin, self.idm, traj, load_split=split)
         if not ver.ok:
             limit, where, t, value, bound = ver.first
             raise Infeasible(f"the plan fails the dense check: {ver.violations[0]}", limit=limit,

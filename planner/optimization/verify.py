@@ -116,7 +116,7 @@ class Verification:
 
 
 def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
-           length_margin: float = 0.0, fri_margin: float = 0.0) -> Verification:
+           length_margin: float = 0.0, fri_margin: float = 0.0, load_split: str = "qp") -> Verification:
     """Measure every limit on every sample (see the module docstring).
 
     Parameters
@@ -127,7 +127,15 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
         Sampled trajectory.
     length_margin, fri_margin
         Margins the check demands [m] (0: the physical limits).
+    load_split
+        The double-support split of the actuator forces: ``qp`` (both local FRIs inside their
+        soles by ``fri_margin``, friction pyramids, least effort) or ``source`` (the source's
+        rule (7.21)-(7.23), :func:`planner.stability.split_source`; it imposes no contact
+        condition, so a foot it would have to pull on the ground is reported as
+        ``vertical_load``).
     """
+    if load_split not in ("qp", "source"):
+        raise ValueError(f"load_split '{load_split}' (qp, source)")
     model = kin.model
     act = model.actuator
     lim = model.limits
@@ -180,13 +188,20 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
             sub = st.FootContacts(contacts.origin[rows], contacts.sole_height[rows],
                                   (contacts.polygon[0][rows], contacts.polygon[1][rows]),
                                   contacts.target[rows], contacts.foot_mass, contacts.foot_com[rows])
-            try:
-                tau = st.split_qp(ds, sub, model, fri_margin=fri_margin, fz_min=1.0)
-            except LoadSplitInfeasible as exc:
-                report("fri_margin", "double support", rows[exc.details["sample"]], -1.0, fri_margin)
-                tau = np.einsum("nij,nj->ni", np.linalg.pinv(ds.A), ds.b)
+            if load_split == "source":
+                tau = st.split_source(ds, sub, model.gravity)
+            else:
+                try:
+                    tau = st.split_qp(ds, sub, model, fri_margin=fri_margin, fz_min=1.0)
+                except LoadSplitInfeasible as exc:
+                    report("fri_margin", "double support", rows[exc.details["sample"]], -1.0, fri_margin)
+                    tau = np.einsum("nij,nj->ni", np.linalg.pinv(ds.A), ds.b)
             force[rows] = tau
             w = ds.ground_wrenches(tau)
+            if load_split == "source":
+                for i in range(2):
+                    for k_ in np.flatnonzero(w[:, i, 2] < 0.0)[:20]:
+                        report("vertical_load", f"foot{i + 1}", rows[k_], w[k_, i, 2], 0.0)
             zero = np.zeros((len(rows), 3))
             w_sum = sum(st.transport_wrench(w[:, i], sub.origin[:, i], zero) for i in range(2))
             fri[rows] = st.fri_from_wrench(w_sum, zero, sub.sole_height.mean(axis=1))

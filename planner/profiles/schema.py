@@ -6,8 +6,9 @@ poses, twists and accelerations from the optimizer-coordinate trajectory
 rates, accelerations, forces (with and without friction), passive rotations, FRIs, GCoM,
 support polygons, margins and the ``checks`` from the dense verification
 (:func:`planner.optimization.verify.verify`), which evaluates the kinematics, the inverse
-dynamics (single support: the unique forces; double support: the QP load split) and the
-stability measures on every sample.
+dynamics (single support: the unique forces; double support: the QP load split, or the
+source's split when the request's ``options.load_split`` is ``source``) and the stability
+measures on every sample.
 
 Conventions:
 

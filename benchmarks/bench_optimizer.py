@@ -66,11 +66,12 @@ SHIFT_PERIOD = 1.5
 SHIFT_OPTIONS = OcpOptions(objective="fri_range")
 
 
-def _row(tag: str, label: str, role: str, res, total: float) -> str:
+def _row(tag: str, label: str, role: str, res, total: float, reused: bool = False) -> str:
     s = res.solver
+    solve = ("0 (solution reused) | - | -" if reused else
+             f"{s.iterations} | {s.solve_time_s:.2f} | {s.stats.get('t_wall_nlp_jac_g', 0.0):.2f}")
     return (f"| {tag} | {label} | {role} | {res.problem.n_knots} | {len(res.problem.lbx)} / {len(res.problem.lbg)} | "
-            f"{s.iterations} | {s.solve_time_s:.2f} | {s.stats.get('t_wall_nlp_jac_g', 0.0):.2f} | {total:.2f} | "
-            f"{s.objective:.4g} | {'yes' if res.verification.ok else 'NO'} |")
+            f"{solve} | {total:.2f} | {s.objective:.4g} | {'yes' if res.verification.ok else 'NO'} |")
 
 
 def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES) -> list[str]:
@@ -78,6 +79,7 @@ def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES) -> list
     tag = ("C" if compiled else "VM") + ("" if guess == "ruckig" else f", {guess} guess")
     rows = []
     planner = None
+    last = None
     for label, kind, kw, role in cases:
         if role == "cold" or planner is None:
             planner = StepPlanner(model, options=OcpOptions(initial_guess=guess), compiled=compiled)
@@ -87,7 +89,8 @@ def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES) -> list
         except Exception as exc:  # report, keep measuring the others
             rows.append(f"| {tag} | {label} | {role} | - | - | - | - | - | {time.perf_counter() - t0:.1f} | - | failed: {exc} |")
             continue
-        rows.append(_row(tag, label, role, res, time.perf_counter() - t0))
+        rows.append(_row(tag, label, role, res, time.perf_counter() - t0, reused=last is not None and res.solver is last))
+        last = res.solver
     return rows
 
 

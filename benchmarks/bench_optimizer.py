@@ -53,6 +53,7 @@ CASES = [
     ("straight 0.3 m, 3.5 s", "straight", dict(length=0.3, duration=3.5), "cold"),
     ("straight 0.35 m, 3.5 s", "straight", dict(length=0.35, duration=3.5), "changed"),
     ("straight 0.35 m, 3.5 s", "straight", dict(length=0.35, duration=3.5), "unchanged"),
+    ("straight 0.7 m (default timing, 7.5.1)", "straight", dict(length=0.7), "cold"),
     ("side 0.3 m (default timing)", "side", dict(length=0.3), "cold"),
     ("side 0.5 m (default timing, 7.5.2)", "side", dict(length=0.5), "cold"),
     ("turn 90 deg (default timing, 7.5.3)", "turn", dict(angle=np.radians(90.0)), "cold"),

@@ -52,7 +52,9 @@ def walk(tmp_path_factory):
     problem = _walk_problem(tmp)
     out = tmp / "out"
     code = main(["gait", str(problem), "--out", str(out)])
-    return {"code": code, "out": out, "problem": problem, "n_steps": len(tomllib.loads(problem.read_text())["steps"])}
+    steps = tomllib.loads(problem.read_text())["steps"]
+    return {"code": code, "out": out, "problem": problem, "n_steps": len(steps),
+            "lengths": [float(st["length"]) for st in steps]}
 
 
 def _png_pixels(path: Path) -> tuple[int, int, np.ndarray]:
@@ -113,9 +115,9 @@ def test_plots_are_valid_and_not_blank(walk):
 def test_straight_walk_speed(walk):
     plan = json.loads((walk["out"] / "plan.json").read_text())
     s = summary(plan)
-    print(f"straight walk ({walk['n_steps']} steps of 0.5 m): {s['distance_m']:.3f} m in {s['duration_s']:.2f} s, "
+    print(f"straight walk (steps of {walk['lengths']} m): {s['distance_m']:.3f} m in {s['duration_s']:.2f} s, "
           f"mean speed {s['speed_m_s']:.3f} m/s (source: {SOURCE_SPEED} m/s with 0.7 m steps and faster actuators)")
-    assert s["distance_m"] == pytest.approx(0.5 * walk["n_steps"], abs=1e-6)
+    assert s["distance_m"] == pytest.approx(sum(walk["lengths"]), abs=1e-6)
     # of the order of the source's speed (this model's actuators are limited to 0.25 m/s)
     assert SOURCE_SPEED / 4 < s["speed_m_s"] < 2 * SOURCE_SPEED
 

@@ -1,6 +1,6 @@
 """The source's walking motions (7.5) planned by the OCP from the nominal stance with default
-parameters: the 0.5 m side step (7.5.2) and the 90 deg turn (7.5.3), each through the dense
-check. (The 0.7 m straight step of 7.5.1: docs/optimization.md.)
+parameters: the 0.7 m straight step (7.5.1), the 0.5 m side step (7.5.2) and the 90 deg turn
+(7.5.3), each through the dense check.
 
 These are the longest solves of the suite (a minute or two each on the CasADi VM); they sit
 in a file of their own so that the test workers run them beside the rest.
@@ -19,6 +19,24 @@ from planner.optimization.planner import StepPlanner
 @pytest.fixture(scope="module")
 def planner():
     return StepPlanner(load())
+
+
+def test_straight_step_of_seven_tenths_of_a_metre(planner):
+    """7.5.1: 0.7 m forward, default timing, both feet together at the end. The leg alone
+    reaches about 0.49 m ahead of a hip at 1.07 m: the hip has to move during the swings, so
+    it is moving forward when the lead foot lands and the weight passes over it dynamically."""
+    res = planner.plan("straight", length=0.7)
+    assert res.verification.ok, res.verification.violations[:3]
+    x, _, _ = res.problem.unpack(res.solver.w)
+    for f in (1, 2):
+        assert np.allclose(x[-1, 6 * f : 6 * f + 3] - x[0, 6 * f : 6 * f + 3], [0.7, 0.0, 0.0], atol=1e-9)
+    swing1 = res.trajectory.support == "foot2"
+    t_land = res.trajectory.t[np.flatnonzero(swing1)[-1]]
+    v_land = res.trajectory.twist[np.flatnonzero(swing1)[-1], 0]
+    assert v_land > 0.1  # m/s: the hip is on its way when foot 1 lands
+    print(f"\nstraight 0.7 m: duration {res.plan.duration:.2f} s, {res.solver.iterations} iterations, "
+          f"{res.solver.solve_time_s:.1f} s; hip at {v_land:.2f} m/s when foot 1 lands at {t_land:.2f} s, "
+          f"largest hip yaw {np.degrees(np.abs(res.trajectory.coords[:, 5]).max()):.1f} deg")
 
 
 def test_side_step_of_half_a_metre(planner):

@@ -167,6 +167,28 @@ def test_smoothed_law_never_outruns_toppra():
     assert np.allclose(np.gradient(f, t), sv, atol=2e-3)
 
 
+def test_smoothed_law_leaves_and_reaches_rest_without_an_acceleration_step():
+    """TOPP-RA leaves rest at full path acceleration (constant s'' from s = 0); the smoothed
+    law's s'' starts and ends at zero and ramps over about JERK_RAMP_TIME_S, so a retimed step
+    joins the rest before and after it without a step in acceleration."""
+    s = np.linspace(0.0, 1.0, 51)
+    sd = np.sqrt(np.minimum(6.0 * s, 6.0 * (1.0 - s)))  # 3 /s^2 up, then down
+    sm = smooth_profile(s, sd, 0.1)
+    flat = smooth_profile(s, sd, 0.1, ramp_time=0.0)
+    for law in (sm, flat):
+        t = np.linspace(0.0, law.duration, 4001)
+        _, v, a = law(t)
+        assert v[0] == 0.0 and abs(v[-1]) < 1e-12
+        assert np.all(np.interp(s, law.s, law.sd**2) <= sd**2 + 1e-12)  # never faster than TOPP-RA
+        first, last = t < 0.01, t > law.duration - 0.01
+        if law is sm:
+            assert a[0] == 0.0 and abs(a[-1]) < 1e-9
+            assert np.abs(a[first]).max() < 1.0 and np.abs(a[last]).max() < 1.0  # still ramping
+        else:  # without the ramps: the acceleration is there at once
+            assert abs(a[0]) > 2.0 and abs(a[-1]) > 2.0
+    assert sm.duration > flat.duration  # the ramps cost a little time
+
+
 def test_ruckig_stop_from_a_moving_state(planner):
     """The hip moving at 0.15 m/s forward, 0.05 m/s sideways and turning at 0.1 rad/s in
     double support: the stop reaches rest within Ruckig's jerk, acceleration and velocity

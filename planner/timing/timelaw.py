@@ -19,10 +19,10 @@ a time law by quintic Hermite interpolation of ``(s, s', s'')`` at those points
 (:class:`HermiteLaw`): ``s''`` is continuous, so the platforms' accelerations are too.
 
 3. ramps at rest: the window shrinks to nothing at the ends, where TOPP-RA's law leaves rest
-   at full path acceleration; near an end at rest ``x`` is also capped by a start at constant
-   path jerk (``s = j t^3 / 6``, ``j`` the end's path acceleration over ``ramp_time``), so the
-   acceleration rises from zero over about ``ramp_time`` and a retimed step joins the rest
-   before and after it without a step in acceleration.
+   at full path acceleration ``a``; near an end at rest ``x`` is also capped by a start whose
+   path acceleration ramps from zero to ``a`` over ``ramp_time`` and then stays (tangent to
+   the profile's line), so a retimed step joins the rest before and after it without a step
+   in acceleration.
 """
 
 from __future__ import annotations
@@ -154,14 +154,18 @@ def from_grid(s: np.ndarray, sd: np.ndarray) -> PiecewiseLaw:
 
 
 def _jerk_ramp_cap(x: np.ndarray, grid: np.ndarray, distance: np.ndarray, ramp_time: float) -> np.ndarray:
-    """``x = s'^2`` of a start from rest at constant path jerk ``j``: ``s = j t^3 / 6``, so
-    ``x = (j^2 / 4) (6 d / j)^(4/3)`` at path distance ``d`` from the rest point, with ``j``
-    the profile's own path acceleration at the rest point over ``ramp_time``."""
-    a0 = abs(x[1] - x[0]) / (2.0 * abs(grid[1] - grid[0]))  # x = 2 a0 d next to the rest point
-    if a0 <= 0.0:
+    """``x = s'^2`` of a start from rest whose path acceleration ramps linearly to the
+    profile's own acceleration ``a`` at the rest point (``x = 2 a d`` there) over ``T =
+    ramp_time``, then stays: ``s = a t^3 / (6 T)`` up to ``d1 = a T^2 / 6``, then
+    ``x = 2 a (d - a T^2 / 24)``, a line parallel to the profile's and tangent to the ramp (so
+    the acceleration is continuous where the two meet), at path distance ``d``."""
+    a = abs(x[1] - x[0]) / (2.0 * abs(grid[1] - grid[0]))
+    if a <= 0.0:
         return np.full_like(x, np.inf)
-    j = a0 / ramp_time
-    return 0.25 * j**2 * (6.0 * np.maximum(distance, 0.0) / j) ** (4.0 / 3.0)
+    d = np.maximum(distance, 0.0)
+    d1 = a * ramp_time**2 / 6.0
+    t = np.cbrt(6.0 * ramp_time * np.minimum(d, d1) / a)
+    return np.where(d <= d1, (a * t**2 / (2.0 * ramp_time)) ** 2, 2.0 * a * (d - a * ramp_time**2 / 24.0))
 
 
 def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4,
@@ -202,10 +206,14 @@ def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4
     mean = np.minimum(mean, x)
     mean[0], mean[-1] = x[0], x[-1]
     if ramp_time > 0.0:  # no acceleration step where the law leaves or reaches rest
+        # (tangent to the smoothed profile's own line at the rest point)
         if x[0] == 0.0:
-            mean = np.minimum(mean, _jerk_ramp_cap(x, fine, fine - fine[0], ramp_time))
+            mean = np.minimum(mean, _jerk_ramp_cap(mean, fine, fine - fine[0], ramp_time))
         if x[-1] == 0.0:
-            mean = np.minimum(mean, _jerk_ramp_cap(x[::-1], fine[::-1], total - fine, ramp_time))
+            mean = np.minimum(mean, _jerk_ramp_cap(mean[::-1], fine[::-1], total - fine, ramp_time))
     mean = np.maximum(mean, 0.0)
     knots = from_grid(fine, np.sqrt(mean))  # knot times of the smoothed profile
-    return HermiteLaw(knots.t, fine, knots.sd, np.gradient(mean, fine) / 2)
+    sdd = np.gradient(mean, fine) / 2
+    if ramp_time > 0.0:  # the ramps start (end) at zero acceleration
+        sdd[[0, -1]] = np.where(mean[[0, -1]] == 0.0, 0.0, sdd[[0, -1]])
+    return HermiteLaw(knots.t, fine, knots.sd, sdd)

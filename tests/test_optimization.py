@@ -164,3 +164,20 @@ def test_fatrop_is_refused_at_once_naming_the_field(planner):
         planner.plan("straight", length=0.43, solver="fatrop")
     assert len(planner.structures) == built
     assert err.value.code == "invalid_request" and err.value.details["field"] == "options.solver"
+
+
+def test_the_next_step_of_a_walk_starts_from_the_last_one_moved(planner, straight):
+    """The same step again from where the last one ended is the last problem moved: it starts
+    from the last solution moved along, multipliers included, and converges at once to it."""
+    from planner.optimization.phases import Stance
+
+    goal = straight.plan.goal
+    nxt = planner.plan("straight", Stance(goal.hip, goal.foot1, goal.foot2), length=0.3, duration=3.5)
+    assert nxt.verification.ok
+    assert straight.problem.is_moved(nxt.problem, np.array([0.3, 0.0]))
+    assert nxt.solver.iterations <= 5, nxt.solver.iterations
+    x0, _, _ = straight.problem.unpack(straight.problem.moved(straight.solver.w, np.array([0.3, 0.0])))
+    x1, _, _ = nxt.problem.unpack(nxt.solver.w)
+    assert np.abs(x1[:, :18] - x0[:, :18]).max() < 1e-3  # m, rad: the same motion, 0.3 m on
+    print(f"\nnext step: {nxt.solver.iterations} iterations, {nxt.solver.solve_time_s:.2f} s "
+          f"(first: {straight.solver.iterations})")

@@ -167,26 +167,30 @@ def test_smoothed_law_never_outruns_toppra():
     assert np.allclose(np.gradient(f, t), sv, atol=2e-3)
 
 
-def test_smoothed_law_leaves_and_reaches_rest_without_an_acceleration_step():
-    """TOPP-RA leaves rest at full path acceleration (constant s'' from s = 0); the smoothed
-    law's s'' starts and ends at zero and ramps over about JERK_RAMP_TIME_S, so a retimed step
-    joins the rest before and after it without a step in acceleration."""
+def test_end_ramps_leave_and_reach_rest_without_an_acceleration_step():
+    """TOPP-RA's profile leaves rest within its first grid interval; the ramped law's speed and
+    acceleration start and end at zero and are continuous, it traverses the same path, and
+    time_of inverts it."""
+    from planner.timing.timelaw import END_RAMP_S, EndRampedLaw
+
     s = np.linspace(0.0, 1.0, 51)
     sd = np.sqrt(np.minimum(6.0 * s, 6.0 * (1.0 - s)))  # 3 /s^2 up, then down
     sm = smooth_profile(s, sd, 0.1)
-    flat = smooth_profile(s, sd, 0.1, ramp_time=0.0)
-    for law in (sm, flat):
-        t = np.linspace(0.0, law.duration, 4001)
-        _, v, a = law(t)
-        assert v[0] == 0.0 and abs(v[-1]) < 1e-12
-        assert np.all(np.interp(s, law.s, law.sd**2) <= sd**2 + 1e-12)  # never faster than TOPP-RA
-        first, last = t < 0.01, t > law.duration - 0.01
-        if law is sm:
-            assert a[0] == 0.0 and abs(a[-1]) < 1e-9
-            assert np.abs(a[first]).max() < 1.0 and np.abs(a[last]).max() < 1.0  # still ramping
-        else:  # without the ramps: the acceleration is there at once
-            assert abs(a[0]) > 2.0 and abs(a[-1]) > 2.0
-    assert sm.duration > flat.duration  # the ramps cost a little time
+    law = EndRampedLaw(sm)
+    assert law.duration == pytest.approx(sm.duration + END_RAMP_S)
+    t = np.linspace(0.0, law.duration, 20001)
+    p, v, a = law(t)
+    assert p[0] == pytest.approx(0.0) and p[-1] == pytest.approx(1.0)
+    assert v[0] == 0.0 and a[0] == 0.0 and abs(v[-1]) < 1e-12 and abs(a[-1]) < 1e-9
+    assert np.all(np.diff(p) >= -1e-12)
+    dt = t[1] - t[0]
+    np.testing.assert_allclose(np.diff(p) / dt, (v[1:] + v[:-1]) / 2, atol=1e-3)
+    np.testing.assert_allclose(np.diff(v) / dt, (a[1:] + a[:-1]) / 2, atol=0.05)
+    assert np.abs(np.diff(a)).max() < 0.05  # no step anywhere (TOPP-RA's own law steps by 3)
+    _, _, a_sm = sm(np.array([1e-6]))
+    assert abs(a_sm[0]) > 1.0  # without the ramps: the acceleration is there at once
+    q = np.linspace(0.0, 1.0, 37)
+    np.testing.assert_allclose(law(law.time_of(q))[0], q, atol=1e-9)
 
 
 def test_ruckig_stop_from_a_moving_state(planner):

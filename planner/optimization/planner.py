@@ -187,6 +187,19 @@ class StepPlanner:
         self.options.turn_limits = best[1]
         return float(min(lim, max(np.radians(5.0), best[0] - np.radians(1.0))))
 
+    def _previous_solution(self, problem: StepProblem, warm: SolverResult, key: tuple) -> tuple[np.ndarray, bool]:
+        """The previous solution of this kind and size as a start for ``problem``: moved by
+        the horizontal offset between the two steps' start hips when their yaws agree; and
+        whether ``problem`` is that previous problem moved (bounds, grid and parameters)."""
+        before = self._warm_problem.get(key)
+        if before is None:
+            return warm.w, False
+        (p0, r0), (p1, r1) = before.plan.start.hip, problem.plan.start.hip
+        delta = np.asarray(p1[:2], float) - np.asarray(p0[:2], float)
+        if abs(float(r1[2]) - float(r0[2])) > 1e-9 or not np.any(np.abs(delta) > 1e-9):
+            return warm.w, False
+        return before.moved(warm.w, delta), problem.options == before.options and before.is_moved(problem, delta)
+
     def _initial_guess(self, problem: StepProblem, opt: OcpOptions) -> np.ndarray:
         """The solver's start for a problem without a previous solution: the Ruckig guess when
         ``opt.initial_guess`` asks for it and its poses keep every leg limit (checked densely),
@@ -275,13 +288,19 @@ class StepPlanner:
             if warm is not None and _same(problem, self._warm_problem.get(key)) and solver == warm.name:
                 result = warm  # the same problem again: its solution
             else:
+                dual = None
                 if warm is not None:
                     # interior-point warm starts barely help a changed problem (measured: more
-                    # iterations than a cold start); the previous solution is the initial guess
-                    problem.x0 = np.clip(warm.w, problem.lbx, problem.ubx)
+                    # iterations than a cold start); the previous solution is the initial guess,
+                    # moved to where this step starts (the next step of a walk); the same step
+                    # moved also takes its multipliers
+                    problem.x0, same = self._previous_solution(problem, warm, key)
+                    problem.x0 = np.clip(problem.x0, problem.lbx, problem.ubx)
+                    if same:
+                        dual = replace(warm, w=problem.x0)
                 else:
                     problem.x0 = self._initial_guess(problem, opt)
-                result = solve(problem, solver=solver, time_limit_s=time_limit_s, max_iter=max_iter)
+                result = solve(problem, solver=solver, warm_start=dual, time_limit_s=time_limit_s, max_iter=max_iter)
                 if warm is not None and not (result.success or result.status in _FEASIBLE_STOPS):
                     problem.x0 = self._initial_guess(problem, opt)  # a poor guess: a fresh one
                     result = solve(problem, solver=solver, time_limit_s=time_limit_s, max_iter=max_iter)

@@ -429,6 +429,41 @@ class StepProblem:
         """(N+1, 3) separating planes ``(theta, phi, d)`` [rad, rad, m] of a solution vector."""
         return self._split(np.asarray(w, float))[4]
 
+    def moved(self, w: np.ndarray, delta_xy: np.ndarray, planes: bool = True) -> np.ndarray:
+        """A solution vector of this problem with every platform moved by ``delta_xy`` [m]
+        horizontally: the same motion somewhere else (the ground wrenches are about the feet's
+        origins, forces and jerks do not change, each separating plane moves along unless
+        ``planes`` is False, e.g. for bounds)."""
+        x, tau, wr, j, sep = (a.copy() for a in self._split(np.asarray(w, float)))
+        for b in range(3):
+            x[:, 6 * b : 6 * b + 2] += delta_xy
+        if planes:
+            normal_xy = np.column_stack([np.cos(sep[:, 0]), np.sin(sep[:, 0])]) * np.cos(sep[:, 1])[:, None]
+            sep[:, 2] += normal_xy @ np.asarray(delta_xy, float)
+        n = len(self.times) - 1
+        knots = np.hstack([x, tau, wr, sep])
+        stages = np.hstack([knots[:n], j])
+        return np.concatenate([stages.ravel(), knots[n], np.asarray(w, float)[len(stages.ravel()) + knots.shape[1]:]])
+
+    def is_moved(self, other: StepProblem, delta_xy: np.ndarray) -> bool:
+        """Whether ``other`` is this problem moved horizontally by ``delta_xy`` [m]: the same
+        grid, the bounds moved with it (the footholds' pyramid rows carry ``x`` and ``y``)."""
+        if not (np.array_equal(self.steps, other.steps) and len(self.lbx) == len(other.lbx)
+                and len(self.lbg) == len(other.lbg)):
+            return False
+        with np.errstate(invalid="ignore"):
+            for b0, b1 in ((self.lbx, other.lbx), (self.ubx, other.ubx)):
+                if not np.allclose(self.moved(b0, delta_xy, planes=False), b1, atol=1e-9, equal_nan=True):
+                    return False
+            # the swing-foot pyramid rows  z - x, z + x, z - y, z + y  (4 per foot and knot)
+            shift = np.zeros(len(self.lbg))
+            pyramid = np.char.endswith(self.structure.row_group.astype(str), "_vertical_motion")
+            sub = self.structure.row_sub
+            dx, dy = float(delta_xy[0]), float(delta_xy[1])
+            shift[pyramid] = np.choose(sub[pyramid] % 4, [-dx, dx, -dy, dy])
+            return all(np.allclose(g0 + shift, g1, atol=1e-9, equal_nan=True)
+                       for g0, g1 in ((self.lbg, other.lbg), (self.ubg, other.ubg)))
+
     def pack(self, x: np.ndarray, tau: np.ndarray, j: np.ndarray, wrench: np.ndarray | None = None,
              r: float = 0.0, separation: np.ndarray | None = None) -> np.ndarray:
         """Inverse of :meth:`unpack` (ground wrenches [N, N m] zero unless given; the

@@ -18,21 +18,22 @@ ends at rest. It is evaluated on a grid ``refine`` times finer than TOPP-RA's an
 a time law by quintic Hermite interpolation of ``(s, s', s'')`` at those points
 (:class:`HermiteLaw`): ``s''`` is continuous, so the platforms' accelerations are too.
 
-3. ramps at rest: the window shrinks to nothing at the ends, where TOPP-RA's law leaves rest
-   at full path acceleration ``a``; near an end at rest ``x`` is also capped by a start whose
-   path acceleration ramps from zero to ``a`` over ``ramp_time`` and then stays (tangent to
-   the profile's line), so a retimed step joins the rest before and after it without a step
-   in acceleration.
+At a rest end the geometric path itself is at rest (``dp/ds = 0``), so a platform's
+acceleration there is ``p''(s) s'^2``: TOPP-RA's profile, which leaves rest within its first
+grid interval, would make it jump. :class:`EndRampedLaw` therefore slows each end into a
+ramp, ``s(tau(t))`` with ``tau' = 3 u^2 - 2 u^3`` (``u = t / T``) over ``T =``
+:data:`END_RAMP_S`: speed, acceleration and the platforms' accelerations leave and reach zero
+continuously, at the cost of ``T`` in all (``T / 2`` per end).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["PiecewiseLaw", "HermiteLaw", "from_grid", "smooth_profile", "JERK_RAMP_TIME_S"]
+__all__ = ["PiecewiseLaw", "HermiteLaw", "EndRampedLaw", "from_grid", "smooth_profile", "END_RAMP_S"]
 
-#: time over which a smoothed law's path acceleration ramps up from rest (and down to it) [s]
-JERK_RAMP_TIME_S = 0.1
+#: time over which a smoothed law leaves and reaches rest [s] (:class:`EndRampedLaw`)
+END_RAMP_S = 0.1
 
 
 class PiecewiseLaw:
@@ -139,6 +140,73 @@ class HermiteLaw:
         return np.where(s_query <= self.s[0], 0.0, np.where(s_query >= self.s[-1], self.duration, hi))
 
 
+class EndRampedLaw:
+    """A law ``s(t)`` at rest at both ends, slowed into a ramp at each: ``s~(t) = s(tau(t))``
+    with ``tau(t) = T (u^3 - u^4 / 2)``, ``u = t / T``, for ``t <= T`` (``tau' = 3 u^2 - 2 u^3``
+    rises from 0 to 1 with ``tau''`` continuous), ``tau = t - T / 2`` in between, and the
+    mirror image at the end. ``s~'`` and ``s~''`` are zero at both ends and continuous; the
+    path is traversed as by ``law`` but for the ramps.
+
+    Parameters
+    ----------
+    law
+        The law to ramp (``law(t) -> (s, s', s'')``, ``duration``, ``time_of``), at rest at
+        both ends.
+    ramp_time
+        ``T`` [s], at most half the law's duration.
+    """
+
+    def __init__(self, law, ramp_time: float = END_RAMP_S) -> None:
+        self.law = law
+        self.ramp = float(min(ramp_time, 0.5 * law.duration))
+        self.duration = float(law.duration) + self.ramp
+        self.s, self.sd = getattr(law, "s", None), getattr(law, "sd", None)
+
+    def _tau(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``tau, tau', tau''`` at times ``t`` (clamped to the duration)."""
+        T, D = self.ramp, self.duration
+        t = np.clip(np.asarray(t, float), 0.0, D)
+        tau, d1, d2 = t - 0.5 * T, np.ones_like(t), np.zeros_like(t)
+        if T <= 0.0:
+            return t, d1, d2
+        for end in (False, True):
+            x = (D - t) if end else t
+            on = x < T
+            u = x[on] / T
+            r, r1, r2 = T * (u**3 - 0.5 * u**4), 3 * u**2 - 2 * u**3, (6 * u - 6 * u**2) / T
+            tau[on] = (self.law.duration - r) if end else r
+            d1[on] = r1
+            d2[on] = -r2 if end else r2
+        return tau, d1, d2
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(s, s', s'')`` at times ``t`` (at rest outside ``[0, duration]``)."""
+        t = np.asarray(t, float)
+        tau, d1, d2 = self._tau(t)
+        s, sd, sdd = self.law(tau)
+        outside = (t < 0.0) | (t > self.duration)
+        return s, np.where(outside, 0.0, sd * d1), np.where(outside, 0.0, sdd * d1**2 + sd * d2)
+
+    def time_of(self, s_query: np.ndarray) -> np.ndarray:
+        """Times at which the law reaches ``s_query``."""
+        tau = self.law.time_of(s_query)
+        T, D0 = self.ramp, self.law.duration
+        t = tau + 0.5 * T
+        if T <= 0.0:
+            return t
+        # invert the ramps by bisection (tau is monotone in t)
+        ramped = (tau < 0.5 * T) | (tau > D0 - 0.5 * T)
+        if np.any(ramped):
+            lo = np.where(tau < 0.5 * T, 0.0, self.duration - T)
+            hi = np.where(tau < 0.5 * T, T, self.duration)
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                below = self._tau(mid)[0] < tau
+                lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+            t = np.where(ramped, 0.5 * (lo + hi), t)
+        return t
+
+
 def from_grid(s: np.ndarray, sd: np.ndarray) -> PiecewiseLaw:
     """The law of a path-velocity profile on a grid: ``s'`` (N+1,) at path points ``s``
     (N+1,), constant ``s''`` between (``s'^2`` linear in ``s``, as TOPP-RA's discretisation)."""
@@ -153,23 +221,7 @@ def from_grid(s: np.ndarray, sd: np.ndarray) -> PiecewiseLaw:
     return PiecewiseLaw(t, s, sd, sdd)
 
 
-def _jerk_ramp_cap(x: np.ndarray, grid: np.ndarray, distance: np.ndarray, ramp_time: float) -> np.ndarray:
-    """``x = s'^2`` of a start from rest whose path acceleration ramps linearly to the
-    profile's own acceleration ``a`` at the rest point (``x = 2 a d`` there) over ``T =
-    ramp_time``, then stays: ``s = a t^3 / (6 T)`` up to ``d1 = a T^2 / 6``, then
-    ``x = 2 a (d - a T^2 / 24)``, a line parallel to the profile's and tangent to the ramp (so
-    the acceleration is continuous where the two meet), at path distance ``d``."""
-    a = abs(x[1] - x[0]) / (2.0 * abs(grid[1] - grid[0]))
-    if a <= 0.0:
-        return np.full_like(x, np.inf)
-    d = np.maximum(distance, 0.0)
-    d1 = a * ramp_time**2 / 6.0
-    t = np.cbrt(6.0 * ramp_time * np.minimum(d, d1) / a)
-    return np.where(d <= d1, (a * t**2 / (2.0 * ramp_time)) ** 2, 2.0 * a * (d - a * ramp_time**2 / 24.0))
-
-
-def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4,
-                   ramp_time: float = JERK_RAMP_TIME_S) -> HermiteLaw:
+def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4) -> HermiteLaw:
     """The smoothed law of a path-speed profile (see the module docstring).
 
     Parameters
@@ -180,9 +232,6 @@ def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4
         Smoothing width along the path [units of s].
     refine
         Grid refinement of the result.
-    ramp_time
-        At an end at rest, the path acceleration ramps up (down) at constant jerk over about
-        this time [s] instead of starting (stopping) at once (0: no ramp).
 
     Returns
     -------
@@ -191,10 +240,6 @@ def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4
     """
     s, sd = np.asarray(s, float), np.asarray(sd, float)
     fine = np.concatenate([np.linspace(a, b, refine, endpoint=False) for a, b in zip(s[:-1], s[1:])] + [s[-1:]])
-    if ramp_time > 0.0:  # resolve the ramps: geometric points towards the ends
-        span = fine[1] - fine[0], fine[-1] - fine[-2]
-        geo = np.geomspace(1e-4, 1.0, 24, endpoint=False)
-        fine = np.unique(np.concatenate([fine, fine[0] + span[0] * geo, fine[-1] - span[1] * geo]))
     x = np.interp(fine, s, sd**2)  # exact: x is linear in s between grid points
     total = fine[-1]
     half = np.minimum(0.5 * window, 0.5 * np.minimum(fine - fine[0], total - fine))
@@ -205,15 +250,6 @@ def smooth_profile(s: np.ndarray, sd: np.ndarray, window: float, refine: int = 4
     mean = (csum[hi] - csum[lo]) / (hi - lo)
     mean = np.minimum(mean, x)
     mean[0], mean[-1] = x[0], x[-1]
-    if ramp_time > 0.0:  # no acceleration step where the law leaves or reaches rest
-        # (tangent to the smoothed profile's own line at the rest point)
-        if x[0] == 0.0:
-            mean = np.minimum(mean, _jerk_ramp_cap(mean, fine, fine - fine[0], ramp_time))
-        if x[-1] == 0.0:
-            mean = np.minimum(mean, _jerk_ramp_cap(mean[::-1], fine[::-1], total - fine, ramp_time))
     mean = np.maximum(mean, 0.0)
     knots = from_grid(fine, np.sqrt(mean))  # knot times of the smoothed profile
-    sdd = np.gradient(mean, fine) / 2
-    if ramp_time > 0.0:  # the ramps start (end) at zero acceleration
-        sdd[[0, -1]] = np.where(mean[[0, -1]] == 0.0, 0.0, sdd[[0, -1]])
-    return HermiteLaw(knots.t, fine, knots.sd, sdd)
+    return HermiteLaw(knots.t, fine, knots.sd, np.gradient(mean, fine) / 2)

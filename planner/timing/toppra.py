@@ -42,7 +42,7 @@ from planner.kinematics.robot import RobotKinematics
 from planner.optimization.verify import Verification, verify
 from planner.profiles.segments import RetimedSegment, Segment, Timeline
 from planner.timing.constraints import PathRows, path_rows
-from planner.timing.timelaw import PiecewiseLaw, from_grid, smooth_profile
+from planner.timing.timelaw import EndRampedLaw, PiecewiseLaw, from_grid, smooth_profile
 
 __all__ = ["RetimeFailed", "Retiming", "Parametrization", "retime", "parametrize", "path_grid"]
 
@@ -275,7 +275,9 @@ def retime(
                           max_path_speed=max_path_speed)
         law = par.law
         raw = RetimedSegment(path, law)
-        candidates = [RetimedSegment(path, smooth_profile(law.s, law.sd, smoothing))] if smoothing > 0 else []
+        # smoothed, and ramped into and out of rest (no acceleration step at the ends)
+        candidates = ([RetimedSegment(path, EndRampedLaw(smooth_profile(law.s, law.sd, smoothing)))]
+                      if smoothing > 0 else [])
         if fallback is None:
             candidates.append(raw)
         for seg in candidates:

@@ -1,9 +1,8 @@
 """``centaurob gait`` and ``centaurob check`` end to end, and the problem-file loader.
 
-The issue asks for ``problems/straight_walk.toml``; its four steps take minutes on this
-machine, so the suite plans its first two steps (the same file with the later [[steps]]
-dropped; one step boundary, every phase kind of the walk). ``CENTAUROB_FULL_WALK=1`` plans
-the whole file instead.
+The issue asks for ``problems/straight_walk.toml``: the suite plans the whole walk (four 0.7
+m steps, about 40 s on the CasADi VM: each step after the first starts from the one before,
+moved along). ``CENTAUROB_WALK_STEPS=N`` plans only its first N steps.
 """
 
 from __future__ import annotations
@@ -33,12 +32,12 @@ SOURCE_SPEED = 0.28  # m/s, source 7.5 (700 mm in 1 s of swing and 1.5 s of hip 
 
 
 def _walk_problem(tmp: Path) -> Path:
-    """straight_walk.toml, cut to two steps unless CENTAUROB_FULL_WALK is set, with the model
-    path made absolute (the copy lives elsewhere)."""
+    """straight_walk.toml (its first CENTAUROB_WALK_STEPS steps if set), with the model path
+    made absolute (the copy lives elsewhere)."""
     text = WALK.read_text()
     head, *steps = text.split("[[steps]]")
-    if not os.environ.get("CENTAUROB_FULL_WALK"):
-        steps = steps[:2]
+    if os.environ.get("CENTAUROB_WALK_STEPS"):
+        steps = steps[: int(os.environ["CENTAUROB_WALK_STEPS"])]
     model = tomllib.loads(text)["model"]
     head = head.replace(f'model = "{model}"', f'model = "{(WALK.parent / model).resolve()}"')
     out = tmp / "straight_walk.toml"

@@ -53,6 +53,7 @@ CASES = [
     ("straight 0.3 m, 3.5 s", "straight", dict(length=0.3, duration=3.5), "cold"),
     ("straight 0.35 m, 3.5 s", "straight", dict(length=0.35, duration=3.5), "changed"),
     ("straight 0.35 m, 3.5 s", "straight", dict(length=0.35, duration=3.5), "unchanged"),
+    ("straight 0.35 m, 3.5 s, from where the last ended", "straight", dict(length=0.35, duration=3.5), "next"),
     ("straight 0.7 m (default timing, 7.5.1)", "straight", dict(length=0.7), "cold"),
     ("side 0.3 m (default timing)", "side", dict(length=0.3), "cold"),
     ("side 0.5 m (default timing, 7.5.2)", "side", dict(length=0.5), "cold"),
@@ -80,10 +81,13 @@ def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES) -> list
     tag = ("C" if compiled else "VM") + ("" if guess == "ruckig" else f", {guess} guess")
     rows = []
     planner = None
-    last = None
+    last = last_result = None
     for label, kind, kw, role in cases:
         if role == "cold" or planner is None:
             planner = StepPlanner(model, options=OcpOptions(initial_guess=guess), compiled=compiled)
+        if role == "next" and last_result is not None:  # the next step of a walk
+            goal = last_result.plan.goal
+            kw = dict(kw, start=Stance(goal.hip, goal.foot1, goal.foot2))
         t0 = time.perf_counter()
         try:
             res = planner.plan(kind, **kw)
@@ -91,7 +95,7 @@ def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES) -> list
             rows.append(f"| {tag} | {label} | {role} | - | - | - | - | - | {time.perf_counter() - t0:.1f} | - | failed: {exc} |")
             continue
         rows.append(_row(tag, label, role, res, time.perf_counter() - t0, reused=last is not None and res.solver is last))
-        last = res.solver
+        last, last_result = res.solver, res
     return rows
 
 
@@ -164,7 +168,7 @@ def main() -> None:
         "previous solutions; the first rows of a grid size include building its NLP in \"plan total\" "
         "(a running service has built it), the solve time does not; "
         "\"changed\" starts from the previous solution of a 5 cm shorter step; \"unchanged\" "
-        "reuses it. \"plan total\" adds the guess, the dense check at 200 Hz and any re-solve with "
+        "reuses it; \"next\" is the same step from where the last one ended (the last solution moved along, with its multipliers). \"plan total\" adds the guess, the dense check at 200 Hz and any re-solve with "
         "tightened margins.",
         "",
         "| functions | problem | start | knots | variables / rows | iterations | solve [s] | of which Jacobian [s] | plan total [s] | objective | dense check |",

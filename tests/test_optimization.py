@@ -181,3 +181,15 @@ def test_the_next_step_of_a_walk_starts_from_the_last_one_moved(planner, straigh
     assert np.abs(x1[:, :18] - x0[:, :18]).max() < 1e-3  # m, rad: the same motion, 0.3 m on
     print(f"\nnext step: {nxt.solver.iterations} iterations, {nxt.solver.solve_time_s:.2f} s "
           f"(first: {straight.solver.iterations})")
+
+
+def test_a_shift_too_short_names_the_limit_that_holds_it_off(planner):
+    """0.1 m of hip shift in 0.3 s needs more than the hip's acceleration bound: the solver's
+    final iterate keeps every limit and leaves the equations of motion unmet, and the error
+    names the active limit with the largest multiplier, not the equations."""
+    with pytest.raises(Infeasible) as err:
+        planner.plan("shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}, duration=0.3, max_iter=60)
+    d = err.value.details
+    assert d["limit"] == "hip_acceleration" and d["platform"] == "hip", err.value.message
+    assert set(d["violated"]) <= {"dynamics", "gap"}
+    print("\n" + err.value.message)

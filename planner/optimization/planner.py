@@ -74,6 +74,8 @@ _SHARED: dict[tuple[str, bool], tuple[RobotKinematics, InverseDynamics, KnotFunc
 #: re-solves with tightened margins when the dense check fails between knots
 _REFINEMENTS = 3
 _RATE_LIMITS = {"velocity", "acceleration", "hip_acceleration", "hip_yaw_rate", "hip_tilt"}
+#: equality rows of the motion itself (not limits)
+_MOTION_GROUPS = {"dynamics", "gap"}
 
 
 def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
@@ -225,20 +227,40 @@ class StepPlanner:
         groups = np.array([problem.row_label(i).partition("@")[0] if viol[i] > 1e-5 else ""
                            for i in range(len(viol))])
         violated = sorted({g for g in groups[viol > 1e-5]}, key=_priority)
+        binding = self._binding_row(problem, result, gv) if set(violated) <= _MOTION_GROUPS else None
         # report the most fundamental violated limit: the workspace before rates, rates
-        # before forces and balance (a step out of reach also overloads the actuators)
-        if violated:
+        # before forces and balance (a step out of reach also overloads the actuators); when
+        # only the equations of motion are left unmet, the limit that holds them off: the
+        # active inequality with the largest multiplier (e.g. the hip's acceleration bound
+        # for a shift too short)
+        if binding is not None:
+            row = binding
+        elif violated:
             rows = np.flatnonzero(groups == violated[0])
             row = int(rows[np.argmax(viol[rows])])
         else:
             row = int(np.argmax(viol))
         details = _describe(problem, row)
         details["violated"] = [str(g) for g in violated]
-        return Infeasible(
-            f"step '{kind}' infeasible: the solver ended with '{result.status}' and "
-            f"{problem.row_label(row)} violated by {viol[row]:.3g}",
-            solver_status=result.status, violation=float(viol[row]), **details,
-        )
+        if binding is not None:
+            what = f"the motion ({', '.join(violated)}) unmet with {problem.row_label(row)} at its bound"
+        else:
+            what = f"{problem.row_label(row)} violated by {viol[row]:.3g}"
+        return Infeasible(f"step '{kind}' infeasible: the solver ended with '{result.status}' and {what}",
+                          solver_status=result.status, violation=float(viol[row]), **details)
+
+    @staticmethod
+    def _binding_row(problem: StepProblem, result: SolverResult, gv: np.ndarray) -> int | None:
+        """The active inequality row (within 1e-4 of a bound) with the largest multiplier of a
+        failed solve, or None when no inequality is active."""
+        if result.lam_g is None or len(result.lam_g) != len(gv):
+            return None
+        two_sided = problem.lbg < problem.ubg
+        gap = np.minimum(np.abs(gv - problem.lbg), np.abs(problem.ubg - gv))
+        active = np.flatnonzero(two_sided & (gap < 1e-4) & (np.abs(result.lam_g) > 0.0))
+        if active.size == 0:
+            return None
+        return int(active[np.argmax(np.abs(result.lam_g[active]))])
 
     def plan(
         self,

@@ -19,7 +19,7 @@ start and goal, phase end poses, which feet stand, sole polygons, FRI targets, i
 lengths, weights -- enters as *bounds* (a standing foot's coordinates are variables with equal
 bounds; ipopt turns them into parameters) or as the parameter vector ``p``. So one NLP, and
 one solver instance, serves every step of that size: :class:`OcpStructure` builds it once per
-``(N, turn limits, midpoints, separating plane)`` and keeps it; a request only fills in numbers.
+``(N, turn limits, midpoints)`` and keeps it; a request only fills in numbers.
 
 Constraints, all of them written once for every knot:
 
@@ -229,10 +229,6 @@ class OcpStructure:
         Use the DCJ box that reaches furthest on axis 1 (turning steps).
     midpoints
         Kinematic rows at the interval midpoints as well.
-    separation
-        Rows keeping the legs on either side of a plane per knot (the plane's variables stay,
-        fixed, without them: a step without ``leg_separation`` has no use for the rows, and
-        ipopt's linear algebra carries every row, bounded or not).
 
     Attributes
     ----------
@@ -247,9 +243,8 @@ class OcpStructure:
     """
 
     def __init__(self, model: RobotModel, knots: KnotFunctions, n_int: int, turn: bool = False,
-                 midpoints: bool = True, separation: bool = True) -> None:
+                 midpoints: bool = True) -> None:
         self.model, self.knots, self.n_int, self.turn, self.midpoints = model, knots, n_int, turn, midpoints
-        self.separation = separation
         n = n_int
         self.n_edges = max(len(leg.sole) for leg in model.legs)
         mu = model.limits.friction_mu / np.sqrt(2.0)  # pyramid inside the friction cone
@@ -319,10 +314,9 @@ class OcpStructure:
                      + ["sole_above_ground"] * self.n_corners + ["foot_collision", "hip_acceleration"])
         add(pf["kinematics"].map(S.shape[1])(S), kin_names, pts_all, chain(pf["kinematics_jac"], [], S))
         # the legs apart
-        if separation:
-            Zs = ca.vertcat(X, SEP)
-            add(pf["separation"].map(n + 1)(Zs), ["leg1_separation"] * 9 + ["leg2_separation"] * 9, knots_idx,
-                chain(pf["separation_jac"], [], Zs))
+        Zs = ca.vertcat(X, SEP)
+        add(pf["separation"].map(n + 1)(Zs), ["leg1_separation"] * 9 + ["leg2_separation"] * 9, knots_idx,
+            chain(pf["separation_jac"], [], Zs))
         # swing-foot pyramid rows (bounds carry the foothold)
         pyr = []
         for f in (1, 2):
@@ -537,7 +531,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     options
         Weights and grid.
     structures
-        Cache of :class:`OcpStructure` by ``(N, turn, midpoints, separation)`` (the planner keeps one).
+        Cache of :class:`OcpStructure` by ``(N, turn, midpoints)`` (the planner keeps one).
 
     Returns
     -------
@@ -554,11 +548,10 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     times, steps, phase_of = grid(plan, opt)
     n = len(steps)
     turn = plan.kind == "turn" and opt.turn_limits == "limits_turn"
-    separating = opt.leg_separation is not None
-    key = (n, turn, opt.midpoints, separating)
+    key = (n, turn, opt.midpoints)
     structures = {} if structures is None else structures
     if key not in structures:
-        structures[key] = OcpStructure(model, knots, n, turn=turn, midpoints=opt.midpoints, separation=separating)
+        structures[key] = OcpStructure(model, knots, n, turn=turn, midpoints=opt.midpoints)
     s = structures[key]
     # ---------------------------------------------------------------- supports, footholds
     support = []
@@ -726,7 +719,9 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             for kk in kks:
                 y_lo[kk, 4 * (f - 1) : 4 * f] = [z - x, z + x, z - y, z + y]
     lbg.append(k_lo.ravel()); ubg.append(k_hi.ravel())
-    if opt.leg_separation is not None:
+    if opt.leg_separation is None:
+        lbg.append(np.full(18 * (n + 1), -inf)); ubg.append(np.full(18 * (n + 1), inf))
+    else:
         sep = opt.leg_separation
         lbg.append(np.tile(np.r_[np.full(9, -inf), np.full(9, sep)], n + 1))
         ubg.append(np.tile(np.r_[np.full(9, -sep), np.full(9, inf)], n + 1))

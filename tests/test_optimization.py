@@ -176,8 +176,9 @@ def test_the_next_step_of_a_walk_starts_from_the_last_one_moved(planner, straigh
     assert nxt.verification.ok
     assert straight.problem.is_moved(nxt.problem, np.array([0.3, 0.0]))
     assert nxt.solver.iterations <= 5, nxt.solver.iterations
-    x0, _, _ = straight.problem.unpack(straight.problem.moved(straight.solver.w, np.array([0.3, 0.0])))
+    x0, _, _ = straight.problem.unpack(straight.solver.w)
     x1, _, _ = nxt.problem.unpack(nxt.solver.w)
+    x0[:, [0, 6, 12]] += 0.3  # every platform 0.3 m further along x
     assert np.abs(x1[:, :18] - x0[:, :18]).max() < 1e-3  # m, rad: the same motion, 0.3 m on
     print(f"\nnext step: {nxt.solver.iterations} iterations, {nxt.solver.solve_time_s:.2f} s "
           f"(first: {straight.solver.iterations})")

@@ -206,14 +206,15 @@ class StepPlanner:
         """The solver's start for a problem without a previous solution: the Ruckig guess when
         ``opt.initial_guess`` asks for it and its poses keep every leg limit (checked densely),
         else the default smoothstep guess."""
+        if opt.initial_guess not in ("ruckig", "default"):
+            raise ValueError(f"OcpOptions.initial_guess: '{opt.initial_guess}' (ruckig, default)")
+        default = initial_guess(self.model, problem)
         if opt.initial_guess == "ruckig":
-            guess = ruckig_initial_guess(self.model, self.kin, problem)
+            guess = ruckig_initial_guess(self.model, self.kin, problem, default=default)
             if guess.ok:
                 return guess.x0
             _log.debug("Ruckig initial guess breaks the leg limits (%s): default guess", guess.violations[0])
-        elif opt.initial_guess != "default":
-            raise ValueError(f"OcpOptions.initial_guess: '{opt.initial_guess}' (ruckig, default)")
-        return initial_guess(self.model, problem)
+        return default
 
     @staticmethod
     def _size(plan: StepPlan, options: OcpOptions) -> int:

@@ -469,6 +469,7 @@ def ruckig_initial_guess(
     check_rate_hz: float = 100.0,
     singularity_min: float = 0.0,
     length_margin: float = 0.0,
+    default: np.ndarray | None = None,
 ) -> GuessResult:
     """A jerk-limited initial guess of a transcribed step, checked against the leg limits.
 
@@ -491,6 +492,9 @@ def ruckig_initial_guess(
     singularity_min, length_margin
         Bounds of the check (0: the physical limits, as the dense check; the OCP keeps
         ``limits.singularity_min`` and ``limits.length_margin``).
+    default
+        The default guess of ``problem`` (:func:`initial_guess`) if the caller has it: its
+        ground wrenches and separating planes are used (computed here otherwise).
 
     Returns
     -------
@@ -510,7 +514,8 @@ def ruckig_initial_guess(
     motions += _swing_motions(model, problem, limits, fit, notes)
     x = _sample(start, motions, problem.times)
     jerk, gap = _knot_jerk(x, problem.steps)
-    default = initial_guess(model, problem)  # its ground wrenches and separating plane
+    if default is None:  # its ground wrenches and separating plane
+        default = initial_guess(model, problem)
     w = problem.pack(x, np.zeros((len(x), NT)), jerk, wrench=problem.ground_wrenches(default),
                      separation=problem.separation(default))
     t_check = _check_times(problem, check_rate_hz)

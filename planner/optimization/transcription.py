@@ -163,6 +163,15 @@ def _gap(x, j, h):
                       cdd + hh * j)
 
 
+def _join(x, tau, wrench, sep, jerk, r) -> np.ndarray:
+    """The decision vector of per-knot states, scaled forces, scaled wrenches and planes
+    (N+1 rows each), per-interval jerks (N rows) and the FRI range ``r``: stage by stage
+    ``[knot k, jerk k]``, then the last knot, then ``r`` (the inverse of ``StepProblem._split``)."""
+    knots = np.hstack([x, tau, wrench, sep])
+    n = len(knots) - 1
+    return np.concatenate([np.hstack([knots[:n], jerk]).ravel(), knots[n], np.atleast_1d(r)])
+
+
 def _contact_function(n_edges: int, mu: float) -> tuple[ca.Function, list[str], int]:
     """Contact rows and FRI residuals of one knot as a function of the scaled ground wrenches.
 
@@ -440,10 +449,7 @@ class StepProblem:
         if planes:
             normal_xy = np.column_stack([np.cos(sep[:, 0]), np.sin(sep[:, 0])]) * np.cos(sep[:, 1])[:, None]
             sep[:, 2] += normal_xy @ np.asarray(delta_xy, float)
-        n = len(self.times) - 1
-        knots = np.hstack([x, tau, wr, sep])
-        stages = np.hstack([knots[:n], j])
-        return np.concatenate([stages.ravel(), knots[n], np.asarray(w, float)[len(stages.ravel()) + knots.shape[1]:]])
+        return _join(x, tau, wr, sep, j, np.asarray(w, float)[-1])
 
     def is_moved(self, other: StepProblem, delta_xy: np.ndarray) -> bool:
         """Whether ``other`` is this problem moved horizontally by ``delta_xy`` [m]: the same
@@ -476,9 +482,7 @@ class StepProblem:
             theta = x[:, 5] + np.pi / 2  # normal along the hip's y axis (towards leg 2)
             separation = np.column_stack([theta, np.zeros(len(x)),
                                           np.cos(theta) * x[:, 0] + np.sin(theta) * x[:, 1]])
-        knots = np.hstack([x, tau_s, wr, separation])
-        stages = np.hstack([knots[:n], j])
-        return np.concatenate([stages.ravel(), knots[n], [r]])
+        return _join(x, tau_s, wr, separation, j, r)
 
 
 def _coords(pose) -> np.ndarray:
@@ -615,11 +619,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     if opt.leg_separation is None:
         s_lo[:], s_hi[:] = 0.0, 0.0  # unused: fixed, its rows free
 
-    def stack(xa, ta, wa, sa, ja, ra):
-        knots_ = np.hstack([xa, ta, wa, sa])
-        return np.concatenate([np.hstack([knots_[:n], ja]).ravel(), knots_[n], [ra]])
-
-    lbx, ubx = stack(x_lo, t_lo, w_lo, s_lo, j_lo, r_lo), stack(x_hi, t_hi, w_hi, s_hi, j_hi, r_hi)
+    lbx, ubx = _join(x_lo, t_lo, w_lo, s_lo, j_lo, r_lo), _join(x_hi, t_hi, w_hi, s_hi, j_hi, r_hi)
     # ---------------------------------------------------------------- parameters
     n_e = s.n_edges
     n_foot = 7 + 3 * n_e

@@ -111,8 +111,14 @@ def test_toppra_is_no_slower_and_keeps_every_limit_densely(planner, step, retime
     # the delivered timing, checked five times denser than the plan's rate
     ver = verify(kin, idm, _dense(retimed.segment, 5 * RATE))
     assert ver.ok, ver.violations[:3]
-    # TOPP-RA's own law too
-    assert verify(kin, idm, _dense(retimed.raw, 5 * RATE)).ok
+    # TOPP-RA's own law (not delivered) keeps its rate limits at its grid points; between
+    # them, five times denser than the plan's rate, it may exceed them by a fraction of a
+    # percent, which the delivered law's safety factor absorbs
+    raw = verify(kin, idm, _dense(retimed.raw, 5 * RATE))
+    assert all(v.split(" (")[0] in ("velocity", "acceleration") for v in raw.violations), raw.violations[:3]
+    act = kin.model.actuator
+    assert np.abs(raw.length_rate).max() <= 1.005 * act.velocity_max
+    assert np.abs(raw.length_accel).max() <= 1.005 * act.acceleration_max
 
 
 def _stage_use(rows, u, x):

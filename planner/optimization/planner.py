@@ -74,6 +74,9 @@ _SHARED: dict[tuple[str, bool], tuple[RobotKinematics, InverseDynamics, KnotFunc
 #: re-solves with tightened margins when the dense check fails between knots
 _REFINEMENTS = 3
 _RATE_LIMITS = {"velocity", "acceleration", "hip_acceleration", "hip_yaw_rate", "hip_tilt"}
+#: limits of the dense check that the OCP imposes at the midpoints only with ``midpoints="all"``
+_KNOT_LIMITS = {"length", "cardan_sum", "cardan_af_curve", "dcj_section", "flare", "singularity_indicator",
+                "sole_above_ground"}
 #: equality rows of the motion itself (not limits)
 _MOTION_GROUPS = {"dynamics", "gap"}
 
@@ -82,6 +85,11 @@ def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
     """Tighten, in place, the OCP margins of the limits the dense check found violated;
     False if none of them has a margin to tighten."""
     limits = {v.split(" (")[0] for v in ver.violations}
+    if opt.midpoints != "all" and limits & _KNOT_LIMITS:
+        # a limit the OCP imposed at the knots only failed between them: impose every
+        # kinematic limit at the midpoints too before tightening any margin
+        opt.midpoints = "all"
+        return True
     changed = False
     if limits & _RATE_LIMITS:
         opt.rate_safety *= 0.96

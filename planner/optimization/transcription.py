@@ -79,7 +79,13 @@ class OcpOptions:
     foot_clearance_radius
         Bound on the distance between the two foot origins [m] (soles as discs).
     midpoints
-        Also impose the kinematic limits at the interval midpoints.
+        Kinematic limits imposed at the interval midpoints as well (:func:`midpoint_rows`):
+        ``rates`` (default: the actuator velocities and accelerations, which peak between
+        the knots), ``velocity``, ``motion`` (all but the joint-angle limits), ``all`` or
+        ``none``. Every midpoint row costs: with ``all`` a straight step's NLP has 10.9k rows
+        and an Ipopt iteration takes about twice as long as with ``rates`` (8.2k rows). The
+        dense check guards the rest; when it finds a limit violated that only the knots
+        imposed, the planner re-solves with ``all``.
     rate_safety
         Fraction of the actuator velocity and acceleration limits imposed at knots and
         midpoints, so that the dense check between them passes.
@@ -125,7 +131,7 @@ class OcpOptions:
     w_yaw_rate: float = 3.0
     fz_min: float = 20.0
     foot_clearance_radius: float | None = None
-    midpoints: bool = True
+    midpoints: str = "rates"
     rate_safety: float = 0.95
     objective: str = "track"
     turn_limits: str = "limits_turn"
@@ -161,6 +167,30 @@ def _gap(x, j, h):
     return ca.vertcat(c + hh * cd + hh**2 / 2 * cdd + hh**3 / 6 * j,
                       cd + hh * cdd + hh**2 / 2 * j,
                       cdd + hh * j)
+
+
+#: what ``OcpOptions.midpoints`` may ask for at the interval midpoints
+MIDPOINT_ROWS = ("all", "motion", "rates", "velocity", "none")
+
+
+def midpoint_rows(midpoints: str, n_limits: int, n_corners: int) -> list[int]:
+    """Rows of the per-point kinematics (:meth:`KnotFunctions.point_functions`) imposed at the
+    interval midpoints: ``all`` of them; the ``motion`` rows (all but the joint-angle
+    limits: actuator lengths, rates and accelerations, sole heights, the feet apart, hip
+    acceleration); the actuator ``rates`` (velocities and accelerations) or ``velocity``
+    only; or ``none``."""
+    if midpoints not in MIDPOINT_ROWS:
+        raise ValueError(f"OcpOptions.midpoints: '{midpoints}' ({', '.join(MIDPOINT_ROWS)})")
+    total = 36 + n_limits + n_corners + 2
+    if midpoints == "all":
+        return list(range(total))
+    if midpoints == "motion":
+        return list(range(36)) + list(range(36 + n_limits, total))
+    if midpoints == "rates":
+        return list(range(12, 36))
+    if midpoints == "velocity":
+        return list(range(12, 24))
+    return []
 
 
 def _join(x, tau, wrench, sep, jerk, r) -> np.ndarray:
@@ -252,7 +282,7 @@ class OcpStructure:
     """
 
     def __init__(self, model: RobotModel, knots: KnotFunctions, n_int: int, turn: bool = False,
-                 midpoints: bool = True) -> None:
+                 midpoints: str = "all") -> None:
         self.model, self.knots, self.n_int, self.turn, self.midpoints = model, knots, n_int, turn, midpoints
         n = n_int
         self.n_edges = max(len(leg.sole) for leg in model.legs)
@@ -291,13 +321,17 @@ class OcpStructure:
                 sub[i] = names[:i].count(name)
             subs.append(np.tile(sub, len(pts)))
 
-        def chain(jac_fn: ca.Function, args: list, z: ca.MX) -> ca.MX:
+        def chain(jac_fn: ca.Function, args: list, z: ca.MX, rows: list[int] | None = None) -> ca.MX:
             """Jacobian of a per-point function mapped over the columns of ``z`` (its first
-            argument): block-diagonal per-point Jacobians times ``d vec(z) / d w``."""
+            argument): block-diagonal per-point Jacobians (of the output ``rows`` only, if
+            given) times ``d vec(z) / d w``."""
             m, nz = z.shape[1], z.shape[0]
             # compiled per-point Jacobians are thread-safe C: evaluate them on two threads
             blocks = (jac_fn.map(m, "thread", _JAC_THREADS) if knots.compiled else jac_fn.map(m))(z, *args)
-            return ca.diagcat(*ca.horzsplit(blocks, nz)) @ ca.jacobian(ca.vec(z), w)
+            split = ca.horzsplit(blocks, nz)
+            if rows is not None:
+                split = [b[rows, :] for b in split]
+            return ca.diagcat(*split) @ ca.jacobian(ca.vec(z), w)
 
         knots_idx = np.arange(n + 1)
         # gaps (linear)
@@ -309,19 +343,19 @@ class OcpStructure:
         # contacts (linear in W but for the FRI range row)
         rows_c, res_c = contact.map(n + 1)(WR, ca.repmat(r, 1, n + 1), PC)
         add(rows_c, contact_names, knots_idx)
-        # kinematic rows at knots and midpoints
-        states = [X]
-        pts = [knots_idx]
-        if midpoints:
-            states.append(_gap(X[:, :n], JJ, h / 2))
-            pts.append(n + 1 + np.arange(n))
-        S = ca.horzcat(*states)
-        pts_all = np.concatenate(pts)
+        # kinematic rows at knots and (all or some of them) at interval midpoints
         self.n_limits = knots.n_limits
         self.n_corners = knots.n_corners
         kin_names = (["length"] * 12 + ["velocity"] * 12 + ["acceleration"] * 12 + ["joint_limits"] * self.n_limits
                      + ["sole_above_ground"] * self.n_corners + ["foot_collision", "hip_acceleration"])
-        add(pf["kinematics"].map(S.shape[1])(S), kin_names, pts_all, chain(pf["kinematics_jac"], [], S))
+        kin = pf["kinematics"]
+        add(kin.map(n + 1)(X), kin_names, knots_idx, chain(pf["kinematics_jac"], [], X))
+        #: rows of the per-point kinematics imposed at the midpoints
+        self.mid_rows = midpoint_rows(midpoints, self.n_limits, self.n_corners)
+        if self.mid_rows:
+            mid = _gap(X[:, :n], JJ, h / 2)
+            add(kin.map(n)(mid)[self.mid_rows, :], [kin_names[i] for i in self.mid_rows], n + 1 + np.arange(n),
+                chain(pf["kinematics_jac"], [], mid, self.mid_rows))
         # the legs apart
         Zs = ca.vertcat(X, SEP)
         add(pf["separation"].map(n + 1)(Zs), ["leg1_separation"] * 9 + ["leg2_separation"] * 9, knots_idx,
@@ -693,7 +727,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
                              -opt.angle_margin * knots.angle_rows, np.full(n_c, inf), [inf],
                              [(opt.rate_safety * lim.hip_acceleration_max) ** 2]])
     point_swing = [{"foot1": 2, "foot2": 1}.get(support[k]) for k in range(n + 1)]
-    if opt.midpoints:
+    if s.mid_rows:
         point_swing += [plan.phases[phase_of[k]].swing_foot for k in range(n)]
     k_lo = np.tile(row_lo, (len(point_swing), 1))
     k_hi = np.tile(row_hi, (len(point_swing), 1))
@@ -718,7 +752,8 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             x, y, z = ref[0:3]
             for kk in kks:
                 y_lo[kk, 4 * (f - 1) : 4 * f] = [z - x, z + x, z - y, z + y]
-    lbg.append(k_lo.ravel()); ubg.append(k_hi.ravel())
+    lbg += [k_lo[: n + 1].ravel(), k_lo[n + 1 :, s.mid_rows].ravel()]
+    ubg += [k_hi[: n + 1].ravel(), k_hi[n + 1 :, s.mid_rows].ravel()]
     if opt.leg_separation is None:
         lbg.append(np.full(18 * (n + 1), -inf)); ubg.append(np.full(18 * (n + 1), inf))
     else:

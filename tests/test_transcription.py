@@ -1,0 +1,107 @@
+"""The transcribed step NLP: its assembled constraint Jacobian against finite differences, the
+rows imposed at the interval midpoints, and the planner's fallback to every midpoint row.
+
+No solves here: the NLP is evaluated at the initial guess (perturbed), which is where a
+wrong Jacobian would send the solver astray first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from planner.model import load
+from planner.optimization.phases import phases_for
+from planner.optimization.planner import StepPlanner, _tighten, nominal_stance
+from planner.optimization.transcription import OcpOptions, build, midpoint_rows, state_at
+from planner.optimization.verify import Verification
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return StepPlanner(load())
+
+
+@pytest.fixture(scope="module")
+def plan(planner):
+    return phases_for(planner.model, "straight", nominal_stance(planner.kin), length=0.3, duration=3.5,
+                      turn_segment_max=planner.turn_segment_max)
+
+
+def _problem(planner, plan, midpoints):
+    return build(planner.model, planner.knots, plan, OcpOptions(midpoints=midpoints), planner.structures)
+
+
+@pytest.mark.parametrize("midpoints", ["rates", "all"])
+def test_constraint_jacobian_matches_finite_differences(planner, plan, midpoints):
+    """The Jacobian assembled from the per-point Jacobians (rows selected at the midpoints)
+    is the derivative of the constraints: directional derivatives against central differences."""
+    problem = _problem(planner, plan, midpoints)
+    s = problem.structure
+    rng = np.random.default_rng(3)
+    w = problem.x0 + 1e-3 * rng.standard_normal(len(problem.x0))
+    g0, jac = s.jacobian_function()(w, problem.p)
+    jac = jac.sparse()
+    assert np.allclose(np.asarray(g0).ravel(), s.constraint_values(w, problem.p))
+    eps = 1e-6
+    for _ in range(3):
+        d = rng.standard_normal(len(w))
+        fd = (s.constraint_values(w + eps * d, problem.p) - s.constraint_values(w - eps * d, problem.p)) / (2 * eps)
+        ad = jac @ d
+        scale = np.maximum(1.0, np.abs(ad))
+        assert np.max(np.abs(fd - ad) / scale) < 1e-5
+
+
+def test_midpoints_carry_the_asked_rows(planner, plan):
+    """``rates`` imposes the actuator velocities and accelerations at every midpoint, ``all``
+    every kinematic row; the midpoint rows are the kinematics at the midpoint state."""
+    rates, full = _problem(planner, plan, "rates"), _problem(planner, plan, "all")
+    n = rates.n_knots
+    for problem, expected in ((rates, {"velocity", "acceleration"}), (full, set(full.structure.kin_names))):
+        s = problem.structure
+        at_mid = s.row_point > n - 1
+        assert set(s.row_group[at_mid]) == expected
+        assert np.count_nonzero(at_mid) == (n - 1) * len(s.mid_rows)
+    assert rates.structure.n_g < full.structure.n_g
+    # the rows outside the midpoints are the same rows with the same bounds
+    keep = full.structure.row_point < n
+    assert np.array_equal(full.lbg[keep], rates.lbg[rates.structure.row_point < n])
+    # a midpoint velocity row is the actuator rate at the cubic's midpoint state
+    w = rates.x0
+    g = rates.structure.constraint_values(w, rates.p)
+    x, _, j = rates.unpack(w)
+    k = n // 2
+    mid = state_at(x[k], j[k], rates.steps[k] / 2)
+    rate = np.asarray(planner.knots.kinematic(mid[0:18], mid[18:36], mid[36:54])[1]).ravel()
+    rows = np.flatnonzero((rates.structure.row_point == n + k) & (rates.structure.row_group == "velocity"))
+    assert np.allclose(g[rows], rate, atol=1e-9)
+
+
+def test_unknown_midpoints_option_is_named():
+    with pytest.raises(ValueError, match="OcpOptions.midpoints"):
+        midpoint_rows("some", 10, 8)
+
+
+def _verification(*violations: str) -> Verification:
+    first = (violations[0].split(" (")[0], "1A", 1.0, 1.0, 1.0) if violations else None
+    empty = np.zeros((0, 12))
+    return Verification(ok=not violations, violations=list(violations), first=first, checks={}, force=empty,
+                        force_friction=empty, fri=np.zeros((0, 2)), fri_local=[], gcom=np.zeros((0, 3)),
+                        margin=np.zeros(0), polygons=[])
+
+
+def test_a_joint_limit_failed_between_knots_brings_in_every_midpoint_row(planner):
+    """A limit imposed at the knots only (with ``rates``) that fails between them: the first
+    refinement imposes every kinematic row at the midpoints, later ones tighten the margin."""
+    opt = OcpOptions()
+    ver = _verification("cardan_sum (1A) at t = 1.000 s: 0.61 vs bound 0.6")
+    assert _tighten(opt, ver, planner.model) and opt.midpoints == "all"
+    assert opt.angle_margin == OcpOptions().angle_margin
+    assert _tighten(opt, ver, planner.model) and opt.angle_margin > OcpOptions().angle_margin
+    # a rate limit is imposed at the midpoints already: its margin is tightened at once
+    opt = OcpOptions()
+    assert _tighten(opt, _verification("velocity (2B) at t = 1.000 s: 0.2504 vs bound 0.25"), planner.model)
+    assert opt.midpoints == "rates" and opt.rate_safety < OcpOptions().rate_safety
+    assert replace(opt).midpoints == "rates"

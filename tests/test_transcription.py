@@ -105,3 +105,44 @@ def test_a_joint_limit_failed_between_knots_brings_in_every_midpoint_row(planner
     assert _tighten(opt, _verification("velocity (2B) at t = 1.000 s: 0.2504 vs bound 0.25"), planner.model)
     assert opt.midpoints == "rates" and opt.rate_safety < OcpOptions().rate_safety
     assert replace(opt).midpoints == "rates"
+
+
+def test_fatrop_form_has_the_planner_derivatives_in_stage_blocks(planner, plan):
+    """The stage-wise form for fatrop: CasADi's derivatives of it are the planner's (its
+    Jacobian, permuted, and the Gauss-Newton Hessian: the custom Jacobian declares no
+    curvature), and they fit fatrop's blocks (gap rows on ``x_k, u_k`` and the identity on
+    ``x_k+1``, path rows on ``x_k, u_k``, Hessian block diagonal by stage)."""
+    from planner.optimization.fatrop_form import fatrop_form
+    import casadi as ca
+
+    problem = _problem(planner, plan, "rates")
+    s = problem.structure
+    form = fatrop_form(s)
+    assert sum(form.nx) + sum(form.nu) == form.n_w and sum(form.nx[1:]) + sum(form.ng) == s.n_g
+    x, p = form.nlp["x"], form.nlp["p"]
+    lam = ca.MX.sym("lam", s.n_g)
+    jac = ca.Function("j", [x, p], [ca.jacobian(form.nlp["g"], x)])
+    hess = ca.Function("h", [x, p, lam], [ca.hessian(form.nlp["f"] + ca.dot(lam, form.nlp["g"]), x)[0]])
+    rng = np.random.default_rng(5)
+    w = problem.x0 + 1e-3 * rng.standard_normal(len(problem.x0))
+    w[-1] = 0.0
+    j_form = jac(w[:-1], problem.p).sparse()
+    j_planner = s.jacobian_function()(w, problem.p)[1].sparse()[form.perm][:, :-1]
+    assert abs(j_form - j_planner).max() == 0.0
+    h_form = hess(w[:-1], problem.p, rng.standard_normal(s.n_g)).sparse()
+    gn = s.gauss_newton_hessian()(w, problem.p, 1.0, np.zeros(s.n_g)).sparse()[:-1, :-1]
+    h_gn = gn + gn.T - np.diag(gn.diagonal())
+    assert abs(h_form - h_gn).max() < 1e-12
+    # blocks: stage k's variables start at k * STAGE
+    from planner.optimization.transcription import STAGE
+
+    stage_of_col = np.minimum(np.arange(form.n_w) // STAGE, form.N)
+    rows, cols = j_form.nonzero()
+    row_start = np.cumsum([0] + [(form.nx[k + 1] if k < form.N else 0) + form.ng[k] for k in range(form.N + 1)])
+    stage_of_row = np.searchsorted(row_start, rows, side="right") - 1
+    is_gap = rows - row_start[stage_of_row] < np.array([form.nx[k + 1] if k < form.N else 0 for k in stage_of_row])
+    own = stage_of_col[cols] == stage_of_row
+    nxt = (stage_of_col[cols] == stage_of_row + 1) & is_gap
+    assert np.all(own | nxt)
+    hr, hc = np.nonzero(h_form.toarray())
+    assert np.all(stage_of_col[hr] == stage_of_col[hc])

@@ -13,6 +13,7 @@ as well (what the tests use).
   guess;
 - baselines: the 7.3.2 hip-compensation search and the 7.4.5 fold-line grid search against
   the OCP on the same problems, wall time and FRI metric;
+- fatrop on the first cases (the same NLP in its stage-wise form);
 - one-time compile times of the per-point libraries, from the records the disk cache keeps.
 """
 
@@ -76,9 +77,10 @@ def _row(tag: str, label: str, role: str, res, total: float, reused: bool = Fals
             f"{solve} | {total:.2f} | {s.objective:.4g} | {'yes' if res.verification.ok else 'NO'} |")
 
 
-def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES) -> list[str]:
+def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES, solver: str = "ipopt") -> list[str]:
     """One table row per case; a fresh planner (no previous solutions) for every cold case."""
-    tag = ("C" if compiled else "VM") + ("" if guess == "ruckig" else f", {guess} guess")
+    tag = (("C" if compiled else "VM") + ("" if guess == "ruckig" else f", {guess} guess")
+           + ("" if solver == "ipopt" else f", {solver}"))
     rows = []
     planner = None
     last = last_result = None
@@ -90,7 +92,7 @@ def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES) -> list
             kw = dict(kw, start=Stance(goal.hip, goal.foot1, goal.foot2))
         t0 = time.perf_counter()
         try:
-            res = planner.plan(kind, **kw)
+            res = planner.plan(kind, solver=solver, **kw)
         except Exception as exc:  # report, keep measuring the others
             rows.append(f"| {tag} | {label} | {role} | - | - | - | - | - | {time.perf_counter() - t0:.1f} | - | failed: {exc} |")
             continue
@@ -146,6 +148,7 @@ def main() -> None:
     rows = step_rows(model, True)
     cold = [c for c in CASES if c[3] == "cold" and c[1] != "turn"]
     rows += step_rows(model, True, guess="default", cases=cold)
+    rows += step_rows(model, True, cases=CASES[:5], solver="fatrop")
     if args.vm:
         rows += step_rows(model, False, cases=CASES[:4])
     base = baseline_rows(model, True)
@@ -158,11 +161,11 @@ def main() -> None:
         "",
         f"Machine: {machine()}; load average at the end {load_avg:.1f}.",
         "Command: `python benchmarks/bench_optimizer.py [--vm] --write docs/benchmarks.md`.",
-        "Ipopt (MUMPS), Gauss-Newton Hessian, full 27-body dynamics at every knot, one NLP per grid "
+        "Ipopt (MUMPS) unless marked fatrop, Gauss-Newton Hessian, full 27-body dynamics at every knot, one NLP per grid "
         f"size; compiled per-point functions loaded from the disk cache in {setup_c:.1f} s"
         + (f"; their one-time compilation: {compile_notes}" if compile_notes else
            " (compiled before the cache kept compile times: the dynamics Jacobian took 10-20 min at -O1)")
-        + ". fatrop is refused for this OCP (docs/optimization.md).",
+        + ". fatrop rows: the same NLP in fatrop's stage-wise form (docs/optimization.md).",
         "",
         "A cold solve starts from the initial guess (Ruckig unless marked), on a planner without "
         "previous solutions; the first rows of a grid size include building its NLP in \"plan total\" "

@@ -154,16 +154,31 @@ def test_turn_honours_the_lead_foot(planner):
     assert np.allclose(led.goal.foot2[0], default.goal.foot2[0])
 
 
-def test_fatrop_is_refused_at_once_naming_the_field(planner):
-    """fatrop cannot take this OCP (see solve.check_solver): the request is refused before
-    anything is built, as an invalid request naming options.solver."""
+def test_fatrop_solves_the_shift_like_ipopt(planner, shift):
+    """fatrop on the stage-wise form of the same NLP: it converges, its solution keeps every
+    row of the planner's NLP and passes the dense check, and it reaches Ipopt's objective."""
+    res = StepPlanner(planner.model).plan("shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))},
+                                          duration=1.5, solver="fatrop")
+    assert res.solver.name == "fatrop" and res.solver.success and res.solver.status == "Solve_Succeeded"
+    assert res.solver.max_violation < 1e-6
+    assert res.verification.ok
+    assert abs(res.solver.objective - shift.solver.objective) < 1e-2 * shift.solver.objective
+    print(f"shift: fatrop {res.solver.iterations} it., objective {res.solver.objective:.5f}; "
+          f"ipopt {shift.solver.iterations} it., {shift.solver.objective:.5f}")
+
+
+def test_fatrop_with_the_fri_range_objective_is_refused_at_once(planner):
+    """fatrop serves the track objective only (see solve.check_solver): a request for the FRI
+    range is refused before anything is built, as an invalid request naming options.solver."""
     from planner.optimization.solve import SolverUnavailable
 
     built = len(planner.structures)
     with pytest.raises(SolverUnavailable) as err:
-        planner.plan("straight", length=0.43, solver="fatrop")
+        planner.plan("straight", length=0.43, solver="fatrop", options=OcpOptions(objective="fri_range"))
     assert len(planner.structures) == built
     assert err.value.code == "invalid_request" and err.value.details["field"] == "options.solver"
+    with pytest.raises(SolverUnavailable, match="unknown solver"):
+        planner.plan("straight", length=0.43, solver="snopt")
 
 
 def test_the_next_step_of_a_walk_starts_from_the_last_one_moved(planner, straight):

@@ -18,12 +18,8 @@ orders its variables that way (``x_k`` = the 54 platform coordinates and derivat
   as for Ipopt). Without this fatrop would take CasADi's exact Hessian of the 27-body
   dynamics at every knot (minutes of expansion).
 
-Status (docs/optimization.md, "fatrop"): this form is checked (its Jacobian and Hessian are
-the planner's, its sparsity fits fatrop's stage blocks: tests/test_transcription.py), but
-fatrop 1.1.8 stops at its first iterate on it (primal infeasibility reported as infinite,
-also with CasADi's own exact derivatives), so the planner does not offer fatrop yet. A
-standing foot is fixed twice over, by its states at every knot and its jerk, which Ipopt
-absorbs (fixed variables become parameters) and a Riccati recursion may not.
+A standing foot's gap rows, free in the planner's NLP (its states are fixed by bounds at
+every knot), are equalities here and define its states (:meth:`FatropForm.bounds`).
 """
 
 from __future__ import annotations
@@ -66,9 +62,22 @@ class FatropForm:
     ng: list[int]
 
     def bounds(self, problem: StepProblem) -> dict[str, np.ndarray]:
-        """``lbx, ubx, lbg, ubg`` of a problem in this form."""
-        return {"lbx": problem.lbx[: self.n_w], "ubx": problem.ubx[: self.n_w],
-                "lbg": problem.lbg[self.perm], "ubg": problem.ubg[self.perm]}
+        """``lbx, ubx, lbg, ubg`` of a problem in this form.
+
+        The planner leaves the gap rows of a standing foot free (its states are fixed by
+        bounds at both knots, its jerk at zero: Ipopt takes fixed variables as parameters,
+        and the rows would repeat the bounds). fatrop takes every gap row as an equality
+        that defines the next state, so here those rows are equalities and the states they
+        define are free instead: the same feasible set (the constant-jerk gap is exact)."""
+        s = problem.structure
+        lbx, ubx = problem.lbx[: self.n_w].copy(), problem.ubx[: self.n_w].copy()
+        lbg, ubg = problem.lbg.copy(), problem.ubg.copy()
+        gap = np.flatnonzero(s.row_group == "gap")
+        free = gap[np.isinf(lbg[gap]) & np.isinf(ubg[gap])]
+        lbg[free] = ubg[free] = 0.0
+        defined = (s.row_point[free] + 1) * STAGE + s.row_sub[free]
+        lbx[defined], ubx[defined] = -np.inf, np.inf
+        return {"lbx": lbx, "ubx": ubx, "lbg": lbg[self.perm], "ubg": ubg[self.perm]}
 
 
 def _stage_rows(s: OcpStructure) -> tuple[np.ndarray, list[int]]:
@@ -101,7 +110,20 @@ def fatrop_form(s: OcpStructure) -> FatropForm:
     rows = perm.tolist()
     g_inner = ca.Function("centaurob_fatrop_g", [w, p], [s.nlp["g"][rows]])
     jac_inner = ca.Function("centaurob_fatrop_jac", [w, p], [s.jacobian[rows, :n_w]])
-    f_inner = ca.Function("centaurob_fatrop_f", [w, p], [s.nlp["f"]])
+    # the cost r^T r with linear residuals r: gradient 2 J_r^T r, Hessian 2 J_r^T J_r (exact)
+    res = s.residuals
+    jr = ca.jacobian(res, w)[:, :n_w]
+    res_fn = ca.Function("centaurob_fatrop_res", [w, p], [res, jr])
+    r_val, jr_val = res_fn(full, p)
+    f_out = ca.MX.sym("f")
+    grad_x, grad_p = ca.MX.sym("gx", 1, n_w), ca.MX.sym("gp", 1, n_p)
+    hess = 2 * (jr_val.T @ jr_val)
+    f_jac_jac = ca.Function("jac_jac_f", [wf, p, f_out, grad_x, grad_p],
+                            [hess, ca.MX(n_w, n_p), ca.MX(n_w, 1), ca.MX(n_p, n_w), ca.MX(n_p, n_p), ca.MX(n_p, 1)],
+                            _JACOBIAN_ONLY)
+    f_jac = ca.Function("jac_f", [wf, p, f_out], [2 * (r_val.T @ jr_val), ca.MX(1, n_p)],
+                        dict(_JACOBIAN_ONLY, custom_jacobian=f_jac_jac))
+    f_fn = ca.Function("f", [wf, p], [ca.sumsqr(r_val)], dict(_JACOBIAN_ONLY, custom_jacobian=f_jac))
     g_out = ca.MX.sym("g", m)
     jac_sp = jac_inner.sparsity_out(0)
     jac_x, jac_p = ca.MX.sym("jx", jac_sp), ca.MX.sym("jp", m, n_p)
@@ -111,7 +133,7 @@ def fatrop_form(s: OcpStructure) -> FatropForm:
     jac = ca.Function("jac_g", [wf, p, g_out], [jac_inner(full, p), ca.MX(m, n_p)],
                       dict(_JACOBIAN_ONLY, custom_jacobian=jac_jac))
     g = ca.Function("g", [wf, p], [g_inner(full, p)], dict(_JACOBIAN_ONLY, custom_jacobian=jac))
-    nlp = {"x": wf, "p": p, "f": f_inner(full, p), "g": g(wf, p)}
+    nlp = {"x": wf, "p": p, "f": f_fn(wf, p), "g": g(wf, p)}
     nx = [NX] * (n + 1)
     nu = [STAGE - NX] * n + [NK - NX]
     form = FatropForm(nlp=nlp, perm=perm, n_w=n_w, N=n, nx=nx, nu=nu, ng=ng)

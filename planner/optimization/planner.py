@@ -297,9 +297,9 @@ class StepPlanner:
         Infeasible
             No plan meets the limits (details: limit, limb/platform, time).
         planner.optimization.solve.SolverUnavailable
-            ``solver`` cannot solve this OCP (fatrop).
+            ``solver`` cannot solve this OCP (fatrop with the ``fri_range`` objective).
         """
-        check_solver(solver)  # at once, before anything is built
+        check_solver(solver, (options or self.options).objective)  # at once, before anything is built
         start = start or nominal_stance(self.kin)
         plan = phases_for(self.model, kind, start, length=length, angle=angle, target=target,
                           duration=duration, hip_height=hip_height, lead_foot=lead_foot,

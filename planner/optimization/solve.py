@@ -1,4 +1,10 @@
-"""Solving a transcribed step: Ipopt, warm starts, a time limit (fatrop: see :func:`check_solver`)."""
+"""Solving a transcribed step: Ipopt (default) or fatrop, warm starts, a time limit.
+
+fatrop solves the same NLP in its stage-wise form (:mod:`planner.optimization.fatrop_form`)
+with the same derivatives (the assembled constraint Jacobian, the Gauss-Newton Hessian); its
+result is mapped back to the planner's variables and rows, so everything after the solve
+(the violation check, the dense check, warm starts) is the same for both.
+"""
 
 from __future__ import annotations
 
@@ -10,12 +16,16 @@ import casadi as ca
 import numpy as np
 
 from planner.errors import PlannerError
+from planner.optimization.fatrop_form import fatrop_form
 from planner.optimization.transcription import StepProblem
 
 __all__ = ["SolverResult", "SolverUnavailable", "solve", "SOLVERS"]
 
 #: solvers a request may name (CONTRACT), and those this OCP can use
 SOLVERS = ("ipopt", "fatrop")
+
+#: fatrop's return codes in Ipopt's words (the planner reads Ipopt's statuses)
+_FATROP_STATUS = {"0": "Solve_Succeeded"}
 
 
 class SolverUnavailable(PlannerError):
@@ -25,24 +35,22 @@ class SolverUnavailable(PlannerError):
     code = "invalid_request"
 
 
-def check_solver(name: str) -> None:
-    """Raise :class:`SolverUnavailable` unless ``name`` can solve the step OCP.
+def check_solver(name: str, objective: str = "track") -> None:
+    """Raise :class:`SolverUnavailable` unless ``name`` can solve a step OCP with ``objective``.
 
-    fatrop cannot: CasADi's interface detects its stage structure from the NLP itself, so it
-    needs the variables laid out stage by stage (this NLP groups them by kind) and takes
-    neither the assembled constraint Jacobian nor the Gauss-Newton Hessian, which would leave it
-    the exact Hessian of the 27-body dynamics expanded over every knot. Measured: its structure
-    detection rejects the NLP after about 70 s and 3 GB of expansion, so the request is refused
-    at once instead.
+    fatrop serves the ``track`` objective only: the ``fri_range`` objective's min-max
+    variable couples every stage, which fatrop's stage-wise structure cannot hold.
     """
     if name == "ipopt":
         return
     if name == "fatrop":
-        raise SolverUnavailable(
-            "options.solver: 'fatrop' cannot solve the step OCP here (CasADi's fatrop interface "
-            "needs the variables stage by stage and takes neither the planner's constraint "
-            "Jacobian nor its Gauss-Newton Hessian); use 'ipopt'", field="options.solver", value=name)
-    raise SolverUnavailable(f"options.solver: unknown solver '{name}' (ipopt)", field="options.solver", value=name)
+        if objective != "track":
+            raise SolverUnavailable(
+                f"options.solver: 'fatrop' solves the 'track' objective only (this step asks for "
+                f"'{objective}', whose FRI-range variable couples every stage); use 'ipopt'",
+                field="options.solver", value=name)
+        return
+    raise SolverUnavailable(f"options.solver: unknown solver '{name}' (ipopt, fatrop)", field="options.solver", value=name)
 
 
 @dataclass
@@ -106,6 +114,13 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
         if hessian == "gauss-newton":
             opts["hess_lag"] = structure.gauss_newton_hessian()
         solver = ca.nlpsol("step", "ipopt", structure.nlp, opts)
+    elif name == "fatrop":
+        form = fatrop_form(structure)
+        # (CasADi's fatrop interface passes no initial multipliers: primal warm starts only)
+        fatrop = {"print_level": 0, "max_iter": max_iter, "tol": 1e-4}
+        solver = ca.nlpsol("step_fatrop", "fatrop", form.nlp, {
+            "structure_detection": "manual", "N": form.N, "nx": form.nx, "nu": form.nu, "ng": form.ng,
+            "fatrop": fatrop, "print_time": False, "record_time": True})
     else:
         raise ValueError(f"unknown solver '{name}' (ipopt, fatrop)")
     if len(cache) >= 6:
@@ -129,11 +144,13 @@ def solve(
     problem
         The transcribed step.
     solver
-        ``ipopt`` (``fatrop`` raises :class:`SolverUnavailable`, see :func:`check_solver`).
+        ``ipopt`` or ``fatrop`` (``track`` objective only, see :func:`check_solver`).
     warm_start
-        A previous result of a problem of the same shape (primal and dual start).
+        A previous result of a problem of the same shape (primal and, for Ipopt, dual start).
     time_limit_s
-        Wall-time limit of the solver [s].
+        Wall-time limit of the solver [s]. fatrop (through CasADi) cannot be interrupted: a
+        fatrop solve that took longer without converging is reported as
+        ``Maximum_WallTime_Exceeded``.
     max_iter
         Iteration limit.
     hessian
@@ -145,31 +162,46 @@ def solve(
     SolverResult
         Also when the solver fails; ``success`` says whether it converged.
     """
-    check_solver(solver)
+    check_solver(solver, problem.options.objective)
     warm = warm_start is not None and len(warm_start.w) == len(problem.x0)
     s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian)
     x0 = np.clip(warm_start.w, problem.lbx, problem.ubx) if warm else problem.x0
-    args = dict(x0=x0, p=problem.p, lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg, ubg=problem.ubg)
-    if warm and solver == "ipopt":
-        args["lam_g0"] = warm_start.lam_g
+    if solver == "fatrop":
+        form = fatrop_form(problem.structure)
+        bounds = form.bounds(problem)
+        args = dict(x0=np.clip(x0[: form.n_w], bounds["lbx"], bounds["ubx"]), p=problem.p, **bounds)
+    else:
+        args = dict(x0=x0, p=problem.p, lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg, ubg=problem.ubg)
+        if warm:
+            args["lam_g0"] = warm_start.lam_g
     t0 = time.perf_counter()
     out = s(**args)
     wall = time.perf_counter() - t0
     st = s.stats()
     w = np.asarray(out["x"]).ravel()
     gv = np.asarray(out["g"]).ravel()
+    lam_g = np.asarray(out["lam_g"]).ravel()
+    status = str(st.get("return_status", ""))
+    if solver == "fatrop":  # back to the planner's variables (r = 0) and rows
+        w = np.concatenate([w, [0.0]])
+        g_rows, lam_rows = np.empty_like(gv), np.empty_like(lam_g)
+        g_rows[form.perm], lam_rows[form.perm] = gv, lam_g
+        gv, lam_g = g_rows, lam_rows
+        status = _FATROP_STATUS.get(status, f"fatrop_return_{status}")
+        if time_limit_s is not None and wall > time_limit_s and status != "Solve_Succeeded":
+            status = "Maximum_WallTime_Exceeded"
     viol = np.maximum(problem.lbg - gv, gv - problem.ubg)
     viol = np.maximum(viol, 0.0)
     worst = int(np.argmax(viol)) if viol.size else 0
     return SolverResult(
         name=solver,
-        status=str(st.get("return_status", "")),
+        status=status,
         success=bool(st.get("success", False)),
         iterations=int(st.get("iter_count", -1)),
         solve_time_s=wall,
         objective=float(out["f"]),
         w=w,
-        lam_g=np.asarray(out["lam_g"]).ravel(),
+        lam_g=lam_g,
         max_violation=float(viol.max()) if viol.size else 0.0,
         worst=problem.row_label(worst) if viol.size else "",
         g=gv,

@@ -116,8 +116,10 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
         solver = ca.nlpsol("step", "ipopt", structure.nlp, opts)
     elif name == "fatrop":
         form = fatrop_form(structure)
-        # (CasADi's fatrop interface passes no initial multipliers: primal warm starts only)
-        fatrop = {"print_level": 0, "max_iter": max_iter, "tol": 1e-4}
+        # CasADi's fatrop interface passes no initial multipliers (primal warm starts only);
+        # a small initial barrier parameter: straight 0.3 m cold 45 -> 39 iterations, from the
+        # previous solution of a 5 cm shorter step 84 -> 38
+        fatrop = {"print_level": 0, "max_iter": max_iter, "tol": 1e-4, "mu_init": 1e-3}
         solver = ca.nlpsol("step_fatrop", "fatrop", form.nlp, {
             "structure_detection": "manual", "N": form.N, "nx": form.nx, "nu": form.nu, "ng": form.ng,
             "fatrop": fatrop, "print_time": False, "record_time": True})

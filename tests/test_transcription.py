@@ -81,7 +81,7 @@ def test_midpoints_carry_the_asked_rows(planner, plan):
 
 def test_unknown_midpoints_option_is_named():
     with pytest.raises(ValueError, match="OcpOptions.midpoints"):
-        midpoint_rows("some", 10, 8)
+        midpoint_rows("some", ["length", "velocity"])
 
 
 def _verification(*violations: str) -> Verification:

@@ -83,7 +83,7 @@ class OcpOptions:
         ``rates`` (default: the actuator velocities and accelerations, which peak between
         the knots), ``velocity``, ``motion`` (all but the joint-angle limits), ``all`` or
         ``none``. Every midpoint row costs: with ``all`` a straight step's NLP has 10.9k rows
-        and an Ipopt iteration takes about twice as long as with ``rates`` (8.2k rows). The
+        and an Ipopt iteration takes about 1.7 times as long as with ``rates`` (8.2k rows). The
         dense check guards the rest; when it finds a limit violated that only the knots
         imposed, the planner re-solves with ``all``.
     rate_safety
@@ -169,28 +169,22 @@ def _gap(x, j, h):
                       cdd + hh * j)
 
 
-#: what ``OcpOptions.midpoints`` may ask for at the interval midpoints
-MIDPOINT_ROWS = ("all", "motion", "rates", "velocity", "none")
+#: what ``OcpOptions.midpoints`` may ask for at the interval midpoints: which row groups
+_MIDPOINT_GROUPS = {"all": lambda g: True, "motion": lambda g: g != "joint_limits",
+                    "rates": lambda g: g in ("velocity", "acceleration"), "velocity": lambda g: g == "velocity",
+                    "none": lambda g: False}
+MIDPOINT_ROWS = tuple(_MIDPOINT_GROUPS)
 
 
-def midpoint_rows(midpoints: str, n_limits: int, n_corners: int) -> list[int]:
-    """Rows of the per-point kinematics (:meth:`KnotFunctions.point_functions`) imposed at the
-    interval midpoints: ``all`` of them; the ``motion`` rows (all but the joint-angle
-    limits: actuator lengths, rates and accelerations, sole heights, the feet apart, hip
-    acceleration); the actuator ``rates`` (velocities and accelerations) or ``velocity``
-    only; or ``none``."""
-    if midpoints not in MIDPOINT_ROWS:
+def midpoint_rows(midpoints: str, kin_names: list[str]) -> list[int]:
+    """Rows of the per-point kinematics (:meth:`KnotFunctions.point_functions`, row groups
+    ``kin_names``) imposed at the interval midpoints: ``all`` of them; the ``motion`` rows
+    (all but the joint-angle limits: actuator lengths, rates and accelerations, sole heights,
+    the feet apart, hip acceleration); the actuator ``rates`` (velocities and accelerations)
+    or ``velocity`` only; or ``none``."""
+    if midpoints not in _MIDPOINT_GROUPS:
         raise ValueError(f"OcpOptions.midpoints: '{midpoints}' ({', '.join(MIDPOINT_ROWS)})")
-    total = 36 + n_limits + n_corners + 2
-    if midpoints == "all":
-        return list(range(total))
-    if midpoints == "motion":
-        return list(range(36)) + list(range(36 + n_limits, total))
-    if midpoints == "rates":
-        return list(range(12, 36))
-    if midpoints == "velocity":
-        return list(range(12, 24))
-    return []
+    return [i for i, g in enumerate(kin_names) if _MIDPOINT_GROUPS[midpoints](g)]
 
 
 def _join(x, tau, wrench, sep, jerk, r) -> np.ndarray:
@@ -351,7 +345,7 @@ class OcpStructure:
         kin = pf["kinematics"]
         add(kin.map(n + 1)(X), kin_names, knots_idx, chain(pf["kinematics_jac"], [], X))
         #: rows of the per-point kinematics imposed at the midpoints
-        self.mid_rows = midpoint_rows(midpoints, self.n_limits, self.n_corners)
+        self.mid_rows = midpoint_rows(midpoints, kin_names)
         if self.mid_rows:
             mid = _gap(X[:, :n], JJ, h / 2)
             add(kin.map(n)(mid)[self.mid_rows, :], [kin_names[i] for i in self.mid_rows], n + 1 + np.arange(n),

@@ -181,6 +181,23 @@ def test_fatrop_with_the_fri_range_objective_is_refused_at_once(planner):
         planner.plan("straight", length=0.43, solver="snopt")
 
 
+def test_the_same_request_again_is_answered_from_its_checked_solution(planner):
+    """An unchanged re-plan returns the solution and the dense check it already has (no solve,
+    no second check); at another output rate the same solution is sampled and checked anew."""
+    fresh = StepPlanner(planner.model)
+    request = dict(target={"hip": (np.array([0.06, 0.02, 1.04]), np.zeros(3))}, duration=1.5)
+    first = fresh.plan("shift", **request)
+    again = fresh.plan("shift", **request)
+    assert again.solver is first.solver and again.verification is first.verification
+    assert again.verification.ok
+    other = fresh.plan("shift", rate_hz=100.0, **request)
+    assert other.solver is first.solver and other.verification is not first.verification
+    assert other.verification.ok
+    assert len(other.trajectory.t) < 0.6 * len(first.trajectory.t)
+    moved = fresh.plan("shift", target={"hip": (np.array([0.07, 0.02, 1.04]), np.zeros(3))}, duration=1.5)
+    assert moved.solver is not first.solver and moved.verification.ok
+
+
 def test_the_next_step_of_a_walk_starts_from_the_last_one_moved(planner, straight):
     """The same step again from where the last one ended is the last problem moved: it starts
     from the last solution moved along, multipliers included, and converges at once to it."""

@@ -170,6 +170,9 @@ class StepPlanner:
         self._warm: dict[tuple, SolverResult] = {}
         self._refined: dict[tuple, OcpOptions] = {}
         self._warm_problem: dict[tuple, StepProblem] = {}
+        #: the dense check of the last solution of each size: (rate [Hz], FRI margin [m],
+        #: samples, verification), reused when the same problem is asked again
+        self._checked: dict[tuple, tuple] = {}
         #: NLP structures by size, shared by every step of that size
         self.structures: dict = self.knots.structures
         self.turn_segment_max = self._turn_segment_limit()
@@ -316,8 +319,10 @@ class StepPlanner:
                 warm = self._warm.get(key)
             if warm is not None and len(warm.w) != len(problem.x0):
                 warm = None  # (a stretched plan has another grid)
+            checked = None
             if warm is not None and _same(problem, self._warm_problem.get(key)) and solver == warm.name:
-                result = warm  # the same problem again: its solution
+                result = warm  # the same problem again: its solution (and its dense check)
+                checked = self._checked.get(key)
             else:
                 dual = None
                 if warm is not None:
@@ -343,10 +348,14 @@ class StepPlanner:
                 break  # a tightened re-solve failed: the last plan's dense check is the answer
             self._warm[key] = result
             self._warm_problem[key] = problem
-            traj = sample(problem, result.w, rate_hz)
             # between the knots the FRI may use up to half of the OCP's margin
             fri_margin = self.model.limits.fri_margin if opt.fri_margin is None else opt.fri_margin
-            ver = verify(self.kin, self.idm, traj, fri_margin=0.5 * fri_margin)
+            if checked is not None and checked[:2] == (rate_hz, fri_margin) and checked[3].ok:
+                traj, ver = checked[2:]  # the same samples of the same solution, checked before
+            else:
+                traj = sample(problem, result.w, rate_hz)
+                ver = verify(self.kin, self.idm, traj, fri_margin=0.5 * fri_margin)
+                self._checked[key] = (rate_hz, fri_margin, traj, ver)
             if ver.ok or attempt == _REFINEMENTS or not _tighten(opt, ver, self.model):
                 break
             if duration is None and {v.split(" (")[0] for v in ver.violations} & _RATE_LIMITS:

@@ -103,7 +103,12 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
             ipopt["hessian_approximation"] = "limited-memory"
         if time_limit_s is not None:
             ipopt["max_wall_time"] = float(time_limit_s)
-        if warm:
+        if not warm:
+            # LOQO's barrier rule needs no extra back-solves: from the initial guess, 10-30 %
+            # faster on most step kinds (straight 0.3 m 1.33 -> 1.19 s, turn 90 deg 15.4 ->
+            # 11.7 s); from a previous solution it takes 2-4x the iterations of the default
+            ipopt["mu_oracle"] = "loqo"
+        else:
             ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-4,
                           "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6})
         # the constraint Jacobian comes from the per-point Jacobians (compiled functions have

@@ -115,6 +115,12 @@ def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
     return changed
 
 
+def _feasible(result: SolverResult) -> bool:
+    """A converged solve, or one stopped at its iteration or time limit at a point inside every
+    constraint (suboptimal; the dense check is the arbiter)."""
+    return result.max_violation <= 1e-6 and (result.success or result.status in _FEASIBLE_STOPS)
+
+
 def _same(a: StepProblem, b: StepProblem | None) -> bool:
     """Whether two problems of one structure have the same numbers."""
     return b is not None and all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("p", "lbx", "ubx", "lbg", "ubg"))
@@ -200,18 +206,17 @@ class StepPlanner:
         self.options.turn_limits = best[1]
         return float(min(lim, max(np.radians(5.0), best[0] - np.radians(1.0))))
 
-    def _previous_solution(self, problem: StepProblem, warm: SolverResult, key: tuple) -> tuple[np.ndarray, bool]:
+    def _previous_solution(self, problem: StepProblem, warm: SolverResult, key: tuple) -> np.ndarray:
         """The previous solution of this kind and size as a start for ``problem``: moved by
-        the horizontal offset between the two steps' start hips when their yaws agree; and
-        whether ``problem`` is that previous problem moved (bounds, grid and parameters)."""
+        the horizontal offset between the two steps' start hips when their yaws agree."""
         before = self._warm_problem.get(key)
         if before is None:
-            return warm.w, False
+            return warm.w
         (p0, r0), (p1, r1) = before.plan.start.hip, problem.plan.start.hip
         delta = np.asarray(p1[:2], float) - np.asarray(p0[:2], float)
         if abs(float(r1[2]) - float(r0[2])) > 1e-9 or not np.any(np.abs(delta) > 1e-9):
-            return warm.w, False
-        return before.moved(warm.w, delta), problem.options == before.options and before.is_moved(problem, delta)
+            return warm.w
+        return before.moved(warm.w, delta)
 
     def _initial_guess(self, problem: StepProblem, opt: OcpOptions) -> np.ndarray:
         """The solver's start for a problem without a previous solution: the Ruckig guess when
@@ -324,25 +329,25 @@ class StepPlanner:
                 result = warm  # the same problem again: its solution (and its dense check)
                 checked = self._checked.get(key)
             else:
-                dual = None
+                # starts, best first: the previous solution moved to where this step starts (the
+                # next step of a walk) with its multipliers (a 5 cm longer straight step 16 -> 10
+                # iterations, 5 cm shorter 13 -> 9, 10 cm longer 18 -> 15 than from the solution
+                # alone); the same without them (a changed duration can leave the multipliers
+                # far off: a 1.5 s shift shortened to 1.46 s reached its iteration cap from
+                # them); the initial guess; each only when the one before it failed
+                starts: list[tuple[np.ndarray | None, SolverResult | None]] = [(None, None)]
                 if warm is not None:
-                    # interior-point warm starts barely help a changed problem (measured: more
-                    # iterations than a cold start); the previous solution is the initial guess,
-                    # moved to where this step starts (the next step of a walk); the same step
-                    # moved also takes its multipliers
-                    problem.x0, same = self._previous_solution(problem, warm, key)
-                    problem.x0 = np.clip(problem.x0, problem.lbx, problem.ubx)
-                    if same:
-                        dual = replace(warm, w=problem.x0)
-                else:
-                    problem.x0 = self._initial_guess(problem, opt)
-                result = solve(problem, solver=solver, warm_start=dual, time_limit_s=time_limit_s, max_iter=max_iter)
-                if warm is not None and not (result.success or result.status in _FEASIBLE_STOPS):
-                    problem.x0 = self._initial_guess(problem, opt)  # a poor guess: a fresh one
-                    result = solve(problem, solver=solver, time_limit_s=time_limit_s, max_iter=max_iter)
+                    moved = np.clip(self._previous_solution(problem, warm, key), problem.lbx, problem.ubx)
+                    starts = [(moved, replace(warm, w=moved)), (moved, None), (None, None)]
+                for x0, dual in starts:
+                    problem.x0 = self._initial_guess(problem, opt) if x0 is None else x0
+                    result = solve(problem, solver=solver, warm_start=dual, time_limit_s=time_limit_s,
+                                   max_iter=max_iter)
+                    if _feasible(result):
+                        break
             # a converged solve, or one stopped at its iteration/time limit at a feasible point
             # (suboptimal but within every constraint; the dense check below is the arbiter)
-            if result.max_violation > 1e-6 or not (result.success or result.status in _FEASIBLE_STOPS):
+            if not _feasible(result):
                 if ver is None:
                     raise self._solver_infeasible(kind, problem, result)
                 break  # a tightened re-solve failed: the last plan's dense check is the answer

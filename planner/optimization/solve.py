@@ -104,9 +104,10 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
         if time_limit_s is not None:
             ipopt["max_wall_time"] = float(time_limit_s)
         if not warm:
-            # LOQO's barrier rule needs no extra back-solves: from the initial guess, 10-30 %
+            # LOQO's barrier rule needs no extra back-solves: from an initial guess, 10-30 %
             # faster on most step kinds (straight 0.3 m 1.33 -> 1.19 s, turn 90 deg 15.4 ->
-            # 11.7 s); from a previous solution it takes 2-4x the iterations of the default
+            # 11.7 s); from a previous solution (without its multipliers) it took 2-4x the
+            # iterations of the default
             ipopt["mu_oracle"] = "loqo"
         else:
             ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-4,

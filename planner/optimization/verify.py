@@ -209,10 +209,17 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
                 loc = st.fri_from_wrench(w[:, i], sub.origin[:, i], sub.sole_height[:, i])
                 for r_, p_ in zip(rows, loc):
                     fri_local[r_][i] = p_.tolist()
+            # standing feet: one support polygon (the hull of both soles) per stance
+            hulls: dict[bytes, tuple[np.ndarray, list[int]]] = {}
             for r_ in rows:
-                hull = st.convex_hull(np.vstack([contacts.polygon[0][r_], contacts.polygon[1][r_]]))
-                polygons[r_] = hull
-                margin[r_] = st.polygon_margin(fri[r_][None], hull)[0]
+                corners = np.vstack([contacts.polygon[0][r_], contacts.polygon[1][r_]])
+                key = np.round(corners, 12).tobytes()
+                if key not in hulls:
+                    hulls[key] = (st.convex_hull(corners), [])
+                hulls[key][1].append(r_)
+                polygons[r_] = hulls[key][0]
+            for hull, members in hulls.values():
+                margin[members] = st.polygon_margin(fri[members], hull)
         else:
             stance = int(sup[-1])
             ss = idm.single_support(traj.pose[rows], *_zero_stance(traj, rows, stance), stance=stance)
@@ -221,9 +228,9 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
             fri[rows] = st.fri_from_wrench(ss.ground_wrench, o, contacts.sole_height[rows, stance - 1])
             poly = contacts.polygon[stance - 1][rows]
             margin[rows] = st.polygon_margin(fri[rows], poly)
-            for r_, p_ in zip(rows, fri[rows]):
+            for j, (r_, p_) in enumerate(zip(rows, fri[rows])):
                 fri_local[r_][stance - 1] = p_.tolist()
-                polygons[r_] = poly[list(rows).index(r_)]
+                polygons[r_] = poly[j]
             swing = 3 - stance
             sole_z = _sole_lowest(model, pos, rows, swing)
             for r_, z in zip(rows, sole_z):

@@ -127,34 +127,36 @@ def split_source(system: DoubleSupportSystem, contacts: FootContacts, gravity: f
     return _leg_solve(system, wrench)
 
 
-def _contact_rows(system: DoubleSupportSystem, contacts: FootContacts, k: int, mu: float,
+def _contact_rows(system: DoubleSupportSystem, contacts: FootContacts, mu: float,
                   fri_margin: float, fz_min: float) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Rows ``r`` with ``r . W_i >= lo`` for both feet at sample k, mapped onto tau:
-    returns (C, l, labels) with ``C tau >= l``."""
-    rows, lows, labels = [], [], []
+    """Rows ``r`` with ``r . W_i >= lo`` for both feet at every sample, mapped onto tau:
+    returns (C (N, m, 12), l (N, m), labels (m)) with ``C[k] tau >= l[k]``."""
+    n = len(system.b)
     mu_p = mu / np.sqrt(2.0)
+    mats, lows, labels = [], [], []
     for i in range(2):
-        b_i, c_i = system.B[k, i], system.c[k, i]
-        o = contacts.origin[k, i]
-        rz = o[2] - contacts.sole_height[k, i]
-        cond: list[tuple[np.ndarray, float, str]] = []
-        cond.append((np.array([0, 0, 1.0, 0, 0, 0]), fz_min, f"foot{i + 1} vertical load >= {fz_min:g} N"))
-        for sgn in (1.0, -1.0):
-            cond.append((np.array([-sgn, 0, mu_p, 0, 0, 0]), 0.0, f"foot{i + 1} friction pyramid (x)"))
-            cond.append((np.array([0, -sgn, mu_p, 0, 0, 0]), 0.0, f"foot{i + 1} friction pyramid (y)"))
-        poly = contacts.polygon[i][k]
-        edges = np.roll(poly, -1, axis=0) - poly
-        inward = np.stack([-edges[:, 1], edges[:, 0]], 1) / np.linalg.norm(edges, axis=1)[:, None]
-        for m, v in zip(inward, poly):
-            r = np.array([-m[0] * rz, -m[1] * rz, m[0] * o[0] + m[1] * o[1] - (m @ v + fri_margin),
-                          m[1], -m[0], 0.0])
-            cond.append((r, 0.0, f"foot{i + 1} local FRI inside its sole by {fri_margin:g} m"))
-        for r, lo, label in cond:
-            # r . (c - B tau) >= lo  <=>  (-r B) tau >= lo - r . c
-            rows.append(-r @ b_i)
-            lows.append(lo - r @ c_i)
-            labels.append(label)
-    return np.array(rows), np.array(lows), labels
+        o = contacts.origin[:, i]
+        rz = o[:, 2] - contacts.sole_height[:, i]
+        # vertical load, then the friction pyramid (x, y) for each sign
+        fixed = np.array([[0, 0, 1.0, 0, 0, 0], [-1.0, 0, mu_p, 0, 0, 0], [0, -1.0, mu_p, 0, 0, 0],
+                          [1.0, 0, mu_p, 0, 0, 0], [0, 1.0, mu_p, 0, 0, 0]])
+        poly = contacts.polygon[i]
+        edges = np.roll(poly, -1, axis=1) - poly
+        inward = np.stack([-edges[..., 1], edges[..., 0]], -1) / np.linalg.norm(edges, axis=-1)[..., None]
+        mx, my = inward[..., 0], inward[..., 1]
+        # the local FRI (moment over vertical force about the sole point under o) inside each
+        # edge by fri_margin, multiplied through by the vertical force
+        offset = mx * o[:, None, 0] + my * o[:, None, 1] - (np.einsum("nkj,nkj->nk", inward, poly) + fri_margin)
+        edge_rows = np.stack([-mx * rz[:, None], -my * rz[:, None], offset, my, -mx, np.zeros_like(mx)], -1)
+        r = np.concatenate([np.broadcast_to(fixed, (n, 5, 6)), edge_rows], axis=1)
+        lo = np.concatenate([np.tile([fz_min, 0.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, poly.shape[1]))], 1)
+        # r . (c - B tau) >= lo  <=>  (-r B) tau >= lo - r . c
+        mats.append(-np.einsum("nmj,nja->nma", r, system.B[:, i]))
+        lows.append(lo - np.einsum("nmj,nj->nm", r, system.c[:, i]))
+        labels += ([f"foot{i + 1} vertical load >= {fz_min:g} N"]
+                   + [f"foot{i + 1} friction pyramid (x)", f"foot{i + 1} friction pyramid (y)"] * 2
+                   + [f"foot{i + 1} local FRI inside its sole by {fri_margin:g} m"] * poly.shape[1])
+    return np.concatenate(mats, 1), np.concatenate(lows, 1), labels
 
 
 def split_qp(
@@ -198,12 +200,15 @@ def split_qp(
     g = np.zeros(12)
     out = np.empty((n, 12))
     qp = None
+    c_rows, lows, _ = _contact_rows(system, contacts, mu, margin, fz_min)
+    m = lows.shape[1]
+    c_rows = np.concatenate([c_rows, np.broadcast_to(np.eye(12), (n, 12, 12))], axis=1)
+    lows = np.concatenate([lows, np.full((n, 12), -fmax)], axis=1)
+    u_all = np.concatenate([np.full(m, 1e20), np.full(12, fmax)])
     for k in range(n):
-        c_rows, lows, labels = _contact_rows(system, contacts, k, mu, margin, fz_min)
         # proxsuite needs C-contiguous float arrays (strided views crash the binding)
-        c_all = np.ascontiguousarray(np.vstack([c_rows, np.eye(12)]))
-        l_all = np.concatenate([lows, -np.full(12, fmax)])
-        u_all = np.concatenate([np.full(len(lows), 1e20), np.full(12, fmax)])
+        c_all = np.ascontiguousarray(c_rows[k])
+        l_all = np.ascontiguousarray(lows[k])
         a_k = np.ascontiguousarray(system.A[k])
         b_k = np.ascontiguousarray(system.b[k])
         if qp is None:
@@ -233,7 +238,8 @@ def split_qp(
 def _diagnose(system, contacts, model, k, margin, fz_min) -> str:
     """Name the group of conditions whose removal makes sample k feasible."""
     fmax = model.actuator.force_max
-    c_rows, lows, labels = _contact_rows(system, contacts, k, model.limits.friction_mu, margin, fz_min)
+    c_rows, lows, labels = _contact_rows(system, contacts, model.limits.friction_mu, margin, fz_min)
+    c_rows, lows = c_rows[k], lows[k]
     groups = sorted(set(labels), key=labels.index)
     labels_all = labels + [f"|force| <= {fmax:g} N"] * 12
     c_all = np.vstack([c_rows, np.eye(12)])

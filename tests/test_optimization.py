@@ -198,6 +198,33 @@ def test_the_same_request_again_is_answered_from_its_checked_solution(planner):
     assert moved.solver is not first.solver and moved.verification.ok
 
 
+def test_a_knot_only_limit_failed_densely_re_solves_with_every_midpoint_row(planner, monkeypatch):
+    """When the dense check finds a limit violated that the OCP imposed at the knots only, the
+    planner re-solves with every kinematic row at the midpoints too (a structure with more
+    rows: the last solution is the start, its multipliers do not apply) and checks again."""
+    from dataclasses import replace
+
+    import planner.optimization.planner as planner_module
+
+    checks = []
+
+    def fails_once(*args, **kwargs):
+        ver = planner_module.verify.__wrapped__(*args, **kwargs)
+        if not checks:
+            ver = replace(ver, ok=False, violations=["cardan_sum (1A) at t = 0.500 s: 0.61 vs bound 0.6"],
+                          first=("cardan_sum", "1A", 0.5, 0.61, 0.6))
+        checks.append(ver)
+        return ver
+
+    fails_once.__wrapped__ = planner_module.verify
+    monkeypatch.setattr(planner_module, "verify", fails_once)
+    res = StepPlanner(planner.model).plan("shift", target={"hip": (np.array([0.08, 0.0, 1.05]), np.zeros(3))},
+                                          duration=1.5)
+    assert len(checks) == 2 and res.verification.ok and res.solver.success
+    structure = res.problem.structure
+    assert len(structure.mid_rows) == len(structure.kin_names)  # every row at the midpoints
+
+
 def test_the_next_step_of_a_walk_starts_from_the_last_one_moved(planner, straight):
     """The same step again from where the last one ended is the last problem moved: it starts
     from the last solution moved along, multipliers included, and converges at once to it."""

@@ -7,8 +7,6 @@ wrong Jacobian would send the solver astray first.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
@@ -104,7 +102,14 @@ def test_a_joint_limit_failed_between_knots_brings_in_every_midpoint_row(planner
     opt = OcpOptions()
     assert _tighten(opt, _verification("velocity (2B) at t = 1.000 s: 0.2504 vs bound 0.25"), planner.model)
     assert opt.midpoints == "rates" and opt.rate_safety < OcpOptions().rate_safety
-    assert replace(opt).midpoints == "rates"
+    # ... unless the option left it out of the midpoints
+    opt = OcpOptions(midpoints="none")
+    assert _tighten(opt, _verification("velocity (2B) at t = 1.000 s: 0.2504 vs bound 0.25"), planner.model)
+    assert opt.midpoints == "all" and opt.rate_safety == OcpOptions().rate_safety
+    # with "motion" the lengths are imposed at the midpoints: their margin is tightened at once
+    opt = OcpOptions(midpoints="motion")
+    assert _tighten(opt, _verification("length (1F) at t = 1.000 s: 1.2 vs bound 1.19"), planner.model)
+    assert opt.midpoints == "motion" and opt.length_margin_extra > 0.0
 
 
 def test_fatrop_form_has_the_planner_derivatives_in_stage_blocks(planner, plan):

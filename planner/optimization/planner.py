@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import re
+import time
 from dataclasses import astuple, dataclass, replace
 
 import numpy as np
@@ -26,7 +27,15 @@ from planner.optimization.phases import Stance, StepPlan, phases_for
 from planner.optimization.ruckig_guess import ruckig_initial_guess
 from planner.optimization.solve import SolverResult, check_solver, solve
 from planner.optimization.stage import KnotFunctions
-from planner.optimization.transcription import OcpOptions, StepProblem, build, grid, initial_guess
+from planner.optimization.transcription import (
+    KINEMATIC_GROUPS,
+    OcpOptions,
+    StepProblem,
+    build,
+    grid,
+    initial_guess,
+    midpoint_imposes,
+)
 from planner.optimization.verify import DenseTrajectory, Verification, sample, verify
 
 __all__ = ["StepPlanner", "StepResult", "Infeasible", "nominal_stance"]
@@ -74,9 +83,9 @@ _SHARED: dict[tuple[str, bool], tuple[RobotKinematics, InverseDynamics, KnotFunc
 #: re-solves with tightened margins when the dense check fails between knots
 _REFINEMENTS = 3
 _RATE_LIMITS = {"velocity", "acceleration", "hip_acceleration", "hip_yaw_rate", "hip_tilt"}
-#: limits of the dense check that the OCP imposes at the midpoints only with ``midpoints="all"``
-_KNOT_LIMITS = {"length", "cardan_sum", "cardan_af_curve", "dcj_section", "flare", "singularity_indicator",
-                "sole_above_ground"}
+#: limits of the dense check that the OCP imposes as its ``joint_limits`` row group (the other
+#: kinematic limits are row groups of their own name, transcription.KINEMATIC_GROUPS)
+_JOINT_ANGLE_LIMITS = {"cardan_sum", "cardan_af_curve", "dcj_section", "flare", "singularity_indicator"}
 #: equality rows of the motion itself (not limits)
 _MOTION_GROUPS = {"dynamics", "gap"}
 
@@ -85,7 +94,8 @@ def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
     """Tighten, in place, the OCP margins of the limits the dense check found violated;
     False if none of them has a margin to tighten."""
     limits = {v.split(" (")[0] for v in ver.violations}
-    if opt.midpoints != "all" and limits & _KNOT_LIMITS:
+    groups = {"joint_limits" if lim in _JOINT_ANGLE_LIMITS else lim for lim in limits} & set(KINEMATIC_GROUPS)
+    if any(not midpoint_imposes(opt.midpoints, g) for g in groups):
         # a limit the OCP imposed at the knots only failed between them: impose every
         # kinematic limit at the midpoints too before tightening any margin
         opt.midpoints = "all"
@@ -94,7 +104,7 @@ def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
     if limits & _RATE_LIMITS:
         opt.rate_safety *= 0.96
         changed = True
-    if limits & {"cardan_sum", "cardan_af_curve", "dcj_section", "flare", "singularity_indicator"}:
+    if limits & _JOINT_ANGLE_LIMITS:
         opt.angle_margin += 0.01
         changed = True
     if "length" in limits:
@@ -176,8 +186,8 @@ class StepPlanner:
         self._warm: dict[tuple, SolverResult] = {}
         self._refined: dict[tuple, OcpOptions] = {}
         self._warm_problem: dict[tuple, StepProblem] = {}
-        #: the dense check of the last solution of each size: (rate [Hz], FRI margin [m],
-        #: samples, verification), reused when the same problem is asked again
+        #: the dense check of the last solution of each size: (solver result, rate [Hz], FRI
+        #: margin [m], samples, verification), reused when the same problem is asked again
         self._checked: dict[tuple, tuple] = {}
         #: NLP structures by size, shared by every step of that size
         self.structures: dict = self.knots.structures
@@ -236,6 +246,37 @@ class StepPlanner:
     def _size(plan: StepPlan, options: OcpOptions) -> int:
         """Number of intervals of a plan's grid."""
         return len(grid(plan, options)[1])
+
+    def _solve(self, problem: StepProblem, opt: OcpOptions, warm: SolverResult | None, key: tuple,
+               solver: str, time_limit_s: float | None, max_iter: int) -> SolverResult:
+        """Solve ``problem`` from the best start there is, falling back to the next one when a
+        solve fails (not converged, or stopped outside a constraint), within ``time_limit_s``:
+
+        1. the previous solution of this kind and size, moved to where this step starts (the
+           next step of a walk), with its multipliers, when the two steps have the same timing
+           (a 5 cm longer straight step 16 -> 10 iterations, 5 cm shorter 13 -> 9, 10 cm longer
+           18 -> 15 than from the solution alone; with another timing they can be far off: a
+           1.5 s shift shortened to 1.46 s reached its iteration cap from them); Ipopt only
+           (fatrop takes no multipliers);
+        2. the same without multipliers;
+        3. the initial guess.
+        """
+        starts: list[tuple[np.ndarray | None, SolverResult | None]] = [(None, None)]
+        if warm is not None:
+            moved = np.clip(self._previous_solution(problem, warm, key), problem.lbx, problem.ubx)
+            before = self._warm_problem.get(key)
+            starts = [(moved, None), (None, None)]
+            if (solver == "ipopt" and before is not None and len(warm.lam_g) == len(problem.lbg)
+                    and np.array_equal(before.point_times, problem.point_times)):
+                starts.insert(0, (moved, replace(warm, w=moved)))
+        t0 = time.perf_counter()
+        for x0, dual in starts:
+            problem.x0 = self._initial_guess(problem, opt) if x0 is None else x0
+            result = solve(problem, solver=solver, warm_start=dual, time_limit_s=time_limit_s,
+                           max_iter=max_iter, from_guess=x0 is None)
+            if _feasible(result) or (time_limit_s is not None and time.perf_counter() - t0 >= time_limit_s):
+                break
+        return result
 
     def _solver_infeasible(self, kind: str, problem: StepProblem, result: SolverResult) -> Infeasible:
         """The error for a failed solve: the most fundamental violated limit of its final iterate."""
@@ -325,26 +366,12 @@ class StepPlanner:
             if warm is not None and len(warm.w) != len(problem.x0):
                 warm = None  # (a stretched plan has another grid)
             checked = None
-            if warm is not None and _same(problem, self._warm_problem.get(key)) and solver == warm.name:
+            if (warm is not None and warm is self._warm.get(key) and solver == warm.name
+                    and _same(problem, self._warm_problem.get(key))):
                 result = warm  # the same problem again: its solution (and its dense check)
                 checked = self._checked.get(key)
             else:
-                # starts, best first: the previous solution moved to where this step starts (the
-                # next step of a walk) with its multipliers (a 5 cm longer straight step 16 -> 10
-                # iterations, 5 cm shorter 13 -> 9, 10 cm longer 18 -> 15 than from the solution
-                # alone); the same without them (a changed duration can leave the multipliers
-                # far off: a 1.5 s shift shortened to 1.46 s reached its iteration cap from
-                # them); the initial guess; each only when the one before it failed
-                starts: list[tuple[np.ndarray | None, SolverResult | None]] = [(None, None)]
-                if warm is not None:
-                    moved = np.clip(self._previous_solution(problem, warm, key), problem.lbx, problem.ubx)
-                    starts = [(moved, replace(warm, w=moved)), (moved, None), (None, None)]
-                for x0, dual in starts:
-                    problem.x0 = self._initial_guess(problem, opt) if x0 is None else x0
-                    result = solve(problem, solver=solver, warm_start=dual, time_limit_s=time_limit_s,
-                                   max_iter=max_iter)
-                    if _feasible(result):
-                        break
+                result = self._solve(problem, opt, warm, key, solver, time_limit_s, max_iter)
             # a converged solve, or one stopped at its iteration/time limit at a feasible point
             # (suboptimal but within every constraint; the dense check below is the arbiter)
             if not _feasible(result):
@@ -355,12 +382,12 @@ class StepPlanner:
             self._warm_problem[key] = problem
             # between the knots the FRI may use up to half of the OCP's margin
             fri_margin = self.model.limits.fri_margin if opt.fri_margin is None else opt.fri_margin
-            if checked is not None and checked[:2] == (rate_hz, fri_margin) and checked[3].ok:
-                traj, ver = checked[2:]  # the same samples of the same solution, checked before
+            if checked is not None and checked[:3] == (result, rate_hz, fri_margin) and checked[4].ok:
+                traj, ver = checked[3:]  # the same samples of the same solution, checked before
             else:
                 traj = sample(problem, result.w, rate_hz)
                 ver = verify(self.kin, self.idm, traj, fri_margin=0.5 * fri_margin)
-                self._checked[key] = (rate_hz, fri_margin, traj, ver)
+                self._checked[key] = (result, rate_hz, fri_margin, traj, ver)
             if ver.ok or attempt == _REFINEMENTS or not _tighten(opt, ver, self.model):
                 break
             if duration is None and {v.split(" (")[0] for v in ver.violations} & _RATE_LIMITS:

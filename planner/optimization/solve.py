@@ -86,10 +86,10 @@ class SolverResult:
 
 
 def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_iter: int, warm: bool,
-            hessian: str = "gauss-newton"):
+            hessian: str = "gauss-newton", from_guess: bool = True):
     """The solver instance of the problem's structure (built once per structure and options)."""
     structure = problem.structure
-    key = (name, time_limit_s, max_iter, warm, hessian)
+    key = (name, time_limit_s, max_iter, warm, hessian, from_guess and not warm)
     cache = structure._solvers
     if key in cache:
         return cache[key]
@@ -103,7 +103,7 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
             ipopt["hessian_approximation"] = "limited-memory"
         if time_limit_s is not None:
             ipopt["max_wall_time"] = float(time_limit_s)
-        if not warm:
+        if from_guess and not warm:
             # LOQO's barrier rule needs no extra back-solves: from an initial guess, 10-30 %
             # faster on most step kinds (straight 0.3 m 1.33 -> 1.19 s, turn 90 deg 15.4 ->
             # 11.7 s); from a previous solution (without its multipliers) it took 2-4x the
@@ -144,6 +144,7 @@ def solve(
     time_limit_s: float | None = None,
     max_iter: int = 400,
     hessian: Literal["gauss-newton", "limited-memory", "exact"] = "gauss-newton",
+    from_guess: bool = True,
 ) -> SolverResult:
     """Solve a step problem.
 
@@ -164,6 +165,10 @@ def solve(
     hessian
         ``gauss-newton`` (default, from the cost's residuals), ``limited-memory`` (L-BFGS) or
         ``exact`` (CasADi's, slow).
+    from_guess
+        Whether ``problem.x0`` is an initial guess rather than a previous solution (without
+        ``warm_start``): it picks Ipopt's barrier rule (LOQO's from a guess, the default from
+        a solution).
 
     Returns
     -------
@@ -171,8 +176,10 @@ def solve(
         Also when the solver fails; ``success`` says whether it converged.
     """
     check_solver(solver, problem.options.objective)
-    warm = warm_start is not None and len(warm_start.w) == len(problem.x0)
-    s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian)
+    # multipliers of another structure (other rows, e.g. more midpoint rows) do not apply
+    warm = (warm_start is not None and len(warm_start.w) == len(problem.x0)
+            and len(warm_start.lam_g) == len(problem.lbg))
+    s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian, from_guess)
     x0 = np.clip(warm_start.w, problem.lbx, problem.ubx) if warm else problem.x0
     if solver == "fatrop":
         form = fatrop_form(problem.structure)

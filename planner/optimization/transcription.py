@@ -174,6 +174,15 @@ _MIDPOINT_GROUPS = {"all": lambda g: True, "motion": lambda g: g != "joint_limit
                     "rates": lambda g: g in ("velocity", "acceleration"), "velocity": lambda g: g == "velocity",
                     "none": lambda g: False}
 MIDPOINT_ROWS = tuple(_MIDPOINT_GROUPS)
+#: row groups of the per-point kinematics (``OcpStructure.kin_names``)
+KINEMATIC_GROUPS = ("length", "velocity", "acceleration", "joint_limits", "sole_above_ground", "foot_collision",
+                    "hip_acceleration")
+
+
+def midpoint_imposes(midpoints: str, group: str) -> bool:
+    """Whether the ``midpoints`` option (:func:`midpoint_rows`) imposes the kinematic row group
+    ``group`` at the interval midpoints."""
+    return _MIDPOINT_GROUPS[midpoints](group)
 
 
 def midpoint_rows(midpoints: str, kin_names: list[str]) -> list[int]:
@@ -184,7 +193,7 @@ def midpoint_rows(midpoints: str, kin_names: list[str]) -> list[int]:
     or ``velocity`` only; or ``none``."""
     if midpoints not in _MIDPOINT_GROUPS:
         raise ValueError(f"OcpOptions.midpoints: '{midpoints}' ({', '.join(MIDPOINT_ROWS)})")
-    return [i for i, g in enumerate(kin_names) if _MIDPOINT_GROUPS[midpoints](g)]
+    return [i for i, g in enumerate(kin_names) if midpoint_imposes(midpoints, g)]
 
 
 def _join(x, tau, wrench, sep, jerk, r) -> np.ndarray:
@@ -342,6 +351,7 @@ class OcpStructure:
         self.n_corners = knots.n_corners
         kin_names = (["length"] * 12 + ["velocity"] * 12 + ["acceleration"] * 12 + ["joint_limits"] * self.n_limits
                      + ["sole_above_ground"] * self.n_corners + ["foot_collision", "hip_acceleration"])
+        assert set(kin_names) == set(KINEMATIC_GROUPS)
         kin = pf["kinematics"]
         add(kin.map(n + 1)(X), kin_names, knots_idx, chain(pf["kinematics_jac"], [], X))
         #: rows of the per-point kinematics imposed at the midpoints

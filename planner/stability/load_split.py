@@ -200,7 +200,7 @@ def split_qp(
     g = np.zeros(12)
     out = np.empty((n, 12))
     qp = None
-    c_rows, lows, _ = _contact_rows(system, contacts, mu, margin, fz_min)
+    c_rows, lows, labels = _contact_rows(system, contacts, mu, margin, fz_min)
     m = lows.shape[1]
     c_rows = np.concatenate([c_rows, np.broadcast_to(np.eye(12), (n, 12, 12))], axis=1)
     lows = np.concatenate([lows, np.full((n, 12), -fmax)], axis=1)
@@ -226,7 +226,7 @@ def split_qp(
         x = qp.results.x
         viol = max(np.abs(system.A[k] @ x - system.b[k]).max(), (l_all - c_all @ x).max())
         if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED or viol > 1e-6 * fmax:
-            condition = _diagnose(system, contacts, model, k, margin, fz_min)
+            condition = _diagnose(system, k, c_all, l_all, u_all, labels + [f"|force| <= {fmax:g} N"] * 12, fmax)
             raise LoadSplitInfeasible(
                 f"double-support load split infeasible at sample {k}: {condition} cannot hold",
                 sample=k, condition=condition,
@@ -235,17 +235,11 @@ def split_qp(
     return out
 
 
-def _diagnose(system, contacts, model, k, margin, fz_min) -> str:
-    """Name the group of conditions whose removal makes sample k feasible."""
-    fmax = model.actuator.force_max
-    c_rows, lows, labels = _contact_rows(system, contacts, model.limits.friction_mu, margin, fz_min)
-    c_rows, lows = c_rows[k], lows[k]
-    groups = sorted(set(labels), key=labels.index)
-    labels_all = labels + [f"|force| <= {fmax:g} N"] * 12
-    c_all = np.vstack([c_rows, np.eye(12)])
-    l_all = np.concatenate([lows, -np.full(12, fmax)])
-    u_all = np.concatenate([np.full(len(lows), 1e20), np.full(12, fmax)])
-    for group in groups + [f"|force| <= {fmax:g} N"]:
+def _diagnose(system: DoubleSupportSystem, k: int, c_all: np.ndarray, l_all: np.ndarray, u_all: np.ndarray,
+              labels_all: list[str], fmax: float) -> str:
+    """Name the group of conditions (rows ``l_all <= c_all tau <= u_all`` labelled
+    ``labels_all``) whose removal makes sample k feasible."""
+    for group in sorted(set(labels_all), key=labels_all.index):  # the force box last
         keep = np.array([lab != group for lab in labels_all])
         res = proxsuite.proxqp.dense.solve(
             2.0 * np.eye(12) / fmax**2, np.zeros(12), np.ascontiguousarray(system.A[k]),

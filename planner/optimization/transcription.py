@@ -29,10 +29,12 @@ Constraints, all of them written once for every knot:
 - ``|tau + friction(l_dot)| <= force_max`` (6.55);
 - per standing foot: vertical load ``>= fz_min``, friction pyramid, FRI inside the sole by
   ``fri_margin`` (7.14), all linear in ``W``; rows of a foot in the air get infinite bounds;
-- at knots and interval midpoints: lengths within the range minus ``length_margin``, rates and
-  accelerations within the actuator limits (times ``rate_safety``), the smooth joint limits
-  and I_s (5.1)-(5.5), sole corners of a swinging foot above the ground (``swing_clearance`` at
-  mid swing), the two feet apart, hip acceleration;
+- at knots: lengths within the range minus ``length_margin``, rates and accelerations within
+  the actuator limits (times ``rate_safety``), the smooth joint limits and I_s (5.1)-(5.5),
+  sole corners of a swinging foot above the ground (``swing_clearance`` at mid swing), the two
+  feet apart, hip acceleration; at the interval midpoints the row groups that
+  ``OcpOptions.midpoints`` names (:func:`midpoint_rows`; by default the actuator rates and
+  accelerations, which peak between the knots);
 - near lift-off and touch-down the swinging foot stays in a pyramid above its foothold
   (linear rows whose bounds carry the foothold);
 - the legs apart (when ``leg_separation`` is set): at every knot the joint centres of leg 1
@@ -270,7 +272,7 @@ class OcpStructure:
     turn
         Use the DCJ box that reaches furthest on axis 1 (turning steps).
     midpoints
-        Kinematic rows at the interval midpoints as well.
+        Kinematic row groups imposed at the interval midpoints as well (:func:`midpoint_rows`).
 
     Attributes
     ----------
@@ -285,7 +287,7 @@ class OcpStructure:
     """
 
     def __init__(self, model: RobotModel, knots: KnotFunctions, n_int: int, turn: bool = False,
-                 midpoints: str = "all") -> None:
+                 midpoints: str = "rates") -> None:
         self.model, self.knots, self.n_int, self.turn, self.midpoints = model, knots, n_int, turn, midpoints
         n = n_int
         self.n_edges = max(len(leg.sole) for leg in model.legs)

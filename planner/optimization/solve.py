@@ -89,7 +89,8 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
             hessian: str = "gauss-newton", from_guess: bool = True):
     """The solver instance of the problem's structure (built once per structure and options)."""
     structure = problem.structure
-    key = (name, time_limit_s, max_iter, warm, hessian, from_guess and not warm)
+    loqo = name == "ipopt" and from_guess and not warm  # (fatrop's options do not depend on it)
+    key = (name, time_limit_s, max_iter, warm, hessian, loqo)
     cache = structure._solvers
     if key in cache:
         return cache[key]
@@ -103,7 +104,7 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
             ipopt["hessian_approximation"] = "limited-memory"
         if time_limit_s is not None:
             ipopt["max_wall_time"] = float(time_limit_s)
-        if from_guess and not warm:
+        if loqo:
             # LOQO's barrier rule needs no extra back-solves: from an initial guess, 10-30 %
             # faster on most step kinds (straight 0.3 m 1.33 -> 1.19 s, turn 90 deg 15.4 ->
             # 11.7 s); from a previous solution (without its multipliers) it took 2-4x the

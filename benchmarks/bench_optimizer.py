@@ -3,8 +3,8 @@ the same problems, in one run.
 
 Run ``python benchmarks/bench_optimizer.py [--compiled] [--vm] [--write docs/benchmarks.md]``.
 ``--compiled`` (default) uses the C-compiled per-point functions (cached on disk; their first
-compilation takes minutes, the dynamics Jacobian 10-20 min), ``--vm`` CasADi's virtual machine
-as well (what the tests use).
+compilation takes minutes, most of it the dynamics Jacobian: about 3 min on the machine of
+2026-12-17), ``--vm`` CasADi's virtual machine as well (what the tests use).
 
 - step kinds: solves from the nominal stance with default parameters, "cold" (no previous
   solution: the initial guess), "changed" (the previous solution of a 5 cm shorter step of the
@@ -164,7 +164,7 @@ def main() -> None:
         "Ipopt (MUMPS) unless marked fatrop, Gauss-Newton Hessian, full 27-body dynamics at every knot, one NLP per grid "
         f"size; compiled per-point functions loaded from the disk cache in {setup_c:.1f} s"
         + (f"; their one-time compilation: {compile_notes}" if compile_notes else
-           " (compiled before the cache kept compile times: the dynamics Jacobian took 10-20 min at -O1)")
+           " (compiled before the cache kept compile times)")
         + ". fatrop rows: the same NLP in fatrop's stage-wise form (docs/optimization.md).",
         "",
         "A cold solve starts from the initial guess (Ruckig unless marked), on a planner without "

@@ -110,7 +110,7 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
             # 11.7 s); from a previous solution (without its multipliers) it took 2-4x the
             # iterations of the default
             ipopt["mu_oracle"] = "loqo"
-        else:
+        if warm:
             ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-4,
                           "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6})
         # the constraint Jacobian comes from the per-point Jacobians (compiled functions have

@@ -167,6 +167,14 @@ def test_fatrop_solves_the_shift_like_ipopt(planner, shift):
           f"ipopt {shift.solver.iterations} it., {shift.solver.objective:.5f}")
 
 
+def test_fatrop_stopped_at_its_iteration_cap_says_so(planner):
+    """fatrop's own return code at its iteration cap is reported in Ipopt's words, so the
+    planner treats it like Ipopt's (a feasible stop is checked densely, an infeasible one named)."""
+    with pytest.raises(Infeasible, match="Maximum_Iterations_Exceeded"):
+        StepPlanner(planner.model).plan("shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))},
+                                        duration=1.5, solver="fatrop", max_iter=3)
+
+
 def test_fatrop_with_the_fri_range_objective_is_refused_at_once(planner):
     """fatrop serves the track objective only (see solve.check_solver): a request for the FRI
     range is refused before anything is built, as an invalid request naming options.solver."""

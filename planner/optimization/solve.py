@@ -204,6 +204,8 @@ def solve(
         g_rows[form.perm], lam_rows[form.perm] = gv, lam_g
         gv, lam_g = g_rows, lam_rows
         status = _FATROP_STATUS.get(status, f"fatrop_return_{status}")
+        if status != "Solve_Succeeded" and int(st.get("iter_count", -1)) >= max_iter:
+            status = "Maximum_Iterations_Exceeded"  # (fatrop returns 1 then)
         if time_limit_s is not None and wall > time_limit_s and status != "Solve_Succeeded":
             status = "Maximum_WallTime_Exceeded"
     viol = np.maximum(problem.lbg - gv, gv - problem.ubg)

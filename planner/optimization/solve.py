@@ -69,6 +69,9 @@ class SolverResult:
         Largest constraint violation of the returned point (in the constraint's units).
     worst
         Label of the most violated constraint row.
+    g
+        Constraint values of the returned point, every row of the structure (rows without a
+        bound in this problem, which Ipopt does not see, read 0 with multiplier 0).
     """
 
     name: str
@@ -85,12 +88,36 @@ class SolverResult:
     stats: dict = field(default_factory=dict, repr=False)
 
 
+def bounded_rows(problem: StepProblem) -> np.ndarray:
+    """Rows of the problem's constraints with a finite bound (the others -- the gap rows of a
+    standing foot, a foot in the air's contact rows, the separating plane when it is off --
+    constrain nothing in this step)."""
+    return np.flatnonzero(~(np.isneginf(problem.lbg) & np.isposinf(problem.ubg)))
+
+
+def _row_subset(structure, rows: np.ndarray) -> tuple[dict, ca.Function, ca.Function]:
+    """The structure's NLP with only ``rows`` of its constraints, with their Jacobian and the
+    Gauss-Newton Hessian (which does not depend on the constraints)."""
+    x, p = structure.nlp["x"], structure.nlp["p"]
+    sel = rows.tolist()
+    xs, ps = ca.MX.sym("x", x.sparsity()), ca.MX.sym("p", p.sparsity())
+    g, jac = structure.jacobian_function()(xs, ps)
+    jac_fn = ca.Function("nlp_jac_g", [xs, ps], [g[sel], jac[sel, :]], ["x", "p"], ["g", "jac_g_x"])
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", len(sel))
+    hess = structure.gauss_newton_hessian()(xs, ps, lam_f, ca.MX(structure.n_g, 1))
+    hess_fn = ca.Function("nlp_hess_l", [xs, ps, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"],
+                          ["triu_hess_gamma_x_x"])
+    return dict(structure.nlp, g=structure.nlp["g"][sel]), jac_fn, hess_fn
+
+
 def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_iter: int, warm: bool,
-            hessian: str = "gauss-newton", from_guess: bool = True):
-    """The solver instance of the problem's structure (built once per structure and options)."""
+            hessian: str = "gauss-newton", from_guess: bool = True, rows: np.ndarray | None = None):
+    """The solver instance of the problem's structure (built once per structure, options and,
+    for Ipopt, set of bounded ``rows``)."""
     structure = problem.structure
     loqo = name == "ipopt" and from_guess and not warm  # (fatrop's options do not depend on it)
-    key = (name, time_limit_s, max_iter, warm, hessian, loqo)
+    rows_key = None if rows is None else np.packbits(np.isin(np.arange(structure.n_g), rows)).tobytes()
+    key = (name, time_limit_s, max_iter, warm, hessian, loqo, rows_key)
     cache = structure._solvers
     if key in cache:
         return cache[key]
@@ -115,12 +142,14 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
                           "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6})
         # the constraint Jacobian comes from the per-point Jacobians (compiled functions have
         # no derivatives of their own, so no multipliers w.r.t. the parameters either)
+        # only the rows with a bound: an unbounded row still costs Ipopt a row and a slack in
+        # every factorisation (a straight step: 8.2k -> 6.3k rows, 45 -> 37 ms per iteration)
+        nlp, jac_fn, hess_fn = _row_subset(structure, rows)
         opts = {"ipopt": ipopt, "print_time": False, "record_time": True,
-                "jac_g": structure.jacobian_function(), "calc_lam_p": False, "calc_lam_x": False,
-                "no_nlp_grad": True}
+                "jac_g": jac_fn, "calc_lam_p": False, "calc_lam_x": False, "no_nlp_grad": True}
         if hessian == "gauss-newton":
-            opts["hess_lag"] = structure.gauss_newton_hessian()
-        solver = ca.nlpsol("step", "ipopt", structure.nlp, opts)
+            opts["hess_lag"] = hess_fn
+        solver = ca.nlpsol("step", "ipopt", nlp, opts)
     elif name == "fatrop":
         form = fatrop_form(structure)
         # CasADi's fatrop interface passes no initial multipliers (primal warm starts only);
@@ -132,7 +161,7 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
             "fatrop": fatrop, "print_time": False, "record_time": True})
     else:
         raise ValueError(f"unknown solver '{name}' (ipopt, fatrop)")
-    if len(cache) >= 6:
+    if len(cache) >= 12:
         cache.pop(next(iter(cache)))
     cache[key] = solver
     return solver
@@ -180,16 +209,18 @@ def solve(
     # multipliers of another structure (other rows, e.g. more midpoint rows) do not apply
     warm = (warm_start is not None and len(warm_start.w) == len(problem.x0)
             and len(warm_start.lam_g) == len(problem.lbg))
-    s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian, from_guess)
+    rows = bounded_rows(problem) if solver == "ipopt" else None
+    s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian, from_guess, rows)
     x0 = np.clip(warm_start.w, problem.lbx, problem.ubx) if warm else problem.x0
     if solver == "fatrop":
         form = fatrop_form(problem.structure)
         bounds = form.bounds(problem)
         args = dict(x0=np.clip(x0[: form.n_w], bounds["lbx"], bounds["ubx"]), p=problem.p, **bounds)
     else:
-        args = dict(x0=x0, p=problem.p, lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg, ubg=problem.ubg)
+        args = dict(x0=x0, p=problem.p, lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg[rows],
+                    ubg=problem.ubg[rows])
         if warm:
-            args["lam_g0"] = warm_start.lam_g
+            args["lam_g0"] = warm_start.lam_g[rows]
     t0 = time.perf_counter()
     out = s(**args)
     wall = time.perf_counter() - t0
@@ -198,6 +229,10 @@ def solve(
     gv = np.asarray(out["g"]).ravel()
     lam_g = np.asarray(out["lam_g"]).ravel()
     status = str(st.get("return_status", ""))
+    if rows is not None:  # back to every row: the unbounded ones are not evaluated (0, no multiplier)
+        g_rows, lam_rows = np.zeros(len(problem.lbg)), np.zeros(len(problem.lbg))
+        g_rows[rows], lam_rows[rows] = gv, lam_g
+        gv, lam_g = g_rows, lam_rows
     if solver == "fatrop":  # back to the planner's variables (r = 0) and rows
         w = np.concatenate([w, [0.0]])
         g_rows, lam_rows = np.empty_like(gv), np.empty_like(lam_g)

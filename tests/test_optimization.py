@@ -66,6 +66,25 @@ def test_shift_solves_and_passes_the_dense_check(shift, planner):
     assert len(shift.trajectory.t) >= 200 * 1.5
 
 
+def test_ipopt_sees_the_bounded_rows_and_every_row_holds(straight):
+    """Ipopt solves with the rows that have a bound in this step only; mapped back, the
+    values of those rows are the structure's constraint values at the solution, the others
+    carry no multiplier, and every row of the full NLP holds."""
+    from planner.optimization.solve import bounded_rows
+
+    problem, res = straight.problem, straight.solver
+    rows = bounded_rows(problem)
+    left_out = np.setdiff1d(np.arange(len(problem.lbg)), rows)
+    assert 0 < len(left_out) < len(problem.lbg)
+    assert np.all(np.isneginf(problem.lbg[left_out]) & np.isposinf(problem.ubg[left_out]))
+    labels = {problem.row_label(i).partition("@")[0] for i in left_out}
+    assert "gap" in labels  # a standing foot's states are fixed: its gap rows bound nothing
+    g_full = problem.structure.constraint_values(res.w, problem.p)
+    assert np.allclose(res.g[rows], g_full[rows], atol=1e-9)
+    assert np.all(res.lam_g[left_out] == 0.0)
+    assert np.all(g_full >= problem.lbg - 1e-6) and np.all(g_full <= problem.ubg + 1e-6)
+
+
 def test_straight_step_lifts_and_lands_and_keeps_every_limit(straight, planner):
     ver = straight.verification
     assert ver.ok, ver.violations[:3]

@@ -111,9 +111,7 @@ def fatrop_form(s: OcpStructure) -> FatropForm:
     g_inner = ca.Function("centaurob_fatrop_g", [w, p], [s.nlp["g"][rows]])
     jac_inner = ca.Function("centaurob_fatrop_jac", [w, p], [s.jacobian[rows, :n_w]])
     # the cost r^T r with linear residuals r: gradient 2 J_r^T r, Hessian 2 J_r^T J_r (exact)
-    res = s.residuals
-    jr = ca.jacobian(res, w)[:, :n_w]
-    res_fn = ca.Function("centaurob_fatrop_res", [w, p], [res, jr])
+    res_fn = ca.Function("centaurob_fatrop_res", [w, p], [s.residuals, s.residual_jacobian[:, :n_w]])
     r_val, jr_val = res_fn(full, p)
     f_out = ca.MX.sym("f")
     grad_x, grad_p = ca.MX.sym("gx", 1, n_w), ca.MX.sym("gp", 1, n_p)

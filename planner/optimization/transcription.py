@@ -393,6 +393,7 @@ class OcpStructure:
         self.contact_names = contact_names
         self._solvers: dict = {}
         self._g_fn: ca.Function | None = None
+        self._residual_jacobian: ca.MX | None = None
 
     def constraint_values(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         """``g(w, p)`` (for reporting the violated rows of a failed solve)."""
@@ -405,11 +406,19 @@ class OcpStructure:
         x, p = self.nlp["x"], self.nlp["p"]
         return ca.Function("nlp_jac_g", [x, p], [self.nlp["g"], self.jacobian], ["x", "p"], ["g", "jac_g_x"])
 
+    @property
+    def residual_jacobian(self) -> ca.MX:
+        """``J_r``, the Jacobian of the cost's residuals with respect to the decision variables
+        (the residuals are linear: the cost's Hessian is ``2 J_r^T J_r``)."""
+        if self._residual_jacobian is None:
+            self._residual_jacobian = ca.jacobian(self.residuals, self.nlp["x"])
+        return self._residual_jacobian
+
     def gauss_newton_hessian(self) -> ca.Function:
         """``2 lam_f J_r^T J_r`` (upper triangle): the cost's exact Hessian (its residuals
         are linear); the constraints' curvature is left out."""
         x, p = self.nlp["x"], self.nlp["p"]
-        jr = ca.jacobian(self.residuals, x)
+        jr = self.residual_jacobian
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", self.n_g)
         hess = ca.triu(2 * lam_f * (jr.T @ jr))

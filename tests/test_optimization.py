@@ -234,16 +234,16 @@ def test_a_knot_only_limit_failed_densely_re_solves_with_every_midpoint_row(plan
     import planner.optimization.planner as planner_module
 
     checks = []
+    real_verify = planner_module.verify
 
     def fails_once(*args, **kwargs):
-        ver = planner_module.verify.__wrapped__(*args, **kwargs)
+        ver = real_verify(*args, **kwargs)
         if not checks:
             ver = replace(ver, ok=False, violations=["cardan_sum (1A) at t = 0.500 s: 0.61 vs bound 0.6"],
                           first=("cardan_sum", "1A", 0.5, 0.61, 0.6))
         checks.append(ver)
         return ver
 
-    fails_once.__wrapped__ = planner_module.verify
     monkeypatch.setattr(planner_module, "verify", fails_once)
     res = StepPlanner(planner.model).plan("shift", target={"hip": (np.array([0.08, 0.0, 1.05]), np.zeros(3))},
                                           duration=1.5)

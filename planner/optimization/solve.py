@@ -95,6 +95,13 @@ def bounded_rows(problem: StepProblem) -> np.ndarray:
     return np.flatnonzero(~(np.isneginf(problem.lbg) & np.isposinf(problem.ubg)))
 
 
+def _to_rows(n: int, index: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Values of the solver's rows ``index`` placed among the structure's ``n`` rows (0 elsewhere)."""
+    out = np.zeros(n)
+    out[index] = values
+    return out
+
+
 def _row_subset(structure, rows: np.ndarray) -> tuple[dict, ca.Function, ca.Function]:
     """The structure's NLP with only ``rows`` of its constraints, with their Jacobian and the
     Gauss-Newton Hessian (which does not depend on the constraints)."""
@@ -116,8 +123,7 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
     for Ipopt, set of bounded ``rows``)."""
     structure = problem.structure
     loqo = name == "ipopt" and from_guess and not warm  # (fatrop's options do not depend on it)
-    rows_key = None if rows is None else np.packbits(np.isin(np.arange(structure.n_g), rows)).tobytes()
-    key = (name, time_limit_s, max_iter, warm, hessian, loqo, rows_key)
+    key = (name, time_limit_s, max_iter, warm, hessian, loqo, None if rows is None else rows.tobytes())
     cache = structure._solvers
     if key in cache:
         return cache[key]
@@ -230,14 +236,10 @@ def solve(
     lam_g = np.asarray(out["lam_g"]).ravel()
     status = str(st.get("return_status", ""))
     if rows is not None:  # back to every row: the unbounded ones are not evaluated (0, no multiplier)
-        g_rows, lam_rows = np.zeros(len(problem.lbg)), np.zeros(len(problem.lbg))
-        g_rows[rows], lam_rows[rows] = gv, lam_g
-        gv, lam_g = g_rows, lam_rows
+        gv, lam_g = _to_rows(len(problem.lbg), rows, gv), _to_rows(len(problem.lbg), rows, lam_g)
     if solver == "fatrop":  # back to the planner's variables (r = 0) and rows
         w = np.concatenate([w, [0.0]])
-        g_rows, lam_rows = np.empty_like(gv), np.empty_like(lam_g)
-        g_rows[form.perm], lam_rows[form.perm] = gv, lam_g
-        gv, lam_g = g_rows, lam_rows
+        gv, lam_g = _to_rows(len(problem.lbg), form.perm, gv), _to_rows(len(problem.lbg), form.perm, lam_g)
         status = _FATROP_STATUS.get(status, f"fatrop_return_{status}")
         if status != "Solve_Succeeded" and int(st.get("iter_count", -1)) >= max_iter:
             status = "Maximum_Iterations_Exceeded"  # (fatrop returns 1 then)

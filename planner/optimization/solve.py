@@ -17,12 +17,17 @@ import numpy as np
 
 from planner.errors import PlannerError
 from planner.optimization.fatrop_form import fatrop_form
+from planner.optimization.runtime import tune_process
 from planner.optimization.transcription import StepProblem
 
 __all__ = ["SolverResult", "SolverUnavailable", "solve", "SOLVERS"]
 
 #: solvers a request may name (CONTRACT), and those this OCP can use
 SOLVERS = ("ipopt", "fatrop")
+
+#: a left-out row violated by more than this at a solution brings every row back
+#: (Ipopt's ``constr_viol_tol``)
+_VIOLATION_TOL = 1e-6
 
 #: fatrop's return codes in Ipopt's words (the planner reads Ipopt's statuses)
 _FATROP_STATUS = {"0": "Solve_Succeeded"}
@@ -95,6 +100,35 @@ def bounded_rows(problem: StepProblem) -> np.ndarray:
     return np.flatnonzero(~(np.isneginf(problem.lbg) & np.isposinf(problem.ubg)))
 
 
+#: row groups a solve may leave out where its start is far inside their bounds: limits that
+#: are rarely near their bounds in a step (in a straight step 0.3 m, no joint-angle row that
+#: starts more than 0.3 rad inside its bound comes within 0.2 rad of it, and the forces stay
+#: below half of ``force_max``), a third of the rows
+SCREENED_GROUPS = ("joint_limits", "force")
+
+
+def screened_rows(problem: StepProblem, x: np.ndarray, slack: float | None) -> np.ndarray:
+    """The bounded rows (:func:`bounded_rows`) the solver needs from the start ``x``: without
+    the rows of :data:`SCREENED_GROUPS` that are more than ``slack`` inside their bounds at
+    ``x`` (joint angles [rad], forces [fraction of ``force_max``]; the singularity rows [m]
+    are always kept). ``slack`` None: every bounded row.
+
+    A left-out row constrains nothing while it stays inside its bound; :func:`solve` checks
+    every row at the solution and goes on with all of them when one does not.
+    """
+    rows = bounded_rows(problem)
+    if slack is None:
+        return rows
+    s = problem.structure
+    gv = s.constraint_values(x, problem.p)
+    room = np.minimum(gv - problem.lbg, problem.ubg - gv)
+    angle = np.zeros(s.n_g, dtype=bool)
+    lim = s.row_group == "joint_limits"
+    angle[lim] = s.knots.angle_rows[s.row_sub[lim]] > 0
+    screenable = angle | (s.row_group == "force")
+    return rows[~(screenable[rows] & (room[rows] > slack))]
+
+
 def _to_rows(n: int, index: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Values of the solver's rows ``index`` placed among the structure's ``n`` rows (0 elsewhere)."""
     out = np.zeros(n)
@@ -122,11 +156,12 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
     """The solver instance of the problem's structure (built once per structure, options and,
     for Ipopt, set of bounded ``rows``)."""
     structure = problem.structure
-    loqo = name == "ipopt" and from_guess and not warm  # (fatrop's options do not depend on it)
-    key = (name, time_limit_s, max_iter, warm, hessian, loqo, None if rows is None else rows.tobytes())
+    from_oracle = name == "ipopt" and from_guess and not warm  # (fatrop's options do not depend on it)
+    key = (name, time_limit_s, max_iter, warm, hessian, from_oracle, None if rows is None else rows.tobytes())
     cache = structure._solvers
     if key in cache:
         return cache[key]
+    tune_process()  # (once per process: glibc keeps freed memory, one BLAS thread)
     if name == "ipopt":
         ipopt = {
             "print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": 1e-4,
@@ -137,12 +172,13 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
             ipopt["hessian_approximation"] = "limited-memory"
         if time_limit_s is not None:
             ipopt["max_wall_time"] = float(time_limit_s)
-        if loqo:
-            # LOQO's barrier rule needs no extra back-solves: from an initial guess, 10-30 %
-            # faster on most step kinds (straight 0.3 m 1.33 -> 1.19 s, turn 90 deg 15.4 ->
-            # 11.7 s); from a previous solution (without its multipliers) it took 2-4x the
-            # iterations of the default
-            ipopt["mu_oracle"] = "loqo"
+        if from_oracle:
+            # from an initial guess, the quality-function barrier rule: fewer iterations than
+            # LOQO's on every step kind measured (straight 0.3 m 27 -> 25, side 0.5 m 44 -> 35,
+            # straight 0.7 m 59 -> 47, shift 0.1 m 25 -> 15, turn 90 deg 42 -> 40), about 15 %
+            # less time over them; LOQO's had been 10-30 % faster than the default rule. From
+            # a previous solution the default rule (with multipliers) is as good as either
+            ipopt["mu_oracle"] = "quality-function"
         if warm:
             ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-4,
                           "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6})
@@ -181,6 +217,7 @@ def solve(
     max_iter: int = 400,
     hessian: Literal["gauss-newton", "limited-memory", "exact"] = "gauss-newton",
     from_guess: bool = True,
+    screen: bool = True,
 ) -> SolverResult:
     """Solve a step problem.
 
@@ -203,8 +240,13 @@ def solve(
         ``exact`` (CasADi's, slow).
     from_guess
         Whether ``problem.x0`` is an initial guess rather than a previous solution (without
-        ``warm_start``): it picks Ipopt's barrier rule (LOQO's from a guess, the default from
-        a solution).
+        ``warm_start``): it picks Ipopt's barrier rule (the quality-function rule from a
+        guess, the default from a solution).
+    screen
+        Leave out the rows far inside their bounds at the start (Ipopt, with the problem's
+        ``options.screen_slack``; :func:`screened_rows`); if one of them is violated at the
+        solution, the solve goes on from there with every row (``stats["screened_first"]``
+        records the first part; iterations and time are the sum).
 
     Returns
     -------
@@ -212,12 +254,15 @@ def solve(
         Also when the solver fails; ``success`` says whether it converged.
     """
     check_solver(solver, problem.options.objective)
+    t0 = time.perf_counter()
     # multipliers of another structure (other rows, e.g. more midpoint rows) do not apply
     warm = (warm_start is not None and len(warm_start.w) == len(problem.x0)
             and len(warm_start.lam_g) == len(problem.lbg))
-    rows = bounded_rows(problem) if solver == "ipopt" else None
-    s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian, from_guess, rows)
     x0 = np.clip(warm_start.w, problem.lbx, problem.ubx) if warm else problem.x0
+    rows = (screened_rows(problem, x0, problem.options.screen_slack if screen else None)
+            if solver == "ipopt" else None)
+    screened = rows is not None and len(rows) < len(bounded_rows(problem))
+    s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian, from_guess, rows)
     if solver == "fatrop":
         form = fatrop_form(problem.structure)
         bounds = form.bounds(problem)
@@ -227,9 +272,9 @@ def solve(
                     ubg=problem.ubg[rows])
         if warm:
             args["lam_g0"] = warm_start.lam_g[rows]
-    t0 = time.perf_counter()
+    t_solver = time.perf_counter()
     out = s(**args)
-    wall = time.perf_counter() - t0
+    wall = time.perf_counter() - t_solver
     st = s.stats()
     w = np.asarray(out["x"]).ravel()
     gv = np.asarray(out["g"]).ravel()
@@ -237,6 +282,8 @@ def solve(
     status = str(st.get("return_status", ""))
     if rows is not None:  # back to every row: the unbounded ones are not evaluated (0, no multiplier)
         gv, lam_g = _to_rows(len(problem.lbg), rows, gv), _to_rows(len(problem.lbg), rows, lam_g)
+        if screened:  # every row at the solution: the left-out ones too
+            gv = problem.structure.constraint_values(w, problem.p)
     if solver == "fatrop":  # back to the planner's variables (r = 0) and rows
         w = np.concatenate([w, [0.0]])
         gv, lam_g = _to_rows(len(problem.lbg), form.perm, gv), _to_rows(len(problem.lbg), form.perm, lam_g)
@@ -248,12 +295,13 @@ def solve(
     viol = np.maximum(problem.lbg - gv, gv - problem.ubg)
     viol = np.maximum(viol, 0.0)
     worst = int(np.argmax(viol)) if viol.size else 0
-    return SolverResult(
+    st = dict(st, n_rows=len(problem.lbg) if rows is None else len(rows))
+    result = SolverResult(
         name=solver,
         status=status,
         success=bool(st.get("success", False)),
         iterations=int(st.get("iter_count", -1)),
-        solve_time_s=wall,
+        solve_time_s=time.perf_counter() - t0,
         objective=float(out["f"]),
         w=w,
         lam_g=lam_g,
@@ -262,3 +310,18 @@ def solve(
         g=gv,
         stats=st,
     )
+    left_out = np.ones(len(problem.lbg), dtype=bool)
+    if screened:
+        left_out[rows] = False
+    if screened and result.iterations < max_iter and np.any(viol[left_out] > _VIOLATION_TOL):
+        # a left-out row is violated at the solution: go on from it with every row
+        remaining = None if time_limit_s is None else max(time_limit_s - (time.perf_counter() - t0), 1e-2)
+        more = solve(problem, solver, warm_start=result, time_limit_s=remaining,
+                     max_iter=max_iter - max(result.iterations, 0), hessian=hessian, from_guess=False,
+                     screen=False)
+        more.iterations += max(result.iterations, 0)
+        more.solve_time_s = time.perf_counter() - t0
+        more.stats = dict(more.stats, screened_first=dict(rows=len(rows), iterations=result.iterations,
+                                                          violated=int(np.sum(viol[left_out] > _VIOLATION_TOL))))
+        return more
+    return result

@@ -122,6 +122,13 @@ class OcpOptions:
         else the default; ``default``: quintic smoothsteps between the same keyframes
         (:func:`initial_guess`). A changed step of a known size starts from the previous
         solution instead.
+    screen_slack
+        Rows of the joint-angle limits (rad) and of the actuator forces (fraction of
+        ``force_max``) that are further than this from their bounds at the solver's start
+        are left out of the solve; at its solution every row is evaluated, and if a left-out
+        one is violated the solve goes on from there with every row (:func:`planner.
+        optimization.solve.screened_rows`). None: every row always. A straight step keeps
+        about 4k of its 6.3k rows.
     """
 
     knots_per_second: float = 8.0
@@ -145,6 +152,7 @@ class OcpOptions:
     length_margin_extra: float = 0.0
     sole_margin: float = 0.0
     initial_guess: str = "ruckig"
+    screen_slack: float | None = 0.3
 
 
 #: threads evaluating the compiled per-point Jacobians (the machines here have two cores)

@@ -85,6 +85,75 @@ def test_ipopt_sees_the_bounded_rows_and_every_row_holds(straight):
     assert np.all(g_full >= problem.lbg - 1e-6) and np.all(g_full <= problem.ubg + 1e-6)
 
 
+def test_screened_rows_are_far_joint_angle_and_force_rows_and_hold_at_the_solution(straight):
+    """The rows a solve leaves out are joint-angle and force rows more than ``screen_slack``
+    inside their bounds at its start (never a singularity row), and every one of them holds at
+    the solution; the solver saw only the others."""
+    from planner.optimization.solve import SCREENED_GROUPS, bounded_rows, screened_rows
+
+    problem, res = straight.problem, straight.solver
+    slack = problem.options.screen_slack
+    s = problem.structure
+    rows = screened_rows(problem, problem.x0, slack)  # (problem.x0: the start of that solve)
+    left_out = np.setdiff1d(bounded_rows(problem), rows)
+    assert len(left_out) > 0.2 * len(bounded_rows(problem))  # a straight step: about a third
+    assert res.stats["n_rows"] == len(rows)
+    assert set(s.row_group[left_out]) <= set(SCREENED_GROUPS)
+    g0 = s.constraint_values(problem.x0, problem.p)
+    room = np.minimum(g0 - problem.lbg, problem.ubg - g0)
+    assert np.all(room[left_out] > slack)
+    lim = np.flatnonzero(s.row_group == "joint_limits")
+    singular = lim[s.knots.angle_rows[s.row_sub[lim]] == 0]
+    assert len(singular) > 0 and not np.isin(singular, left_out).any()
+    g = s.constraint_values(res.w, problem.p)
+    assert np.all(g[left_out] >= problem.lbg[left_out]) and np.all(g[left_out] <= problem.ubg[left_out])
+    assert np.allclose(res.g, g, atol=1e-9)  # the result reports every row at the solution
+    assert np.all(res.lam_g[left_out] == 0.0)
+
+
+def test_a_left_out_row_violated_at_the_solution_brings_every_row_back(shift):
+    """A joint-angle row left out at the start (far inside its bound there) whose bound the
+    unscreened solution crosses: the solve goes on with every row and ends inside it."""
+    from dataclasses import replace
+
+    from planner.optimization.solve import screened_rows, solve
+
+    problem = shift.problem
+    s = problem.structure
+    g_sol = s.constraint_values(shift.solver.w, problem.p)
+    g0 = s.constraint_values(problem.x0, problem.p)
+    lim = np.flatnonzero((s.row_group == "joint_limits") & np.isfinite(problem.ubg))
+    lim = lim[s.knots.angle_rows[s.row_sub[lim]] > 0]
+    # the angle row the solution moved furthest towards its (upper) bound
+    rise = g_sol[lim] - g0[lim]
+    row = int(lim[np.argmax(rise)])
+    assert rise.max() > 1e-3
+    ubg = problem.ubg.copy()
+    ubg[row] = g_sol[row] - 0.5 * (g_sol[row] - g0[row])  # the solution now crosses it
+    slack = 0.5 * (ubg[row] - g0[row])  # ... and the start is more than this inside it
+    tight = replace(problem, ubg=ubg, options=replace(problem.options, screen_slack=slack))
+    assert row not in screened_rows(tight, tight.x0, slack)
+    res = solve(tight)
+    assert res.success
+    first = res.stats["screened_first"]
+    assert first["violated"] >= 1 and res.iterations > first["iterations"]
+    assert res.stats["n_rows"] > first["rows"]  # every bounded row
+    assert res.g[row] <= ubg[row] + 1e-6 and res.max_violation <= 1e-6
+
+
+def test_screening_changes_nothing_at_the_solution(shift):
+    """The same problem solved with and without screening: the same optimum (the left-out
+    rows are inactive there)."""
+    from planner.optimization.solve import solve
+
+    problem = shift.problem
+    with_screen, without = solve(problem), solve(problem, screen=False)
+    assert with_screen.success and without.success
+    assert with_screen.stats["n_rows"] < without.stats["n_rows"]
+    assert with_screen.objective == pytest.approx(without.objective, rel=1e-4)
+    assert with_screen.max_violation <= 1e-6 and without.max_violation <= 1e-6
+
+
 def test_straight_step_lifts_and_lands_and_keeps_every_limit(straight, planner):
     ver = straight.verification
     assert ver.ok, ver.violations[:3]

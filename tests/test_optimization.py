@@ -135,9 +135,9 @@ def test_a_left_out_row_violated_at_the_solution_brings_every_row_back(shift):
     assert row not in screened_rows(tight, tight.x0, slack)
     res = solve(tight)
     assert res.success
-    first = res.stats["screened_first"]
+    first = res.stats["screen_rounds"][0]
     assert first["violated"] >= 1 and res.iterations > first["iterations"]
-    assert res.stats["n_rows"] > first["rows"]  # every bounded row
+    assert res.stats["n_rows"] > first["rows"]  # the crossed row is back
     assert res.g[row] <= ubg[row] + 1e-6 and res.max_violation <= 1e-6
 
 

@@ -103,30 +103,50 @@ def bounded_rows(problem: StepProblem) -> np.ndarray:
 #: row groups a solve may leave out where its start is far inside their bounds: limits that
 #: are rarely near their bounds in a step (in a straight step 0.3 m, no joint-angle row that
 #: starts more than 0.3 rad inside its bound comes within 0.2 rad of it, and the forces stay
-#: below half of ``force_max``), a third of the rows
+#: below half of ``force_max``), a third of the rows. (The actuator accelerations too: a
+#: straight step 0.3 m 25 -> 23 iterations with 3.5k instead of 4.2k rows, but a side step
+#: 0.5 m 35 -> 67 and straight 0.7 m 46 -> 94: their first solutions crossed many of them)
 SCREENED_GROUPS = ("joint_limits", "force")
+#: rounds of bringing left-out rows back before every row is
+_SCREEN_ROUNDS = 2
+
+
+def _room(problem: StepProblem, gv: np.ndarray) -> np.ndarray:
+    """How far each row is inside its bounds at the constraint values ``gv`` (negative:
+    violated): two-sided rows as a fraction of their half width, one-sided rows in their
+    units (joint angles [rad])."""
+    lb, ub = problem.lbg, problem.ubg
+    room = np.minimum(gv - lb, ub - gv)
+    two = np.isfinite(lb) & np.isfinite(ub) & (ub > lb)
+    half = np.where(two, 0.5 * (ub - lb), 1.0)
+    return np.where(two, room / half, room)
+
+
+def _screenable(problem: StepProblem) -> np.ndarray:
+    """Rows of :data:`SCREENED_GROUPS` (joint-limit rows: the angle ones, not the singularity
+    rows [m])."""
+    s = problem.structure
+    out = np.isin(s.row_group, [g for g in SCREENED_GROUPS if g != "joint_limits"])
+    if "joint_limits" in SCREENED_GROUPS:
+        lim = s.row_group == "joint_limits"
+        out[lim] = s.knots.angle_rows[s.row_sub[lim]] > 0
+    return out
 
 
 def screened_rows(problem: StepProblem, x: np.ndarray, slack: float | None) -> np.ndarray:
     """The bounded rows (:func:`bounded_rows`) the solver needs from the start ``x``: without
     the rows of :data:`SCREENED_GROUPS` that are more than ``slack`` inside their bounds at
-    ``x`` (joint angles [rad], forces [fraction of ``force_max``]; the singularity rows [m]
-    are always kept). ``slack`` None: every bounded row.
+    ``x`` (:func:`_room`: joint angles [rad], forces [fraction of ``force_max``]; the
+    singularity rows [m] are always kept). ``slack`` None: every bounded row.
 
     A left-out row constrains nothing while it stays inside its bound; :func:`solve` checks
-    every row at the solution and goes on with all of them when one does not.
+    every row at the solution and brings back the ones that are not.
     """
     rows = bounded_rows(problem)
     if slack is None:
         return rows
-    s = problem.structure
-    gv = s.constraint_values(x, problem.p)
-    room = np.minimum(gv - problem.lbg, problem.ubg - gv)
-    angle = np.zeros(s.n_g, dtype=bool)
-    lim = s.row_group == "joint_limits"
-    angle[lim] = s.knots.angle_rows[s.row_sub[lim]] > 0
-    screenable = angle | (s.row_group == "force")
-    return rows[~(screenable[rows] & (room[rows] > slack))]
+    room = _room(problem, problem.structure.constraint_values(x, problem.p))
+    return rows[~(_screenable(problem)[rows] & (room[rows] > slack))]
 
 
 def _to_rows(n: int, index: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -245,8 +265,9 @@ def solve(
     screen
         Leave out the rows far inside their bounds at the start (Ipopt, with the problem's
         ``options.screen_slack``; :func:`screened_rows`); if one of them is violated at the
-        solution, the solve goes on from there with every row (``stats["screened_first"]``
-        records the first part; iterations and time are the sum).
+        solution, the solve goes on from there with those rows and the ones close to their
+        bounds, and after two such rounds with every row (``stats["screen_rounds"]`` records
+        the earlier parts; iterations and time are the sum).
 
     Returns
     -------
@@ -259,8 +280,48 @@ def solve(
     warm = (warm_start is not None and len(warm_start.w) == len(problem.x0)
             and len(warm_start.lam_g) == len(problem.lbg))
     x0 = np.clip(warm_start.w, problem.lbx, problem.ubx) if warm else problem.x0
-    rows = (screened_rows(problem, x0, problem.options.screen_slack if screen else None)
-            if solver == "ipopt" else None)
+    if solver != "ipopt":
+        return _solve_rows(problem, solver, None, warm_start if warm else None, x0, time_limit_s, max_iter,
+                           hessian, from_guess)
+    slack = problem.options.screen_slack if screen else None
+    bounded = bounded_rows(problem)
+    rows = screened_rows(problem, x0, slack)
+    result = _solve_rows(problem, solver, rows, warm_start if warm else None, x0, time_limit_s, max_iter,
+                         hessian, from_guess)
+    rounds = []
+    while len(rows) < len(bounded) and result.iterations < max_iter:
+        left_out = np.setdiff1d(bounded, rows)
+        g = result.g[left_out]
+        crossed = (problem.lbg[left_out] - g > _VIOLATION_TOL) | (g - problem.ubg[left_out] > _VIOLATION_TOL)
+        if not crossed.any():
+            break
+        # left-out rows crossed at the solution: go on from it with them and those close to
+        # their bounds (every row after _SCREEN_ROUNDS rounds)
+        rounds.append(dict(rows=len(rows), iterations=result.iterations, violated=int(crossed.sum())))
+        near = crossed | (_room(problem, result.g)[left_out] < 0.5 * slack)
+        back = left_out[near] if len(rounds) < _SCREEN_ROUNDS else left_out
+        rows = np.union1d(rows, back)
+        spent = time.perf_counter() - t0
+        if time_limit_s is not None and spent >= time_limit_s:
+            break
+        more = _solve_rows(problem, solver, rows, result, np.clip(result.w, problem.lbx, problem.ubx),
+                           None if time_limit_s is None else time_limit_s - spent,
+                           max_iter - max(result.iterations, 0), hessian, False)
+        more.iterations += max(result.iterations, 0)
+        result = more
+    result.solve_time_s = time.perf_counter() - t0
+    if rounds:
+        result.stats["screen_rounds"] = rounds
+    return result
+
+
+def _solve_rows(problem: StepProblem, solver: str, rows: np.ndarray | None, warm_start: SolverResult | None,
+                x0: np.ndarray, time_limit_s: float | None, max_iter: int, hessian: str,
+                from_guess: bool) -> SolverResult:
+    """One solve from ``x0`` (with ``warm_start``'s multipliers, if given) that gives Ipopt
+    the constraint ``rows`` only; the result has every row, evaluated at the solution."""
+    t0 = time.perf_counter()
+    warm = warm_start is not None
     screened = rows is not None and len(rows) < len(bounded_rows(problem))
     s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian, from_guess, rows)
     if solver == "fatrop":
@@ -296,7 +357,7 @@ def solve(
     viol = np.maximum(viol, 0.0)
     worst = int(np.argmax(viol)) if viol.size else 0
     st = dict(st, n_rows=len(problem.lbg) if rows is None else len(rows))
-    result = SolverResult(
+    return SolverResult(
         name=solver,
         status=status,
         success=bool(st.get("success", False)),
@@ -310,18 +371,3 @@ def solve(
         g=gv,
         stats=st,
     )
-    left_out = np.ones(len(problem.lbg), dtype=bool)
-    if screened:
-        left_out[rows] = False
-    if screened and result.iterations < max_iter and np.any(viol[left_out] > _VIOLATION_TOL):
-        # a left-out row is violated at the solution: go on from it with every row
-        remaining = None if time_limit_s is None else max(time_limit_s - (time.perf_counter() - t0), 1e-2)
-        more = solve(problem, solver, warm_start=result, time_limit_s=remaining,
-                     max_iter=max_iter - max(result.iterations, 0), hessian=hessian, from_guess=False,
-                     screen=False)
-        more.iterations += max(result.iterations, 0)
-        more.solve_time_s = time.perf_counter() - t0
-        more.stats = dict(more.stats, screened_first=dict(rows=len(rows), iterations=result.iterations,
-                                                          violated=int(np.sum(viol[left_out] > _VIOLATION_TOL))))
-        return more
-    return result

@@ -151,3 +151,35 @@ def test_fatrop_form_has_the_planner_derivatives_in_stage_blocks(planner, plan):
     assert np.all(own | nxt)
     hr, hc = np.nonzero(h_form.toarray())
     assert np.all(stage_of_col[hr] == stage_of_col[hc])
+
+
+def test_placed_nonzeros_equal_the_products_they_replace():
+    """The Jacobian's assembly places the per-point blocks' nonzeros where the product with a
+    selection of decision variables and the stacking of row blocks would put them."""
+    import casadi as ca
+
+    from planner.optimization.transcription import _placement, _stacked
+
+    rng = np.random.default_rng(3)
+    width, m, n_w = 4, 3, 20
+    pattern = ca.Sparsity.triplet(3, width, [0, 1, 1, 2, 2, 0], [0, 0, 1, 1, 3, 3])  # 3 x 4, structural zeros
+    blocks_sp = ca.horzcat(*[pattern] * m)
+    values = rng.normal(size=blocks_sp.nnz())
+    cols = rng.permutation(n_w)[: width * m]  # distinct entries of w
+    select = ca.DM(ca.Sparsity.triplet(width * m, n_w, list(range(width * m)), cols.tolist()), 1.0)
+    sp, perm = _placement(blocks_sp, width, select)
+    blocks = ca.DM(blocks_sp, values)
+    expected = ca.diagcat(*ca.horzsplit(blocks, width)) @ select
+    assert sp == expected.sparsity()
+    assert np.allclose(values[perm], np.asarray(expected.nonzeros()))
+    # an entry of w picked twice, or a weighted pick, is no placement
+    twice = ca.DM(ca.Sparsity.triplet(width * m, n_w, list(range(width * m)), [0] * 2 + cols[2:].tolist()), 1.0)
+    assert _placement(blocks_sp, width, twice) is None
+    assert _placement(blocks_sp, width, 2.0 * select) is None
+    # stacking: the same matrix as vertcat
+    x = ca.MX.sym("x", 5)
+    parts = [ca.jacobian(ca.vertcat(x[0] * x[1], ca.sin(x[2])), x), ca.MX(2, 5), ca.jacobian(x[3:5] ** 3, x)]
+    f_new, f_old = (ca.Function("j", [x], [e]) for e in (_stacked(parts), ca.vertcat(*parts)))
+    x0 = rng.normal(size=5)
+    assert f_new.sparsity_out(0) == f_old.sparsity_out(0)
+    assert np.allclose(np.asarray(f_new(x0)), np.asarray(f_old(x0)))

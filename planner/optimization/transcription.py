@@ -266,6 +266,33 @@ _KIN_GROUPS = ("length", "velocity", "acceleration", "joint_limits", "sole_above
                "foot_collision", "hip_acceleration")
 
 
+def _placement(blocks: ca.Sparsity, width: int, select: ca.DM) -> tuple[ca.Sparsity, np.ndarray] | None:
+    """Sparsity and nonzeros of ``diagcat(blocks split every width columns) @ select`` when
+    ``select`` picks one distinct entry of ``w`` per row (so that every nonzero of the product
+    is one nonzero of the blocks): ``(sparsity, indices into the blocks' nonzeros)``; None
+    for any other ``select``."""
+    sel = ca.Sparsity(select.sparsity())
+    rows_sel, cols_sel = sel.get_triplet()
+    values = np.asarray(select.nonzeros())
+    if (len(rows_sel) != select.shape[0] or len(set(rows_sel)) != len(rows_sel) or len(set(cols_sel)) != len(cols_sel)
+            or not np.all(values == 1.0)):
+        return None
+    tagged = ca.DM(blocks, np.arange(1.0, blocks.nnz() + 1.0))
+    product = ca.diagcat(*ca.horzsplit(tagged, width)) @ select
+    return product.sparsity(), np.asarray(product.nonzeros(), dtype=np.int64) - 1
+
+
+def _stacked(blocks: list[ca.MX]) -> ca.MX:
+    """``vertcat(blocks)`` as one placement of the blocks' nonzeros (CasADi evaluates a
+    vertical concatenation of wide sparse matrices through transposes)."""
+    sparsity = ca.vertcat(*[b.sparsity() for b in blocks])
+    offset = np.cumsum([0] + [b.nnz() for b in blocks])
+    tagged = ca.vertcat(*[ca.DM(b.sparsity(), offset[i] + np.arange(1.0, b.nnz() + 1.0)) for i, b in enumerate(blocks)])
+    perm = np.asarray(tagged.nonzeros(), dtype=np.int64) - 1
+    nonzeros = ca.vertcat(*[b.nz[:] for b in blocks if b.nnz() > 0])
+    return ca.sparsity_cast(nonzeros[perm.tolist()], sparsity)
+
+
 class OcpStructure:
     """The NLP of every step with ``n_int`` intervals, built once and reused.
 
@@ -341,10 +368,17 @@ class OcpStructure:
             m, nz = z.shape[1], z.shape[0]
             # compiled per-point Jacobians are thread-safe C: evaluate them on two threads
             blocks = (jac_fn.map(m, "thread", _JAC_THREADS) if knots.compiled else jac_fn.map(m))(z, *args)
+            dz = ca.jacobian(ca.vec(z), w)
+            if rows is None and not ca.symvar(dz):
+                # z gathers entries of w: the product only places the blocks' nonzeros
+                placed = _placement(blocks.sparsity(), nz, ca.evalf(dz))
+                if placed is not None:
+                    sp, perm = placed
+                    return ca.sparsity_cast(blocks.nz[perm.tolist()], sp)
             split = ca.horzsplit(blocks, nz)
             if rows is not None:
                 split = [b[rows, :] for b in split]
-            return ca.diagcat(*split) @ ca.jacobian(ca.vec(z), w)
+            return ca.diagcat(*split) @ dz
 
         knots_idx = np.arange(n + 1)
         # gaps (linear)
@@ -391,8 +425,9 @@ class OcpStructure:
         self.residuals = ca.vertcat(*res)
         self.nlp = {"x": w, "p": p, "f": ca.sumsqr(self.residuals), "g": ca.vertcat(*g)}
         #: the constraint Jacobian, assembled from the per-point Jacobians (CasADi's AD through
-        #: the mapped calls is several times slower)
-        self.jacobian = ca.vertcat(*jac)
+        #: the mapped calls is several times slower); placing their nonzeros instead of
+        #: multiplying by selections and stacking: 10.7 -> 9.1 ms per evaluation (straight step)
+        self.jacobian = _stacked(jac)
         self.row_group = np.concatenate(groups)
         self.row_point = np.concatenate(points)
         self.row_sub = np.concatenate(subs)

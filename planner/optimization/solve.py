@@ -185,8 +185,14 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
     if name == "ipopt":
         ipopt = {
             "print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": 1e-4,
-            "acceptable_tol": 1e-3, "acceptable_iter": 3,
             "mu_strategy": "adaptive", "constr_viol_tol": 1e-6,
+            # stop at the first iterate that holds every row to 1e-6 with an optimality error
+            # below 1e-2 and a cost that changed by less than 1e-4 (relative): the last
+            # iterations to tol moved the cost by 0.1 % at most (turn 45 deg) and took 10-25 %
+            # of the iterations (cold: straight 0.7 m 46 -> 40, side 0.5 m 35 -> 26, turn 45
+            # deg 39 -> 30; changed straight 11 -> 9, side 15 -> 12)
+            "acceptable_tol": 1e-2, "acceptable_iter": 1, "acceptable_constr_viol_tol": 1e-6,
+            "acceptable_obj_change_tol": 1e-4,
         }
         if hessian == "limited-memory":
             ipopt["hessian_approximation"] = "limited-memory"

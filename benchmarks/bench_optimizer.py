@@ -73,7 +73,9 @@ def _row(tag: str, label: str, role: str, res, total: float, reused: bool = Fals
     s = res.solver
     solve = ("0 (solution reused) | - | -" if reused else
              f"{s.iterations} | {s.solve_time_s:.2f} | {s.stats.get('t_wall_nlp_jac_g', 0.0):.2f}")
-    return (f"| {tag} | {label} | {role} | {res.problem.n_knots} | {len(res.problem.lbx)} / {len(res.problem.lbg)} | "
+    seen = s.stats.get("n_rows")
+    return (f"| {tag} | {label} | {role} | {res.problem.n_knots} | {len(res.problem.lbx)} / {len(res.problem.lbg)}"
+            f"{'' if reused or seen is None else f' ({seen})'} | "
             f"{solve} | {total:.2f} | {s.objective:.4g} | {'yes' if res.verification.ok else 'NO'} |")
 
 
@@ -133,6 +135,36 @@ def baseline_rows(model, compiled: bool) -> list[str]:
     rows.append(f"| 7.4.5 hip shift 0.4 m at 1 m in 1.5 s, FRI range | - | {1e3 * fold.fri_range:.1f} mm, "
                 f"{fold.wall_time_s:.2f} s ({fold.evaluated} profiles) | {1e3 * r_ocp:.1f} mm, {t_ocp:.2f} s "
                 f"({ocp.solver.iterations} it.) | 318 mm at 1.5 s |")
+    return rows, (m_ocp, r_ocp)
+
+
+#: finer settings of the searches: (label, keyword arguments)
+SWING_SEARCHES = [("default: dt 0.2 s, radius 0.5 mm, 3 x 8 grid", {}),
+                  ("6 x 16 grid", dict(n_rho=6, n_phi=16)),
+                  ("dt 0.1 s, radius 0.2 mm, 6 x 16 grid", dict(dt=0.1, rho_max=2e-4, n_rho=6, n_phi=16)),
+                  ("dt 0.4 s, radius 0.2 mm", dict(dt=0.4, rho_max=2e-4))]
+FOLD_GRIDS = (9, 13, 17, 25)
+
+
+def finer_search_rows(model, compiled: bool, ocp_metrics: tuple[float, float]) -> list[str]:
+    """The searches at finer settings than the source's: whether any reaches the optimizer's
+    metric, and at what cost."""
+    planner = StepPlanner(model, compiled=compiled)
+    kin, idm = planner.kin, planner.idm
+    start = nominal_stance(kin)
+    target = {"foot": 1, "pose": (start.foot1[0] + [SWING_LENGTH, 0.0, 0.0], np.zeros(3))}
+    plan = phases_for(model, "swing", start, target=target, duration=SWING_DURATION)
+    single = sum(p.duration for p in plan.phases if p.support != "both")
+    setup = SwingSetup(amp=SWING_LENGTH, period=single, out_and_back=False)
+    rows = []
+    for label, kw in SWING_SEARCHES:
+        r = hip_compensation_search(kin, idm, setup, **kw)
+        rows.append(f"| 7.3.2 swing | {label} | {1e3 * r.fri_metric:.1f} mm | {r.wall_time_s:.2f} s "
+                    f"({r.evaluated} candidates) | {1e3 * ocp_metrics[0]:.1f} mm |")
+    for grid in FOLD_GRIDS:
+        r = fold_line_search(kin, idm, SHIFT_PERIOD, SHIFT, grid=grid)
+        rows.append(f"| 7.4.5 hip shift | {grid} points per parameter | {1e3 * r.fri_range:.1f} mm | "
+                    f"{r.wall_time_s:.2f} s ({r.evaluated} profiles) | {1e3 * ocp_metrics[1]:.1f} mm |")
     return rows
 
 
@@ -151,7 +183,8 @@ def main() -> None:
     rows += step_rows(model, True, cases=CASES[:5], solver="fatrop")
     if args.vm:
         rows += step_rows(model, False, cases=CASES[:4])
-    base = baseline_rows(model, True)
+    base, ocp_metrics = baseline_rows(model, True)
+    finer = finer_search_rows(model, True, ocp_metrics)
     compile_notes = ", ".join(f"{name} {rec['compile_s']:.0f} s ({rec['c_bytes'] / 1e6:.1f} MB of C)"
                               for name, rec in sorted(COMPILE_RECORDS.items()) if "compile_s" in rec
                               and name.startswith("centaurob_point"))
@@ -174,7 +207,7 @@ def main() -> None:
         "reuses it; \"next\" is the same step from where the last one ended (the last solution moved along, with its multipliers). \"plan total\" adds the guess, the dense check at 200 Hz and any re-solve with "
         "tightened margins.",
         "",
-        "| functions | problem | start | knots | variables / rows | iterations | solve [s] | of which Jacobian [s] | plan total [s] | objective | dense check |",
+        "| functions | problem | start | knots | variables / rows (given to the solver) | iterations | solve [s] | of which Jacobian [s] | plan total [s] | objective | dense check |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
@@ -184,6 +217,13 @@ def main() -> None:
         "| problem | no compensation | source's search | optimizer | source |",
         "|---|---|---|---|---|",
         *base,
+        "",
+        "The searches at finer settings than the source's (does any reach the optimizer's metric, "
+        "and at what cost?):",
+        "",
+        "| problem | search setting | its metric | its wall time | optimizer's metric |",
+        "|---|---|---|---|---|",
+        *finer,
         "",
     ])
     print(text)

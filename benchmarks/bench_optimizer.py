@@ -103,8 +103,9 @@ def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES, solver:
     return rows
 
 
-def baseline_rows(model, compiled: bool) -> list[str]:
-    """The source's searches and the OCP on the same problems."""
+def baseline_rows(model, compiled: bool) -> tuple[list[str], tuple[float, float]]:
+    """The source's searches and the OCP on the same problems: table rows, and the OCP's
+    metrics (max stance-FRI distance of the swing, FRI range of the shift) [m]."""
     planner = StepPlanner(model, compiled=compiled)
     kin, idm = planner.kin, planner.idm
     rows = []

@@ -80,9 +80,32 @@ def test_ipopt_sees_the_bounded_rows_and_every_row_holds(straight):
     labels = {problem.row_label(i).partition("@")[0] for i in left_out}
     assert "gap" in labels  # a standing foot's states are fixed: its gap rows bound nothing
     g_full = problem.structure.constraint_values(res.w, problem.p)
-    assert np.allclose(res.g[rows], g_full[rows], atol=1e-9)
+    # the values Ipopt returned for the rows it saw are the structure's at those rows
+    assert res.stats["g_seen_mismatch"] < 1e-9
     assert np.all(res.lam_g[left_out] == 0.0)
     assert np.all(g_full >= problem.lbg - 1e-6) and np.all(g_full <= problem.ubg + 1e-6)
+
+
+def test_multipliers_land_on_their_rows(shift):
+    """With the multipliers placed back among the structure's rows (Ipopt saw a subset:
+    bounded, screened), the Lagrangian is stationary in every variable inside its bounds; one
+    row off, it is not."""
+    import casadi as ca
+
+    problem, res = shift.problem, shift.solver
+    s = problem.structure
+    assert res.stats["n_rows"] < len(problem.lbg)
+    x, p = s.nlp["x"], s.nlp["p"]
+    grad_f = np.asarray(ca.Function("grad_f", [x, p], [ca.gradient(s.nlp["f"], x)])(res.w, problem.p)).ravel()
+    jac = np.asarray(ca.DM(s.jacobian_function()(res.w, problem.p)[1]))
+    inside = (res.w > problem.lbx + 1e-4) & (res.w < problem.ubx - 1e-4)
+
+    def stationarity(lam):
+        return np.abs((grad_f + jac.T @ lam)[inside]).max()
+
+    scale = np.abs(grad_f[inside]).max()
+    assert stationarity(res.lam_g) < 1e-3 * scale
+    assert stationarity(np.roll(res.lam_g, 1)) > 0.1 * scale
 
 
 def test_screened_rows_are_far_joint_angle_and_force_rows_and_hold_at_the_solution(straight):
@@ -107,16 +130,12 @@ def test_screened_rows_are_far_joint_angle_and_force_rows_and_hold_at_the_soluti
     assert len(singular) > 0 and not np.isin(singular, left_out).any()
     g = s.constraint_values(res.w, problem.p)
     assert np.all(g[left_out] >= problem.lbg[left_out]) and np.all(g[left_out] <= problem.ubg[left_out])
-    assert np.allclose(res.g, g, atol=1e-9)  # the result reports every row at the solution
-    assert np.all(res.lam_g[left_out] == 0.0)
 
 
-def test_a_left_out_row_violated_at_the_solution_brings_every_row_back(shift):
-    """A joint-angle row left out at the start (far inside its bound there) whose bound the
-    unscreened solution crosses: the solve goes on with every row and ends inside it."""
+def _crossed_problem(shift):
+    """The shift with one joint-angle row's bound moved inside the solution's value of it,
+    and a screening slack that leaves that row out at the start."""
     from dataclasses import replace
-
-    from planner.optimization.solve import screened_rows, solve
 
     problem = shift.problem
     s = problem.structure
@@ -131,14 +150,37 @@ def test_a_left_out_row_violated_at_the_solution_brings_every_row_back(shift):
     ubg = problem.ubg.copy()
     ubg[row] = g_sol[row] - 0.5 * (g_sol[row] - g0[row])  # the solution now crosses it
     slack = 0.5 * (ubg[row] - g0[row])  # ... and the start is more than this inside it
-    tight = replace(problem, ubg=ubg, options=replace(problem.options, screen_slack=slack))
+    return replace(problem, ubg=ubg, options=replace(problem.options, screen_slack=slack)), row
+
+
+def test_a_left_out_row_crossed_at_the_solution_is_brought_back(shift):
+    """A joint-angle row left out at the start (far inside its bound there) whose bound the
+    unscreened solution crosses: the solve goes on with it and ends inside it."""
+    from planner.optimization.solve import screened_rows, solve
+
+    tight, row = _crossed_problem(shift)
+    slack = tight.options.screen_slack
     assert row not in screened_rows(tight, tight.x0, slack)
     res = solve(tight)
     assert res.success
     first = res.stats["screen_rounds"][0]
     assert first["violated"] >= 1 and res.iterations > first["iterations"]
     assert res.stats["n_rows"] > first["rows"]  # the crossed row is back
-    assert res.g[row] <= ubg[row] + 1e-6 and res.max_violation <= 1e-6
+    assert res.g[row] <= tight.ubg[row] + 1e-6 and res.max_violation <= 1e-6
+
+
+def test_a_crossed_left_out_row_with_no_iterations_left_is_no_solution(shift):
+    """Out of iterations with a left-out row crossed: not a success, whatever the first part
+    said, and the violation is reported."""
+    from planner.optimization.solve import solve
+
+    tight, row = _crossed_problem(shift)
+    first = solve(tight, screen=True)
+    cap = first.stats["screen_rounds"][0]["iterations"]
+    res = solve(tight, max_iter=cap)
+    assert not res.success and res.status == "Maximum_Iterations_Exceeded"
+    assert res.stats["screen_rounds"][0]["violated"] >= 1
+    assert res.max_violation > 1e-6 and res.g[row] > tight.ubg[row]
 
 
 def test_screening_changes_nothing_at_the_solution(shift):

@@ -28,23 +28,35 @@ __all__ = ["tune_process"]
 #: glibc's mallopt parameters
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 #: freed memory kept in the heap up to this, and blocks up to this size from the heap [bytes]
+#: (glibc 2.34 and older accept no mmap threshold above 32 MiB: then 32 MiB, which still
+#: leaves MUMPS's largest blocks to mmap: 33k page faults instead of 4.7k)
 _KEEP_BYTES = 1 << 30
+_MMAP_MAX_OLD_GLIBC = 32 << 20
 
 _lock = threading.Lock()
 _applied: dict[str, bool] | None = None
 
 
-def _keep_freed_memory() -> bool:
+def _mallopt():
     name = ctypes.util.find_library("c")
     if name is None:
-        return False
+        return None
     try:
-        libc = ctypes.CDLL(name)
-        mallopt = libc.mallopt
+        mallopt = ctypes.CDLL(name).mallopt
     except (OSError, AttributeError):  # not glibc
-        return False
+        return None
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
-    return bool(mallopt(_M_MMAP_THRESHOLD, _KEEP_BYTES)) and bool(mallopt(_M_TRIM_THRESHOLD, _KEEP_BYTES))
+    return mallopt
+
+
+def _keep_freed_memory() -> tuple[bool, bool]:
+    """(mmap threshold raised, trim threshold raised)."""
+    mallopt = _mallopt()
+    if mallopt is None:
+        return False, False
+    mmap = bool(mallopt(_M_MMAP_THRESHOLD, _KEEP_BYTES)) or bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_MAX_OLD_GLIBC))
+    trim = bool(mallopt(_M_TRIM_THRESHOLD, _KEEP_BYTES))
+    return mmap, trim
 
 
 def _single_thread_blas() -> bool:
@@ -68,14 +80,17 @@ def tune_process() -> dict[str, bool]:
     Returns
     -------
     dict
-        ``{"keep_freed_memory": bool, "single_thread_blas": bool}``: which of them took effect
-        (both False when ``CENTAUROB_PROCESS_TUNING=0``).
+        ``{"heap_blocks": bool, "keep_freed_memory": bool, "single_thread_blas": bool}``:
+        which of them took effect (glibc's mmap threshold, its trim threshold, OpenBLAS on one
+        thread; all False when ``CENTAUROB_PROCESS_TUNING=0``).
     """
     global _applied
     with _lock:
         if _applied is None:
             if os.environ.get("CENTAUROB_PROCESS_TUNING", "1") == "0":
-                _applied = {"keep_freed_memory": False, "single_thread_blas": False}
+                _applied = {"heap_blocks": False, "keep_freed_memory": False, "single_thread_blas": False}
             else:
-                _applied = {"keep_freed_memory": _keep_freed_memory(), "single_thread_blas": _single_thread_blas()}
+                mmap, trim = _keep_freed_memory()
+                _applied = {"heap_blocks": mmap, "keep_freed_memory": trim,
+                            "single_thread_blas": _single_thread_blas()}
         return dict(_applied)

@@ -25,8 +25,8 @@ __all__ = ["SolverResult", "SolverUnavailable", "solve", "SOLVERS"]
 #: solvers a request may name (CONTRACT), and those this OCP can use
 SOLVERS = ("ipopt", "fatrop")
 
-#: a left-out row violated by more than this at a solution brings every row back
-#: (Ipopt's ``constr_viol_tol``)
+#: a left-out row violated by more than this at a solution is brought back (Ipopt's
+#: ``constr_viol_tol``)
 _VIOLATION_TOL = 1e-6
 
 #: fatrop's return codes in Ipopt's words (the planner reads Ipopt's statuses)
@@ -67,7 +67,8 @@ class SolverResult:
     name, status, success
         Solver name, its return status, whether it converged.
     iterations, solve_time_s, objective
-        Iteration count, wall time [s], final cost.
+        Iteration count, wall time [s] (the solver's calls and the screening's evaluations;
+        not building a solver instance), final cost. With screening rounds: their sum.
     w, lam_g
         Primal solution and constraint multipliers (for warm starts).
     max_violation
@@ -75,8 +76,13 @@ class SolverResult:
     worst
         Label of the most violated constraint row.
     g
-        Constraint values of the returned point, every row of the structure (rows without a
-        bound in this problem, which Ipopt does not see, read 0 with multiplier 0).
+        Constraint values of the returned point, every row of the structure (evaluated at
+        the point: also the rows the solver did not see, which carry multiplier 0).
+    stats
+        The solver's statistics (of the last part, with screening rounds), with ``n_rows``
+        (rows given to the solver), ``build_s`` (time building solver instances) and, after
+        screening rounds, ``screen_rounds`` and ``iter_count`` and the ``t_wall_*`` times
+        summed over the parts.
     """
 
     name: str
@@ -107,7 +113,8 @@ def bounded_rows(problem: StepProblem) -> np.ndarray:
 #: straight step 0.3 m 25 -> 23 iterations with 3.5k instead of 4.2k rows, but a side step
 #: 0.5 m 35 -> 67 and straight 0.7 m 46 -> 94: their first solutions crossed many of them)
 SCREENED_GROUPS = ("joint_limits", "force")
-#: rounds of bringing left-out rows back before every row is
+#: rounds that bring back only the crossed left-out rows and those near their bounds; the
+#: round after them brings back every row
 _SCREEN_ROUNDS = 2
 
 
@@ -171,26 +178,33 @@ def _row_subset(structure, rows: np.ndarray) -> tuple[dict, ca.Function, ca.Func
     return dict(structure.nlp, g=structure.nlp["g"][sel]), jac_fn, hess_fn
 
 
+#: solver instances kept per structure (least recently used dropped first): an Ipopt instance
+#: takes about 10 ms and 1 MB to build, a fatrop one 0.4-0.7 s
+_CACHE_SIZE = 12
+
+
 def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_iter: int, warm: bool,
-            hessian: str = "gauss-newton", from_guess: bool = True, rows: np.ndarray | None = None):
+            hessian: str = "gauss-newton", from_guess: bool = True, rows: np.ndarray | None = None,
+            cache: bool = True):
     """The solver instance of the problem's structure (built once per structure, options and,
-    for Ipopt, set of bounded ``rows``)."""
+    for Ipopt, set of ``rows``; kept unless ``cache`` is False)."""
     structure = problem.structure
     from_oracle = name == "ipopt" and from_guess and not warm  # (fatrop's options do not depend on it)
     key = (name, time_limit_s, max_iter, warm, hessian, from_oracle, None if rows is None else rows.tobytes())
-    cache = structure._solvers
-    if key in cache:
-        return cache[key]
+    kept = structure._solvers
+    if key in kept:
+        kept[key] = kept.pop(key)  # most recently used last
+        return kept[key]
     tune_process()  # (once per process: glibc keeps freed memory, one BLAS thread)
     if name == "ipopt":
         ipopt = {
             "print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": 1e-4,
             "mu_strategy": "adaptive", "constr_viol_tol": 1e-6,
             # stop at the first iterate that holds every row to 1e-6 with an optimality error
-            # below 1e-2 and a cost that changed by less than 1e-4 (relative): the last
-            # iterations to tol moved the cost by 0.1 % at most (turn 45 deg) and took 10-25 %
-            # of the iterations (cold: straight 0.7 m 46 -> 40, side 0.5 m 35 -> 26, turn 45
-            # deg 39 -> 30; changed straight 11 -> 9, side 15 -> 12)
+            # below 1e-2 and a cost that changed by less than 1e-4 (relative to max(1, |cost|)):
+            # the last iterations to tol moved the cost by 0.1 % at most (turn 45 deg) and
+            # took 10-25 % of the iterations (cold: straight 0.7 m 46 -> 40, side 0.5 m 35 ->
+            # 26, turn 45 deg 39 -> 30; changed straight 11 -> 9, side 15 -> 12)
             "acceptable_tol": 1e-2, "acceptable_iter": 1, "acceptable_constr_viol_tol": 1e-6,
             "acceptable_obj_change_tol": 1e-4,
         }
@@ -229,9 +243,10 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
             "fatrop": fatrop, "print_time": False, "record_time": True})
     else:
         raise ValueError(f"unknown solver '{name}' (ipopt, fatrop)")
-    if len(cache) >= 12:
-        cache.pop(next(iter(cache)))
-    cache[key] = solver
+    if cache:
+        if len(kept) >= _CACHE_SIZE:
+            kept.pop(next(iter(kept)))
+        kept[key] = solver
     return solver
 
 
@@ -256,8 +271,9 @@ def solve(
     warm_start
         A previous result of a problem of the same shape (primal and, for Ipopt, dual start).
     time_limit_s
-        Wall-time limit of the solver [s]. fatrop (through CasADi) cannot be interrupted: a
-        fatrop solve that took longer without converging is reported as
+        Wall-time limit of the solver [s], shared by the screening rounds (the first part
+        has all of it; a round after it what is left). fatrop (through CasADi) cannot be
+        interrupted: a fatrop solve that took longer without converging is reported as
         ``Maximum_WallTime_Exceeded``.
     max_iter
         Iteration limit.
@@ -291,45 +307,57 @@ def solve(
                            hessian, from_guess)
     slack = problem.options.screen_slack if screen else None
     bounded = bounded_rows(problem)
+    t_screen = time.perf_counter()
     rows = screened_rows(problem, x0, slack)
+    t_screen = time.perf_counter() - t_screen
     result = _solve_rows(problem, solver, rows, warm_start if warm else None, x0, time_limit_s, max_iter,
                          hessian, from_guess)
-    rounds = []
-    while len(rows) < len(bounded) and result.iterations < max_iter:
+    parts = [result]
+    rounds: list[dict] = []
+    while len(rows) < len(bounded):
         left_out = np.setdiff1d(bounded, rows)
         g = result.g[left_out]
         crossed = (problem.lbg[left_out] - g > _VIOLATION_TOL) | (g - problem.ubg[left_out] > _VIOLATION_TOL)
         if not crossed.any():
             break
-        # left-out rows crossed at the solution: go on from it with them and those close to
-        # their bounds (every row after _SCREEN_ROUNDS rounds)
+        spent = sum(r.solve_time_s for r in parts) + t_screen
         rounds.append(dict(rows=len(rows), iterations=result.iterations, violated=int(crossed.sum())))
-        near = crossed | (_room(problem, result.g)[left_out] < 0.5 * slack)
-        back = left_out[near] if len(rounds) < _SCREEN_ROUNDS else left_out
-        rows = np.union1d(rows, back)
-        spent = time.perf_counter() - t0
-        if time_limit_s is not None and spent >= time_limit_s:
+        total = sum(max(r.iterations, 0) for r in parts)
+        if total >= max_iter or (time_limit_s is not None and spent >= time_limit_s):
+            # out of iterations or time with a left-out row crossed: not a solution
+            result.success = False
+            result.status = ("Maximum_Iterations_Exceeded" if total >= max_iter else "Maximum_WallTime_Exceeded")
             break
-        more = _solve_rows(problem, solver, rows, result, np.clip(result.w, problem.lbx, problem.ubx),
-                           None if time_limit_s is None else time_limit_s - spent,
-                           max_iter - max(result.iterations, 0), hessian, False)
-        more.iterations += max(result.iterations, 0)
-        result = more
-    result.solve_time_s = time.perf_counter() - t0
-    if rounds:
+        # go on from this solution with the crossed rows and those near their bounds (with
+        # every row after _SCREEN_ROUNDS such rounds)
+        near = crossed | (_room(problem, result.g)[left_out] < 0.5 * slack)
+        rows = np.union1d(rows, left_out[near] if len(rounds) <= _SCREEN_ROUNDS else left_out)
+        result = _solve_rows(problem, solver, rows, result, np.clip(result.w, problem.lbx, problem.ubx),
+                             None if time_limit_s is None else time_limit_s - spent, max_iter - total, hessian,
+                             False, cache=False)
+        parts.append(result)
+    if len(parts) > 1:
+        result.iterations = sum(max(r.iterations, 0) for r in parts)
+        summed = {k: sum(float(r.stats.get(k, 0.0)) for r in parts)
+                  for k in result.stats if k.startswith("t_wall_") or k in ("iter_count", "build_s")}
+        result.stats.update(summed, screen_rounds=rounds)
+    elif rounds:
         result.stats["screen_rounds"] = rounds
+    result.solve_time_s = sum(r.solve_time_s for r in parts) + t_screen
     return result
 
 
 def _solve_rows(problem: StepProblem, solver: str, rows: np.ndarray | None, warm_start: SolverResult | None,
                 x0: np.ndarray, time_limit_s: float | None, max_iter: int, hessian: str,
-                from_guess: bool) -> SolverResult:
+                from_guess: bool, cache: bool = True) -> SolverResult:
     """One solve from ``x0`` (with ``warm_start``'s multipliers, if given) that gives Ipopt
     the constraint ``rows`` only; the result has every row, evaluated at the solution."""
-    t0 = time.perf_counter()
     warm = warm_start is not None
-    screened = rows is not None and len(rows) < len(bounded_rows(problem))
-    s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian, from_guess, rows)
+    t_build = time.perf_counter()
+    s = _solver(problem, solver, time_limit_s, max_iter, warm and solver == "ipopt", hessian, from_guess, rows,
+                cache=cache)
+    t0 = time.perf_counter()
+    build_s = t0 - t_build
     if solver == "fatrop":
         form = fatrop_form(problem.structure)
         bounds = form.bounds(problem)
@@ -347,10 +375,11 @@ def _solve_rows(problem: StepProblem, solver: str, rows: np.ndarray | None, warm
     gv = np.asarray(out["g"]).ravel()
     lam_g = np.asarray(out["lam_g"]).ravel()
     status = str(st.get("return_status", ""))
-    if rows is not None:  # back to every row: the unbounded ones are not evaluated (0, no multiplier)
-        gv, lam_g = _to_rows(len(problem.lbg), rows, gv), _to_rows(len(problem.lbg), rows, lam_g)
-        if screened:  # every row at the solution: the left-out ones too
-            gv = problem.structure.constraint_values(w, problem.p)
+    if rows is not None:  # back to every row: the rows Ipopt did not see carry no multiplier
+        lam_g = _to_rows(len(problem.lbg), rows, lam_g)
+        g_seen = gv
+        gv = problem.structure.constraint_values(w, problem.p)  # every row, the unseen ones too
+        st = dict(st, g_seen_mismatch=float(np.max(np.abs(gv[rows] - g_seen), initial=0.0)))
     if solver == "fatrop":  # back to the planner's variables (r = 0) and rows
         w = np.concatenate([w, [0.0]])
         gv, lam_g = _to_rows(len(problem.lbg), form.perm, gv), _to_rows(len(problem.lbg), form.perm, lam_g)
@@ -362,7 +391,7 @@ def _solve_rows(problem: StepProblem, solver: str, rows: np.ndarray | None, warm
     viol = np.maximum(problem.lbg - gv, gv - problem.ubg)
     viol = np.maximum(viol, 0.0)
     worst = int(np.argmax(viol)) if viol.size else 0
-    st = dict(st, n_rows=len(problem.lbg) if rows is None else len(rows))
+    st = dict(st, n_rows=len(problem.lbg) if rows is None else len(rows), build_s=build_s)
     return SolverResult(
         name=solver,
         status=status,

@@ -126,9 +126,10 @@ class OcpOptions:
         Rows of the joint-angle limits (rad) and of the actuator forces (fraction of
         ``force_max``) that are further than this from their bounds at the solver's start
         are left out of the solve; at its solution every row is evaluated, and if a left-out
-        one is violated the solve goes on from there with every row (:func:`planner.
-        optimization.solve.screened_rows`). None: every row always. A straight step keeps
-        about 4k of its 6.3k rows.
+        one is crossed the solve goes on from there with the crossed rows and those near
+        their bounds (every row in the third round; :func:`planner.optimization.solve.
+        screened_rows`). None: every row always. A straight step keeps about 4.2k of its 6.3k
+        bounded rows.
     """
 
     knots_per_second: float = 8.0

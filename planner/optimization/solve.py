@@ -297,7 +297,6 @@ def solve(
         Also when the solver fails; ``success`` says whether it converged.
     """
     check_solver(solver, problem.options.objective)
-    t0 = time.perf_counter()
     # multipliers of another structure (other rows, e.g. more midpoint rows) do not apply
     warm = (warm_start is not None and len(warm_start.w) == len(problem.x0)
             and len(warm_start.lam_g) == len(problem.lbg))

@@ -272,7 +272,7 @@ def _placement(blocks: ca.Sparsity, width: int, select: ca.DM) -> tuple[ca.Spars
     ``select`` picks one distinct entry of ``w`` per row (so that every nonzero of the product
     is one nonzero of the blocks): ``(sparsity, indices into the blocks' nonzeros)``; None
     for any other ``select``."""
-    sel = ca.Sparsity(select.sparsity())
+    sel = select.sparsity()
     rows_sel, cols_sel = sel.get_triplet()
     values = np.asarray(select.nonzeros())
     if (len(rows_sel) != select.shape[0] or len(set(rows_sel)) != len(rows_sel) or len(set(cols_sel)) != len(cols_sel)

@@ -196,6 +196,50 @@ def test_screening_changes_nothing_at_the_solution(shift):
     assert with_screen.max_violation <= 1e-6 and without.max_violation <= 1e-6
 
 
+def test_a_step_retimed_starts_from_the_last_solution_on_its_new_grid(planner):
+    """The same shift asked with another duration (another grid): it starts from the last
+    solution mapped onto the new grid, converges to the optimum the guess reaches, in fewer
+    iterations; another target (other keyframes) starts from the guess."""
+    target = {"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}
+    walker = StepPlanner(planner.model)
+    walker.plan("shift", target=target, duration=2.0)
+    retimed = walker.plan("shift", target=target, duration=1.5)
+    fresh = StepPlanner(planner.model).plan("shift", target=target, duration=1.5)
+    assert retimed.solver.stats["start"] == "retimed" and fresh.solver.stats["start"] == "guess"
+    assert retimed.verification.ok
+    assert retimed.solver.objective == pytest.approx(fresh.solver.objective, rel=1e-3)
+    assert retimed.solver.iterations < fresh.solver.iterations  # (12 against 15)
+    other = walker.plan("shift", target={"hip": (np.array([0.12, 0.0, 1.05]), np.zeros(3))}, duration=1.7)
+    assert other.solver.stats["start"] == "guess"
+
+
+def test_retimed_solution_keeps_the_motion_and_its_rates(shift):
+    """A solution mapped onto a grid of other durations: at the phase boundaries the poses
+    are the same, rates scale with the ratio of the durations, and the same grid gives the
+    solution back."""
+    from planner.optimization.phases import phases_for
+    from planner.optimization.transcription import build
+
+    problem, w = shift.problem, shift.solver.w
+    assert np.allclose(problem.retimed(problem, w), np.clip(w, problem.lbx, problem.ubx))
+    plan = phases_for(problem.structure.model, "shift", problem.plan.start,
+                      target={"hip": problem.plan.goal.hip}, duration=2.0 * problem.plan.duration)
+    slow = build(problem.structure.model, problem.structure.knots, plan, problem.options)
+    x_fast, _, _ = problem.unpack(w)
+    x_slow, _, _ = slow.unpack(slow.retimed(problem, w))
+    # knots at the same fraction of the step: the hip's pose equal, its rate halved
+    for frac in (0.0, 0.5, 1.0):
+        i_f = int(np.argmin(np.abs(problem.times - frac * problem.times[-1])))
+        i_s = int(np.argmin(np.abs(slow.times - frac * slow.times[-1])))
+        assert abs(problem.times[i_f] / problem.times[-1] - slow.times[i_s] / slow.times[-1]) < 1e-9
+        assert np.allclose(x_slow[i_s, 0:6], x_fast[i_f, 0:6], atol=1e-9)
+        assert np.allclose(x_slow[i_s, 18:24], 0.5 * x_fast[i_f, 18:24], atol=1e-9)
+    other = phases_for(problem.structure.model, "shift", problem.plan.start,
+                       target={"hip": (problem.plan.goal.hip[0] + [0.01, 0, 0], problem.plan.goal.hip[1])},
+                       duration=problem.plan.duration)
+    assert build(problem.structure.model, problem.structure.knots, other, problem.options).retimed(problem, w) is None
+
+
 def test_straight_step_lifts_and_lands_and_keeps_every_limit(straight, planner):
     ver = straight.verification
     assert ver.ok, ver.violations[:3]

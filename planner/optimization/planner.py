@@ -186,6 +186,8 @@ class StepPlanner:
         self._warm: dict[tuple, SolverResult] = {}
         self._refined: dict[tuple, OcpOptions] = {}
         self._warm_problem: dict[tuple, StepProblem] = {}
+        #: the last solved problem of each kind and its solution (a start on another grid)
+        self._last: dict[str, tuple[StepProblem, np.ndarray]] = {}
         #: the dense check of the last solution of each size: (solver result, rate [Hz], FRI
         #: margin [m], samples, verification), reused when the same problem is asked again
         self._checked: dict[tuple, tuple] = {}
@@ -248,7 +250,8 @@ class StepPlanner:
         return len(grid(plan, options)[1])
 
     def _solve(self, problem: StepProblem, opt: OcpOptions, warm: SolverResult | None, key: tuple,
-               solver: str, time_limit_s: float | None, max_iter: int) -> SolverResult:
+               solver: str, time_limit_s: float | None, max_iter: int,
+               retimed: np.ndarray | None = None) -> SolverResult:
         """Solve ``problem`` from the best start there is, falling back to the next one when a
         solve fails (not converged, or stopped outside a constraint), within ``time_limit_s``:
 
@@ -259,21 +262,30 @@ class StepPlanner:
            1.5 s shift shortened to 1.46 s reached its iteration cap from them); Ipopt only
            (fatrop takes no multipliers);
         2. the same without multipliers;
-        3. the initial guess.
+        3. without a solution of this size: ``retimed``, the last solution of this kind on
+           another grid when the steps differ in their durations only
+           (:meth:`StepProblem.retimed`; straight 0.3 m 4.5 -> 3.5 s 24 -> 14 iterations,
+           3.5 -> 3.0 s 21 -> 13, 3.5 -> 4.5 s 21 -> 22 against the guess);
+        4. the initial guess.
+
+        ``stats["start"]`` of the result names the start it came from.
         """
-        starts: list[tuple[np.ndarray | None, SolverResult | None]] = [(None, None)]
+        starts: list[tuple[str, np.ndarray | None, SolverResult | None]] = [("guess", None, None)]
         if warm is not None:
             moved = np.clip(self._previous_solution(problem, warm, key), problem.lbx, problem.ubx)
             before = self._warm_problem.get(key)
-            starts = [(moved, None), (None, None)]
+            starts = [("previous", moved, None), ("guess", None, None)]
             if (solver == "ipopt" and before is not None and len(warm.lam_g) == len(problem.lbg)
                     and np.array_equal(before.point_times, problem.point_times)):
-                starts.insert(0, (moved, replace(warm, w=moved)))
+                starts.insert(0, ("previous with multipliers", moved, replace(warm, w=moved)))
+        elif retimed is not None:
+            starts.insert(0, ("retimed", retimed, None))
         t0 = time.perf_counter()
-        for x0, dual in starts:
+        for name, x0, dual in starts:
             problem.x0 = self._initial_guess(problem, opt) if x0 is None else x0
             result = solve(problem, solver=solver, warm_start=dual, time_limit_s=time_limit_s,
                            max_iter=max_iter, from_guess=x0 is None)
+            result.stats["start"] = name
             if _feasible(result) or (time_limit_s is not None and time.perf_counter() - t0 >= time_limit_s):
                 break
         return result
@@ -365,13 +377,15 @@ class StepPlanner:
                 warm = self._warm.get(key)
             if warm is not None and len(warm.w) != len(problem.x0):
                 warm = None  # (a stretched plan has another grid)
+            last = self._last.get(kind)
+            retimed = None if warm is not None or last is None else problem.retimed(*last)
             checked = None
             if (warm is not None and warm is self._warm.get(key) and solver == warm.name
                     and _same(problem, self._warm_problem.get(key))):
                 result = warm  # the same problem again: its solution (and its dense check)
                 checked = self._checked.get(key)
             else:
-                result = self._solve(problem, opt, warm, key, solver, time_limit_s, max_iter)
+                result = self._solve(problem, opt, warm, key, solver, time_limit_s, max_iter, retimed)
             # a converged solve, or one stopped at its iteration/time limit at a feasible point
             # (suboptimal but within every constraint; the dense check below is the arbiter)
             if not _feasible(result):
@@ -380,6 +394,7 @@ class StepPlanner:
                 break  # a tightened re-solve failed: the last plan's dense check is the answer
             self._warm[key] = result
             self._warm_problem[key] = problem
+            self._last[kind] = (problem, result.w)
             # between the knots the FRI may use up to half of the OCP's margin
             fri_margin = self.model.limits.fri_margin if opt.fri_margin is None else opt.fri_margin
             if checked is not None and checked[:3] == (result, rate_hz, fri_margin) and checked[4].ok:
@@ -391,8 +406,9 @@ class StepPlanner:
             if ver.ok or attempt == _REFINEMENTS or not _tighten(opt, ver, self.model):
                 break
             if duration is None and {v.split(" (")[0] for v in ver.violations} & _RATE_LIMITS:
-                for ph in plan.phases:  # the timing is the planner's to choose: slow down a little
-                    ph.duration *= 1.1
+                # the timing is the planner's to choose: slow down a little (a new plan: the
+                # solved problem keeps its own, for a retimed start)
+                plan = replace(plan, phases=[replace(ph, duration=1.1 * ph.duration) for ph in plan.phases])
             _log.debug("dense check of '%s' failed (%s): re-solving with tighter margins", kind, ver.violations[0])
             self._refined[(kind, astuple(base), self._size(plan, base))] = replace(opt)
             # the knots and midpoints kept every limit but the cubics between them did not:

@@ -563,6 +563,48 @@ class StepProblem:
             return all(np.allclose(g0 + shift, g1, atol=1e-9, equal_nan=True)
                        for g0, g1 in ((self.lbg, other.lbg), (self.ubg, other.ubg)))
 
+    def retimed(self, other: StepProblem, w: np.ndarray) -> np.ndarray | None:
+        """``other``'s solution ``w`` as a start on this problem's grid, when the two steps
+        differ in their phase durations only (same phases and supports, same start, goal and
+        phase-end poses); None otherwise.
+
+        Each phase is mapped onto its counterpart by the ratio ``r`` of their durations: the
+        state at a knot is ``other``'s exact state (constant jerk between its knots) at the
+        mapped time, with rates scaled by ``r``, ``r^2`` and the jerk by ``r^3``; forces,
+        wrenches and the separating plane are interpolated linearly between ``other``'s knots.
+        """
+        if not _same_timing_free(self.plan, other.plan):
+            return None
+        xo, tau_o, wr_o, jo, sep_o = other._split(np.asarray(w, float))
+        ends_o = np.cumsum([0.0] + [ph.duration for ph in other.plan.phases])
+        ends = np.cumsum([0.0] + [ph.duration for ph in self.plan.phases])
+        if abs(ends_o[-1] - other.times[-1]) > 1e-9 or abs(ends[-1] - self.times[-1]) > 1e-9:
+            return None  # (a plan changed after its transcription)
+
+        def mapped(t: float) -> tuple[float, float]:
+            i = int(np.clip(np.searchsorted(ends, t, side="right") - 1, 0, len(ends) - 2))
+            r = (ends_o[i + 1] - ends_o[i]) / (ends[i + 1] - ends[i])
+            return ends_o[i] + (t - ends[i]) * r, r
+
+        def interval(t_o: float) -> int:
+            return int(np.clip(np.searchsorted(other.times, t_o, side="right") - 1, 0, len(other.steps) - 1))
+
+        n1 = self.n_knots
+        x, tau, wr, sep = np.zeros((n1, NX)), np.zeros((n1, NT)), np.zeros((n1, NW)), np.zeros((n1, NS))
+        for i, t in enumerate(self.times):
+            t_o, r = mapped(float(t))
+            k = interval(t_o)
+            dt = t_o - other.times[k]
+            st = state_at(xo[k], jo[k], dt)
+            x[i] = np.concatenate([st[:18], r * st[18:36], r * r * st[36:54]])
+            f = dt / other.steps[k]
+            tau[i], wr[i], sep[i] = ((1 - f) * a[k] + f * a[k + 1] for a in (tau_o, wr_o, sep_o))
+        jerk = np.zeros((n1 - 1, NJ))
+        for i in range(n1 - 1):
+            t_o, r = mapped(0.5 * float(self.times[i] + self.times[i + 1]))
+            jerk[i] = r**3 * jo[interval(t_o)]
+        return np.clip(_join(x, tau, wr, sep, jerk, float(w[-1])), self.lbx, self.ubx)
+
     def pack(self, x: np.ndarray, tau: np.ndarray, j: np.ndarray, wrench: np.ndarray | None = None,
              r: float = 0.0, separation: np.ndarray | None = None) -> np.ndarray:
         """Inverse of :meth:`unpack` (ground wrenches [N, N m] zero unless given; the
@@ -576,6 +618,27 @@ class StepProblem:
             separation = np.column_stack([theta, np.zeros(len(x)),
                                           np.cos(theta) * x[:, 0] + np.sin(theta) * x[:, 1]])
         return _join(x, tau_s, wr, separation, j, r)
+
+
+def _same_poses(a, b) -> bool:
+    """Whether two poses, stances or None (nested tuples of arrays) are equal."""
+    if a is None or b is None:
+        return a is None and b is None
+    if isinstance(a, (tuple, list)):
+        return len(a) == len(b) and all(_same_poses(u, v) for u, v in zip(a, b))
+    return np.allclose(np.asarray(a, float), np.asarray(b, float), atol=1e-12)
+
+
+def _same_timing_free(a: StepPlan, b: StepPlan) -> bool:
+    """Whether two plans differ in their phase durations only."""
+    if a.kind != b.kind or len(a.phases) != len(b.phases):
+        return False
+    stances = [(s.hip, s.foot1, s.foot2) for s in (a.start, b.start, a.goal, b.goal)]
+    if not (_same_poses(stances[0], stances[1]) and _same_poses(stances[2], stances[3])):
+        return False
+    return all(p.name == q.name and p.support == q.support and p.fri_target == q.fri_target
+               and _same_poses(p.hip_end, q.hip_end) and _same_poses(p.foot_end, q.foot_end)
+               for p, q in zip(a.phases, b.phases))
 
 
 def _coords(pose) -> np.ndarray:

@@ -47,11 +47,12 @@ from planner.optimization.transcription import OcpOptions  # noqa: E402
 
 SHIFT_TARGET = {"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}
 
-#: (label, kind, request, role): role "cold" on a fresh planner, "changed"/"unchanged" after
-#: the row before it
+#: (label, kind, request, role): role "cold" on a fresh planner, "changed"/"unchanged"/
+#: "retimed" after the rows before it
 CASES = [
     ("shift 0.1 m, 1.5 s", "shift", dict(target=SHIFT_TARGET, duration=1.5), "cold"),
     ("straight 0.3 m, 3.5 s", "straight", dict(length=0.3, duration=3.5), "cold"),
+    ("straight 0.3 m, 3.0 s (after 3.5 s)", "straight", dict(length=0.3, duration=3.0), "retimed"),
     ("straight 0.35 m, 3.5 s", "straight", dict(length=0.35, duration=3.5), "changed"),
     ("straight 0.35 m, 3.5 s", "straight", dict(length=0.35, duration=3.5), "unchanged"),
     ("straight 0.35 m, 3.5 s, from where the last ended", "straight", dict(length=0.35, duration=3.5), "next"),
@@ -181,9 +182,9 @@ def main() -> None:
     rows = step_rows(model, True)
     cold = [c for c in CASES if c[3] == "cold" and c[1] != "turn"]
     rows += step_rows(model, True, guess="default", cases=cold)
-    rows += step_rows(model, True, cases=CASES[:5], solver="fatrop")
+    rows += step_rows(model, True, cases=CASES[:6], solver="fatrop")
     if args.vm:
-        rows += step_rows(model, False, cases=CASES[:4])
+        rows += step_rows(model, False, cases=CASES[:5])
     base, ocp_metrics = baseline_rows(model, True)
     finer = finer_search_rows(model, True, ocp_metrics)
     compile_notes = ", ".join(f"{name} {rec['compile_s']:.0f} s ({rec['c_bytes'] / 1e6:.1f} MB of C)"
@@ -205,7 +206,7 @@ def main() -> None:
         "previous solutions; the first rows of a grid size include building its NLP in \"plan total\" "
         "(a running service has built it), the solve time does not; "
         "\"changed\" starts from the previous solution of a 5 cm shorter step; \"unchanged\" "
-        "reuses it; \"next\" is the same step from where the last one ended (the last solution moved along, with its multipliers). \"plan total\" adds the guess, the dense check at 200 Hz and any re-solve with "
+        "reuses it; \"retimed\" is the cold step asked with another duration (another grid: it starts from that solution mapped onto its grid); \"next\" is the same step from where the last one ended (the last solution moved along, with its multipliers). \"plan total\" adds the guess, the dense check at 200 Hz and any re-solve with "
         "tightened margins.",
         "",
         "| functions | problem | start | knots | variables / rows (given to the solver) | iterations | solve [s] | of which Jacobian [s] | plan total [s] | objective | dense check |",

@@ -630,7 +630,10 @@ def _same_poses(a, b) -> bool:
 
 
 def _same_timing_free(a: StepPlan, b: StepPlan) -> bool:
-    """Whether two plans differ in their phase durations only."""
+    """Whether two plans have the same kind, phases (names, supports, FRI targets) and poses
+    (start, goal, phase ends), so that they may differ in their durations only as far as a
+    start for the solver goes (the hip height target is not compared: it sets the cost, not
+    a pose)."""
     if a.kind != b.kind or len(a.phases) != len(b.phases):
         return False
     stances = [(s.hip, s.foot1, s.foot2) for s in (a.start, b.start, a.goal, b.goal)]

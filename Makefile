@@ -44,6 +44,12 @@ serve: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/python -m service.demo --out out/demo
 
+# the planner's C-compiled functions into ~/.cache/centaurob (minutes, once; the service and
+# `centaurob gait` use them when they are there, CasADi's VM otherwise)
+.PHONY: compile
+compile: $(STAMP)
+	$(BIN)/centaurob compile
+
 # offline gait: plan, actuator CSV, report and plots of the straight walk into out/straight_walk
 .PHONY: gait
 gait: $(STAMP)

@@ -2,7 +2,7 @@
 
 Run ``python benchmarks/bench_dynamics.py [--write docs/benchmarks.md]``. Targets (issue 3):
 IDM + FRI >= 1e4 samples/s on one core and >= 5x a per-sample Python loop over the same
-functions; QP split <= 0.5 ms per sample (median, warm-started).
+functions; QP split <= 0.5 ms per sample (median).
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ def main() -> None:
         text.append(f"| {'compiled C (cached)' if compiled else 'CasADi VM'} | {setup:.1f} | {batch:,.0f} | {loop:,.0f} | {ratio:.0f}x |")
     text += [
         "",
-        f"QP load split (proxsuite, warm-started), 401 samples of a hip sway in double support: "
+        f"QP load split (proxsuite), 401 samples of a hip sway in double support: "
         f"{1e3 * min(per):.3f} ms per sample (best of 3; target <= 0.5 ms).",
         "",
     ]

@@ -31,6 +31,7 @@ How a step becomes a plan:
 from __future__ import annotations
 
 import json
+import os
 from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
@@ -39,8 +40,9 @@ import numpy as np
 
 from planner.errors import PlannerError
 from planner.model import RobotModel, load
+from planner.optimization.compiled import build, cached_step_planner, stamp_time
 from planner.optimization.planner import Infeasible, StepPlanner
-from planner.optimization.verify import verify
+from planner.optimization.verify import Verification, verify
 from planner.profiles.poses import State, pose_to_coords, state_from_request
 from planner.profiles.schema import build_plan, combine_solvers
 from planner.profiles.segments import OptimizedSegment, Segment, Timeline
@@ -48,7 +50,7 @@ from planner.requests import InvalidRequest, normalize_gait, normalize_step
 from planner.timing import ruckig
 from planner.timing.toppra import RetimeFailed, retime
 
-__all__ = ["Planner", "Progress", "shared_planner"]
+__all__ = ["Planner", "Progress", "compile_mode", "shared_planner"]
 
 #: ``progress(done, total, label)`` called after each step of a gait
 Progress = Callable[[int, int, str], None]
@@ -86,17 +88,64 @@ class Planner:
     ----------
     model
         Robot description; the default model file when None.
+    compiled
+        True: compile the functions that are not in the disk cache yet (minutes the first
+        time on a machine, see ``centaurob compile``); False: CasADi's virtual machine; None:
+        ``$CENTAUROB_COMPILED``, by default the compiled functions when all are in the cache,
+        else the virtual machine until :meth:`refresh_compiled` finds them (the service
+        compiles them in the background). Both give the same plans; compiled ones solve
+        some 3-5x faster.
     """
 
     #: how many recent gaits are remembered (an unchanged request is not planned again)
     MEMORY = 4
 
-    def __init__(self, model: RobotModel | None = None) -> None:
+    def __init__(self, model: RobotModel | None = None, compiled: bool | None = None) -> None:
         self.model = model if model is not None else load()
-        self.steps = StepPlanner(self.model)
-        self.kin = self.steps.kin
-        self.idm = self.steps.idm
+        #: "build" (compile what is missing, minutes the first time), "cached" (use the
+        #: compiled functions if all are in the disk cache) or "off" (CasADi's VM)
+        self.compile_mode = compile_mode(compiled)
+        self._stamp_seen = stamp_time()
+        steps = None
+        if self.compile_mode == "build":
+            build(self.model, log=lambda _msg: None)
+            steps = cached_step_planner(self.model)
+        elif self.compile_mode == "cached":
+            steps = cached_step_planner(self.model)
+        self._use(steps or StepPlanner(self.model))
         self._recent: OrderedDict[str, Timeline] = OrderedDict()
+
+    def _use(self, steps: StepPlanner) -> None:
+        self.steps = steps
+        self.kin = steps.kin
+        self.idm = steps.idm
+
+    @property
+    def compiled(self) -> bool:
+        """Whether this planner runs on compiled functions (else on CasADi's VM)."""
+        return self.steps.knots.compiled
+
+    def refresh_compiled(self) -> bool:
+        """Switch to the compiled functions once a build has finished since the last look
+        (``compile_mode == "cached"`` only; cheap when nothing changed: one ``stat``).
+        Warm starts of the old functions are dropped; results do not change.
+
+        Returns
+        -------
+        bool
+            True when this call switched.
+        """
+        if self.compiled or self.compile_mode != "cached":
+            return False
+        t = stamp_time()
+        if t <= self._stamp_seen:
+            return False
+        self._stamp_seen = t
+        steps = cached_step_planner(self.model)
+        if steps is None:
+            return False
+        self._use(steps)
+        return True
 
     # ------------------------------------------------------------------ public
 
@@ -171,7 +220,9 @@ class Planner:
         traj = timeline.sample(rate_hz)
         # the forces of double support as the request asks (the QP split unless "source")
         split = (request.get("options") or {}).get("load_split", "qp")
-        ver = verify(self.kin, self.idm, traj, load_split=split)
+        ver = _earlier_check(timeline, traj) if split == "qp" else None
+        if ver is None:
+            ver = verify(self.kin, self.idm, traj, load_split=split)
         if not ver.ok:
             limit, where, t, value, bound = ver.first
             raise Infeasible(f"the plan fails the dense check: {ver.violations[0]}", limit=limit,
@@ -216,6 +267,31 @@ class Planner:
                 pass  # the optimizer's own timing passed its dense check: keep it
         out.append(seg)
         return out
+
+
+def _earlier_check(timeline: Timeline, traj) -> Verification | None:
+    """The dense check a one-segment timeline's segment already passed on exactly the
+    samples ``traj`` (same times, coordinates, supports and phases; physical limits, ``qp``
+    split: :attr:`planner.profiles.segments.Segment.checked`), else None."""
+    if len(timeline.segments) != 1 or timeline.segments[0].checked is None:
+        return None
+    samples, ver = timeline.segments[0].checked
+    fields = ("t", "coords", "support", "phase")
+    if ver.ok and all(np.array_equal(getattr(samples, f), getattr(traj, f)) for f in fields):
+        return ver
+    return None
+
+
+def compile_mode(compiled: bool | None = None) -> str:
+    """``"build"``, ``"cached"`` or ``"off"`` (see :class:`Planner`): ``compiled`` True or
+    False, else ``$CENTAUROB_COMPILED`` (``1`` build, ``0`` off, ``cached``), else cached."""
+    if compiled is not None:
+        return "build" if compiled else "off"
+    env = os.environ.get("CENTAUROB_COMPILED", "cached").strip().lower()
+    modes = {"1": "build", "build": "build", "0": "off", "off": "off", "cached": "cached", "": "cached"}
+    if env not in modes:
+        raise ValueError(f"CENTAUROB_COMPILED={env!r}: expected 1 (build), 0 (off) or cached")
+    return modes[env]
 
 
 _SHARED: dict[str, Planner] = {}

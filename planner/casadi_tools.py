@@ -5,8 +5,9 @@
   shaped outputs. There is no Python loop per sample.
 - :func:`compile_function` turns a ``Function`` into C, compiles it with the system C compiler
   once, and caches the shared library on disk (``$CENTAUROB_CACHE`` or
-  ``~/.cache/centaurob``), keyed by a hash of the generated source. Later processes load it in
-  milliseconds. Without a compiler the uncompiled function is used.
+  ``~/.cache/centaurob``), keyed by a hash of the function's serialization. Later processes
+  load it without generating C. Without a compiler the uncompiled function is used; inside
+  :func:`cached_only` nothing is compiled (a missing library raises :class:`NotCompiled`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["BatchFunction", "compile_function", "cache_dir", "COMPILE_RECORDS"]
+__all__ = ["BatchFunction", "compile_function", "cached_only", "NotCompiled", "compiler_path", "cache_dir",
+           "COMPILE_RECORDS"]
 
 #: per compiled function name loaded in this process: what its one-time compilation took
 #: (``compile_s`` [s], ``flags``, ``c_bytes``), when the cache kept a record of it
@@ -73,10 +75,45 @@ def _file_lock(path: Path):
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+class NotCompiled(RuntimeError):
+    """Raised inside :func:`cached_only` for a function whose library is not in the cache."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(f"{name} is not compiled yet (run `centaurob compile`)")
+        self.name = name
+
+
+_POLICY = threading.local()
+
+
+@contextlib.contextmanager
+def cached_only():
+    """Within this block :func:`compile_function` loads cached libraries but compiles none: a
+    missing one raises :class:`NotCompiled` (for callers that must not spend minutes in a
+    compiler, e.g. a planner answering requests)."""
+    previous = getattr(_POLICY, "cached_only", False)
+    _POLICY.cached_only = True
+    try:
+        yield
+    finally:
+        _POLICY.cached_only = previous
+
+
+def compiler_path() -> str | None:
+    """The C compiler (``$CC``, else ``gcc``, else ``cc``), or None."""
+    return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+
+
 def compile_function(
-    fn: ca.Function, flags: Sequence[str] = ("-O3", "-march=native"), with_jacobian: bool = False
+    fn: ca.Function, flags: Sequence[str] = ("-O3", "-march=native"), with_jacobian: bool = False,
+    cse: bool = False,
 ) -> ca.Function:
     """A compiled, disk-cached equivalent of ``fn`` (or ``fn`` itself without a C compiler).
+
+    The library is keyed by a hash of ``fn``'s serialization (deterministic for the same
+    expression graph), the flags, the CasADi version and the CPU, so a process finds its
+    library without generating any C; C is generated and compiled only when it is missing
+    (and never inside :func:`cached_only`).
 
     Parameters
     ----------
@@ -87,48 +124,65 @@ def compile_function(
     with_jacobian
         Also generate its Jacobian (``jac_<name>``), which the loaded external uses for
         derivatives (e.g. inside an NLP); large, so compiled with ``-O1``.
+    cse
+        Run CasADi's common-subexpression elimination before generating C (seconds on a large
+        Jacobian, some 13 % fewer instructions): done only when the library is built.
 
     Returns
     -------
     casadi.Function
         Same inputs and outputs as ``fn``.
+
+    Raises
+    ------
+    NotCompiled
+        Inside :func:`cached_only`, when the library is not in the cache.
     """
-    compiler = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+    compiler = compiler_path()
     if compiler is None:
         return fn
-    with tempfile.TemporaryDirectory() as tmp:
-        name = fn.name()
+    if with_jacobian:
+        flags = ("-O1",)
+    name = fn.name()
+    salt = f"{' '.join(flags)} jacobian={with_jacobian} cse={cse} {ca.__version__} {_cpu_id()}"
+    key = hashlib.sha256(fn.serialize().encode() + salt.encode()).hexdigest()[:16]
+    lib = cache_dir() / f"{name}_{key}.so"
+    if not lib.exists():
+        if getattr(_POLICY, "cached_only", False):
+            raise NotCompiled(name)
+        with _LOCK, _file_lock(cache_dir() / f"{lib.name}.lock"):  # threads, then processes
+            if not lib.exists():
+                _build_library(fn, lib, compiler, flags, with_jacobian, cse)
+    record = Path(f"{lib}.json")
+    COMPILE_RECORDS[name] = json.loads(record.read_text()) if record.exists() else {}
+    return ca.external(name, str(lib))
+
+
+def _build_library(fn: ca.Function, lib: Path, compiler: str, flags: Sequence[str], with_jacobian: bool,
+                   cse: bool) -> None:
+    """Generate C for ``fn`` and compile it into ``lib`` (atomically)."""
+    name = fn.name()
+    t0 = time.perf_counter()
+    if cse and fn.is_a("SXFunction"):
+        fn = ca.Function(name, fn.sx_in(), fn.call(fn.sx_in()), fn.name_in(), fn.name_out(), {"cse": True})
+    with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         cg.add(fn)
         if with_jacobian:
             cg.add(fn.jacobian())
-            flags = ("-O1",)
         cg.generate(tmp + os.sep)
-        source = Path(tmp, f"{name}.c").read_bytes()
-    salt = " ".join(flags) + ca.__version__ + _cpu_id()
-    key = hashlib.sha256(source + salt.encode()).hexdigest()[:16]
-    lib = cache_dir() / f"{name}_{key}.so"
-    with _LOCK, _file_lock(cache_dir() / f"{lib.name}.lock"):  # threads, then processes
-        if not lib.exists():
-            with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
-                src = Path(tmp, f"{name}.c")
-                src.write_bytes(source)
-                out = Path(tmp, lib.name)
-                t0 = time.perf_counter()
-                subprocess.run(
-                    [compiler, *flags, "-fPIC", "-shared", str(src), "-o", str(out), "-lm"],
-                    check=True,
-                    capture_output=True,
-                )
-                os.replace(out, lib)  # atomic: concurrent processes never see half a file
-                # the one-time cost, for the benchmarks
-                Path(f"{lib}.json").write_text(json.dumps(
-                    {"compile_s": time.perf_counter() - t0, "flags": list(flags), "c_bytes": len(source)}))
-    record = Path(f"{lib}.json")
-    COMPILE_RECORDS[name] = json.loads(record.read_text()) if record.exists() else {"c_bytes": len(source)}
-    return ca.external(name, str(lib))
-
-
+        src = Path(tmp, f"{name}.c")
+        c_bytes = src.stat().st_size
+        out = Path(tmp, lib.name)
+        subprocess.run(
+            [compiler, *flags, "-fPIC", "-shared", str(src), "-o", str(out), "-lm"],
+            check=True,
+            capture_output=True,
+        )
+        os.replace(out, lib)  # atomic: concurrent processes never see half a file
+    # the one-time cost, for the benchmarks
+    Path(f"{lib}.json").write_text(json.dumps(
+        {"compile_s": time.perf_counter() - t0, "flags": list(flags), "c_bytes": c_bytes}))
 
 
 class BatchFunction:

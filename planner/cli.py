@@ -27,6 +27,7 @@ __all__ = ["main", "SUBCOMMANDS"]
 SUBCOMMANDS = (
     "planner.profiles.cli",   # gait, check
     "planner.analysis.cli",   # analyze
+    "planner.optimization.compiled",  # compile
     "service.cli",            # serve, request
 )
 

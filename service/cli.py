@@ -28,6 +28,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         prefix=args.prefix, workers=args.workers, queue_size=args.queue, time_limit_s=args.time_limit,
         model=args.model, zenoh_config=args.config, listen=args.listen, cache_entries=args.cache_entries,
         shutdown_grace_s=args.grace, log_file=args.log, planner_factory=args.planner,
+        compile_in_background=not args.no_compile,
     )
     try:
         config.validate()
@@ -221,6 +222,9 @@ def add_parser(subparsers: Any) -> None:
     serve.add_argument("--log", metavar="F", help="append the JSON log lines to F (default stderr)")
     serve.add_argument("--planner", default=DEFAULT_PLANNER, metavar="MODULE:CALLABLE",
                        help="planner factory (tests use service.testing:FakePlanner)")
+    serve.add_argument("--no-compile", action="store_true",
+                       help="do not build missing compiled functions in the background (the workers use "
+                            "those in the cache, else CasADi's VM)")
     serve.set_defaults(func=_cmd_serve)
 
     request = subparsers.add_parser("request", help="send a request to a running planner service")

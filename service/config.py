@@ -64,6 +64,10 @@ class ServiceConfig:
         ``module:callable`` that builds the planner in a worker from the RobotModel: the real
         :class:`planner.api.Planner` unless a test injects a fake
         (:mod:`service.testing`).
+    compile_in_background
+        With the real planner, when the compiled functions are missing from the disk cache
+        (and ``$CENTAUROB_COMPILED`` is not ``0``): build them in a low-priority child process
+        (:mod:`service.compiling`) while the workers already serve on CasADi's VM.
     """
 
     prefix: str = DEFAULT_PREFIX
@@ -78,6 +82,7 @@ class ServiceConfig:
     shutdown_grace_s: float = 30.0
     log_file: str | None = None
     planner_factory: str = DEFAULT_PLANNER
+    compile_in_background: bool = True
     extra: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:

@@ -27,7 +27,8 @@ from typing import Any
 from planner.model import RobotModel, load
 from planner.requests import MAX_PAYLOAD_BYTES, InvalidRequest, normalize_gait, normalize_step
 from service.cache import CachedAnswer, PlanCache, cache_key
-from service.config import ServiceConfig, server_session_config
+from service.compiling import BackgroundCompile
+from service.config import DEFAULT_PLANNER, ServiceConfig, server_session_config
 from service.logs import JsonLog
 from service.protocol import Keys, dumps, error_payload, render_plan
 from service.workers import Job, Outcome, WorkerPool
@@ -100,6 +101,7 @@ class PlannerService:
         self._threads: list[threading.Thread] = []
         self._token: Any = None
         self._stopped = threading.Event()
+        self._compile: BackgroundCompile | None = None
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> None:
@@ -109,6 +111,7 @@ class PlannerService:
 
         zenoh.init_log_from_env_or("error")
         self.pool.start()
+        self._start_compile()
         self._session = zenoh.open(server_session_config(self.config.zenoh_config, self.config.listen))
         for name, key in (("step", self.keys.step), ("gait", self.keys.gait), ("health", self.keys.health)):
             queryable = self._session.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
@@ -121,6 +124,16 @@ class PlannerService:
                        queue_size=self.config.queue_size, time_limit_s=self.config.time_limit_s,
                        model=self.model.name, planner=self.config.planner_factory)
         threading.Thread(target=self._become_ready, name="ready", daemon=True).start()
+
+    def _start_compile(self) -> None:
+        """The background build of the compiled functions (see :mod:`service.compiling`)."""
+        from planner.api import compile_mode
+        from planner.casadi_tools import compiler_path
+
+        if (self.config.compile_in_background and self.config.planner_factory == DEFAULT_PLANNER
+                and compile_mode() == "cached" and compiler_path() is not None):
+            self._compile = BackgroundCompile(self.config.model, self.log)
+            self._compile.start()
 
     def _become_ready(self) -> None:
         while not self.pool.wait_ready(1.0):
@@ -145,6 +158,8 @@ class PlannerService:
         self.log.event("stop", instance=self.instance_id, in_flight=self.pool.in_flight, queued=self.pool.queued)
         if token is not None:
             token.undeclare()
+        if self._compile is not None:
+            self._compile.stop()
         self.pool.stop(self.config.shutdown_grace_s)
         for queryable in self._queryables.values():
             queryable.undeclare()
@@ -285,7 +300,8 @@ class PlannerService:
 
         ``status``: ``starting`` (workers still building their planners), ``ok``, ``busy``
         (a new request would be refused), ``degraded`` (a worker could not build its
-        planner; every request gets ``internal``), ``stopping``.
+        planner; every request gets ``internal``), ``stopping``. ``compile`` (running,
+        finished, failed) while or after the compiled functions are built in the background.
         """
         from planner import __version__
 
@@ -309,6 +325,9 @@ class PlannerService:
         }
         if self.pool.failures:
             out["failures"] = self.pool.failures
+        if self._compile is not None:  # the background build of the compiled functions
+            rc = self._compile.returncode
+            out["compile"] = "running" if rc is None else "finished" if rc == 0 else "failed"
         return out
 
 

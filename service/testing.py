@@ -35,7 +35,7 @@ from typing import Any
 from planner.errors import PlannerError
 from planner.model import RobotModel
 
-__all__ = ["FakePlanner", "FakeInfeasible", "EchoPlanner", "ServiceProcess", "free_port", "send_all"]
+__all__ = ["FakePlanner", "FakeInfeasible", "EchoPlanner", "CompilingPlanner", "ServiceProcess", "free_port", "send_all"]
 
 
 class FakeInfeasible(PlannerError):
@@ -95,6 +95,27 @@ class EchoPlanner(FakePlanner):
     def plan_step(self, request: dict[str, Any]) -> dict[str, Any]:
         self.calls += 1
         return self._plan(request, 0.1)
+
+
+class CompilingPlanner(FakePlanner):
+    """A fake planner on "the virtual machine" until the file ``$CENTAUROB_FAKE_STAMP`` exists:
+    then :meth:`refresh_compiled` (called by an idle worker) switches it; its plans say which
+    (``solver.compiled``)."""
+
+    def __init__(self, model: RobotModel) -> None:
+        super().__init__(model)
+        self.compiled = False
+
+    def refresh_compiled(self) -> bool:
+        if not self.compiled and Path(os.environ.get("CENTAUROB_FAKE_STAMP", "/nonexistent")).exists():
+            self.compiled = True
+            return True
+        return False
+
+    def plan_step(self, request: dict[str, Any]) -> dict[str, Any]:
+        plan = super().plan_step(request)
+        plan["solver"]["compiled"] = self.compiled
+        return plan
 
 
 def free_port() -> int:

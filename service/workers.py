@@ -104,9 +104,19 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str) -> None:
         planner = load_factory(factory_spec)(model)
     except Exception as exc:  # the worker stays up and answers 'internal' with the reason
         failure = f"the planner could not be built ({factory_spec}): {type(exc).__name__}: {exc}"
-    conn.send(("ready", os.getpid(), time.perf_counter() - t0, failure))
+    conn.send(("ready", os.getpid(), time.perf_counter() - t0, failure,
+               {"compiled": bool(getattr(planner, "compiled", False))}))
+    # while idle, a planner on CasADi's VM looks (one stat a second) whether the compiled
+    # functions have been built meanwhile, and switches to them
+    refresh = getattr(planner, "refresh_compiled", None)
     while True:
         try:
+            if refresh is not None and not conn.poll(1.0):
+                try:
+                    refresh()
+                except Exception:  # e.g. a library that does not load: stay on the VM
+                    refresh = None
+                continue
             msg = conn.recv()
         except (EOFError, OSError):
             return
@@ -173,10 +183,13 @@ class _Slot:
         while not self.pool.stopping:
             try:
                 if self.conn.poll(0.2):
-                    _, pid, setup_s, failure = self.conn.recv()
+                    msg = self.conn.recv()
+                    pid, setup_s, failure = msg[1:4]
+                    info = msg[4] if len(msg) > 4 else {}
                     self.ready, self.failure = True, failure
                     self.pool.log.event("worker", worker=self.index, pid=pid, state="ready",
-                                        setup_s=round(setup_s, 3), **({"failure": failure} if failure else {}))
+                                        setup_s=round(setup_s, 3), **info,
+                                        **({"failure": failure} if failure else {}))
                     return True
             except (EOFError, OSError):
                 pass

@@ -6,6 +6,8 @@ foot 2 p, q, all in {E}.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -13,6 +15,11 @@ from scipy.spatial.transform import Rotation
 from planner.kinematics import limits
 from planner.kinematics.robot import RobotKinematics
 from planner.model import RobotModel, load
+
+# The suite plans on CasADi's virtual machine (so do the services it starts, which inherit
+# this): a fresh machine has no compiled functions, and building them takes minutes. Set
+# CENTAUROB_COMPILED=cached to run it on the compiled functions of this machine's cache.
+os.environ.setdefault("CENTAUROB_COMPILED", "0")
 
 
 @pytest.fixture(scope="session")

@@ -282,3 +282,26 @@ def test_a_planner_that_cannot_be_built_degrades_the_service(tmp_path):
             assert "could not be built" in err.message and err.id == "d1"
     finally:
         assert svc.stop() == 0
+
+
+def test_an_idle_worker_switches_to_the_compiled_functions_once_they_exist(tmp_path):
+    """The workers of a service start on CasADi's VM when the compiled functions are missing;
+    once a build has finished (here: a stand-in planner watching a file), an idle worker
+    switches and the next plans come from the compiled functions."""
+    stamp = tmp_path / "built"
+    svc = ServiceProcess("--planner", "service.testing:CompilingPlanner", log=tmp_path / "service.log",
+                         env={"CENTAUROB_FAKE_STAMP": str(stamp)})
+    try:
+        svc.wait_until("ok", timeout=60)
+        with svc.client() as c:
+            assert c.step({"kind": "straight", "length": 0.4}, timeout=10)["solver"]["compiled"] is False
+            stamp.touch()
+            time.sleep(2.5)  # the worker looks once a second while idle
+            assert c.step({"kind": "straight", "length": 0.41}, timeout=10)["solver"]["compiled"] is True
+        ready = [json.loads(line) for line in (tmp_path / "service.log").read_text().splitlines()
+                 if '"state": "ready"' in line]
+        assert ready and ready[0]["compiled"] is False
+        # a fake planner: no background build was started
+        assert '"compile"' not in (tmp_path / "service.log").read_text()
+    finally:
+        assert svc.stop() == 0

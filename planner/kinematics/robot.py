@@ -324,6 +324,12 @@ class RobotKinematics:
 
     # ------------------------------------------------------------------ public API
 
+    def prepare(self) -> None:
+        """Build every batch function now (each is otherwise built, and compiled when asked,
+        at its first use)."""
+        for name in ("_basic", "_positions", "_jacobian", "_motion"):
+            getattr(self, name)
+
     def basic(self, pose: np.ndarray) -> dict[str, np.ndarray]:
         """Lengths (N, 12) [m], unit vectors (N, 12, 3) and Cardan angles alpha, beta (N, 12) [rad].
 

@@ -209,18 +209,17 @@ class KnotFunctions:
         dist2 = (foot_xy[0] - foot_xy[2]) ** 2 + (foot_xy[1] - foot_xy[3]) ** 2
         kin = ca.vertcat(length, l_rate, l_acc, lim_turn if turn else lim, sole_z, dist2, ca.sumsqr(xs[36:39]))
         tag = "_turn" if turn else ""
-        # the common-subexpression pass on the Jacobians takes seconds for 13% fewer
-        # instructions: worth it only before a (minutes long, cached) compilation
-        jac_opts = {"cse": True} if self.compiled else {}
         fns = {
             "dynamics": ca.Function("centaurob_point_dynamics", [z], [dyn], {"cse": True}),
-            "dynamics_jac": ca.Function("centaurob_point_dynamics_jac", [z], [ca.jacobian(dyn, z)], jac_opts),
+            "dynamics_jac": ca.Function("centaurob_point_dynamics_jac", [z], [ca.jacobian(dyn, z)]),
             "kinematics": ca.Function(f"centaurob_point_kinematics{tag}", [xs], [kin], {"cse": True}),
-            "kinematics_jac": ca.Function(f"centaurob_point_kinematics{tag}_jac", [xs], [ca.jacobian(kin, xs)], jac_opts),
+            "kinematics_jac": ca.Function(f"centaurob_point_kinematics{tag}_jac", [xs], [ca.jacobian(kin, xs)]),
         }
         fns["separation"] = ca.Function("centaurob_point_separation", [zs], [sep], {"cse": True})
-        fns["separation_jac"] = ca.Function("centaurob_point_separation_jac", [zs], [ca.jacobian(sep, zs)], jac_opts)
+        fns["separation_jac"] = ca.Function("centaurob_point_separation_jac", [zs], [ca.jacobian(sep, zs)])
         if self.compiled:
-            fns = {k: compile_function(f, flags=("-O1",)) for k, f in fns.items()}
+            # the common-subexpression pass on the Jacobians takes seconds for 13% fewer
+            # instructions: run only before their (minutes long, cached) compilation
+            fns = {k: compile_function(f, flags=("-O1",), cse=k.endswith("_jac")) for k, f in fns.items()}
         self._points[turn] = fns
         return fns

@@ -88,11 +88,16 @@ class Segment:
         :class:`PhaseSpan` list covering ``[0, duration]``.
     solver
         The schema's ``solver`` record of what produced it.
+    checked
+        ``(samples, verification)`` of a dense check of this segment alone, from time 0,
+        against the physical limits with the ``qp`` load split, when its maker ran one (the
+        retiming does); a plan record of exactly those samples reuses it.
     """
 
     duration: float
     phases: list[PhaseSpan]
     solver: dict
+    checked: tuple | None = None
 
     def coords(self, t: np.ndarray) -> np.ndarray:
         """``[c, cd, cdd]`` (M, 54) at local times ``t`` (M,), clamped to ``[0, duration]``."""

@@ -14,8 +14,8 @@ foot i. Two strategies pick one member per sample:
     Least actuator effort ``sum((tau / force_max)^2)`` subject to the hip's dynamics, both
     local FRIs inside their own soles by ``fri_margin``, vertical foot loads ``>= fz_min``,
     horizontal loads inside the friction pyramid ``|f_x|, |f_y| <= mu / sqrt(2) f_z``
-    (inscribed in the friction cone) and ``|tau| <= force_max``. Solved with proxsuite,
-    warm-started from the previous sample.
+    (inscribed in the friction cone) and ``|tau| <= force_max``. Solved with proxsuite, one
+    QP object updated sample by sample, each solve from the equality-constrained guess.
 """
 
 from __future__ import annotations
@@ -216,10 +216,12 @@ def split_qp(
             qp.settings.eps_abs = eps
             qp.settings.eps_rel = 0.0
             qp.settings.verbose = False
+            # each sample from the equality-constrained guess, not from the previous sample's
+            # result: that warm start took thousands of iterations on some samples of a walk
+            # (1.2 s instead of 0.05 s for 400 samples, and a less exact result)
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
             qp.init(h, g, a_k, b_k, c_all, l_all, u_all)
             qp.solve()
-            # only now: asking for a warm start before any result exists crashes proxsuite 0.8
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         else:
             qp.update(A=a_k, b=b_k, C=c_all, l=l_all, u=u_all)
             qp.solve()

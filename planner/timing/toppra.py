@@ -20,8 +20,10 @@ Steps of :func:`retime`:
    accelerations have no switching jumps;
 5. dense check at ``rate_hz`` with the numeric model
    (:func:`planner.optimization.verify.verify`). The smoothed law is preferred: if it fails,
-   the safety factor is lowered by 4 % and steps 2-5 repeated (up to ``attempts`` times);
-   only if no smoothed law passes is TOPP-RA's own law returned (the fastest that passed).
+   the safety factor is lowered by 4 % and steps 2-5 repeated (up to ``attempts`` times,
+   fewer when TOPP-RA's own law has passed and two smoothed laws in a row failed on the same
+   limit at the same place: the lower factor did not help); only if no smoothed law passes is
+   TOPP-RA's own law returned (the fastest that passed).
 
 The limits TOPP-RA does not model exactly are the reason for step 5: the load split in double
 support (local FRIs in their own soles: TOPP-RA bounds the global FRI and a least-norm split)
@@ -219,6 +221,15 @@ def parametrize(kin: RobotKinematics, idm: InverseDynamics, path: Segment, *, sa
     return Parametrization(from_grid(s, sd), rows, sd, controllable)
 
 
+def _same_failure(failures: list[tuple], grid_step: float) -> bool:
+    """Whether the last two failed smoothed laws broke the same limit at the same place and
+    within one TOPP-RA grid step of each other."""
+    if len(failures) < 2:
+        return False
+    (l1, w1, t1), (l2, w2, t2) = failures[-2:]
+    return l1 == l2 and w1 == w2 and abs(t1 - t2) <= grid_step + 1e-9
+
+
 def retime(
     kin: RobotKinematics,
     idm: InverseDynamics,
@@ -269,7 +280,10 @@ def retime(
     t_start = time.perf_counter()
     last = None
     fallback = None  # the fastest TOPP-RA law that passed, should no smoothed one pass
+    smoothed_failures: list[tuple] = []  # (limit, where, time) of each failed smoothed law
     for k in range(attempts):
+        if fallback is not None and _same_failure(smoothed_failures, grid_step):
+            break  # a lower safety factor did not move the smoothed law's violation: it won't
         fac = safety * 0.96**k
         par = parametrize(kin, idm, path, safety=fac, grid_step=grid_step, fri_margin=fri_margin,
                           max_path_speed=max_path_speed)
@@ -281,7 +295,9 @@ def retime(
         if fallback is None:
             candidates.append(raw)
         for seg in candidates:
-            ver = verify(kin, idm, Timeline([seg], [""]).sample(rate_hz))
+            samples = Timeline([seg], [""]).sample(rate_hz)
+            ver = verify(kin, idm, samples)
+            seg.checked = (samples, ver)
             found = Retiming(segment=seg, raw=raw, verification=ver, toppra=par, safety=fac,
                              original_duration=path.duration, duration=seg.duration,
                              compute_time_s=0.0, attempts=k + 1, smoothed=seg is not raw)
@@ -290,6 +306,8 @@ def retime(
                 return found
             if ver.ok:
                 fallback = found
+            elif found.smoothed:
+                smoothed_failures.append(ver.first[:3])
             last = ver
     if fallback is not None:
         fallback.compute_time_s = time.perf_counter() - t_start

@@ -1,0 +1,123 @@
+"""Compiled functions: the disk cache's key and policy, the planner's compile modes, and the
+service's background build (with stand-in commands: the real build takes minutes)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from planner import api
+from planner.api import Planner, compile_mode
+from planner.casadi_tools import COMPILE_RECORDS, NotCompiled, cached_only, compile_function, compiler_path
+from planner.optimization import compiled
+from service.compiling import BackgroundCompile
+from service.logs import JsonLog
+
+needs_compiler = pytest.mark.skipif(compiler_path() is None, reason="no C compiler on this machine")
+
+
+def _function(name: str, scale: float = 1.0) -> ca.Function:
+    x = ca.SX.sym("x", 3)
+    y = ca.vertcat(ca.sin(x[0]) * x[1] ** 2, scale * ca.exp(-x[2]) + x[0] * x[1])
+    return ca.Function(name, [x], [y, ca.jacobian(y, x)])
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("CENTAUROB_CACHE", str(tmp_path))
+    return tmp_path
+
+
+@needs_compiler
+def test_compiled_function_matches_and_is_found_again_without_building(cache):
+    fn = _function("centaurob_test_fn")
+    first = compile_function(fn, cse=True)
+    libs = sorted(cache.glob("centaurob_test_fn_*.so"))
+    assert len(libs) == 1 and "compile_s" in COMPILE_RECORDS["centaurob_test_fn"]
+    x = np.array([0.3, -1.2, 0.7])
+    for a, b in zip(first(x), fn(x)):
+        np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-13, atol=1e-14)
+    stamp = libs[0].stat().st_mtime_ns
+    with cached_only():  # the same expression graph: found by its key, nothing compiled
+        again = compile_function(_function("centaurob_test_fn"), cse=True)
+    assert sorted(cache.glob("centaurob_test_fn_*.so")) == libs and libs[0].stat().st_mtime_ns == stamp
+    np.testing.assert_allclose(np.array(again(x)[0]), np.array(fn(x)[0]), rtol=1e-13)
+
+
+@needs_compiler
+def test_another_expression_or_flags_is_another_library_and_cached_only_builds_none(cache):
+    compile_function(_function("centaurob_test_fn"))
+    with cached_only():
+        with pytest.raises(NotCompiled, match="centaurob_test_fn"):
+            compile_function(_function("centaurob_test_fn", scale=2.0))
+        with pytest.raises(NotCompiled):
+            compile_function(_function("centaurob_test_fn"), flags=("-O1",))
+    assert len(list(cache.glob("centaurob_test_fn_*.so"))) == 1
+    compile_function(_function("centaurob_test_fn", scale=2.0))  # outside: built
+    assert len(list(cache.glob("centaurob_test_fn_*.so"))) == 2
+
+
+def test_compile_modes(monkeypatch):
+    assert compile_mode(True) == "build" and compile_mode(False) == "off"
+    for env, mode in (("1", "build"), ("0", "off"), ("cached", "cached"), ("", "cached")):
+        monkeypatch.setenv("CENTAUROB_COMPILED", env)
+        assert compile_mode() == mode
+    monkeypatch.delenv("CENTAUROB_COMPILED")
+    assert compile_mode() == "cached"
+    monkeypatch.setenv("CENTAUROB_COMPILED", "yes")
+    with pytest.raises(ValueError, match="CENTAUROB_COMPILED"):
+        compile_mode()
+
+
+@needs_compiler
+def test_a_planner_without_the_compiled_functions_plans_on_the_vm_until_they_exist(model, cache, monkeypatch):
+    """With an empty cache a 'cached' planner runs on the VM (nothing compiled: a missing
+    library is found at once); it looks again only when a build has touched the stamp."""
+    monkeypatch.setenv("CENTAUROB_COMPILED", "cached")
+    t0 = time.perf_counter()
+    assert compiled.cached_step_planner(model) is None
+    assert time.perf_counter() - t0 < 30.0 and not list(cache.glob("*.so"))
+    planner = Planner(model)
+    assert planner.compile_mode == "cached" and not planner.compiled
+    calls = []
+    monkeypatch.setattr(api, "cached_step_planner", lambda m: calls.append(m))
+    assert planner.refresh_compiled() is False and calls == []  # no build since: not even a look
+    compiled.stamp_path().touch()
+    planner._stamp_seen = compiled.stamp_time() - 1.0
+    assert planner.refresh_compiled() is False and calls == [model]  # looked: still missing
+    assert not planner.compiled
+    assert planner.refresh_compiled() is False and calls == [model]  # the same stamp: no second look
+
+
+def _events(path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if '"compile"' in line]
+
+
+@pytest.mark.parametrize("code, state", [("print('done')", "finished"),
+                                         ("import sys; print('no compiler'); sys.exit(3)", "failed")])
+def test_background_compile_reports_how_it_ended(tmp_path, code, state):
+    log = JsonLog(str(tmp_path / "log"))
+    job = BackgroundCompile(None, log, command=[sys.executable, "-c", code])
+    job.start()
+    assert job.finished.wait(30.0)
+    log.close()
+    events = _events(tmp_path / "log")
+    assert [e["state"] for e in events] == ["started", state]
+    if state == "failed":
+        assert events[-1]["returncode"] == 3 and events[-1]["output"] == ["no compiler"]
+
+
+def test_stopping_the_service_stops_the_background_compile(tmp_path):
+    log = JsonLog(str(tmp_path / "log"))
+    job = BackgroundCompile(None, log, command=[sys.executable, "-c", "import time; time.sleep(60)"])
+    job.start()
+    t0 = time.monotonic()
+    job.stop()
+    assert time.monotonic() - t0 < 10.0 and job.proc.poll() is not None
+    log.close()
+    assert [e["state"] for e in _events(tmp_path / "log")] == ["started", "stopped"]

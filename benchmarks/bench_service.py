@@ -92,6 +92,7 @@ def main() -> None:
     notes: list[str] = []
     counter = iter(range(1, 10**6))
     plan_bytes = "?"
+    warm_p50_p99: dict[int, tuple[float, float]] = {}
     for workers in (1, 2):
         log = Path(tempfile.mkdtemp()) / "service.log"  # the request log lines, out of the way
         svc = ServiceProcess("--workers", str(workers), "--queue", "32", "--time-limit", "900", log=log)
@@ -99,9 +100,12 @@ def main() -> None:
             t0 = time.perf_counter()
             svc.wait_until("ok", timeout=600)
             setup = time.perf_counter() - t0
+            ready = [json.loads(line) for line in log.read_text().splitlines() if '"state": "ready"' in line]
+            compiled = sorted({bool(r.get("compiled")) for r in ready})
             # cold: the first solve of each worker (send one per worker at once)
             lat, wall = run(svc, workers, 1, lambda k, i: {**BASE, "length": 0.3 + 0.0005 * (k + 1), "id": f"cold{k}"})
-            notes.append(f"{workers} worker(s): start-up until ready {setup:.1f} s; cold first solve "
+            functions = {(True,): "compiled functions", (False,): "CasADi's VM"}.get(tuple(compiled), "mixed")
+            notes.append(f"{workers} worker(s) on {functions}: start-up until ready {setup:.1f} s; cold first solve "
                          f"{', '.join(f'{x:.1f}' for x in sorted(lat))} s")
             print(notes[-1], flush=True)
             for clients in (1, 4):
@@ -110,6 +114,13 @@ def main() -> None:
                                                               "id": f"u{k}-{i}"})
                 rows.append(row("uncached, warm (real solve)", workers, clients, lat, wall))
                 print(rows[-1], flush=True)
+                if clients == 1:
+                    warm_p50_p99[workers] = (pct(lat, 50), pct(lat, 99))
+            # the duration given: the optimizer's timing, no TOPP-RA retiming
+            lat, wall = run(svc, 1, args.uncached, lambda k, i: {**BASE, "duration": 3.5,
+                                                                "length": 0.3 + 0.001 * next(counter), "id": f"d{i}"})
+            rows.append(row("uncached, warm, duration 3.5 s given", workers, 1, lat, wall))
+            print(rows[-1], flush=True)
             with svc.client() as c:
                 raw = c.call(c.keys.step, json.dumps({**BASE, "id": "prime"}), timeout=900)  # the cached plan
                 plan_bytes = f"{len(raw) / 1e6:.2f} MB"
@@ -143,8 +154,13 @@ def main() -> None:
         "so they share one GIL for parsing the 1-2 MB replies; the service's step queryable is read by one thread.",
         f"- Load average (1, 5, 15 min) at the end of the run: {', '.join(f'{x:.1f}' for x in os.getloadavg())} "
         "on 2 cores; other jobs running on the machine slow the solves accordingly.",
+        "- *duration given*: the request names the step's duration, so the optimizer's own timing is the plan's "
+        "(no TOPP-RA retiming, no second dense check).",
         "- Targets (issue 6): warm p50 <= 0.5 s and p99 <= 1.5 s from one client. The cached path meets them; the "
-        "uncached path is the optimizer's solve time (see the Optimizer section) and does not yet.",
+        f"uncached path with 1 worker: p50 {warm_p50_p99[1][0]:.2f} s "
+        f"(**{'met' if warm_p50_p99[1][0] <= 0.5 else 'not met'}**), p99 {warm_p50_p99[1][1]:.2f} s "
+        f"(**{'met' if warm_p50_p99[1][1] <= 1.5 else 'not met'}**); it is the optimizer's solve, its dense "
+        "check, the TOPP-RA retiming and the plan record (see the Optimizer section).",
     ])
     print(text)
     if args.write:

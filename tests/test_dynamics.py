@@ -304,3 +304,19 @@ def test_qp_split_keeps_local_fris_in_whenever_source_does(model, kin, idm):
     assert np.all(effort(tau_qp) <= effort(tau_src[rows]) + 1e-9)
     print(f"source split keeps local FRIs inside at {src_ok.sum()}/{len(t)} samples; the QP at all of "
           f"those, with {np.mean(effort(tau_qp) / effort(tau_src[rows])):.2f} of the source's effort on average")
+
+
+def test_support_hulls_share_one_hull_per_stance():
+    """Samples whose sole corners differ by round-off share a hull; another stance gets its
+    own; every hull is the convex hull of its samples' corners."""
+    rng = np.random.default_rng(3)
+    square = np.array([[0.1, 0.05], [-0.1, 0.05], [-0.1, -0.05], [0.1, -0.05]])
+    stance_a = np.vstack([square + [0.0, 0.2], square - [0.0, 0.2]])
+    stance_b = np.vstack([square + [0.3, 0.2], square - [0.0, 0.2]])
+    corners = np.array([stance_a + rng.normal(0, 1e-13, stance_a.shape) for _ in range(5)]
+                       + [stance_b] + [stance_a])
+    hulls, which = st.support_hulls(corners)
+    assert len(hulls) == 2 and list(which) == [which[0]] * 5 + [1 - which[0], which[0]]
+    for i, c in enumerate(corners):
+        np.testing.assert_allclose(hulls[which[i]], st.convex_hull(c), atol=1e-12)
+    assert len(hulls[which[5]]) == 6 and len(hulls[which[0]]) == 4  # the offset foot: a hexagon

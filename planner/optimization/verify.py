@@ -210,16 +210,12 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
                 for r_, p_ in zip(rows, loc):
                     fri_local[r_][i] = p_.tolist()
             # standing feet: one support polygon (the hull of both soles) per stance
-            hulls: dict[bytes, tuple[np.ndarray, list[int]]] = {}
-            for r_ in rows:
-                corners = np.vstack([contacts.polygon[0][r_], contacts.polygon[1][r_]])
-                key = np.round(corners, 12).tobytes()
-                if key not in hulls:
-                    hulls[key] = (st.convex_hull(corners), [])
-                hulls[key][1].append(r_)
-                polygons[r_] = hulls[key][0]
-            for hull, members in hulls.values():
+            hulls, which = st.support_hulls(np.concatenate([contacts.polygon[0][rows], contacts.polygon[1][rows]], 1))
+            for g, hull in enumerate(hulls):
+                members = rows[which == g]
                 margin[members] = st.polygon_margin(fri[members], hull)
+                for r_ in members:
+                    polygons[r_] = hull
         else:
             stance = int(sup[-1])
             ss = idm.single_support(traj.pose[rows], *_zero_stance(traj, rows, stance), stance=stance)

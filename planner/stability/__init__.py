@@ -7,12 +7,13 @@ from planner.stability.fri import (
     gcom,
     polygon_margin,
     sole_polygon_in_world,
+    support_hulls,
     transport_wrench,
 )
 from planner.stability.load_split import FootContacts, LoadSplitInfeasible, split, split_qp, split_source
 
 __all__ = [
     "FootContacts", "LoadSplitInfeasible", "split", "split_qp", "split_source", "foot_contacts",
-    "foot_targets", "convex_hull", "fri_from_wrench", "gcom", "polygon_margin",
+    "foot_targets", "convex_hull", "support_hulls", "fri_from_wrench", "gcom", "polygon_margin",
     "sole_polygon_in_world", "transport_wrench",
 ]

@@ -26,6 +26,7 @@ __all__ = [
     "gcom",
     "sole_polygon_in_world",
     "convex_hull",
+    "support_hulls",
     "polygon_margin",
 ]
 
@@ -117,6 +118,29 @@ def sole_polygon_in_world(sole: np.ndarray, sole_offset: float, foot_origin: np.
     local = np.column_stack([sole, np.full(len(sole), -sole_offset)])
     pts = np.einsum("nij,kj->nki", foot_rotation, local) + foot_origin[:, None, :]
     return pts[..., :2]
+
+
+def support_hulls(corners: np.ndarray, resolution: float = 1e-9) -> tuple[list[np.ndarray], np.ndarray]:
+    """The convex hulls of the corner sets of N samples, each computed once per distinct set.
+
+    Parameters
+    ----------
+    corners
+        (N, k, 2) sole corners [m] of both standing feet at each sample.
+    resolution
+        Corner sets equal after rounding to this [m] share one hull (standing feet do not
+        move, but their corners come out of the kinematics with round-off).
+
+    Returns
+    -------
+    hulls, which
+        The distinct hulls (counter-clockwise, see :func:`convex_hull`) and the index (N,)
+        of each sample's hull.
+    """
+    corners = np.asarray(corners, float)
+    keys = np.round(corners / resolution).astype(np.int64).reshape(len(corners), -1)
+    _, first, which = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    return [convex_hull(corners[i]) for i in first], which.ravel()
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:

@@ -249,8 +249,9 @@ def path_rows(
                 out.append((t_, w_sum))
             h = contacts.sole_height[rows].mean(axis=1)
             cop[rows] = _cop_matrix(np.zeros((len(rows), 3)), h)
-            for r_ in rows:
-                polygons[r_] = st.convex_hull(np.vstack([contacts.polygon[0][r_], contacts.polygon[1][r_]]))
+            hulls, which = st.support_hulls(np.concatenate([contacts.polygon[0][rows], contacts.polygon[1][rows]], 1))
+            for r_, g in zip(rows, which):
+                polygons[r_] = hulls[g]
         else:
             stance = int(sup[-1])
             out = []

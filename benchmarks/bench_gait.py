@@ -37,6 +37,7 @@ def main() -> None:
     from planner.profiles.plots import write_plots
     from planner.profiles.problem import load_problem
     from planner.profiles.segments import RetimedSegment
+    from planner.timing.timelaw import EndRampedLaw
     from planner.profiles.writers import summary, write_actuators_csv, write_plan
 
     model_path, gait = load_problem(args.problem)
@@ -65,7 +66,9 @@ def main() -> None:
     rows = []
     for i, seg in enumerate(timeline.segments):
         original = seg.path.duration if isinstance(seg, RetimedSegment) else seg.duration
-        rows.append((i + 1, steps_wall[i] if i < len(steps_wall) else float("nan"), original, seg.duration))
+        law = ("smoothed" if isinstance(getattr(seg, "law", None), EndRampedLaw) else "TOPP-RA's own"
+               if isinstance(seg, RetimedSegment) else "not retimed")
+        rows.append((i + 1, steps_wall[i] if i < len(steps_wall) else float("nan"), original, seg.duration, law))
     name = Path(args.problem).name
     text = [
         "## Gait",
@@ -81,7 +84,7 @@ def main() -> None:
         "|---|---:|",
         f"| set-up (model, planner) | {setup:.1f} |",
     ]
-    for i, wall, _, _ in rows:
+    for i, wall, _, _, _ in rows:
         text.append(f"| step {i}: optimizer + TOPP-RA retiming + its dense check | {wall:.1f} |")
     text += [
         f"| whole walk sampled, dense check, plan record | {record:.1f} |",
@@ -90,14 +93,15 @@ def main() -> None:
         f"| plots (5 PNGs) | {plots:.1f} |",
         f"| **total, plots included** | **{no_plots + plots:.1f}** |",
         "",
+        f"Planner on {'compiled functions' if planner.compiled else 'CasADi' + chr(39) + 's VM'}. "
         f"Optimizer: {plan['solver']['iterations']} iterations, {plan['solver']['solve_time_s']:.1f} s in the solver "
         "over all steps. The first step carries the optimizer's one-time build for its grid size.",
         "",
-        "| step | optimizer's duration [s] | retimed (TOPP-RA, smoothed) [s] |",
-        "|---|---:|---:|",
+        "| step | optimizer's duration [s] | retimed (TOPP-RA) [s] | time law |",
+        "|---|---:|---:|---|",
     ]
-    for i, _, original, retimed in rows:
-        text.append(f"| {i} | {original:.3f} | {retimed:.3f} |")
+    for i, _, original, retimed, law in rows:
+        text.append(f"| {i} | {original:.3f} | {retimed:.3f} | {law} |")
     report = "\n".join(text) + "\n"
     print(report)
     if args.write:

@@ -116,7 +116,9 @@ def main() -> None:
                 print(rows[-1], flush=True)
                 if clients == 1:
                     warm_p50_p99[workers] = (pct(lat, 50), pct(lat, 99))
-            # the duration given: the optimizer's timing, no TOPP-RA retiming
+            # the duration given: the optimizer's timing, no TOPP-RA retiming (after one request
+            # of that duration, which builds the NLP of its grid)
+            run(svc, 1, 1, lambda k, i: {**BASE, "duration": 3.5, "length": 0.3 + 0.001 * next(counter), "id": "prime"})
             lat, wall = run(svc, 1, args.uncached, lambda k, i: {**BASE, "duration": 3.5,
                                                                 "length": 0.3 + 0.001 * next(counter), "id": f"d{i}"})
             rows.append(row("uncached, warm, duration 3.5 s given", workers, 1, lat, wall))

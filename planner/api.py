@@ -31,13 +31,13 @@ How a step becomes a plan:
 from __future__ import annotations
 
 import json
-import os
 from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from planner.compile_mode import compile_mode
 from planner.errors import PlannerError
 from planner.model import RobotModel, load
 from planner.optimization.compiled import build, cached_step_planner, stamp_time
@@ -50,7 +50,7 @@ from planner.requests import InvalidRequest, normalize_gait, normalize_step
 from planner.timing import ruckig
 from planner.timing.toppra import RetimeFailed, retime
 
-__all__ = ["Planner", "Progress", "compile_mode", "shared_planner"]
+__all__ = ["Planner", "Progress", "shared_planner"]
 
 #: ``progress(done, total, label)`` called after each step of a gait
 Progress = Callable[[int, int, str], None]
@@ -280,18 +280,6 @@ def _earlier_check(timeline: Timeline, traj) -> Verification | None:
     if ver.ok and all(np.array_equal(getattr(samples, f), getattr(traj, f)) for f in fields):
         return ver
     return None
-
-
-def compile_mode(compiled: bool | None = None) -> str:
-    """``"build"``, ``"cached"`` or ``"off"`` (see :class:`Planner`): ``compiled`` True or
-    False, else ``$CENTAUROB_COMPILED`` (``1`` build, ``0`` off, ``cached``), else cached."""
-    if compiled is not None:
-        return "build" if compiled else "off"
-    env = os.environ.get("CENTAUROB_COMPILED", "cached").strip().lower()
-    modes = {"1": "build", "build": "build", "0": "off", "off": "off", "cached": "cached", "": "cached"}
-    if env not in modes:
-        raise ValueError(f"CENTAUROB_COMPILED={env!r}: expected 1 (build), 0 (off) or cached")
-    return modes[env]
 
 
 _SHARED: dict[str, Planner] = {}

@@ -16,7 +16,6 @@ import contextlib
 import hashlib
 import json
 import os
-import shutil
 import subprocess
 import tempfile
 import threading
@@ -27,7 +26,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["BatchFunction", "compile_function", "cached_only", "NotCompiled", "compiler_path", "cache_dir",
+from planner.compile_mode import compiler_path
+
+__all__ = ["BatchFunction", "compile_function", "cached_only", "NotCompiled", "cache_dir",
            "COMPILE_RECORDS"]
 
 #: per compiled function name loaded in this process: what its one-time compilation took
@@ -97,11 +98,6 @@ def cached_only():
         yield
     finally:
         _POLICY.cached_only = previous
-
-
-def compiler_path() -> str | None:
-    """The C compiler (``$CC``, else ``gcc``, else ``cc``), or None."""
-    return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
 
 
 def compile_function(

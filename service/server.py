@@ -127,8 +127,7 @@ class PlannerService:
 
     def _start_compile(self) -> None:
         """The background build of the compiled functions (see :mod:`service.compiling`)."""
-        from planner.api import compile_mode
-        from planner.casadi_tools import compiler_path
+        from planner.compile_mode import compile_mode, compiler_path
 
         if (self.config.compile_in_background and self.config.planner_factory == DEFAULT_PLANNER
                 and compile_mode() == "cached" and compiler_path() is not None):

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from planner import api
-from planner.api import Planner, compile_mode
-from planner.casadi_tools import COMPILE_RECORDS, NotCompiled, cached_only, compile_function, compiler_path
+from planner.api import Planner
+from planner.casadi_tools import COMPILE_RECORDS, NotCompiled, cached_only, compile_function
+from planner.compile_mode import compile_mode, compiler_path
 from planner.optimization import compiled
 from service.compiling import BackgroundCompile
 from service.logs import JsonLog

@@ -20,7 +20,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from planner.casadi_tools import NotCompiled, cache_dir, cached_only, compiler_path
+from planner.casadi_tools import NotCompiled, cache_dir, cached_only
+from planner.compile_mode import compiler_path
 from planner.model import RobotModel, load
 from planner.optimization.planner import StepPlanner
 
@@ -85,6 +86,12 @@ def build(model: RobotModel, log: Callable[[str], None] = print) -> float:
 
 
 def _cmd_compile(args: argparse.Namespace) -> int:
+    import sys
+
+    if compiler_path() is None:
+        print("error: no C compiler found ($CC, gcc or cc); the planner runs on CasADi's virtual machine",
+              file=sys.stderr)
+        return 2
     model = load(args.model)
     print(f"compiling the planner's functions for model {model.name!r} into {cache_dir()} "
           "(minutes the first time, seconds when cached)", flush=True)

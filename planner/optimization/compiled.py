@@ -86,8 +86,12 @@ def build(model: RobotModel, log: Callable[[str], None] = print) -> float:
 
 
 def _cmd_compile(args: argparse.Namespace) -> int:
+    import signal
     import sys
 
+    # stopped (the service stops its background build with SIGTERM): unwind, so that the
+    # half-built library's temporary folder is removed and the compiler is stopped too
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     if compiler_path() is None:
         print("error: no C compiler found ($CC, gcc or cc); the planner runs on CasADi's virtual machine",
               file=sys.stderr)

@@ -58,6 +58,7 @@ def run_gait(problem: str | Path, out: str | Path, *, plots: bool = True, quiet:
     """
     from planner import model as model_mod
     from planner.api import shared_planner
+    from planner.compile_mode import compiler_path
     from planner.profiles.problem import load_problem
     from planner.profiles.writers import write_actuators_csv, write_plan, write_report
 
@@ -66,6 +67,9 @@ def run_gait(problem: str | Path, out: str | Path, *, plots: bool = True, quiet:
     model = model_mod.load(model_path)
     planner = shared_planner(model)
     t1 = time.perf_counter()
+    if not quiet and not planner.compiled and planner.compile_mode == "cached" and compiler_path() is not None:
+        print("planning on CasADi's virtual machine: `centaurob compile` (once, minutes) makes it 3-5x faster",
+              file=sys.stderr)
     bar = None if quiet else ProgressBar(len(gait["steps"]))
     plan = planner.plan_gait(gait, progress=bar)
     t2 = time.perf_counter()

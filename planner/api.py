@@ -31,17 +31,18 @@ How a step becomes a plan:
 from __future__ import annotations
 
 import json
+import time
 from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from planner.compile_mode import compile_mode
+from planner.compile_mode import compile_mode, compiler_path
 from planner.errors import PlannerError
 from planner.model import RobotModel, load
 from planner.optimization.compiled import build, cached_step_planner, stamp_time
-from planner.optimization.planner import Infeasible, StepPlanner
+from planner.optimization.planner import Infeasible, StepPlanner, release_shared
 from planner.optimization.verify import Verification, verify
 from planner.profiles.poses import State, pose_to_coords, state_from_request
 from planner.profiles.schema import build_plan, combine_solvers
@@ -107,11 +108,11 @@ class Planner:
         self.compile_mode = compile_mode(compiled)
         self._stamp_seen = stamp_time()
         steps = None
-        if self.compile_mode == "build":
+        if self.compile_mode == "build" and compiler_path() is not None:
             build(self.model, log=lambda _msg: None)
             steps = cached_step_planner(self.model)
         elif self.compile_mode == "cached":
-            steps = cached_step_planner(self.model)
+            steps = cached_step_planner(self.model)  # (None without a compiler: the VM)
         self._use(steps or StepPlanner(self.model))
         self._recent: OrderedDict[str, Timeline] = OrderedDict()
 
@@ -125,10 +126,17 @@ class Planner:
         """Whether this planner runs on compiled functions (else on CasADi's VM)."""
         return self.steps.knots.compiled
 
-    def refresh_compiled(self) -> bool:
+    def refresh_compiled(self, settle_s: float = 0.0) -> bool:
         """Switch to the compiled functions once a build has finished since the last look
         (``compile_mode == "cached"`` only; cheap when nothing changed: one ``stat``).
-        Warm starts of the old functions are dropped; results do not change.
+        Warm starts of the old functions are dropped (and the VM's functions released);
+        results do not change. Loading takes seconds, during which this planner is busy.
+
+        Parameters
+        ----------
+        settle_s
+            Switch only once the build has been finished this long [s] (service workers
+            wait different times, so that they do not all load at the same moment).
 
         Returns
         -------
@@ -138,13 +146,14 @@ class Planner:
         if self.compiled or self.compile_mode != "cached":
             return False
         t = stamp_time()
-        if t <= self._stamp_seen:
+        if t <= self._stamp_seen or time.time() < t + settle_s:
             return False
         self._stamp_seen = t
         steps = cached_step_planner(self.model)
         if steps is None:
             return False
         self._use(steps)
+        release_shared(self.model, compiled=False)
         return True
 
     # ------------------------------------------------------------------ public
@@ -223,6 +232,8 @@ class Planner:
         ver = _earlier_check(timeline, traj) if split == "qp" else None
         if ver is None:
             ver = verify(self.kin, self.idm, traj, load_split=split)
+        for seg in timeline.segments:  # (a check of its own is of no further use: memory)
+            seg.checked = None
         if not ver.ok:
             limit, where, t, value, bound = ver.first
             raise Infeasible(f"the plan fails the dense check: {ver.violations[0]}", limit=limit,

@@ -1,11 +1,12 @@
 """The planner's compiled functions, built in the background while the service already serves.
 
 On a machine whose disk cache lacks them, the workers start on CasADi's virtual machine (the
-same plans, some 3-5x slower) and the service runs ``centaurob compile`` in a child process
-at low priority (minutes, once per machine and code version). When it has finished, each
-worker switches to the compiled functions the next time it is idle
-(:meth:`planner.api.Planner.refresh_compiled`). When the cache is complete the child finds
-everything in seconds and exits. Stopping the service stops the child; whatever it had
+same plans, some 3-5x slower). At every start the service runs ``centaurob compile
+--background`` in a child process at low priority: minutes once per machine and code version,
+seconds when the cache is complete (it finds everything and exits). When it has finished,
+each worker switches to the compiled functions the next time it is idle
+(:meth:`planner.api.Planner.refresh_compiled`). Stopping the service stops the child (and
+the compiler it runs); should the service die, the child notices and exits. Whatever it had
 compiled by then stays in the cache.
 """
 
@@ -47,11 +48,13 @@ class BackgroundCompile:
         self.returncode: int | None = None
 
     def start(self) -> None:
-        cmd = self.command or ([sys.executable, "-m", "planner.cli", "compile"]
+        cmd = self.command or ([sys.executable, "-m", "planner.cli", "compile", "--background"]
                                + (["--model", self.model] if self.model else []))
         env = dict(os.environ, CENTAUROB_COMPILED="1")
+        # its own process group (stopped with the compiler it runs); it lowers its own
+        # priority and exits should this process die (``--background``)
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
-                                     start_new_session=True, preexec_fn=lambda: os.nice(10))
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
         self.log.event("compile", state="started", pid=self.proc.pid)
         threading.Thread(target=self._watch, name="background-compile", daemon=True).start()
 
@@ -62,8 +65,9 @@ class BackgroundCompile:
         self.returncode = self.proc.returncode
         if self.returncode == 0:
             self.log.event("compile", state="finished", seconds=round(time.monotonic() - t0, 1))
-        elif self.returncode is not None and self.returncode < 0:
-            self.log.event("compile", state="stopped", signal=-self.returncode)
+        elif self.returncode < 0 or self.returncode == 128 + signal.SIGTERM:  # killed, or unwound on SIGTERM
+            self.log.event("compile", state="stopped",
+                           signal=-self.returncode if self.returncode < 0 else int(signal.SIGTERM))
         else:
             tail = out.decode(errors="replace").strip().splitlines()[-5:]
             self.log.event("compile", state="failed", returncode=self.returncode, output=tail)

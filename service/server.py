@@ -111,7 +111,6 @@ class PlannerService:
 
         zenoh.init_log_from_env_or("error")
         self.pool.start()
-        self._start_compile()
         self._session = zenoh.open(server_session_config(self.config.zenoh_config, self.config.listen))
         for name, key in (("step", self.keys.step), ("gait", self.keys.gait), ("health", self.keys.health)):
             queryable = self._session.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
@@ -124,6 +123,7 @@ class PlannerService:
                        queue_size=self.config.queue_size, time_limit_s=self.config.time_limit_s,
                        model=self.model.name, planner=self.config.planner_factory)
         threading.Thread(target=self._become_ready, name="ready", daemon=True).start()
+        self._start_compile()
 
     def _start_compile(self) -> None:
         """The background build of the compiled functions (see :mod:`service.compiling`)."""
@@ -349,6 +349,8 @@ def serve(config: ServiceConfig) -> int:
             pass
         service.stop()
     finally:
+        if service._compile is not None:  # also when start() failed half-way
+            service._compile.stop()
         for s, handler in previous.items():
             signal.signal(s, handler)
         service.log.close()

@@ -106,8 +106,9 @@ class CompilingPlanner(FakePlanner):
         super().__init__(model)
         self.compiled = False
 
-    def refresh_compiled(self) -> bool:
-        if not self.compiled and Path(os.environ.get("CENTAUROB_FAKE_STAMP", "/nonexistent")).exists():
+    def refresh_compiled(self, settle_s: float = 0.0) -> bool:
+        stamp = Path(os.environ.get("CENTAUROB_FAKE_STAMP", "/nonexistent"))
+        if not self.compiled and stamp.exists() and time.time() >= stamp.stat().st_mtime + settle_s:
             self.compiled = True
             return True
         return False

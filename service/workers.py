@@ -84,10 +84,11 @@ def _die_with_parent() -> None:
         pass
 
 
-def worker_main(conn: Any, model_path: str | None, factory_spec: str) -> None:
+def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int = 0) -> None:
     """Body of a worker process: build the planner, then answer ``(seq, op, request)``
     messages with ``(seq, "ok", template, solve_s)`` or ``(seq, "error", code, message,
-    details, solve_s)`` until it receives None or the pipe closes."""
+    details, solve_s)`` until it receives None or the pipe closes. Worker ``index`` switches
+    to newly compiled functions ``10 * index`` s after they are built (one at a time)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service process decides when to stop
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent()
@@ -107,13 +108,14 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str) -> None:
     conn.send(("ready", os.getpid(), time.perf_counter() - t0, failure,
                {"compiled": bool(getattr(planner, "compiled", False))}))
     # while idle, a planner on CasADi's VM looks (one stat a second) whether the compiled
-    # functions have been built meanwhile, and switches to them
+    # functions have been built meanwhile, and switches to them (seconds of loading: the
+    # workers one after the other)
     refresh = getattr(planner, "refresh_compiled", None)
     while True:
         try:
             if refresh is not None and not conn.poll(1.0):
                 try:
-                    refresh()
+                    refresh(settle_s=10.0 * index)
                 except Exception:  # e.g. a library that does not load: stay on the VM
                     refresh = None
                 continue
@@ -171,7 +173,7 @@ class _Slot:
     def _spawn(self) -> None:
         ctx = self.pool.ctx
         parent, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=worker_main, args=(child, self.pool.model_path, self.pool.factory),
+        self.proc = ctx.Process(target=worker_main, args=(child, self.pool.model_path, self.pool.factory, self.index),
                                 name=f"planner-worker-{self.index}", daemon=True)
         self.proc.start()
         child.close()

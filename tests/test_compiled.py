@@ -95,6 +95,35 @@ def test_a_planner_without_the_compiled_functions_plans_on_the_vm_until_they_exi
     assert planner.refresh_compiled() is False and calls == [model]  # the same stamp: no second look
 
 
+def test_a_planner_switches_when_the_compiled_functions_load(model, monkeypatch):
+    """The switch itself: the loaded planner replaces the VM one (kinematics and dynamics
+    with it), not before the build has settled for ``settle_s``, and the VM's shared
+    functions are released."""
+    from types import SimpleNamespace
+
+    from planner.optimization import planner as step_planner
+
+    monkeypatch.setenv("CENTAUROB_COMPILED", "cached")
+    monkeypatch.setattr(api, "cached_step_planner", lambda m: None)
+    planner = Planner(model)
+    assert not planner.compiled and (id(model), False) in step_planner._SHARED
+    loaded = SimpleNamespace(knots=SimpleNamespace(compiled=True), kin="compiled kin", idm="compiled idm")
+    monkeypatch.setattr(api, "cached_step_planner", lambda m: loaded)
+    monkeypatch.setattr(api, "stamp_time", lambda: time.time() - 5.0)  # a build finished 5 s ago
+    assert planner.refresh_compiled(settle_s=20.0) is False and not planner.compiled
+    assert planner.refresh_compiled(settle_s=2.0) is True
+    assert planner.compiled and planner.steps is loaded and (planner.kin, planner.idm) == ("compiled kin", "compiled idm")
+    assert (id(model), False) not in step_planner._SHARED
+    assert planner.refresh_compiled() is False  # once
+
+
+def test_compiled_true_without_a_compiler_plans_on_the_vm(model, monkeypatch):
+    monkeypatch.setattr(api, "compiler_path", lambda: None)
+    monkeypatch.setattr(api, "build", lambda *a, **k: pytest.fail("no compiler: nothing to build"))
+    planner = Planner(model, compiled=True)
+    assert planner.compile_mode == "build" and not planner.compiled
+
+
 def _events(path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if '"compile"' in line]
 
@@ -113,12 +142,32 @@ def test_background_compile_reports_how_it_ended(tmp_path, code, state):
         assert events[-1]["returncode"] == 3 and events[-1]["output"] == ["no compiler"]
 
 
-def test_stopping_the_service_stops_the_background_compile(tmp_path):
+@needs_compiler
+def test_stopping_the_service_stops_the_background_compile_and_its_compiler(tmp_path, monkeypatch):
+    """The real ``centaurob compile --background`` on an empty cache, stopped while it compiles:
+    logged as stopped, its whole process group gone, no half-built library left."""
+    import os
+
+    monkeypatch.setenv("CENTAUROB_CACHE", str(tmp_path / "cache"))
     log = JsonLog(str(tmp_path / "log"))
-    job = BackgroundCompile(None, log, command=[sys.executable, "-c", "import time; time.sleep(60)"])
+    job = BackgroundCompile(None, log)
     job.start()
+    deadline = time.monotonic() + 60.0
+    while not list((tmp_path / "cache").glob("tmp*")) and time.monotonic() < deadline:
+        time.sleep(0.2)  # until it is compiling its first library
+    assert job.proc.poll() is None, "the build ended before it was stopped"
     t0 = time.monotonic()
     job.stop()
     assert time.monotonic() - t0 < 10.0 and job.proc.poll() is not None
     log.close()
     assert [e["state"] for e in _events(tmp_path / "log")] == ["started", "stopped"]
+    gone = False  # nothing of its group (the compiler) is left, once the signal has landed
+    for _ in range(50):
+        try:
+            os.killpg(job.proc.pid, 0)
+        except ProcessLookupError:
+            gone = True
+            break
+        time.sleep(0.1)
+    assert gone
+    assert not list((tmp_path / "cache").glob("tmp*"))

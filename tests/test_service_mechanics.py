@@ -296,8 +296,12 @@ def test_an_idle_worker_switches_to_the_compiled_functions_once_they_exist(tmp_p
         with svc.client() as c:
             assert c.step({"kind": "straight", "length": 0.4}, timeout=10)["solver"]["compiled"] is False
             stamp.touch()
-            time.sleep(2.5)  # the worker looks once a second while idle
-            assert c.step({"kind": "straight", "length": 0.41}, timeout=10)["solver"]["compiled"] is True
+            deadline, length, compiled = time.monotonic() + 20.0, 0.41, False
+            while not compiled and time.monotonic() < deadline:
+                time.sleep(1.5)  # the worker looks once a second while idle
+                compiled = c.step({"kind": "straight", "length": length}, timeout=10)["solver"]["compiled"]
+                length += 0.01  # (a new request each time: the cache must not answer)
+            assert compiled
         ready = [json.loads(line) for line in (tmp_path / "service.log").read_text().splitlines()
                  if '"state": "ready"' in line]
         assert ready and ready[0]["compiled"] is False

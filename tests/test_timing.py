@@ -251,3 +251,15 @@ def test_ruckig_jog_lowers_the_hip(planner):
     with pytest.raises(ruckig.TransitionFailed) as err:
         ruckig.join(kin, idm, state, moved)
     assert err.value.details["limit"] == "support"
+
+
+def test_retiming_stops_repeating_a_failure_only_when_it_stays_put():
+    """Two smoothed laws that failed on the same limit and place within one grid step of
+    path: no third attempt; another limit, place or a path position further away: go on."""
+    from planner.timing.toppra import _same_failure
+
+    assert not _same_failure([("fri_margin", "support polygon", 0.40)], 0.02)
+    assert _same_failure([("fri_margin", "support polygon", 0.40), ("fri_margin", "support polygon", 0.415)], 0.02)
+    assert not _same_failure([("fri_margin", "support polygon", 0.40), ("fri_margin", "support polygon", 0.45)], 0.02)
+    assert not _same_failure([("fri_margin", "support polygon", 0.40), ("acceleration", "1B", 0.40)], 0.02)
+    assert not _same_failure([("acceleration", "1A", 0.40), ("acceleration", "1B", 0.40)], 0.02)

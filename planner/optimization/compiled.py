@@ -85,13 +85,33 @@ def build(model: RobotModel, log: Callable[[str], None] = print) -> float:
     return elapsed
 
 
+def _watch_parent() -> None:
+    """Stop this process group (this process and its compiler) once the parent has gone."""
+    import os
+    import signal
+    import threading
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os.killpg(os.getpgrp(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="watch-parent", daemon=True).start()
+
+
 def _cmd_compile(args: argparse.Namespace) -> int:
+    import os
     import signal
     import sys
 
     # stopped (the service stops its background build with SIGTERM): unwind, so that the
-    # half-built library's temporary folder is removed and the compiler is stopped too
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    # half-built library's temporary folder is removed (exit code 143)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
+    if args.background:
+        os.nice(10)
+        _watch_parent()
     if compiler_path() is None:
         print("error: no C compiler found ($CC, gcc or cc); the planner runs on CasADi's virtual machine",
               file=sys.stderr)
@@ -104,7 +124,9 @@ def _cmd_compile(args: argparse.Namespace) -> int:
 
 
 def add_parser(subparsers) -> None:
-    """``centaurob compile [--model F]``."""
+    """``centaurob compile [--model F] [--background]``."""
     p = subparsers.add_parser("compile", help="compile the planner's functions into the disk cache (once)")
     p.add_argument("--model", default=None, help="robot model file (default: models/centaurob.toml)")
+    p.add_argument("--background", action="store_true",
+                   help="low priority, and exit when the parent process does (the service's background build)")
     p.set_defaults(func=_cmd_compile)

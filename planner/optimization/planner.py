@@ -38,7 +38,7 @@ from planner.optimization.transcription import (
 )
 from planner.optimization.verify import DenseTrajectory, Verification, sample, verify
 
-__all__ = ["StepPlanner", "StepResult", "Infeasible", "nominal_stance"]
+__all__ = ["StepPlanner", "StepResult", "Infeasible", "nominal_stance", "release_shared"]
 
 
 class Infeasible(PlannerError):
@@ -79,6 +79,14 @@ _log = logging.getLogger(__name__)
 #: per model object and compilation: kinematics, dynamics, knot functions (planners of the
 #: same model share them, and the NLP structures built on them)
 _SHARED: dict[tuple[str, bool], tuple[RobotKinematics, InverseDynamics, KnotFunctions]] = {}
+
+
+def release_shared(model: RobotModel, compiled: bool) -> None:
+    """Forget the functions (and NLP structures) built for ``model`` on the VM or compiled,
+    e.g. once a planner has switched to the other kind; planners still holding them keep
+    them."""
+    _SHARED.pop((id(model), compiled), None)
+
 
 #: re-solves with tightened margins when the dense check fails between knots
 _REFINEMENTS = 3

@@ -222,8 +222,8 @@ def parametrize(kin: RobotKinematics, idm: InverseDynamics, path: Segment, *, sa
 
 
 def _same_failure(failures: list[tuple], grid_step: float) -> bool:
-    """Whether the last two failed smoothed laws broke the same limit at the same place and
-    within one TOPP-RA grid step of each other."""
+    """Whether the last two failed smoothed laws ``(limit, where, s)`` broke the same limit at
+    the same place, at path positions ``s`` within one TOPP-RA grid step of each other."""
     if len(failures) < 2:
         return False
     (l1, w1, t1), (l2, w2, t2) = failures[-2:]
@@ -280,7 +280,7 @@ def retime(
     t_start = time.perf_counter()
     last = None
     fallback = None  # the fastest TOPP-RA law that passed, should no smoothed one pass
-    smoothed_failures: list[tuple] = []  # (limit, where, time) of each failed smoothed law
+    smoothed_failures: list[tuple] = []  # (limit, where, path position) of each failed smoothed law
     for k in range(attempts):
         if fallback is not None and _same_failure(smoothed_failures, grid_step):
             break  # a lower safety factor did not move the smoothed law's violation: it won't
@@ -306,8 +306,9 @@ def retime(
                 return found
             if ver.ok:
                 fallback = found
-            elif found.smoothed:
-                smoothed_failures.append(ver.first[:3])
+            elif found.smoothed:  # where on the path (the clocks of the attempts differ)
+                limit, where, t_fail = ver.first[:3]
+                smoothed_failures.append((limit, where, float(seg.law(np.array([t_fail]))[0][0])))
             last = ver
     if fallback is not None:
         fallback.compute_time_s = time.perf_counter() - t_start

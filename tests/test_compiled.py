@@ -171,3 +171,25 @@ def test_stopping_the_service_stops_the_background_compile_and_its_compiler(tmp_
         time.sleep(0.1)
     assert gone
     assert not list((tmp_path / "cache").glob("tmp*"))
+
+
+def test_the_record_reuses_a_dense_check_only_on_identical_samples():
+    """A one-segment timeline whose segment passed a check on exactly these samples: reused;
+    other coordinates, a failed check, or two segments: checked again (None)."""
+    from types import SimpleNamespace
+
+    from planner.api import _earlier_check
+
+    def samples(shift=0.0):
+        t = np.linspace(0.0, 1.0, 5)
+        return SimpleNamespace(t=t, coords=np.outer(t, np.ones(54)) + shift,
+                               support=np.array(["both"] * 5), phase=np.zeros(5, int))
+
+    ok = SimpleNamespace(ok=True)
+    seg = SimpleNamespace(checked=(samples(), ok))
+    assert _earlier_check(SimpleNamespace(segments=[seg]), samples()) is ok
+    assert _earlier_check(SimpleNamespace(segments=[seg]), samples(1e-12)) is None
+    assert _earlier_check(SimpleNamespace(segments=[seg, seg]), samples()) is None
+    failed = SimpleNamespace(checked=(samples(), SimpleNamespace(ok=False)))
+    assert _earlier_check(SimpleNamespace(segments=[failed]), samples()) is None
+    assert _earlier_check(SimpleNamespace(segments=[SimpleNamespace(checked=None)]), samples()) is None

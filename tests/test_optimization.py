@@ -183,6 +183,22 @@ def test_a_crossed_left_out_row_with_no_iterations_left_is_no_solution(shift):
     assert res.max_violation > 1e-6 and res.g[row] > tight.ubg[row]
 
 
+def test_a_solve_far_from_feasible_at_the_checkpoint_gives_up_and_a_near_one_goes_on(shift):
+    """From the guess, 4 iterations in: with a threshold no row can meet, the solve stops there
+    (not a success, marked ``gave_up``); with one every row meets, it goes on to the same
+    optimum as a solve without a checkpoint."""
+    from planner.optimization.solve import solve
+
+    problem = shift.problem
+    plain = solve(problem, give_up=None)
+    stopped = solve(problem, give_up=(4, -1.0))
+    assert not stopped.success and stopped.stats.get("gave_up") and stopped.iterations == 4
+    assert stopped.status == "Maximum_Iterations_Exceeded"
+    on = solve(problem, give_up=(4, 1e9))
+    assert on.success and not on.stats.get("gave_up") and on.iterations > 4
+    assert on.objective == pytest.approx(plain.objective, rel=1e-3) and on.max_violation <= 1e-6
+
+
 def test_screening_changes_nothing_at_the_solution(shift):
     """The same problem solved with and without screening: the same optimum (the left-out
     rows are inactive there)."""

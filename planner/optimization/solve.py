@@ -250,6 +250,11 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
     return solver
 
 
+#: default ``give_up`` of :func:`solve`: no feasible step of the benchmarks and sweeps needed
+#: more than 77 iterations from a guess
+GIVE_UP = (120, 0.05)
+
+
 def solve(
     problem: StepProblem,
     solver: Literal["ipopt", "fatrop"] = "ipopt",
@@ -259,6 +264,7 @@ def solve(
     hessian: Literal["gauss-newton", "limited-memory", "exact"] = "gauss-newton",
     from_guess: bool = True,
     screen: bool = True,
+    give_up: tuple[int, float] | None = GIVE_UP,
 ) -> SolverResult:
     """Solve a step problem.
 
@@ -290,6 +296,13 @@ def solve(
         solution, the solve goes on from there with those rows and the ones close to their
         bounds, and after two such rounds with every row (``stats["screen_rounds"]`` records
         the earlier parts; iterations and time are the sum).
+    give_up
+        ``(iterations, violation)``: an Ipopt solve that has not converged after this many
+        iterations and still violates a row by more than ``violation`` (in the row's units:
+        m, rad, or a fraction of the force limit) stops there, unsuccessful, with
+        ``stats["gave_up"]`` (a step out of reach: a 3 m straight step is 0.85 m short of
+        its actuator lengths then); a solve closer to feasible goes on to ``max_iter`` from
+        where it is. None: never.
 
     Returns
     -------
@@ -309,11 +322,22 @@ def solve(
     t_screen = time.perf_counter()
     rows = screened_rows(problem, x0, slack)
     t_screen = time.perf_counter() - t_screen
-    result = _solve_rows(problem, solver, rows, warm_start if warm else None, x0, time_limit_s, max_iter,
+    first = max_iter if give_up is None else min(max_iter, give_up[0])
+    result = _solve_rows(problem, solver, rows, warm_start if warm else None, x0, time_limit_s, first,
                          hessian, from_guess)
     parts = [result]
+    if first < max_iter and not result.success and result.iterations >= first:
+        if _violation(problem, result.g, bounded) > give_up[1]:
+            result.stats["gave_up"] = True
+            result.status = "Maximum_Iterations_Exceeded"
+        else:  # near enough to feasible: go on from here (with the multipliers)
+            spent = result.solve_time_s + t_screen
+            result = _solve_rows(problem, solver, rows, result, np.clip(result.w, problem.lbx, problem.ubx),
+                                 None if time_limit_s is None else time_limit_s - spent, max_iter - first,
+                                 hessian, False, cache=False)
+            parts.append(result)
     rounds: list[dict] = []
-    while len(rows) < len(bounded):
+    while len(rows) < len(bounded) and not result.stats.get("gave_up"):
         left_out = np.setdiff1d(bounded, rows)
         g = result.g[left_out]
         crossed = (problem.lbg[left_out] - g > _VIOLATION_TOL) | (g - problem.ubg[left_out] > _VIOLATION_TOL)
@@ -344,6 +368,12 @@ def solve(
         result.stats["screen_rounds"] = rounds
     result.solve_time_s = sum(r.solve_time_s for r in parts) + t_screen
     return result
+
+
+def _violation(problem: StepProblem, g: np.ndarray, rows: np.ndarray) -> float:
+    """Largest violation of the rows ``rows`` at constraint values ``g`` (row units)."""
+    lo, hi = problem.lbg[rows], problem.ubg[rows]
+    return float(max(0.0, np.max(lo - g[rows], initial=0.0), np.max(g[rows] - hi, initial=0.0)))
 
 
 def _solve_rows(problem: StepProblem, solver: str, rows: np.ndarray | None, warm_start: SolverResult | None,

@@ -1,9 +1,9 @@
 """The planner's compiled functions, built in the background while the service already serves.
 
 On a machine whose disk cache lacks them, the workers start on CasADi's virtual machine (the
-same plans, some 3-5x slower). At every start the service runs ``centaurob compile
---background`` in a child process at low priority: minutes once per machine and code version,
-seconds when the cache is complete (it finds everything and exits). When it has finished,
+same plans, some 3-5x slower). Once they are ready, the service runs ``centaurob compile
+--background`` in a child process at low priority (minutes, once per machine and code
+version; not at all when every worker found the compiled functions). When it has finished,
 each worker switches to the compiled functions the next time it is idle
 (:meth:`planner.api.Planner.refresh_compiled`). Stopping the service stops the child (and
 the compiler it runs); should the service die, the child notices and exits. Whatever it had

@@ -123,16 +123,19 @@ class PlannerService:
                        queue_size=self.config.queue_size, time_limit_s=self.config.time_limit_s,
                        model=self.model.name, planner=self.config.planner_factory)
         threading.Thread(target=self._become_ready, name="ready", daemon=True).start()
-        self._start_compile()
 
     def _start_compile(self) -> None:
-        """The background build of the compiled functions (see :mod:`service.compiling`)."""
+        """The background build of the compiled functions (see :mod:`service.compiling`),
+        when a worker is on CasADi's VM for want of them."""
         from planner.compile_mode import compile_mode, compiler_path
 
         if (self.config.compile_in_background and self.config.planner_factory == DEFAULT_PLANNER
-                and compile_mode() == "cached" and compiler_path() is not None):
-            self._compile = BackgroundCompile(self.config.model, self.log)
-            self._compile.start()
+                and compile_mode() == "cached" and compiler_path() is not None and self.pool.on_vm):
+            with self._lock:
+                if self.state == "stopping":
+                    return
+                self._compile = BackgroundCompile(self.config.model, self.log)
+                self._compile.start()
 
     def _become_ready(self) -> None:
         while not self.pool.wait_ready(1.0):
@@ -145,6 +148,7 @@ class PlannerService:
             self.state = "ok"
         self.log.event("ready", instance=self.instance_id, setup_s=round(time.monotonic() - self.started_at, 3),
                        **({"failures": self.pool.failures} if self.pool.failures else {}))
+        self._start_compile()
 
     def stop(self) -> None:
         """Graceful stop: withdraw the liveliness token, answer waiting requests ``busy``, let

@@ -165,6 +165,8 @@ class _Slot:
         self.conn: Any = None
         self.ready = False
         self.failure = ""
+        #: what the worker said about its planner when ready (``{"compiled": bool}``)
+        self.info: dict[str, Any] = {}
         self.job: Job | None = None
         self.seq = 0
         self.thread = threading.Thread(target=self._run, name=f"planner-runner-{index}", daemon=True)
@@ -188,7 +190,7 @@ class _Slot:
                     msg = self.conn.recv()
                     pid, setup_s, failure = msg[1:4]
                     info = msg[4] if len(msg) > 4 else {}
-                    self.ready, self.failure = True, failure
+                    self.ready, self.failure, self.info = True, failure, dict(info)
                     self.pool.log.event("worker", worker=self.index, pid=pid, state="ready",
                                         setup_s=round(setup_s, 3), **info,
                                         **({"failure": failure} if failure else {}))
@@ -339,6 +341,11 @@ class WorkerPool:
     def ready(self) -> int:
         """Workers that have built their planner."""
         return sum(s.ready for s in self.slots)
+
+    @property
+    def on_vm(self) -> bool:
+        """Whether a ready worker plans on CasADi's VM (its compiled functions missing)."""
+        return any(s.ready and not s.info.get("compiled", False) for s in self.slots)
 
     @property
     def failures(self) -> list[str]:

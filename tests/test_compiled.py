@@ -193,3 +193,38 @@ def test_the_record_reuses_a_dense_check_only_on_identical_samples():
     failed = SimpleNamespace(checked=(samples(), SimpleNamespace(ok=False)))
     assert _earlier_check(SimpleNamespace(segments=[failed]), samples()) is None
     assert _earlier_check(SimpleNamespace(segments=[SimpleNamespace(checked=None)]), samples()) is None
+
+
+@needs_compiler
+def test_the_service_builds_in_the_background_only_when_a_worker_is_on_the_vm(tmp_path, monkeypatch):
+    """Workers on compiled functions: no build; one on the VM (cached mode): a build starts
+    (stopped again here); a fake planner or CENTAUROB_COMPILED=0: none."""
+    from service.config import ServiceConfig
+    from service.server import PlannerService
+
+    monkeypatch.setenv("CENTAUROB_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("CENTAUROB_COMPILED", "cached")
+
+    def service(compiled: bool, **config) -> PlannerService:
+        svc = PlannerService(ServiceConfig(log_file=str(tmp_path / "log"), **config))
+        svc.state = "ok"
+        for slot in svc.pool.slots:
+            slot.ready, slot.info = True, {"compiled": compiled}
+        return svc
+
+    svc = service(True)
+    svc._start_compile()
+    assert svc._compile is None
+    svc = service(False)
+    svc._start_compile()
+    try:
+        assert svc._compile is not None and svc._compile.proc.poll() is None
+    finally:
+        svc._compile.stop()
+    fake = service(False, planner_factory="service.testing:FakePlanner")
+    fake._start_compile()
+    assert fake._compile is None
+    monkeypatch.setenv("CENTAUROB_COMPILED", "0")
+    off = service(False)
+    off._start_compile()
+    assert off._compile is None

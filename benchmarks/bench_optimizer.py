@@ -46,6 +46,11 @@ from planner.optimization.planner import StepPlanner, nominal_stance  # noqa: E4
 from planner.optimization.transcription import OcpOptions  # noqa: E402
 
 SHIFT_TARGET = {"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}
+#: (as tests/test_service_planner.py) foot 2 from its stance 5 cm forward and 7 cm up
+SWING_TARGET = {"foot": 2, "pose": (np.array([0.05, 0.211, 0.07]), np.zeros(3))}
+SWING_TARGET_2 = {"foot": 2, "pose": (np.array([0.06, 0.211, 0.07]), np.zeros(3))}
+CUSTOM_TARGET = {"phases": [{"name": "sway", "support": "both", "duration": 1.0,
+                             "hip_pose": (np.array([0.03, 0.0, 1.07]), np.zeros(3))}]}
 
 #: (label, kind, request, role): role "cold" on a fresh planner, "changed"/"unchanged"/
 #: "retimed" after the rows before it
@@ -58,8 +63,16 @@ CASES = [
     ("straight 0.35 m, 3.5 s, from where the last ended", "straight", dict(length=0.35, duration=3.5), "next"),
     ("straight 0.7 m (default timing, 7.5.1)", "straight", dict(length=0.7), "cold"),
     ("side 0.3 m (default timing)", "side", dict(length=0.3), "cold"),
+    ("side 0.35 m (default timing)", "side", dict(length=0.35), "changed"),
     ("side 0.5 m (default timing, 7.5.2)", "side", dict(length=0.5), "cold"),
     ("turn 90 deg (default timing, 7.5.3)", "turn", dict(angle=np.radians(90.0)), "cold"),
+    # the other kinds, and warm starts of other kinds
+    ("turn 25 deg (default timing)", "turn", dict(angle=np.radians(25.0)), "cold"),
+    ("turn 30 deg (default timing)", "turn", dict(angle=np.radians(30.0)), "changed"),
+    ("swing foot 2 by 5 cm, 7 cm up", "swing", dict(target=SWING_TARGET), "cold"),
+    ("swing foot 2 by 6 cm, 7 cm up", "swing", dict(target=SWING_TARGET_2), "changed"),
+    ("stand: hip up 5 cm", "stand", dict(target={"hip": (np.array([0.0, 0.0, 1.05]), np.zeros(3))}), "cold"),
+    ("custom: one 1 s hip sway", "custom", dict(target=CUSTOM_TARGET), "cold"),
 ]
 
 #: 7.3.2 and 7.4.5 problems (as tests/test_ocp_vs_baselines.py)
@@ -75,6 +88,8 @@ def _row(tag: str, label: str, role: str, res, total: float, reused: bool = Fals
     solve = ("0 (solution reused) | - | -" if reused else
              f"{s.iterations} | {s.solve_time_s:.2f} | {s.stats.get('t_wall_nlp_jac_g', 0.0):.2f}")
     seen = s.stats.get("n_rows")
+    if role != "cold" and not reused and s.stats.get("start") == "guess":
+        role = f"{role}: another grid, so from the guess"
     return (f"| {tag} | {label} | {role} | {res.problem.n_knots} | {len(res.problem.lbx)} / {len(res.problem.lbg)}"
             f"{'' if reused or seen is None else f' ({seen})'} | "
             f"{solve} | {total:.2f} | {s.objective:.4g} | {'yes' if res.verification.ok else 'NO'} |")
@@ -205,7 +220,9 @@ def main() -> None:
         "A cold solve starts from the initial guess (Ruckig unless marked), on a planner without "
         "previous solutions; the first rows of a grid size include building its NLP in \"plan total\" "
         "(a running service has built it), the solve time does not; "
-        "\"changed\" starts from the previous solution of a 5 cm shorter step; \"unchanged\" "
+        "\"changed\" starts from the previous solution of a slightly shorter step (5 cm, 5 deg, 1 cm) when "
+        "it has the same grid (at the default timing a side or turn step of another size usually has not: it "
+        "starts from the guess, as the column says); \"unchanged\" "
         "reuses it; \"retimed\" is the cold step asked with another duration (another grid: it starts from that solution mapped onto its grid); \"next\" is the same step from where the last one ended (the last solution moved along, with its multipliers). \"plan total\" adds the guess, the dense check at 200 Hz and any re-solve with "
         "tightened margins.",
         "",

@@ -223,7 +223,7 @@ def main() -> None:
         "\"changed\" starts from the previous solution of a slightly shorter step (5 cm, 5 deg, 1 cm) when "
         "it has the same grid (at the default timing a side or turn step of another size usually has not: it "
         "starts from the guess, as the column says); \"unchanged\" "
-        "reuses it; \"retimed\" is the cold step asked with another duration (another grid: it starts from that solution mapped onto its grid); \"next\" is the same step from where the last one ended (the last solution moved along, with its multipliers). \"plan total\" adds the guess, the dense check at 200 Hz and any re-solve with "
+        "reuses it; \"retimed\" is the cold step asked with another duration (another grid: it starts from that solution mapped onto its grid, as any step whose poses differ by 5 cm or less); \"next\" is the same step from where the last one ended (the last solution moved along, with its multipliers). \"plan total\" adds the guess, the dense check at 200 Hz and any re-solve with "
         "tightened margins.",
         "",
         "| functions | problem | start | knots | variables / rows (given to the solver) | iterations | solve [s] | of which Jacobian [s] | plan total [s] | objective | dense check |",

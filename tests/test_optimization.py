@@ -215,7 +215,8 @@ def test_screening_changes_nothing_at_the_solution(shift):
 def test_a_step_retimed_starts_from_the_last_solution_on_its_new_grid(planner):
     """The same shift asked with another duration (another grid): it starts from the last
     solution mapped onto the new grid, converges to the optimum the guess reaches, in fewer
-    iterations; another target (other keyframes) starts from the guess."""
+    iterations; a target 2 cm away too (within RETIME_POSE_TOLERANCE), to its own optimum;
+    one 10 cm away starts from the guess."""
     target = {"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}
     walker = StepPlanner(planner.model)
     walker.plan("shift", target=target, duration=2.0)
@@ -225,8 +226,13 @@ def test_a_step_retimed_starts_from_the_last_solution_on_its_new_grid(planner):
     assert retimed.verification.ok
     assert retimed.solver.objective == pytest.approx(fresh.solver.objective, rel=1e-3)
     assert retimed.solver.iterations < fresh.solver.iterations  # (12 against 15)
-    other = walker.plan("shift", target={"hip": (np.array([0.12, 0.0, 1.05]), np.zeros(3))}, duration=1.7)
-    assert other.solver.stats["start"] == "guess"
+    near_target = {"hip": (np.array([0.12, 0.0, 1.05]), np.zeros(3))}
+    near = walker.plan("shift", target=near_target, duration=1.7)
+    near_fresh = StepPlanner(planner.model).plan("shift", target=near_target, duration=1.7)
+    assert near.solver.stats["start"] == "retimed" and near.verification.ok
+    assert near.solver.objective == pytest.approx(near_fresh.solver.objective, rel=1e-3)
+    far = walker.plan("shift", target={"hip": (np.array([0.1, 0.0, 0.95]), np.zeros(3))}, duration=1.6)
+    assert far.solver.stats["start"] == "guess"
 
 
 def test_retimed_solution_keeps_the_motion_and_its_rates(shift):

@@ -88,6 +88,13 @@ def release_shared(model: RobotModel, compiled: bool) -> None:
     _SHARED.pop((id(model), compiled), None)
 
 
+#: a step on another grid than the last of its kind starts from that solution when the two
+#: differ in their durations and by at most this in their poses [m, rad] (13 pairs of steps
+#: measured, 2026-12-17: at 5 cm every one gained, straight 0.3 -> 0.32 m 29 -> 12 iterations,
+#: 0.5 -> 0.45 m 77 -> 18, side 0.3 -> 0.35 m 30 -> 18; at 10 cm some doubled, straight
+#: 0.6 -> 0.7 m 40 -> 91)
+RETIME_POSE_TOLERANCE = 0.05
+
 #: re-solves with tightened margins when the dense check fails between knots
 _REFINEMENTS = 3
 _RATE_LIMITS = {"velocity", "acceleration", "hip_acceleration", "hip_yaw_rate", "hip_tilt"}
@@ -271,9 +278,11 @@ class StepPlanner:
            (fatrop takes no multipliers);
         2. the same without multipliers;
         3. without a solution of this size: ``retimed``, the last solution of this kind on
-           another grid when the steps differ in their durations only
-           (:meth:`StepProblem.retimed`; straight 0.3 m 4.5 -> 3.5 s 24 -> 14 iterations,
-           3.5 -> 3.0 s 21 -> 13, 3.5 -> 4.5 s 21 -> 22 against the guess);
+           another grid when the steps differ in their durations and by at most
+           :data:`RETIME_POSE_TOLERANCE` in their poses (:meth:`StepProblem.retimed`;
+           straight 0.3 m 4.5 -> 3.5 s 24 -> 14 iterations, 3.5 -> 3.0 s 21 -> 13, 3.5 ->
+           4.5 s 21 -> 22; straight 0.3 -> 0.32 m at the default timing 29 -> 12 against the
+           guess);
         4. the initial guess.
 
         ``stats["start"]`` of the result names the start it came from.
@@ -386,7 +395,8 @@ class StepPlanner:
             if warm is not None and len(warm.w) != len(problem.x0):
                 warm = None  # (a stretched plan has another grid)
             last = self._last.get(kind)
-            retimed = None if warm is not None or last is None else problem.retimed(*last)
+            retimed = (None if warm is not None or last is None
+                       else problem.retimed(*last, pose_tolerance=RETIME_POSE_TOLERANCE))
             checked = None
             if (warm is not None and warm is self._warm.get(key) and solver == warm.name
                     and _same(problem, self._warm_problem.get(key))):

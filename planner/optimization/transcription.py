@@ -563,17 +563,17 @@ class StepProblem:
             return all(np.allclose(g0 + shift, g1, atol=1e-9, equal_nan=True)
                        for g0, g1 in ((self.lbg, other.lbg), (self.ubg, other.ubg)))
 
-    def retimed(self, other: StepProblem, w: np.ndarray) -> np.ndarray | None:
+    def retimed(self, other: StepProblem, w: np.ndarray, pose_tolerance: float = 0.0) -> np.ndarray | None:
         """``other``'s solution ``w`` as a start on this problem's grid, when the two steps
-        differ in their phase durations only (same phases and supports, same start, goal and
-        phase-end poses); None otherwise.
+        differ in their phase durations and by at most ``pose_tolerance`` [m, rad] in their
+        start, goal and phase-end poses (same phases and supports); None otherwise.
 
         Each phase is mapped onto its counterpart by the ratio ``r`` of their durations: the
         state at a knot is ``other``'s exact state (constant jerk between its knots) at the
         mapped time, with rates scaled by ``r``, ``r^2`` and the jerk by ``r^3``; forces,
         wrenches and the separating plane are interpolated linearly between ``other``'s knots.
         """
-        if not _same_timing_free(self.plan, other.plan):
+        if not _same_timing_free(self.plan, other.plan, pose_tolerance):
             return None
         xo, tau_o, wr_o, jo, sep_o = other._split(np.asarray(w, float))
         ends_o = np.cumsum([0.0] + [ph.duration for ph in other.plan.phases])
@@ -620,27 +620,28 @@ class StepProblem:
         return _join(x, tau_s, wr, separation, j, r)
 
 
-def _same_poses(a, b) -> bool:
-    """Whether two poses, stances or None (nested tuples of arrays) are equal."""
+def _same_poses(a, b, tol: float = 0.0) -> bool:
+    """Whether two poses, stances or None (nested tuples of arrays) agree to ``tol`` [m, rad]
+    in every component (equal when 0)."""
     if a is None or b is None:
         return a is None and b is None
     if isinstance(a, (tuple, list)):
-        return len(a) == len(b) and all(_same_poses(u, v) for u, v in zip(a, b))
-    return np.allclose(np.asarray(a, float), np.asarray(b, float), atol=1e-12)
+        return len(a) == len(b) and all(_same_poses(u, v, tol) for u, v in zip(a, b))
+    return np.allclose(np.asarray(a, float), np.asarray(b, float), rtol=0.0, atol=max(tol, 1e-12))
 
 
-def _same_timing_free(a: StepPlan, b: StepPlan) -> bool:
+def _same_timing_free(a: StepPlan, b: StepPlan, tol: float = 0.0) -> bool:
     """Whether two plans have the same kind, phases (names, supports, FRI targets) and poses
-    (start, goal, phase ends), so that they may differ in their durations only as far as a
-    start for the solver goes (the hip height target is not compared: it sets the cost, not
-    a pose)."""
+    (start, goal, phase ends; to ``tol`` [m, rad]), so that they may differ in their
+    durations only as far as a start for the solver goes (the hip height target is not
+    compared: it sets the cost, not a pose)."""
     if a.kind != b.kind or len(a.phases) != len(b.phases):
         return False
     stances = [(s.hip, s.foot1, s.foot2) for s in (a.start, b.start, a.goal, b.goal)]
-    if not (_same_poses(stances[0], stances[1]) and _same_poses(stances[2], stances[3])):
+    if not (_same_poses(stances[0], stances[1], tol) and _same_poses(stances[2], stances[3], tol)):
         return False
     return all(p.name == q.name and p.support == q.support and p.fri_target == q.fri_target
-               and _same_poses(p.hip_end, q.hip_end) and _same_poses(p.foot_end, q.foot_end)
+               and _same_poses(p.hip_end, q.hip_end, tol) and _same_poses(p.foot_end, q.foot_end, tol)
                for p, q in zip(a.phases, b.phases))
 
 

@@ -36,7 +36,8 @@ class BackgroundCompile:
         The service's log: events ``compile`` with ``state`` started, finished (``seconds``),
         stopped (``signal``) or failed (``returncode``, the last lines of its output).
     command
-        The command to run instead of ``python -m planner.cli compile [--model F]`` (tests).
+        The command to run instead of ``python -m planner.cli compile --background [--model F]``
+        (tests).
     """
 
     def __init__(self, model: str | None, log: JsonLog, command: list[str] | None = None) -> None:

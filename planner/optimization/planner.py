@@ -89,10 +89,10 @@ def release_shared(model: RobotModel, compiled: bool) -> None:
 
 
 #: a step on another grid than the last of its kind starts from that solution when the two
-#: differ in their durations and by at most this in their poses [m, rad] (13 pairs of steps
-#: measured, 2026-12-17: at 5 cm every one gained, straight 0.3 -> 0.32 m 29 -> 12 iterations,
-#: 0.5 -> 0.45 m 77 -> 18, side 0.3 -> 0.35 m 30 -> 18; at 10 cm some doubled, straight
-#: 0.6 -> 0.7 m 40 -> 91)
+#: differ in their durations and by at most this in their poses [m, rad] (measured
+#: 2026-12-17: of 9 pairs of steps within 5 cm, 8 gained, e.g. straight 0.3 -> 0.32 m
+#: 29 -> 12 iterations, 0.4 -> 0.45 m 77 -> 12, side 0.3 -> 0.35 m 30 -> 18, one lost,
+#: 0.45 -> 0.5 m 27 -> 30; at 10 cm some doubled, straight 0.6 -> 0.7 m 40 -> 91)
 RETIME_POSE_TOLERANCE = 0.05
 
 #: re-solves with tightened margins when the dense check fails between knots

@@ -263,3 +263,21 @@ def test_retiming_stops_repeating_a_failure_only_when_it_stays_put():
     assert not _same_failure([("fri_margin", "support polygon", 0.40), ("fri_margin", "support polygon", 0.45)], 0.02)
     assert not _same_failure([("fri_margin", "support polygon", 0.40), ("acceleration", "1B", 0.40)], 0.02)
     assert not _same_failure([("acceleration", "1A", 0.40), ("acceleration", "1B", 0.40)], 0.02)
+
+
+def test_a_smoothed_law_that_broke_the_fri_is_retried_with_a_larger_fri_margin(planner, monkeypatch):
+    """Straight 0.3 m at its default duration: the smoothed law breaks the FRI at the first
+    lift-off with the model's margin in the rows; the retry with a larger FRI margin delivers
+    a smoothed law that passes. Without that retry, TOPP-RA's own law is delivered."""
+    from planner.timing import toppra
+
+    path = OptimizedSegment.from_result(planner.steps.plan("straight", length=0.3))
+    margin = planner.model.limits.fri_margin
+    rt = retime(planner.kin, planner.idm, path, rate_hz=RATE)
+    assert rt.smoothed and rt.verification.ok and rt.fri_margin > margin and rt.safety == pytest.approx(0.97)
+    assert rt.duration < path.duration
+    monkeypatch.setattr(toppra, "FRI_MARGIN_STEP", 0.0)
+    plain = retime(planner.kin, planner.idm, path, rate_hz=RATE)
+    assert not plain.smoothed and plain.verification.ok and plain.fri_margin == pytest.approx(margin)
+    print(f"straight 0.3 m: optimizer {path.duration:.2f} s, smoothed {rt.duration:.2f} s at an FRI margin of "
+          f"{1e3 * rt.fri_margin:.0f} mm, TOPP-RA's own law {plain.duration:.2f} s")

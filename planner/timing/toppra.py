@@ -20,10 +20,12 @@ Steps of :func:`retime`:
    accelerations have no switching jumps;
 5. dense check at ``rate_hz`` with the numeric model
    (:func:`planner.optimization.verify.verify`). The smoothed law is preferred: if it fails,
-   the safety factor is lowered by 4 % and steps 2-5 repeated (up to ``attempts`` times,
-   fewer when TOPP-RA's own law has passed and two smoothed laws in a row failed on the same
-   limit at the same place: the lower factor did not help); only if no smoothed law passes is
-   TOPP-RA's own law returned (the fastest that passed).
+   what it broke is tightened and steps 2-5 repeated (up to ``attempts`` times): after an
+   FRI or load-split failure the FRI margin of the rows grows by :data:`FRI_MARGIN_STEP`,
+   after any other the safety factor is lowered by 4 %. Fewer attempts when TOPP-RA's own law
+   has passed and two smoothed laws in a row failed on the same limit at the same place (the
+   adjustment did not help), or TOPP-RA finds no law with the larger margin. Only if no
+   smoothed law passes is TOPP-RA's own law returned (the fastest that passed).
 
 The limits TOPP-RA does not model exactly are the reason for step 5: the load split in double
 support (local FRIs in their own soles: TOPP-RA bounds the global FRI and a least-norm split)
@@ -77,7 +79,9 @@ class Retiming:
     compute_time_s
         Wall time of the whole retiming [s].
     attempts
-        TOPP-RA runs with different safety factors.
+        TOPP-RA runs (with lower safety factors or larger FRI margins).
+    fri_margin
+        FRI margin of the accepted attempt's TOPP-RA rows [m].
     smoothed
         Whether ``segment`` uses the smoothed law (else TOPP-RA's own law passed the check
         and the smoothed one did not).
@@ -93,6 +97,7 @@ class Retiming:
     compute_time_s: float
     attempts: int
     smoothed: bool = True
+    fri_margin: float = 0.0
 
 
 def path_grid(path: Segment, step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -221,6 +226,14 @@ def parametrize(kin: RobotKinematics, idm: InverseDynamics, path: Segment, *, sa
     return Parametrization(from_grid(s, sd), rows, sd, controllable)
 
 
+#: dense-check limits about the FRI and the feet's loads (:func:`retime` raises the FRI
+#: margin of the TOPP-RA rows after a smoothed law broke one of them)
+_FRI_LIMITS = {"fri_margin", "vertical_load"}
+#: that raise [m] (straight 0.3 m at its default duration: the smoothed law passes at a 40 mm
+#: margin, fails at 20 and 30 mm; 0.45 m passes at 30 mm)
+FRI_MARGIN_STEP = 0.02
+
+
 def _same_failure(failures: list[tuple], grid_step: float) -> bool:
     """Whether the last two failed smoothed laws ``(limit, where, s)`` broke the same limit at
     the same place, at path positions ``s`` within one TOPP-RA grid step of each other."""
@@ -256,15 +269,17 @@ def retime(
         Rate of the dense check [Hz].
     safety
         Initial fraction of the rate, acceleration and force limits imposed; lowered by 4 %
-        after each attempt whose smoothed law failed the check.
+        after each attempt whose smoothed law failed the check on another limit than the FRI
+        or the feet's loads.
     grid_step
         TOPP-RA grid step on the path's clock [s].
     smoothing
         Width of the phase-plane smoothing along the path [s of the path's clock] (0: keep
         TOPP-RA's law).
     fri_margin
-        FRI margin of the TOPP-RA rows [m] (model's ``fri_margin`` when None); the dense
-        check demands the physical limit (margin 0).
+        FRI margin of the TOPP-RA rows [m] (model's ``fri_margin`` when None), raised by
+        :data:`FRI_MARGIN_STEP` after each attempt whose smoothed law failed the check on the
+        FRI or the feet's loads; the dense check demands the physical limit (margin 0).
     attempts
         Largest number of safety factors tried.
     max_path_speed
@@ -281,12 +296,19 @@ def retime(
     last = None
     fallback = None  # the fastest TOPP-RA law that passed, should no smoothed one pass
     smoothed_failures: list[tuple] = []  # (limit, where, path position) of each failed smoothed law
+    margin = kin.model.limits.fri_margin if fri_margin is None else fri_margin
+    lowered = 0  # how often the safety factor was lowered
     for k in range(attempts):
         if fallback is not None and _same_failure(smoothed_failures, grid_step):
-            break  # a lower safety factor did not move the smoothed law's violation: it won't
-        fac = safety * 0.96**k
-        par = parametrize(kin, idm, path, safety=fac, grid_step=grid_step, fri_margin=fri_margin,
-                          max_path_speed=max_path_speed)
+            break  # the last adjustment did not move the smoothed law's violation: it won't
+        fac = safety * 0.96**lowered
+        try:
+            par = parametrize(kin, idm, path, safety=fac, grid_step=grid_step, fri_margin=margin,
+                              max_path_speed=max_path_speed)
+        except RetimeFailed:
+            if fallback is None:
+                raise
+            break  # (a larger FRI margin left TOPP-RA without a law: keep the one that passed)
         law = par.law
         raw = RetimedSegment(path, law)
         # smoothed, and ramped into and out of rest (no acceleration step at the ends)
@@ -300,7 +322,7 @@ def retime(
             seg.checked = (samples, ver)
             found = Retiming(segment=seg, raw=raw, verification=ver, toppra=par, safety=fac,
                              original_duration=path.duration, duration=seg.duration,
-                             compute_time_s=0.0, attempts=k + 1, smoothed=seg is not raw)
+                             compute_time_s=0.0, attempts=k + 1, smoothed=seg is not raw, fri_margin=margin)
             if ver.ok and found.smoothed:
                 found.compute_time_s = time.perf_counter() - t_start
                 return found
@@ -310,6 +332,13 @@ def retime(
                 limit, where, t_fail = ver.first[:3]
                 smoothed_failures.append((limit, where, float(seg.law(np.array([t_fail]))[0][0])))
             last = ver
+        # the next attempt tightens what the smoothed law broke: the FRI rows' margin after an
+        # FRI or load-split failure (the safety factor scales the rate, acceleration and
+        # force rows only), else the safety factor
+        if smoothed_failures and smoothed_failures[-1][0] in _FRI_LIMITS:
+            margin += FRI_MARGIN_STEP
+        else:
+            lowered += 1
     if fallback is not None:
         fallback.compute_time_s = time.perf_counter() - t_start
         return fallback

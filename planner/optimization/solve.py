@@ -327,7 +327,7 @@ def solve(
                          hessian, from_guess)
     parts = [result]
     if first < max_iter and not result.success and result.iterations >= first:
-        if _violation(problem, result.g, bounded) > give_up[1]:
+        if result.max_violation > give_up[1]:
             result.stats["gave_up"] = True
             result.status = "Maximum_Iterations_Exceeded"
         else:  # near enough to feasible: go on from here (with the multipliers)
@@ -368,12 +368,6 @@ def solve(
         result.stats["screen_rounds"] = rounds
     result.solve_time_s = sum(r.solve_time_s for r in parts) + t_screen
     return result
-
-
-def _violation(problem: StepProblem, g: np.ndarray, rows: np.ndarray) -> float:
-    """Largest violation of the rows ``rows`` at constraint values ``g`` (row units)."""
-    lo, hi = problem.lbg[rows], problem.ubg[rows]
-    return float(max(0.0, np.max(lo - g[rows], initial=0.0), np.max(g[rows] - hi, initial=0.0)))
 
 
 def _solve_rows(problem: StepProblem, solver: str, rows: np.ndarray | None, warm_start: SolverResult | None,

@@ -235,6 +235,46 @@ def test_a_step_retimed_starts_from_the_last_solution_on_its_new_grid(planner):
     assert far.solver.stats["start"] == "guess"
 
 
+def test_pose_distance_compares_plans_where_they_start():
+    """The distance between two plans: zero for the same step started elsewhere once moved
+    back by the offset of the start hips, the offset itself when not moved, the step's own
+    change otherwise, infinite for plans of other phases."""
+    from planner.optimization.phases import Stance
+    from planner.optimization.transcription import pose_distance
+
+    model = load()
+    kin = StepPlanner(model).kin
+    start = nominal_stance(kin)
+    offset = np.array([0.5, -0.2, 0.0])
+    moved = Stance(*((p + offset, r) for p, r in (start.hip, start.foot1, start.foot2)))
+    a = phases_for(model, "straight", start, length=0.3, duration=3.5)
+    b = phases_for(model, "straight", moved, length=0.3, duration=3.5)
+    assert pose_distance(a, b, offset[:2]) == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert pose_distance(a, b)[0] == pytest.approx(0.5)
+    longer = phases_for(model, "straight", start, length=0.4, duration=3.5)
+    assert pose_distance(a, longer)[0] == pytest.approx(0.1, abs=1e-9)
+    turned = phases_for(model, "turn", start, angle=0.3)
+    assert pose_distance(a, turned) == (np.inf, np.inf)
+    assert pose_distance(turned, phases_for(model, "turn", start, angle=-0.3))[1] == pytest.approx(0.6)
+
+
+def test_a_far_step_of_the_same_grid_starts_from_the_guess(planner):
+    """A shift whose hip turns the other way (0.5 rad apart, beyond PREVIOUS_POSE_TOLERANCE)
+    does not start from the previous shift's solution; a near one does."""
+    from planner.optimization.planner import PREVIOUS_POSE_TOLERANCE
+
+    def target(yaw: float) -> dict:
+        return {"hip": (np.array([0.05, 0.0, 1.05]), np.array([0.0, 0.0, yaw]))}
+
+    assert PREVIOUS_POSE_TOLERANCE[1] < 0.5
+    walker = StepPlanner(planner.model)
+    walker.plan("shift", target=target(0.25), duration=1.5)
+    far = walker.plan("shift", target=target(-0.25), duration=1.5)
+    assert [s[0] for s in far.solver.stats["starts"]] == ["guess"] and far.verification.ok
+    near = walker.plan("shift", target=target(-0.2), duration=1.5)
+    assert near.solver.stats["start"] == "previous with multipliers" and near.verification.ok
+
+
 def test_retimed_solution_keeps_the_motion_and_its_rates(shift):
     """A solution mapped onto a grid of other durations: at the phase boundaries the poses
     are the same, rates scale with the ratio of the durations, and the same grid gives the

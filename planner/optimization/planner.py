@@ -35,6 +35,7 @@ from planner.optimization.transcription import (
     grid,
     initial_guess,
     midpoint_imposes,
+    pose_distance,
 )
 from planner.optimization.verify import DenseTrajectory, Verification, sample, verify
 
@@ -94,6 +95,14 @@ def release_shared(model: RobotModel, compiled: bool) -> None:
 #: 29 -> 12 iterations, 0.4 -> 0.45 m 77 -> 12, side 0.3 -> 0.35 m 30 -> 18, one lost,
 #: 0.45 -> 0.5 m 27 -> 30; at 10 cm some doubled, straight 0.6 -> 0.7 m 40 -> 91)
 RETIME_POSE_TOLERANCE = 0.05
+#: a step starts from the previous solution of its kind and grid only when their goals and
+#: phase-end poses differ by at most this [m, rad] (after moving it to where this step starts):
+#: from a far step the solver takes longer than from the guess, or fails (measured
+#: 2026-12-17, iterations from the previous solution against the guess: turn -90 -> +90 deg
+#: failed twice at 120 and then took 34 from the guess, 51 s against 6.7 s; turn 45 -> -45 deg
+#: 116 against 34; side 0.3 -> -0.3 m 35 against 26; straight 0.5 -> -0.5 m 60 against 44;
+#: closer steps gain: turn 10 -> -10 deg 8 against 30, straight 0.3 -> 0.5 m 18 against 28)
+PREVIOUS_POSE_TOLERANCE = (0.25, 0.4)
 
 #: re-solves with tightened margins when the dense check fails between knots
 _REFINEMENTS = 3
@@ -245,6 +254,20 @@ class StepPlanner:
             return warm.w
         return before.moved(warm.w, delta)
 
+    def _near_previous(self, problem: StepProblem, key: tuple) -> bool:
+        """Whether the previous step of this kind and size lies within
+        :data:`PREVIOUS_POSE_TOLERANCE` of ``problem`` (moved as :meth:`_previous_solution`
+        moves its solution)."""
+        before = self._warm_problem.get(key)
+        if before is None:
+            return True  # (a result without its problem: only tests make those)
+        (p0, r0), (p1, r1) = before.plan.start.hip, problem.plan.start.hip
+        delta = None
+        if abs(float(r1[2]) - float(r0[2])) <= 1e-9:
+            delta = np.asarray(p1[:2], float) - np.asarray(p0[:2], float)
+        d_pos, d_ang = pose_distance(before.plan, problem.plan, delta)
+        return d_pos <= PREVIOUS_POSE_TOLERANCE[0] and d_ang <= PREVIOUS_POSE_TOLERANCE[1]
+
     def _initial_guess(self, problem: StepProblem, opt: OcpOptions) -> np.ndarray:
         """The solver's start for a problem without a previous solution: the Ruckig guess when
         ``opt.initial_guess`` asks for it and its poses keep every leg limit (checked densely),
@@ -285,9 +308,13 @@ class StepPlanner:
            guess);
         4. the initial guess.
 
-        ``stats["start"]`` of the result names the start it came from.
+        ``stats["start"]`` of the result names the start it came from, ``stats["starts"]``
+        lists every start tried: ``(name, iterations, seconds, feasible)``.
         """
         starts: list[tuple[str, np.ndarray | None, SolverResult | None]] = [("guess", None, None)]
+        if warm is not None and not self._near_previous(problem, key):
+            _log.debug("the previous '%s' step lies too far from this one: from the guess", problem.plan.kind)
+            warm = None
         if warm is not None:
             moved = np.clip(self._previous_solution(problem, warm, key), problem.lbx, problem.ubx)
             before = self._warm_problem.get(key)
@@ -298,11 +325,14 @@ class StepPlanner:
         elif retimed is not None:
             starts.insert(0, ("retimed", retimed, None))
         t0 = time.perf_counter()
+        tried = []
         for name, x0, dual in starts:
+            t_start = time.perf_counter()
             problem.x0 = self._initial_guess(problem, opt) if x0 is None else x0
             result = solve(problem, solver=solver, warm_start=dual, time_limit_s=time_limit_s,
                            max_iter=max_iter, from_guess=x0 is None)
-            result.stats["start"] = name
+            tried.append((name, result.iterations, time.perf_counter() - t_start, _feasible(result)))
+            result.stats["start"], result.stats["starts"] = name, tried
             if _feasible(result) or (time_limit_s is not None and time.perf_counter() - t0 >= time_limit_s):
                 break
         return result

@@ -58,7 +58,7 @@ from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
 from planner.optimization.stage import KnotFunctions
 
-__all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "grid", "state_at"]
+__all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "grid", "pose_distance", "state_at"]
 
 NX, NT, NW, NS, NJ = 54, 12, 12, 3, 18
 NK = NX + NT + NW + NS  # variables of a knot (the jerk follows, but for the last knot)
@@ -643,6 +643,28 @@ def _same_timing_free(a: StepPlan, b: StepPlan, tol: float = 0.0) -> bool:
     return all(p.name == q.name and p.support == q.support and p.fri_target == q.fri_target
                and _same_poses(p.hip_end, q.hip_end, tol) and _same_poses(p.foot_end, q.foot_end, tol)
                for p, q in zip(a.phases, b.phases))
+
+
+def pose_distance(a: StepPlan, b: StepPlan, delta_xy: np.ndarray | None = None) -> tuple[float, float]:
+    """How far two plans with the same phases lie apart: the largest difference of any
+    position [m] and of any angle [rad] between their goals and phase-end poses, ``b`` moved
+    back by ``delta_xy`` [m] (the offset between the two start hips; None: not moved).
+    ``(inf, inf)`` when the plans differ in their phases or in which poses they name."""
+    far = (np.inf, np.inf)
+    if a.kind != b.kind or len(a.phases) != len(b.phases):
+        return far
+    shift = np.zeros(3) if delta_xy is None else np.r_[np.asarray(delta_xy, float)[:2], 0.0]
+    pairs = list(zip((a.goal.hip, a.goal.foot1, a.goal.foot2), (b.goal.hip, b.goal.foot1, b.goal.foot2)))
+    for p, q in zip(a.phases, b.phases):
+        for pa, pb in ((p.hip_end, q.hip_end), (p.foot_end, q.foot_end)):
+            if (pa is None) != (pb is None):
+                return far
+            if pa is not None:
+                pairs.append((pa, pb))
+    d_pos = max(float(np.max(np.abs(np.asarray(pa[0], float) - (np.asarray(pb[0], float) - shift))))
+                for pa, pb in pairs)
+    d_ang = max(float(np.max(np.abs(np.asarray(pa[1], float) - np.asarray(pb[1], float)))) for pa, pb in pairs)
+    return d_pos, d_ang
 
 
 def _coords(pose) -> np.ndarray:

@@ -281,3 +281,35 @@ def test_a_smoothed_law_that_broke_the_fri_is_retried_with_a_larger_fri_margin(p
     assert not plain.smoothed and plain.verification.ok and plain.fri_margin == pytest.approx(margin)
     print(f"straight 0.3 m: optimizer {path.duration:.2f} s, smoothed {rt.duration:.2f} s at an FRI margin of "
           f"{1e3 * rt.fri_margin:.0f} mm, TOPP-RA's own law {plain.duration:.2f} s")
+
+
+def test_a_path_without_a_law_on_the_coarse_grid_is_retimed_on_the_finer_one(planner):
+    """Side 0.5 m at its default duration needs its speed to keep the FRI in, and between the
+    0.02 s grid points TOPP-RA's laws overshoot an actuator acceleration: no law passes there.
+    On the 0.01 s grid TOPP-RA's own law passes the dense check and is shorter than the
+    optimizer's timing."""
+    from planner.timing.toppra import RetimeFailed
+
+    path = OptimizedSegment.from_result(planner.steps.plan("side", length=0.5))
+    rt = retime(planner.kin, planner.idm, path, rate_hz=RATE)
+    assert rt.verification.ok and rt.grid_step == pytest.approx(0.01)
+    assert rt.duration < 0.9 * path.duration
+    with pytest.raises(RetimeFailed):
+        retime(planner.kin, planner.idm, path, rate_hz=RATE, finer_grid_step=None)
+    print(f"side 0.5 m: optimizer {path.duration:.2f} s, retimed {rt.duration:.2f} s on the "
+          f"{rt.grid_step:.2f} s grid ({rt.compute_time_s:.1f} s)")
+
+
+def test_toppra_rows_keep_the_squared_speed_non_negative():
+    """The LP rows handed to TOPP-RA carry x >= 0 (the seidel solver otherwise wandered to
+    negative squared speeds and returned NaN controllable sets on a turn)."""
+    from planner.timing.constraints import PathRows
+    from planner.timing.toppra import _conditioned
+
+    n = 3
+    rows = PathRows(s=np.arange(n, dtype=float), a=np.ones((n, 2)), b=np.ones((n, 2)), c=-np.ones((n, 2)),
+                    labels=np.array(["velocity", "force"]), support=np.array(["both"] * n), force=np.zeros((3, n, 12)))
+    a, b, c = _conditioned(rows)
+    u, x = 0.0, -0.1  # a negative squared speed breaks a row
+    assert np.any(a * u + b * x + c > 0, axis=1).all()
+    assert np.all(a * u + b * 0.2 + c <= 0)  # a small positive one does not

@@ -150,6 +150,7 @@ def path_rows(
     support: np.ndarray,
     *,
     safety: float = 0.97,
+    acceleration_safety: float | None = None,
     fri_margin: float | None = None,
     x_ref: np.ndarray | None = None,
     fz_min: float = 10.0,
@@ -171,6 +172,9 @@ def path_rows(
     safety
         Fraction of the velocity, acceleration, force, hip-acceleration and yaw-rate limits
         imposed.
+    acceleration_safety
+        Fraction of the actuator-acceleration and hip-acceleration limits imposed (None:
+        ``safety``).
     fri_margin
         FRI margin inside the polygon [m] (model's ``fri_margin`` when None).
     x_ref
@@ -203,7 +207,9 @@ def path_rows(
     l_s = kin.motion(pose, tw1, z)["length_rate"]
     la_u = kin.motion(pose, z, acc_u)["length_accel"]
     la_x = kin.motion(pose, tw1, acc_x)["length_accel"]
-    vmax, amax, fmax = (safety * v for v in (act.velocity_max, act.acceleration_max, act.force_max))
+    acc_safety = safety if acceleration_safety is None else acceleration_safety
+    vmax, fmax = safety * act.velocity_max, safety * act.force_max
+    amax = acc_safety * act.acceleration_max
     blocks_a, blocks_b, blocks_c, labels = [], [], [], []
 
     def add(a, b, c_, label):
@@ -221,7 +227,7 @@ def path_rows(
     r_mat = np.linalg.qr(g_mat, mode="r")  # (n, 2, 2), |G z| = |R z|
     ang = 2 * np.pi * (np.arange(_HIP_SIDES) + 0.5) / _HIP_SIDES
     normals = np.stack([np.cos(ang), np.sin(ang)], 1)
-    a_hip = safety * lim.hip_acceleration_max * np.cos(np.pi / _HIP_SIDES)
+    a_hip = acc_safety * lim.hip_acceleration_max * np.cos(np.pi / _HIP_SIDES)
     nr = np.einsum("kd,nde->nke", normals, r_mat) / a_hip
     add(nr[:, :, 0], nr[:, :, 1], -np.ones((n, _HIP_SIDES)), "hip_acceleration")
     # forces and ground wrenches, affine in (u, x)

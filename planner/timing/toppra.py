@@ -22,10 +22,14 @@ Steps of :func:`retime`:
    (:func:`planner.optimization.verify.verify`). The smoothed law is preferred: if it fails,
    what it broke is tightened and steps 2-5 repeated (up to ``attempts`` times): after an
    FRI or load-split failure the FRI margin of the rows grows by :data:`FRI_MARGIN_STEP`,
-   after any other the safety factor is lowered by 4 %. Fewer attempts when TOPP-RA's own law
-   has passed and two smoothed laws in a row failed on the same limit at the same place (the
-   adjustment did not help), or TOPP-RA finds no law with the larger margin. Only if no
-   smoothed law passes is TOPP-RA's own law returned (the fastest that passed).
+   after an actuator or hip acceleration the acceleration rows' factor is lowered by 4 %,
+   after any other the safety factor of every rate, acceleration and force row. When TOPP-RA
+   finds no law at the larger margin, the margin goes back and what TOPP-RA's own law broke
+   is tightened instead; when it finds none at the first margin, the margin is halved once.
+   Fewer attempts when TOPP-RA's own law has passed and two smoothed laws in a row failed on
+   the same limit at the same place (the adjustment did not help). Only if no smoothed law
+   passes is TOPP-RA's own law returned (the fastest that passed);
+6. if nothing passed, steps 1-5 once more on a grid of ``finer_grid_step``.
 
 The limits TOPP-RA does not model exactly are the reason for step 5: the load split in double
 support (local FRIs in their own soles: TOPP-RA bounds the global FRI and a least-norm split)
@@ -82,6 +86,10 @@ class Retiming:
         TOPP-RA runs (with lower safety factors or larger FRI margins).
     fri_margin
         FRI margin of the accepted attempt's TOPP-RA rows [m].
+    grid_step
+        Its TOPP-RA grid step [s of the path's clock].
+    acceleration_safety
+        Safety factor of its acceleration rows (``safety`` or below).
     smoothed
         Whether ``segment`` uses the smoothed law (else TOPP-RA's own law passed the check
         and the smoothed one did not).
@@ -98,6 +106,8 @@ class Retiming:
     attempts: int
     smoothed: bool = True
     fri_margin: float = 0.0
+    acceleration_safety: float = 0.0
+    grid_step: float = 0.0
 
 
 def path_grid(path: Segment, step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -127,7 +137,8 @@ _U_MAX, _X_MAX = 1e4, 2.5e3
 
 def _conditioned(rows: PathRows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rows for the LP: coefficients so small that the row cannot bind within
-    ``|u| <= _U_MAX, x <= _X_MAX`` are zeroed, and the two bounds on ``u`` appended."""
+    ``|u| <= _U_MAX, x <= _X_MAX`` are zeroed, and the two bounds on ``u`` and ``x >= 0``
+    appended."""
     a, b, c = rows.a.copy(), rows.b.copy(), rows.c.copy()
     reach = np.abs(a) * _U_MAX + np.abs(b) * _X_MAX
     idle = (reach + c <= 0.0) | (reach < 1e-9)
@@ -135,9 +146,12 @@ def _conditioned(rows: PathRows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     c[idle] = np.minimum(c[idle], -1.0)
     n = len(a)
     bound = np.full((n, 1), 1.0 / _U_MAX)
-    a = np.hstack([a, bound, -bound])
-    b = np.hstack([b, np.zeros((n, 2))])
-    c = np.hstack([c, -np.ones((n, 2))])
+    # and x >= 0: TOPP-RA's one-step LPs leave the squared speed free below, and the seidel
+    # solver wandered there (a 30 deg turn: the least x at s = 3.16 s came out at -2.1, with
+    # u = 52, and in the backward pass as NaN, so TOPP-RA reported no parametrization)
+    a = np.hstack([a, bound, -bound, np.zeros((n, 1))])
+    b = np.hstack([b, np.zeros((n, 2)), -np.ones((n, 1))])
+    c = np.hstack([c, -np.ones((n, 2)), np.zeros((n, 1))])
     return a, b, c
 
 
@@ -215,10 +229,12 @@ class Parametrization:
 
 def parametrize(kin: RobotKinematics, idm: InverseDynamics, path: Segment, *, safety: float = 0.97,
                 grid_step: float = 0.02, fri_margin: float | None = None,
-                max_path_speed: float = 4.0) -> Parametrization:
-    """TOPP-RA on a path (steps 1-3 of the module docstring)."""
+                max_path_speed: float = 4.0, acceleration_safety: float | None = None) -> Parametrization:
+    """TOPP-RA on a path (steps 1-3 of the module docstring); ``safety`` and
+    ``acceleration_safety`` as in :func:`planner.timing.constraints.path_rows`."""
     s, support = path_grid(path, grid_step)
-    opts = dict(safety=safety, fri_margin=fri_margin, max_path_speed=max_path_speed)
+    opts = dict(safety=safety, acceleration_safety=acceleration_safety, fri_margin=fri_margin,
+                max_path_speed=max_path_speed)
     rows = path_rows(kin, idm, path, s, support, **opts)
     sd, _ = _toppra_profile(rows)
     rows = path_rows(kin, idm, path, s, support, x_ref=sd**2, **opts)
@@ -228,7 +244,11 @@ def parametrize(kin: RobotKinematics, idm: InverseDynamics, path: Segment, *, sa
 
 #: dense-check limits about the FRI and the feet's loads (:func:`retime` raises the FRI
 #: margin of the TOPP-RA rows after a smoothed law broke one of them)
+_log = logging.getLogger(__name__)
+
 _FRI_LIMITS = {"fri_margin", "vertical_load"}
+#: limits whose TOPP-RA rows alone are tightened after a smoothed law broke one of them
+_ACCELERATION_LIMITS = {"acceleration", "hip_acceleration"}
 #: that raise [m] (straight 0.3 m at its default duration: the smoothed law passes at a 40 mm
 #: margin, fails at 20 and 30 mm; 0.45 m passes at 30 mm)
 FRI_MARGIN_STEP = 0.02
@@ -251,9 +271,10 @@ def retime(
     rate_hz: float = 200.0,
     safety: float = 0.97,
     grid_step: float = 0.02,
+    finer_grid_step: float | None = 0.01,
     smoothing: float = 0.05,
     fri_margin: float | None = None,
-    attempts: int = 3,
+    attempts: int = 5,
     max_path_speed: float = 4.0,
 ) -> Retiming:
     """Shortest timing of a path that passes the dense check (see the module docstring).
@@ -273,13 +294,21 @@ def retime(
         or the feet's loads.
     grid_step
         TOPP-RA grid step on the path's clock [s].
+    finer_grid_step
+        Grid step of a second round when no law passed on ``grid_step`` (None: no second
+        round). Between grid points the rows are not imposed, and a path that needs its
+        speed to keep the FRI in (a turn, a long side step) leaves no room to tighten them:
+        a 30 deg turn and a 0.5 m side step found no law at 0.02 s and pass TOPP-RA's own law
+        at 0.01 s (9.80 -> 6.59 s and 6.40 -> 4.66 s), for about twice the compute.
     smoothing
         Width of the phase-plane smoothing along the path [s of the path's clock] (0: keep
         TOPP-RA's law).
     fri_margin
         FRI margin of the TOPP-RA rows [m] (model's ``fri_margin`` when None), raised by
         :data:`FRI_MARGIN_STEP` after each attempt whose smoothed law failed the check on the
-        FRI or the feet's loads; the dense check demands the physical limit (margin 0).
+        FRI or the feet's loads (and back, with the safety factor lowered instead, when
+        TOPP-RA finds no law at the raised margin); the dense check demands the physical
+        limit (margin 0).
     attempts
         Largest number of safety factors tried.
     max_path_speed
@@ -293,22 +322,78 @@ def retime(
         TOPP-RA found no parametrization, or no attempt passed the dense check.
     """
     t_start = time.perf_counter()
+    steps = [grid_step] + ([finer_grid_step] if finer_grid_step and finer_grid_step < grid_step else [])
+    for i, step in enumerate(steps):
+        try:
+            found = _retime_on_grid(kin, idm, path, rate_hz=rate_hz, safety=safety, grid_step=step,
+                                    smoothing=smoothing, fri_margin=fri_margin, attempts=attempts,
+                                    max_path_speed=max_path_speed)
+        except RetimeFailed:
+            if i == len(steps) - 1:
+                raise
+            _log.debug("retime: no law on a %.3f s grid, trying %.3f s", step, steps[i + 1])
+            continue
+        found.compute_time_s = time.perf_counter() - t_start
+        found.grid_step = step
+        return found
+    raise AssertionError("unreachable")
+
+
+def _retime_on_grid(
+    kin: RobotKinematics,
+    idm: InverseDynamics,
+    path: Segment,
+    *,
+    rate_hz: float,
+    safety: float,
+    grid_step: float,
+    smoothing: float,
+    fri_margin: float | None,
+    attempts: int,
+    max_path_speed: float,
+) -> Retiming:
+    """:func:`retime` on one TOPP-RA grid."""
+    t_start = time.perf_counter()
     last = None
     fallback = None  # the fastest TOPP-RA law that passed, should no smoothed one pass
     smoothed_failures: list[tuple] = []  # (limit, where, path position) of each failed smoothed law
     margin = kin.model.limits.fri_margin if fri_margin is None else fri_margin
     lowered = 0  # how often the safety factor was lowered
+    acc_lowered = 0  # how often the acceleration rows' factor was lowered on its own
+    raised = False  # whether the last adjustment raised the FRI margin
+    halved = False  # whether the margin was halved because TOPP-RA found no law at the first
+    raw_failed = None  # the limit TOPP-RA's own law broke last
     for k in range(attempts):
         if fallback is not None and _same_failure(smoothed_failures, grid_step):
             break  # the last adjustment did not move the smoothed law's violation: it won't
         fac = safety * 0.96**lowered
+        fac_acc = fac * 0.96**acc_lowered
         try:
-            par = parametrize(kin, idm, path, safety=fac, grid_step=grid_step, fri_margin=margin,
-                              max_path_speed=max_path_speed)
+            par = parametrize(kin, idm, path, safety=fac, acceleration_safety=fac_acc, grid_step=grid_step,
+                              fri_margin=margin, max_path_speed=max_path_speed)
         except RetimeFailed:
-            if fallback is None:
+            if fallback is not None:
+                break  # (a larger FRI margin left TOPP-RA without a law: keep the one that passed)
+            _log.debug("retime attempt %d (safety %.3f, acceleration %.3f, FRI margin %.3f m): no TOPP-RA law",
+                       k + 1, fac, fac_acc, margin)
+            if raised:
+                # the larger FRI margin left TOPP-RA without a law (a path that needs its speed
+                # to keep the FRI in, e.g. a turn): go back, and tighten what TOPP-RA's own law
+                # broke instead
+                margin -= FRI_MARGIN_STEP
+                if raw_failed in _ACCELERATION_LIMITS:
+                    acc_lowered += 1
+                else:
+                    lowered += 1
+                raised = False
+            elif last is None and margin > 0.0 and not halved:
+                # no law even at the first margin: the optimizer's timing kept the FRI inside
+                # by half of it between the knots; so may this one
+                margin *= 0.5
+                halved = True
+            else:
                 raise
-            break  # (a larger FRI margin left TOPP-RA without a law: keep the one that passed)
+            continue
         law = par.law
         raw = RetimedSegment(path, law)
         # smoothed, and ramped into and out of rest (no acceleration step at the ends)
@@ -322,7 +407,8 @@ def retime(
             seg.checked = (samples, ver)
             found = Retiming(segment=seg, raw=raw, verification=ver, toppra=par, safety=fac,
                              original_duration=path.duration, duration=seg.duration,
-                             compute_time_s=0.0, attempts=k + 1, smoothed=seg is not raw, fri_margin=margin)
+                             compute_time_s=0.0, attempts=k + 1, smoothed=seg is not raw, fri_margin=margin,
+                             acceleration_safety=fac_acc)
             if ver.ok and found.smoothed:
                 found.compute_time_s = time.perf_counter() - t_start
                 return found
@@ -331,12 +417,23 @@ def retime(
             elif found.smoothed:  # where on the path (the clocks of the attempts differ)
                 limit, where, t_fail = ver.first[:3]
                 smoothed_failures.append((limit, where, float(seg.law(np.array([t_fail]))[0][0])))
+            else:
+                raw_failed = ver.first[0]
+            _log.debug("retime attempt %d (safety %.3f, acceleration %.3f, FRI margin %.3f m), %s law %.3f s: %s",
+                       k + 1, fac, fac_acc, margin, "smoothed" if found.smoothed else "TOPP-RA's",
+                       seg.duration, "passed" if ver.ok else ver.violations[0])
             last = ver
         # the next attempt tightens what the smoothed law broke: the FRI rows' margin after an
         # FRI or load-split failure (the safety factor scales the rate, acceleration and
         # force rows only), else the safety factor
-        if smoothed_failures and smoothed_failures[-1][0] in _FRI_LIMITS:
+        failed = smoothed_failures[-1][0] if smoothed_failures else None
+        raised = failed in _FRI_LIMITS
+        if raised:
             margin += FRI_MARGIN_STEP
+        elif failed in _ACCELERATION_LIMITS:
+            # only the acceleration rows: slower speeds could break the FRI of a path that
+            # needs its speed (a turn: TOPP-RA found no law at a 4 % lower factor for all rows)
+            acc_lowered += 1
         else:
             lowered += 1
     if fallback is not None:

@@ -313,3 +313,28 @@ def test_toppra_rows_keep_the_squared_speed_non_negative():
     u, x = 0.0, -0.1  # a negative squared speed breaks a row
     assert np.any(a * u + b * x + c > 0, axis=1).all()
     assert np.all(a * u + b * 0.2 + c <= 0)  # a small positive one does not
+
+
+def test_rows_from_shared_terms_are_the_rows_computed_afresh(planner, step):
+    """The model's evaluations along a path are computed once per grid and shared by the
+    attempts: the rows built from them at another margin and safety factors are the rows
+    computed from scratch."""
+    from planner.timing.constraints import path_rows, path_terms
+
+    s, support = path_grid(step, 0.05)
+    terms = path_terms(planner.kin, planner.idm, step, s, support)
+    for opts in (dict(), dict(safety=0.9, acceleration_safety=0.85, fri_margin=0.04, max_path_speed=4.0)):
+        fresh = path_rows(planner.kin, planner.idm, step, s, support, **opts)
+        shared = path_rows(planner.kin, planner.idm, step, s, support, terms=terms, **opts)
+        for f in ("a", "b", "c"):
+            np.testing.assert_allclose(getattr(shared, f), getattr(fresh, f), rtol=0, atol=1e-12)
+        assert list(shared.labels) == list(fresh.labels)
+    # the acceleration rows alone tightened: larger coefficients there, the velocity rows as they were
+    acc_only = path_rows(planner.kin, planner.idm, step, s, support, terms=terms, acceleration_safety=0.8)
+    default = path_rows(planner.kin, planner.idm, step, s, support, terms=terms)
+    acc, vel = default.labels == "acceleration", default.labels == "velocity"
+    assert np.all(np.abs(acc_only.a[:, acc]) >= np.abs(default.a[:, acc]) - 1e-15)
+    assert np.abs(acc_only.a[:, acc]).max() > np.abs(default.a[:, acc]).max()
+    np.testing.assert_array_equal(acc_only.b[:, vel], default.b[:, vel])
+    with pytest.raises(ValueError):
+        path_rows(planner.kin, planner.idm, step, s[:-1], support[:-1], terms=terms)

@@ -39,7 +39,7 @@ from planner.dynamics.friction import friction_force
 from planner.kinematics.robot import RobotKinematics
 from planner.optimization.stage import platform_map
 
-__all__ = ["PathRows", "path_rows", "static_friction_bound"]
+__all__ = ["PathRows", "PathTerms", "path_rows", "path_terms", "static_friction_bound"]
 
 _HIP_SIDES = 16
 
@@ -107,28 +107,40 @@ def _cop_matrix(origin: np.ndarray, sole_height: np.ndarray) -> np.ndarray:
     return p
 
 
-def _wrench_rows(wrenches: tuple[np.ndarray, np.ndarray, np.ndarray], cop: np.ndarray,
-                 polygons: list[np.ndarray], margin: float, fz_min: float, mu: float, weight: float):
-    """FRI-in-polygon, vertical-load and friction-pyramid rows of wrenches ``W = W_u u +
-    W_x x + W_g`` (each (N, 6)); returns (a, b, c) (N, k) and labels. Every point gets as many
-    polygon rows as the largest polygon has edges (unused ones always hold)."""
+def _polygon_rows(cop: np.ndarray, polygons: list[np.ndarray], weight: float):
+    """The margin-free rows of :func:`_wrench_rows` on ``W``: (N, k, 6) coefficients, (N, k)
+    constants and (k,) scales (FRI-in-polygon rows first, then vertical load and the friction
+    pyramid; every point gets as many polygon rows as the largest polygon has edges, unused
+    ones always hold)."""
     n = len(cop)
     n_poly = max(len(p) for p in polygons)
     rows = np.zeros((n, n_poly + 5, 6))
     const = np.zeros((n, n_poly + 5))
     scale = np.full(n_poly + 5, weight)
     scale[:n_poly] = 0.1 * weight  # f_z times 10 cm
+    ez = np.array([0, 0, 1.0, 0, 0, 0])
     for i in range(n):
         poly = polygons[i]
         edges = np.roll(poly, -1, axis=0) - poly
         inward = np.stack([-edges[:, 1], edges[:, 0]], 1) / np.linalg.norm(edges, axis=1)[:, None]
-        for k, (m, v) in enumerate(zip(inward, poly)):
-            # inside by `margin`:  m . (f_z FRI) - (m . v + margin) f_z >= 0
-            r = m @ cop[i] - (m @ v + margin) * np.array([0, 0, 1.0, 0, 0, 0])
-            rows[i, k] = -r
-        for k in range(len(poly), n_poly):
-            const[i, k] = -scale[k]  # unused slot: always satisfied
+        # inside:  m . (f_z FRI) - (m . v) f_z >= 0  (the margin is added by _wrench_rows)
+        rows[i, : len(poly)] = -(inward @ cop[i] - (np.sum(inward * poly, axis=1))[:, None] * ez)
+        const[i, len(poly) : n_poly] = -scale[len(poly) : n_poly]  # unused slots: always satisfied
+    return rows, const, scale, n_poly
+
+
+def _wrench_rows(wrenches: tuple[np.ndarray, np.ndarray, np.ndarray], geometry, margin: float,
+                 fz_min: float, mu: float):
+    """FRI-in-polygon by ``margin``, vertical-load and friction-pyramid rows of wrenches
+    ``W = W_u u + W_x x + W_g`` (each (N, 6)) on the polygon rows ``geometry`` of
+    :func:`_polygon_rows`; returns (a, b, c) (N, k) and labels."""
+    poly_rows, const, scale, n_poly = geometry
+    rows = poly_rows.copy()
+    const = const.copy()
     e = np.eye(6)
+    rows[:, :n_poly, 2] += margin  # inside by `margin`: ... - margin f_z >= 0
+    used = poly_rows[:, :n_poly].any(axis=2)
+    rows[:, :n_poly, 2] *= used  # (unused slots stay empty)
     mu_p = mu / np.sqrt(2.0)
     rows[:, n_poly] = -e[2]
     const[:, n_poly] = fz_min
@@ -142,59 +154,51 @@ def _wrench_rows(wrenches: tuple[np.ndarray, np.ndarray, np.ndarray], cop: np.nd
     return a, b, c, labels
 
 
-def path_rows(
-    kin: RobotKinematics,
-    idm: InverseDynamics,
-    path,
-    s: np.ndarray,
-    support: np.ndarray,
-    *,
-    safety: float = 0.97,
-    acceleration_safety: float | None = None,
-    fri_margin: float | None = None,
-    x_ref: np.ndarray | None = None,
-    fz_min: float = 10.0,
-    max_path_speed: float = 50.0,
-) -> PathRows:
-    """Every rate-dependent limit at path points ``s`` (see the module docstring).
+@dataclass
+class PathTerms:
+    """The model along a path, per unit path acceleration ``u`` and squared speed ``x``
+    (what :func:`path_rows` needs that does not depend on its limits and margins).
 
-    Parameters
+    Attributes
     ----------
-    kin, idm
-        The numeric model.
-    path
-        A segment whose own time is the path parameter: ``path.coords(s)`` gives
-        ``[c, c', c'']`` (N+1, 54).
-    s
-        (N+1,) path points [s of the path's own clock].
-    support
-        (N+1,) ``both``/``foot1``/``foot2`` at each point.
-    safety
-        Fraction of the velocity, acceleration, force, hip-acceleration and yaw-rate limits
-        imposed.
-    acceleration_safety
-        Fraction of the actuator-acceleration and hip-acceleration limits imposed (None:
-        ``safety``).
-    fri_margin
-        FRI margin inside the polygon [m] (model's ``fri_margin`` when None).
-    x_ref
-        (N+1,) reference squared path speeds for the viscous-friction tangent (the
-        velocity-limit curve when None).
-    fz_min
-        Smallest vertical load [N].
-    max_path_speed
-        Cap on ``s'`` (near the path's rest points the platforms barely move) [1].
-
-    Returns
-    -------
-    PathRows
+    s, support
+        (N+1,) path points [s] and support labels.
+    length_rate
+        (N+1, 12) ``dl/ds`` [m per unit s].
+    length_accel_u, length_accel_x
+        (N+1, 12) actuator accelerations per unit ``u`` and per unit ``x`` [m/s^2].
+    hip_yaw_rate
+        (N+1,) hip yaw rate per unit ``s'`` [rad/s].
+    hip_accel
+        (N+1, 3, 2) the hip's linear acceleration per unit ``u`` and ``x`` [m/s^2].
+    force
+        (3, N+1, 12) rigid-body actuator forces ``force[0] u + force[1] x + force[2]`` [N].
+    wrench
+        (3, N+1, 6) the ground wrench the FRI rows bound, in the same form [N, N m].
+    polygons
+        Rows of the support polygons (:func:`_polygon_rows`).
     """
+
+    s: np.ndarray
+    support: np.ndarray
+    length_rate: np.ndarray
+    length_accel_u: np.ndarray
+    length_accel_x: np.ndarray
+    hip_yaw_rate: np.ndarray
+    hip_accel: np.ndarray
+    force: np.ndarray
+    wrench: np.ndarray
+    polygons: tuple
+
+
+def path_terms(kin: RobotKinematics, idm: InverseDynamics, path, s: np.ndarray, support: np.ndarray) -> PathTerms:
+    """The model's evaluations along ``path`` at points ``s`` with supports ``support`` that
+    :func:`path_rows` turns into rows (kinematics, inverse dynamics (6.46)-(6.54) three times
+    per point, ground wrenches, support polygons)."""
     model = kin.model
-    act = model.actuator
-    lim = model.limits
-    margin = lim.fri_margin if fri_margin is None else fri_margin
     weight = model.total_mass * model.gravity
     s = np.asarray(s, float)
+    support = np.asarray(support)
     n = len(s)
     row = path.coords(s)
     c, c1, c2 = row[:, :18], row[:, 18:36], row[:, 36:54]
@@ -207,29 +211,6 @@ def path_rows(
     l_s = kin.motion(pose, tw1, z)["length_rate"]
     la_u = kin.motion(pose, z, acc_u)["length_accel"]
     la_x = kin.motion(pose, tw1, acc_x)["length_accel"]
-    acc_safety = safety if acceleration_safety is None else acceleration_safety
-    vmax, fmax = safety * act.velocity_max, safety * act.force_max
-    amax = acc_safety * act.acceleration_max
-    blocks_a, blocks_b, blocks_c, labels = [], [], [], []
-
-    def add(a, b, c_, label):
-        blocks_a.append(a); blocks_b.append(b); blocks_c.append(c_)
-        labels.extend([label] * a.shape[1])
-
-    zero12 = np.zeros((n, 12))
-    add(zero12, (l_s / vmax) ** 2, zero12 - 1.0, "velocity")
-    yaw = tw1[:, 5:6] / (safety * lim.hip_yaw_rate_max)
-    add(np.zeros((n, 1)), yaw**2, -np.ones((n, 1)), "hip_yaw_rate")
-    add(la_u / amax, la_x / amax, zero12 - 1.0, "acceleration")
-    add(-la_u / amax, -la_x / amax, zero12 - 1.0, "acceleration")
-    # hip acceleration |G [u, x]| <= A: inscribed polygon in the plane of G's columns
-    g_mat = np.stack([acc_u[:, 0:3], acc_x[:, 0:3]], axis=2)  # (n, 3, 2)
-    r_mat = np.linalg.qr(g_mat, mode="r")  # (n, 2, 2), |G z| = |R z|
-    ang = 2 * np.pi * (np.arange(_HIP_SIDES) + 0.5) / _HIP_SIDES
-    normals = np.stack([np.cos(ang), np.sin(ang)], 1)
-    a_hip = acc_safety * lim.hip_acceleration_max * np.cos(np.pi / _HIP_SIDES)
-    nr = np.einsum("kd,nde->nke", normals, r_mat) / a_hip
-    add(nr[:, :, 0], nr[:, :, 1], -np.ones((n, _HIP_SIDES)), "hip_acceleration")
     # forces and ground wrenches, affine in (u, x)
     tau = np.zeros((3, n, 12))  # u, x, gravity
     wrench = np.zeros((3, n, 6))
@@ -268,11 +249,99 @@ def path_rows(
                 ss = idm.single_support(pose[rows], tw, ac, stance=stance)
                 out.append((ss.force, ss.ground_wrench))
             cop[rows] = _cop_matrix(contacts.origin[rows, stance - 1], contacts.sole_height[rows, stance - 1])
-            for i_, r_ in enumerate(rows):
+            for r_ in rows:
                 polygons[r_] = contacts.polygon[stance - 1][r_]
         (t_g, w_g), (t_u, w_u), (t_x, w_x) = out
         tau[0, rows], tau[1, rows], tau[2, rows] = t_u - t_g, t_x - t_g, t_g
         wrench[0, rows], wrench[1, rows], wrench[2, rows] = w_u - w_g, w_x - w_g, w_g
+    return PathTerms(s=s, support=support, length_rate=l_s, length_accel_u=la_u, length_accel_x=la_x,
+                     hip_yaw_rate=tw1[:, 5], hip_accel=np.stack([acc_u[:, 0:3], acc_x[:, 0:3]], axis=2),
+                     force=tau, wrench=wrench, polygons=_polygon_rows(cop, polygons, weight))
+
+
+def path_rows(
+    kin: RobotKinematics,
+    idm: InverseDynamics,
+    path,
+    s: np.ndarray,
+    support: np.ndarray,
+    *,
+    safety: float = 0.97,
+    acceleration_safety: float | None = None,
+    fri_margin: float | None = None,
+    x_ref: np.ndarray | None = None,
+    fz_min: float = 10.0,
+    max_path_speed: float = 50.0,
+    terms: PathTerms | None = None,
+) -> PathRows:
+    """Every rate-dependent limit at path points ``s`` (see the module docstring).
+
+    Parameters
+    ----------
+    kin, idm
+        The numeric model.
+    path
+        A segment whose own time is the path parameter: ``path.coords(s)`` gives
+        ``[c, c', c'']`` (N+1, 54).
+    s
+        (N+1,) path points [s of the path's own clock].
+    support
+        (N+1,) ``both``/``foot1``/``foot2`` at each point.
+    terms
+        :func:`path_terms` of the same path, points and supports (computed when None): the
+        model's evaluations, which do not depend on the other arguments.
+    safety
+        Fraction of the velocity, acceleration, force, hip-acceleration and yaw-rate limits
+        imposed.
+    acceleration_safety
+        Fraction of the actuator-acceleration and hip-acceleration limits imposed (None:
+        ``safety``).
+    fri_margin
+        FRI margin inside the polygon [m] (model's ``fri_margin`` when None).
+    x_ref
+        (N+1,) reference squared path speeds for the viscous-friction tangent (the
+        velocity-limit curve when None).
+    fz_min
+        Smallest vertical load [N].
+    max_path_speed
+        Cap on ``s'`` (near the path's rest points the platforms barely move) [1].
+
+    Returns
+    -------
+    PathRows
+    """
+    model = kin.model
+    act = model.actuator
+    lim = model.limits
+    margin = lim.fri_margin if fri_margin is None else fri_margin
+    if terms is None:
+        terms = path_terms(kin, idm, path, s, support)
+    elif len(terms.s) != len(s) or not np.array_equal(terms.s, np.asarray(s, float)):
+        raise ValueError("path_rows: terms of other path points")
+    s, n = terms.s, len(terms.s)
+    l_s, la_u, la_x, tau, wrench = terms.length_rate, terms.length_accel_u, terms.length_accel_x, terms.force, terms.wrench
+    acc_safety = safety if acceleration_safety is None else acceleration_safety
+    vmax, fmax = safety * act.velocity_max, safety * act.force_max
+    amax = acc_safety * act.acceleration_max
+    blocks_a, blocks_b, blocks_c, labels = [], [], [], []
+
+    def add(a, b, c_, label):
+        blocks_a.append(a); blocks_b.append(b); blocks_c.append(c_)
+        labels.extend([label] * a.shape[1])
+
+    zero12 = np.zeros((n, 12))
+    add(zero12, (l_s / vmax) ** 2, zero12 - 1.0, "velocity")
+    yaw = terms.hip_yaw_rate[:, None] / (safety * lim.hip_yaw_rate_max)
+    add(np.zeros((n, 1)), yaw**2, -np.ones((n, 1)), "hip_yaw_rate")
+    add(la_u / amax, la_x / amax, zero12 - 1.0, "acceleration")
+    add(-la_u / amax, -la_x / amax, zero12 - 1.0, "acceleration")
+    # hip acceleration |G [u, x]| <= A: inscribed polygon in the plane of G's columns
+    r_mat = np.linalg.qr(terms.hip_accel, mode="r")  # (n, 2, 2), |G z| = |R z|
+    ang = 2 * np.pi * (np.arange(_HIP_SIDES) + 0.5) / _HIP_SIDES
+    normals = np.stack([np.cos(ang), np.sin(ang)], 1)
+    a_hip = acc_safety * lim.hip_acceleration_max * np.cos(np.pi / _HIP_SIDES)
+    nr = np.einsum("kd,nde->nke", normals, r_mat) / a_hip
+    add(nr[:, :, 0], nr[:, :, 1], -np.ones((n, _HIP_SIDES)), "hip_acceleration")
     # friction bound (conservative, see the module docstring)
     visc = act.friction.viscous
     f_s = static_friction_bound(idm)
@@ -287,10 +356,10 @@ def path_rows(
     neg_side = moving & (l_s < 0)
     add(tau[0] / fmax, (tau[1] + pos_side * coef_x) / fmax, (tau[2] + pos_side * coef_c) / fmax - 1.0, "force")
     add(-tau[0] / fmax, (-tau[1] + neg_side * coef_x) / fmax, (-tau[2] + neg_side * coef_c) / fmax - 1.0, "force")
-    a_w, b_w, c_w, lab_w = _wrench_rows((wrench[0], wrench[1], wrench[2]), cop, polygons, margin, fz_min,
-                                        lim.friction_mu, weight)
+    a_w, b_w, c_w, lab_w = _wrench_rows((wrench[0], wrench[1], wrench[2]), terms.polygons, margin, fz_min,
+                                        lim.friction_mu)
     add(a_w, b_w, c_w, "")
     labels[-len(lab_w):] = lab_w
     add(np.zeros((n, 1)), np.full((n, 1), 1.0 / max_path_speed**2), -np.ones((n, 1)), "path_speed")
     return PathRows(s=s, a=np.hstack(blocks_a), b=np.hstack(blocks_b), c=np.hstack(blocks_c),
-                    labels=np.array(labels), support=np.asarray(support), force=tau)
+                    labels=np.array(labels), support=terms.support, force=tau)

@@ -49,7 +49,7 @@ from planner.errors import PlannerError
 from planner.kinematics.robot import RobotKinematics
 from planner.optimization.verify import Verification, verify
 from planner.profiles.segments import RetimedSegment, Segment, Timeline
-from planner.timing.constraints import PathRows, path_rows
+from planner.timing.constraints import PathRows, PathTerms, path_rows, path_terms
 from planner.timing.timelaw import EndRampedLaw, PiecewiseLaw, from_grid, smooth_profile
 
 __all__ = ["RetimeFailed", "Retiming", "Parametrization", "retime", "parametrize", "path_grid"]
@@ -229,12 +229,16 @@ class Parametrization:
 
 def parametrize(kin: RobotKinematics, idm: InverseDynamics, path: Segment, *, safety: float = 0.97,
                 grid_step: float = 0.02, fri_margin: float | None = None,
-                max_path_speed: float = 4.0, acceleration_safety: float | None = None) -> Parametrization:
-    """TOPP-RA on a path (steps 1-3 of the module docstring); ``safety`` and
-    ``acceleration_safety`` as in :func:`planner.timing.constraints.path_rows`."""
+                max_path_speed: float = 4.0, acceleration_safety: float | None = None,
+                terms: PathTerms | None = None) -> Parametrization:
+    """TOPP-RA on a path (steps 1-3 of the module docstring); ``safety``,
+    ``acceleration_safety`` and ``terms`` (of this path on its ``grid_step`` grid) as in
+    :func:`planner.timing.constraints.path_rows`."""
     s, support = path_grid(path, grid_step)
+    if terms is None:
+        terms = path_terms(kin, idm, path, s, support)
     opts = dict(safety=safety, acceleration_safety=acceleration_safety, fri_margin=fri_margin,
-                max_path_speed=max_path_speed)
+                max_path_speed=max_path_speed, terms=terms)
     rows = path_rows(kin, idm, path, s, support, **opts)
     sd, _ = _toppra_profile(rows)
     rows = path_rows(kin, idm, path, s, support, x_ref=sd**2, **opts)
@@ -363,6 +367,7 @@ def _retime_on_grid(
     raised = False  # whether the last adjustment raised the FRI margin
     halved = False  # whether the margin was halved because TOPP-RA found no law at the first
     raw_failed = None  # the limit TOPP-RA's own law broke last
+    terms = path_terms(kin, idm, path, *path_grid(path, grid_step))  # (the model, once per grid)
     for k in range(attempts):
         if fallback is not None and _same_failure(smoothed_failures, grid_step):
             break  # the last adjustment did not move the smoothed law's violation: it won't
@@ -370,7 +375,7 @@ def _retime_on_grid(
         fac_acc = fac * 0.96**acc_lowered
         try:
             par = parametrize(kin, idm, path, safety=fac, acceleration_safety=fac_acc, grid_step=grid_step,
-                              fri_margin=margin, max_path_speed=max_path_speed)
+                              fri_margin=margin, max_path_speed=max_path_speed, terms=terms)
         except RetimeFailed:
             if fallback is not None:
                 break  # (a larger FRI margin left TOPP-RA without a law: keep the one that passed)

@@ -73,7 +73,7 @@ class Retiming:
     raw
         The same path under TOPP-RA's own law (piecewise-constant ``s''``), not smoothed.
     verification
-        Dense check of ``segment``.
+        Dense check of ``segment`` (None only inside :func:`retime`, before the check).
     toppra
         The TOPP-RA solution behind ``raw`` (grid, rows, speeds, controllable sets).
     safety
@@ -97,7 +97,7 @@ class Retiming:
 
     segment: RetimedSegment
     raw: RetimedSegment
-    verification: Verification
+    verification: Verification | None
     toppra: Parametrization
     safety: float
     original_duration: float
@@ -358,18 +358,45 @@ def _retime_on_grid(
 ) -> Retiming:
     """:func:`retime` on one TOPP-RA grid."""
     t_start = time.perf_counter()
-    last = None
-    fallback = None  # the fastest TOPP-RA law that passed, should no smoothed one pass
+    state = {"last": None, "raw_failed": None}  # the last failed check; the limit TOPP-RA's own law broke last
+    fallback: list[Retiming] = []  # the fastest TOPP-RA law that passed, should no smoothed one pass
+    pending: list[Retiming] = []  # TOPP-RA's own laws not checked yet, fastest first
     smoothed_failures: list[tuple] = []  # (limit, where, path position) of each failed smoothed law
     margin = kin.model.limits.fri_margin if fri_margin is None else fri_margin
     lowered = 0  # how often the safety factor was lowered
     acc_lowered = 0  # how often the acceleration rows' factor was lowered on its own
     raised = False  # whether the last adjustment raised the FRI margin
     halved = False  # whether the margin was halved because TOPP-RA found no law at the first
-    raw_failed = None  # the limit TOPP-RA's own law broke last
     terms = path_terms(kin, idm, path, *path_grid(path, grid_step))  # (the model, once per grid)
+
+    def check(found: Retiming) -> bool:
+        seg = found.segment
+        samples = Timeline([seg], [""]).sample(rate_hz)
+        ver = verify(kin, idm, samples)
+        seg.checked = (samples, ver)
+        found.verification = ver
+        _log.debug("retime attempt %d (safety %.3f, acceleration %.3f, FRI margin %.3f m), %s law %.3f s: %s",
+                   found.attempts, found.safety, found.acceleration_safety, found.fri_margin,
+                   "smoothed" if found.smoothed else "TOPP-RA's", seg.duration,
+                   "passed" if ver.ok else ver.violations[0])
+        if not ver.ok:
+            state["last"] = ver
+        return ver.ok
+
+    def have_fallback() -> bool:
+        """Whether one of TOPP-RA's own laws passes (checked only when the answer matters: the
+        smoothed law of a later attempt usually passes, and each check costs a dense check)."""
+        while not fallback and pending:
+            found = pending.pop(0)
+            if check(found):
+                fallback.append(found)
+                pending.clear()  # (the later laws are slower)
+            else:
+                state["raw_failed"] = found.verification.first[0]
+        return bool(fallback)
+
     for k in range(attempts):
-        if fallback is not None and _same_failure(smoothed_failures, grid_step):
+        if _same_failure(smoothed_failures, grid_step) and have_fallback():
             break  # the last adjustment did not move the smoothed law's violation: it won't
         fac = safety * 0.96**lowered
         fac_acc = fac * 0.96**acc_lowered
@@ -377,21 +404,21 @@ def _retime_on_grid(
             par = parametrize(kin, idm, path, safety=fac, acceleration_safety=fac_acc, grid_step=grid_step,
                               fri_margin=margin, max_path_speed=max_path_speed, terms=terms)
         except RetimeFailed:
-            if fallback is not None:
-                break  # (a larger FRI margin left TOPP-RA without a law: keep the one that passed)
             _log.debug("retime attempt %d (safety %.3f, acceleration %.3f, FRI margin %.3f m): no TOPP-RA law",
                        k + 1, fac, fac_acc, margin)
+            if have_fallback():
+                break  # (a larger FRI margin left TOPP-RA without a law: keep the one that passed)
             if raised:
                 # the larger FRI margin left TOPP-RA without a law (a path that needs its speed
                 # to keep the FRI in, e.g. a turn): go back, and tighten what TOPP-RA's own law
                 # broke instead
                 margin -= FRI_MARGIN_STEP
-                if raw_failed in _ACCELERATION_LIMITS:
+                if state["raw_failed"] in _ACCELERATION_LIMITS:
                     acc_lowered += 1
                 else:
                     lowered += 1
                 raised = False
-            elif last is None and margin > 0.0 and not halved:
+            elif state["last"] is None and k == 0 and margin > 0.0 and not halved:
                 # no law even at the first margin: the optimizer's timing kept the FRI inside
                 # by half of it between the knots; so may this one
                 margin *= 0.5
@@ -401,33 +428,21 @@ def _retime_on_grid(
             continue
         law = par.law
         raw = RetimedSegment(path, law)
-        # smoothed, and ramped into and out of rest (no acceleration step at the ends)
-        candidates = ([RetimedSegment(path, EndRampedLaw(smooth_profile(law.s, law.sd, smoothing)))]
-                      if smoothing > 0 else [])
-        if fallback is None:
-            candidates.append(raw)
-        for seg in candidates:
-            samples = Timeline([seg], [""]).sample(rate_hz)
-            ver = verify(kin, idm, samples)
-            seg.checked = (samples, ver)
-            found = Retiming(segment=seg, raw=raw, verification=ver, toppra=par, safety=fac,
-                             original_duration=path.duration, duration=seg.duration,
-                             compute_time_s=0.0, attempts=k + 1, smoothed=seg is not raw, fri_margin=margin,
-                             acceleration_safety=fac_acc)
-            if ver.ok and found.smoothed:
-                found.compute_time_s = time.perf_counter() - t_start
-                return found
-            if ver.ok:
-                fallback = found
-            elif found.smoothed:  # where on the path (the clocks of the attempts differ)
-                limit, where, t_fail = ver.first[:3]
-                smoothed_failures.append((limit, where, float(seg.law(np.array([t_fail]))[0][0])))
-            else:
-                raw_failed = ver.first[0]
-            _log.debug("retime attempt %d (safety %.3f, acceleration %.3f, FRI margin %.3f m), %s law %.3f s: %s",
-                       k + 1, fac, fac_acc, margin, "smoothed" if found.smoothed else "TOPP-RA's",
-                       seg.duration, "passed" if ver.ok else ver.violations[0])
-            last = ver
+        attempt = dict(raw=raw, toppra=par, safety=fac, acceleration_safety=fac_acc, fri_margin=margin,
+                       attempts=k + 1, original_duration=path.duration, compute_time_s=0.0, verification=None)
+        if not fallback:
+            pending.append(Retiming(segment=raw, duration=raw.duration, smoothed=False, **attempt))
+        if smoothing > 0:
+            # smoothed, and ramped into and out of rest (no acceleration step at the ends)
+            seg = RetimedSegment(path, EndRampedLaw(smooth_profile(law.s, law.sd, smoothing)))
+            smoothed = Retiming(segment=seg, duration=seg.duration, smoothed=True, **attempt)
+            if check(smoothed):
+                smoothed.compute_time_s = time.perf_counter() - t_start
+                return smoothed
+            limit, where, t_fail = smoothed.verification.first[:3]  # where on the path (clocks differ)
+            smoothed_failures.append((limit, where, float(smoothed.segment.law(np.array([t_fail]))[0][0])))
+        else:
+            have_fallback()
         # the next attempt tightens what the smoothed law broke: the FRI rows' margin after an
         # FRI or load-split failure (the safety factor scales the rate, acceleration and
         # force rows only), else the safety factor
@@ -441,9 +456,10 @@ def _retime_on_grid(
             acc_lowered += 1
         else:
             lowered += 1
-    if fallback is not None:
-        fallback.compute_time_s = time.perf_counter() - t_start
-        return fallback
+    if have_fallback():
+        fallback[0].compute_time_s = time.perf_counter() - t_start
+        return fallback[0]
+    last = state["last"]
     limit, where, t, value, bound = last.first
     raise RetimeFailed(f"no retiming passed the dense check: {last.violations[0]}", limit=limit,
                        where=where, time=t, value=value, bound=bound)

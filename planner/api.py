@@ -22,7 +22,8 @@ How a step becomes a plan:
    timing of the requested length, or of its default length when ``duration`` is omitted;
 3. when ``duration`` is omitted, or ``options.retime`` is true, TOPP-RA retimes that path to
    the shortest timing within the limits (:func:`planner.timing.toppra.retime`, densely
-   checked); should no retiming pass the check, the optimizer's timing stays;
+   checked); should no retiming pass the check, the optimizer's timing stays, and only then
+   is that timing checked densely (with the re-solves its check may ask for);
 4. the steps are chained on one clock, sampled at ``rate_hz`` and checked once more on every
    sample (:func:`planner.optimization.verify.verify`), and the plan record is built from those
    samples (:mod:`planner.profiles.schema`). A plan whose check fails is never returned.
@@ -262,20 +263,31 @@ class Planner:
             raise InvalidRequest("start", f"a '{kind}' step starts with both feet on the ground at "
                                           f"rest; foot {({1, 2} - set(feet)).pop()} is not")
         opts = req.get("options") or {}
-        result = self.steps.plan(
-            kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
-            target=_target(kind, req.get("target")), duration=req.get("duration"),
-            hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
-            solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=rate_hz)
-        seg: Segment = OptimizedSegment.from_result(result)
         # custom phases carry their own durations: retimed only on request
-        if (kind != "custom" and req.get("duration") is None) or opts.get("retime"):
+        retiming = (kind != "custom" and req.get("duration") is None) or bool(opts.get("retime"))
+
+        def optimized(check: bool) -> Segment:
+            result = self.steps.plan(
+                kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
+                target=_target(kind, req.get("target")), duration=req.get("duration"),
+                hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
+                solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=rate_hz,
+                check=check)
+            return OptimizedSegment.from_result(result)
+
+        # a path to be retimed skips the optimizer's own dense check: the retimed step is
+        # checked densely on every limit, and only if the optimizer's timing stays is that
+        # timing checked (the same solution, no re-solve unless its check asks for one)
+        seg = optimized(check=not retiming)
+        if retiming:
             try:
                 rt = retime(self.kin, self.idm, seg, rate_hz=rate_hz)
                 if rt.duration < seg.duration:
-                    seg = rt.segment
+                    out.append(rt.segment)
+                    return out
             except RetimeFailed:
-                pass  # the optimizer's own timing passed its dense check: keep it
+                pass
+            seg = optimized(check=True)  # the optimizer's own timing stays: checked as always
         out.append(seg)
         return out
 

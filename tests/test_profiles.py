@@ -186,3 +186,27 @@ def test_stop_request_and_request_errors(planned):
     with pytest.raises(InvalidRequest) as err:
         planner.plan_step({"kind": "straight", "length": 0.5, "duraton": 3.0})
     assert err.value.code == "invalid_request" and err.value.details["field"] == "duraton"
+
+
+def test_a_retimed_step_skips_the_optimizers_check_and_a_kept_timing_gets_it(planned, monkeypatch):
+    """``check=False`` returns the solution unchecked; the same call with ``check=True`` reuses
+    it and checks it. When the retiming fails, the plan keeps the optimizer's timing, checked."""
+    import planner.api as api
+    from planner.optimization.planner import nominal_stance
+    from planner.timing.toppra import RetimeFailed
+
+    planner = planned[0]
+    start = nominal_stance(planner.kin)
+    bare = planner.steps.plan("straight", start, length=0.5, check=False)
+    assert bare.verification is None and bare.trajectory is None
+    checked = planner.steps.plan("straight", start, length=0.5)
+    assert checked.solver is bare.solver and checked.verification.ok  # (no re-solve)
+
+    def no_law(*args, **kwargs):
+        raise RetimeFailed("TOPP-RA found no parametrization of the path within the limits", limit="path",
+                           where="toppra")
+
+    monkeypatch.setattr(api, "retime", no_law)
+    plan = planner.plan_step({"kind": "straight", "length": 0.5})
+    assert plan["status"] == "ok" and plan["checks"]["ok"]
+    assert plan["t"][-1] == pytest.approx(sum(p.duration for p in checked.plan.phases), abs=1e-9)

@@ -50,13 +50,14 @@ class Infeasible(PlannerError):
 
 @dataclass
 class StepResult:
-    """A planned, densely verified step."""
+    """A planned step, densely verified (``trajectory`` and ``verification`` None when
+    :meth:`StepPlanner.plan` was asked not to check it)."""
 
     plan: StepPlan
     problem: StepProblem
     solver: SolverResult
-    trajectory: DenseTrajectory
-    verification: Verification
+    trajectory: DenseTrajectory | None
+    verification: Verification | None
 
 
 def nominal_stance(kin: RobotKinematics, hip_height: float | None = None) -> Stance:
@@ -395,8 +396,14 @@ class StepPlanner:
         rate_hz: float = 200.0,
         max_iter: int = 300,
         options: OcpOptions | None = None,
+        check: bool = True,
     ) -> StepResult:
         """Plan one step (fields as in the step request).
+
+        With ``check`` False the solution is returned without its dense check (and so
+        without the re-solves that check may ask for): for a caller that retimes the path and
+        checks the retimed step densely itself; should it keep this timing after all, the same
+        call with ``check`` True reuses the solution and checks it.
 
         Raises
         ------
@@ -443,6 +450,8 @@ class StepPlanner:
             self._warm[key] = result
             self._warm_problem[key] = problem
             self._last[kind] = (problem, result.w)
+            if not check:
+                return StepResult(plan=plan, problem=problem, solver=result, trajectory=None, verification=None)
             # between the knots the FRI may use up to half of the OCP's margin
             fri_margin = self.model.limits.fri_margin if opt.fri_margin is None else opt.fri_margin
             if checked is not None and checked[:3] == (result, rate_hz, fri_margin) and checked[4].ok:

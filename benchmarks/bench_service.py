@@ -161,8 +161,9 @@ def main() -> None:
         "- Targets (issue 6): warm p50 <= 0.5 s and p99 <= 1.5 s from one client. The cached path meets them; the "
         f"uncached path with 1 worker: p50 {warm_p50_p99[1][0]:.2f} s "
         f"(**{'met' if warm_p50_p99[1][0] <= 0.5 else 'not met'}**), p99 {warm_p50_p99[1][1]:.2f} s "
-        f"(**{'met' if warm_p50_p99[1][1] <= 1.5 else 'not met'}**); it is the optimizer's solve, its dense "
-        "check, the TOPP-RA retiming and the plan record (see the Optimizer section).",
+        f"(**{'met' if warm_p50_p99[1][1] <= 1.5 else 'not met'}**); it is the optimizer's solve, the TOPP-RA "
+        "retiming with its dense checks (a step to be retimed skips the optimizer's own check), the plan record "
+        "and the reply's transport (see the Optimizer section).",
     ])
     print(text)
     if args.write:

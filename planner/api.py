@@ -44,6 +44,7 @@ from planner.errors import PlannerError
 from planner.model import RobotModel, load
 from planner.optimization.compiled import build, cached_step_planner, stamp_time
 from planner.optimization.planner import Infeasible, StepPlanner, release_shared
+from planner.optimization.solve import SolverResult
 from planner.optimization.verify import Verification, verify
 from planner.profiles.poses import State, pose_to_coords, state_from_request
 from planner.profiles.schema import build_plan, combine_solvers
@@ -266,29 +267,40 @@ class Planner:
         # custom phases carry their own durations: retimed only on request
         retiming = (kind != "custom" and req.get("duration") is None) or bool(opts.get("retime"))
 
-        def optimized(check: bool) -> Segment:
+        def optimized(check: bool) -> tuple[OptimizedSegment, SolverResult]:
             result = self.steps.plan(
                 kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
                 target=_target(kind, req.get("target")), duration=req.get("duration"),
                 hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                 solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=rate_hz,
                 check=check)
-            return OptimizedSegment.from_result(result)
+            return OptimizedSegment.from_result(result), result.solver
 
-        # a path to be retimed skips the optimizer's own dense check: the retimed step is
-        # checked densely on every limit, and only if the optimizer's timing stays is that
-        # timing checked (the same solution, no re-solve unless its check asks for one)
-        seg = optimized(check=not retiming)
-        if retiming:
+        def retimed(path: OptimizedSegment) -> Segment | None:
             try:
-                rt = retime(self.kin, self.idm, seg, rate_hz=rate_hz)
-                if rt.duration < seg.duration:
-                    out.append(rt.segment)
-                    return out
+                return retime(self.kin, self.idm, path, rate_hz=rate_hz).segment
             except RetimeFailed:
-                pass
-            seg = optimized(check=True)  # the optimizer's own timing stays: checked as always
-        out.append(seg)
+                return None
+
+        if not retiming:
+            out.append(optimized(check=True)[0])
+            return out
+        # a path to be retimed skips the optimizer's own dense check: the retimed step is
+        # checked densely on every limit. Only if no retiming is shorter is the optimizer's
+        # timing checked (the same solution; re-solved if its check asks for it, and then the
+        # refined path is retimed too); the shortest step that passed its check is kept
+        path, solved = optimized(check=False)
+        first = retimed(path)
+        if first is not None and first.duration < path.duration:
+            out.append(first)
+            return out
+        checked, solved_again = optimized(check=True)
+        candidates = [checked] + ([first] if first is not None else [])
+        if solved_again is not solved:
+            again = retimed(checked)
+            if again is not None:
+                candidates.append(again)
+        out.append(min(candidates, key=lambda seg: seg.duration))  # (the optimizer's on a tie)
         return out
 
 

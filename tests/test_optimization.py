@@ -256,6 +256,10 @@ def test_pose_distance_compares_plans_where_they_start():
     turned = phases_for(model, "turn", start, angle=0.3)
     assert pose_distance(a, turned) == (np.inf, np.inf)
     assert pose_distance(turned, phases_for(model, "turn", start, angle=-0.3))[1] == pytest.approx(0.6)
+    # angles compare wrapped: yaws of 3.1 and -3.1 rad are 0.083 rad apart
+    yawed = [phases_for(model, "shift", start, duration=1.5,
+                        target={"hip": (np.array([0.0, 0.0, 1.05]), np.array([0.0, 0.0, yaw]))}) for yaw in (3.1, -3.1)]
+    assert pose_distance(*yawed)[1] == pytest.approx(2 * np.pi - 6.2)
 
 
 def test_a_far_step_of_the_same_grid_starts_from_the_guess(planner):

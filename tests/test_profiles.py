@@ -206,7 +206,20 @@ def test_a_retimed_step_skips_the_optimizers_check_and_a_kept_timing_gets_it(pla
         raise RetimeFailed("TOPP-RA found no parametrization of the path within the limits", limit="path",
                            where="toppra")
 
+    checks = []
+    plan_step_of = planner.steps.plan
+
+    def recording(*args, **kwargs):
+        checks.append(kwargs.get("check", True))
+        return plan_step_of(*args, **kwargs)
+
+    monkeypatch.setattr(planner.steps, "plan", recording)
+    retimed = planner.plan_step({"kind": "straight", "length": 0.5})
+    assert checks == [False] and retimed["checks"]["ok"]  # the retimed step's check only
+    assert retimed["t"][-1] < sum(p.duration for p in checked.plan.phases)
+    checks.clear()
     monkeypatch.setattr(api, "retime", no_law)
     plan = planner.plan_step({"kind": "straight", "length": 0.5})
+    assert checks == [False, True]  # no retiming: the optimizer's timing, checked
     assert plan["status"] == "ok" and plan["checks"]["ok"]
     assert plan["t"][-1] == pytest.approx(sum(p.duration for p in checked.plan.phases), abs=1e-9)

@@ -338,3 +338,31 @@ def test_rows_from_shared_terms_are_the_rows_computed_afresh(planner, step):
     np.testing.assert_array_equal(acc_only.b[:, vel], default.b[:, vel])
     with pytest.raises(ValueError):
         path_rows(planner.kin, planner.idm, step, s[:-1], support[:-1], terms=terms)
+
+
+def test_wrench_rows_are_the_per_edge_rows_with_the_margin():
+    """The FRI, vertical-load and friction rows built from the margin-free polygon rows are
+    the rows written edge by edge (inside by ``margin``: ``m . (f_z FRI) >= (m . v + margin)
+    f_z``), for polygons of different edge counts (unused slots always hold)."""
+    from planner.timing.constraints import _cop_matrix, _polygon_rows, _wrench_rows
+
+    rng = np.random.default_rng(3)
+    n, weight, margin, fz_min, mu = 3, 900.0, 0.025, 10.0, 0.6
+    square = np.array([[0.1, 0.05], [-0.1, 0.05], [-0.1, -0.05], [0.1, -0.05]])[::-1]
+    hexagon = 0.1 * np.column_stack([np.cos(np.arange(6) * np.pi / 3), np.sin(np.arange(6) * np.pi / 3)])
+    polygons = [square, hexagon, square + [0.02, 0.0]]
+    cop = _cop_matrix(rng.normal(size=(n, 3)) * 0.1, np.full(n, -0.05))
+    wrenches = tuple(rng.normal(size=(n, 6)) * 50.0 for _ in range(3))
+    a, b, c, labels = _wrench_rows(wrenches, _polygon_rows(cop, polygons, weight), margin, fz_min, mu)
+    k_poly = 6
+    assert labels == ["fri_margin"] * k_poly + ["vertical_load"] + ["friction"] * 4
+    ez = np.array([0, 0, 1.0, 0, 0, 0])
+    for i, poly in enumerate(polygons):
+        edges = np.roll(poly, -1, axis=0) - poly
+        inward = np.stack([-edges[:, 1], edges[:, 0]], 1) / np.linalg.norm(edges, axis=1)[:, None]
+        for k, (m, v) in enumerate(zip(inward, poly)):
+            row = -(m @ cop[i] - (m @ v + margin) * ez) / (0.1 * weight)
+            np.testing.assert_allclose([a[i, k], b[i, k], c[i, k]], [row @ w[i] for w in wrenches], atol=1e-12)
+        for k in range(len(poly), k_poly):  # unused slots
+            assert a[i, k] == 0.0 and b[i, k] == 0.0 and c[i, k] == -1.0
+        np.testing.assert_allclose(c[i, k_poly], (-wrenches[2][i, 2] + fz_min) / weight, atol=1e-12)

@@ -647,7 +647,7 @@ def _same_timing_free(a: StepPlan, b: StepPlan, tol: float = 0.0) -> bool:
 
 def pose_distance(a: StepPlan, b: StepPlan, delta_xy: np.ndarray | None = None) -> tuple[float, float]:
     """How far two plans with the same phases lie apart: the largest difference of any
-    position [m] and of any angle [rad] between their goals and phase-end poses, ``b`` moved
+    position [m] and of any angle [rad, wrapped] between their goals and phase-end poses, ``b`` moved
     back by ``delta_xy`` [m] (the offset between the two start hips; None: not moved).
     ``(inf, inf)`` when the plans differ in their phases or in which poses they name."""
     far = (np.inf, np.inf)
@@ -663,8 +663,14 @@ def pose_distance(a: StepPlan, b: StepPlan, delta_xy: np.ndarray | None = None) 
                 pairs.append((pa, pb))
     d_pos = max(float(np.max(np.abs(np.asarray(pa[0], float) - (np.asarray(pb[0], float) - shift))))
                 for pa, pb in pairs)
-    d_ang = max(float(np.max(np.abs(np.asarray(pa[1], float) - np.asarray(pb[1], float)))) for pa, pb in pairs)
+    d_ang = max(float(np.max(np.abs(_wrapped(np.asarray(pa[1], float) - np.asarray(pb[1], float)))))
+                for pa, pb in pairs)
     return d_pos, d_ang
+
+
+def _wrapped(angle: np.ndarray) -> np.ndarray:
+    """Angles [rad] wrapped to [-pi, pi)."""
+    return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
 def _coords(pose) -> np.ndarray:

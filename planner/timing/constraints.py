@@ -29,6 +29,7 @@ decides.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -107,11 +108,20 @@ def _cop_matrix(origin: np.ndarray, sole_height: np.ndarray) -> np.ndarray:
     return p
 
 
-def _polygon_rows(cop: np.ndarray, polygons: list[np.ndarray], weight: float):
-    """The margin-free rows of :func:`_wrench_rows` on ``W``: (N, k, 6) coefficients, (N, k)
-    constants and (k,) scales (FRI-in-polygon rows first, then vertical load and the friction
-    pyramid; every point gets as many polygon rows as the largest polygon has edges, unused
-    ones always hold)."""
+class PolygonRows(NamedTuple):
+    """The margin-free rows of :func:`_wrench_rows` on the ground wrench ``W``: FRI-in-polygon
+    rows first (as many per point as the largest polygon has edges; unused ones always
+    hold), then vertical load and the friction pyramid (filled in by :func:`_wrench_rows`)."""
+
+    rows: np.ndarray  #: (N, k, 6) coefficients on W
+    const: np.ndarray  #: (N, k) constants
+    scale: np.ndarray  #: (k,) each row's scale [N or N m]
+    n_poly: int  #: polygon rows per point
+
+
+def _polygon_rows(cop: np.ndarray, polygons: list[np.ndarray], weight: float) -> PolygonRows:
+    """:class:`PolygonRows` of support polygons ``polygons`` (N, each (k_i, 2) [m]) with the
+    FRI numerators ``cop`` (:func:`_cop_matrix`) and the robot's weight [N]."""
     n = len(cop)
     n_poly = max(len(p) for p in polygons)
     rows = np.zeros((n, n_poly + 5, 6))
@@ -126,11 +136,11 @@ def _polygon_rows(cop: np.ndarray, polygons: list[np.ndarray], weight: float):
         # inside:  m . (f_z FRI) - (m . v) f_z >= 0  (the margin is added by _wrench_rows)
         rows[i, : len(poly)] = -(inward @ cop[i] - (np.sum(inward * poly, axis=1))[:, None] * ez)
         const[i, len(poly) : n_poly] = -scale[len(poly) : n_poly]  # unused slots: always satisfied
-    return rows, const, scale, n_poly
+    return PolygonRows(rows, const, scale, n_poly)
 
 
-def _wrench_rows(wrenches: tuple[np.ndarray, np.ndarray, np.ndarray], geometry, margin: float,
-                 fz_min: float, mu: float):
+def _wrench_rows(wrenches: tuple[np.ndarray, np.ndarray, np.ndarray], geometry: PolygonRows, margin: float,
+                 fz_min: float, mu: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
     """FRI-in-polygon by ``margin``, vertical-load and friction-pyramid rows of wrenches
     ``W = W_u u + W_x x + W_g`` (each (N, 6)) on the polygon rows ``geometry`` of
     :func:`_polygon_rows`; returns (a, b, c) (N, k) and labels."""
@@ -176,7 +186,7 @@ class PathTerms:
     wrench
         (3, N+1, 6) the ground wrench the FRI rows bound, in the same form [N, N m].
     polygons
-        Rows of the support polygons (:func:`_polygon_rows`).
+        Rows of the support polygons (:class:`PolygonRows`).
     """
 
     s: np.ndarray
@@ -188,13 +198,31 @@ class PathTerms:
     hip_accel: np.ndarray
     force: np.ndarray
     wrench: np.ndarray
-    polygons: tuple
+    polygons: PolygonRows
 
 
 def path_terms(kin: RobotKinematics, idm: InverseDynamics, path, s: np.ndarray, support: np.ndarray) -> PathTerms:
-    """The model's evaluations along ``path`` at points ``s`` with supports ``support`` that
-    :func:`path_rows` turns into rows (kinematics, inverse dynamics (6.46)-(6.54) three times
-    per point, ground wrenches, support polygons)."""
+    """The model's evaluations along a path that :func:`path_rows` turns into rows.
+
+    Parameters
+    ----------
+    kin, idm
+        The numeric model.
+    path
+        A segment whose own time is the path parameter (``path.coords(s)``).
+    s
+        (N+1,) path points [s of the path's own clock].
+    support
+        (N+1,) ``both``/``foot1``/``foot2`` at each point.
+
+    Returns
+    -------
+    PathTerms
+        Actuator rates and accelerations, the hip's yaw rate and acceleration, the inverse
+        dynamics (6.46)-(6.54) at unit ``s''``, unit ``s'^2`` and at rest (the least-norm
+        split in double support), the ground wrench the FRI rows bound (7.8)-(7.9) and the
+        support polygons, at every point.
+    """
     model = kin.model
     weight = model.total_mass * model.gravity
     s = np.asarray(s, float)
@@ -287,9 +315,6 @@ def path_rows(
         (N+1,) path points [s of the path's own clock].
     support
         (N+1,) ``both``/``foot1``/``foot2`` at each point.
-    terms
-        :func:`path_terms` of the same path, points and supports (computed when None): the
-        model's evaluations, which do not depend on the other arguments.
     safety
         Fraction of the velocity, acceleration, force, hip-acceleration and yaw-rate limits
         imposed.
@@ -305,6 +330,9 @@ def path_rows(
         Smallest vertical load [N].
     max_path_speed
         Cap on ``s'`` (near the path's rest points the platforms barely move) [1].
+    terms
+        :func:`path_terms` of the same path, points and supports (computed when None): the
+        model's evaluations, which do not depend on the other arguments.
 
     Returns
     -------
@@ -316,8 +344,9 @@ def path_rows(
     margin = lim.fri_margin if fri_margin is None else fri_margin
     if terms is None:
         terms = path_terms(kin, idm, path, s, support)
-    elif len(terms.s) != len(s) or not np.array_equal(terms.s, np.asarray(s, float)):
-        raise ValueError("path_rows: terms of other path points")
+    elif (len(terms.s) != len(s) or not np.array_equal(terms.s, np.asarray(s, float))
+          or not np.array_equal(terms.support, np.asarray(support))):
+        raise ValueError("path_rows: terms of other path points or supports")
     s, n = terms.s, len(terms.s)
     l_s, la_u, la_x, tau, wrench = terms.length_rate, terms.length_accel_u, terms.length_accel_x, terms.force, terms.wrench
     acc_safety = safety if acceleration_safety is None else acceleration_safety

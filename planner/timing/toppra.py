@@ -246,16 +246,16 @@ def parametrize(kin: RobotKinematics, idm: InverseDynamics, path: Segment, *, sa
     return Parametrization(from_grid(s, sd), rows, sd, controllable)
 
 
-#: dense-check limits about the FRI and the feet's loads (:func:`retime` raises the FRI
-#: margin of the TOPP-RA rows after a smoothed law broke one of them)
 _log = logging.getLogger(__name__)
 
+#: dense-check limits about the FRI and the feet's loads (:func:`retime` raises the FRI
+#: margin of the TOPP-RA rows after a smoothed law broke one of them)
 _FRI_LIMITS = {"fri_margin", "vertical_load"}
-#: limits whose TOPP-RA rows alone are tightened after a smoothed law broke one of them
-_ACCELERATION_LIMITS = {"acceleration", "hip_acceleration"}
 #: that raise [m] (straight 0.3 m at its default duration: the smoothed law passes at a 40 mm
 #: margin, fails at 20 and 30 mm; 0.45 m passes at 30 mm)
 FRI_MARGIN_STEP = 0.02
+#: limits whose TOPP-RA rows alone are tightened after a smoothed law broke one of them
+_ACCELERATION_LIMITS = {"acceleration", "hip_acceleration"}
 
 
 def _same_failure(failures: list[tuple], grid_step: float) -> bool:
@@ -294,8 +294,9 @@ def retime(
         Rate of the dense check [Hz].
     safety
         Initial fraction of the rate, acceleration and force limits imposed; lowered by 4 %
-        after each attempt whose smoothed law failed the check on another limit than the FRI
-        or the feet's loads.
+        after each attempt whose smoothed law failed the check on another limit than the FRI,
+        the feet's loads or an acceleration (after an actuator or hip acceleration only the
+        acceleration rows' factor is lowered).
     grid_step
         TOPP-RA grid step on the path's clock [s].
     finer_grid_step
@@ -314,7 +315,7 @@ def retime(
         TOPP-RA finds no law at the raised margin); the dense check demands the physical
         limit (margin 0).
     attempts
-        Largest number of safety factors tried.
+        Largest number of TOPP-RA runs on each grid (a run that finds no law counts).
     max_path_speed
         Largest ``s'``: at most this many times faster than the path's own timing anywhere
         (near the path's rest points the platforms barely move, and an unbounded ``s'``
@@ -360,7 +361,7 @@ def _retime_on_grid(
     t_start = time.perf_counter()
     state = {"last": None, "raw_failed": None}  # the last failed check; the limit TOPP-RA's own law broke last
     fallback: list[Retiming] = []  # the fastest TOPP-RA law that passed, should no smoothed one pass
-    pending: list[Retiming] = []  # TOPP-RA's own laws not checked yet, fastest first
+    pending: list[Retiming] = []  # TOPP-RA's own laws not checked yet, in attempt order
     smoothed_failures: list[tuple] = []  # (limit, where, path position) of each failed smoothed law
     margin = kin.model.limits.fri_margin if fri_margin is None else fri_margin
     lowered = 0  # how often the safety factor was lowered
@@ -418,7 +419,7 @@ def _retime_on_grid(
                 else:
                     lowered += 1
                 raised = False
-            elif state["last"] is None and k == 0 and margin > 0.0 and not halved:
+            elif k == 0 and margin > 0.0 and not halved:
                 # no law even at the first margin: the optimizer's timing kept the FRI inside
                 # by half of it between the knots; so may this one
                 margin *= 0.5
@@ -441,8 +442,8 @@ def _retime_on_grid(
                 return smoothed
             limit, where, t_fail = smoothed.verification.first[:3]  # where on the path (clocks differ)
             smoothed_failures.append((limit, where, float(smoothed.segment.law(np.array([t_fail]))[0][0])))
-        else:
-            have_fallback()
+        elif have_fallback():
+            break  # (no smoothing: TOPP-RA's own law is the answer)
         # the next attempt tightens what the smoothed law broke: the FRI rows' margin after an
         # FRI or load-split failure (the safety factor scales the rate, acceleration and
         # force rows only), else the safety factor
@@ -460,6 +461,9 @@ def _retime_on_grid(
         fallback[0].compute_time_s = time.perf_counter() - t_start
         return fallback[0]
     last = state["last"]
+    if last is None:  # (every run found no law)
+        raise RetimeFailed("TOPP-RA found no parametrization of the path within the limits",
+                           limit="path", where="toppra")
     limit, where, t, value, bound = last.first
     raise RetimeFailed(f"no retiming passed the dense check: {last.violations[0]}", limit=limit,
                        where=where, time=t, value=value, bound=bound)

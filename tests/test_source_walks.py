@@ -58,10 +58,15 @@ def test_side_step_of_half_a_metre(planner):
           f"distance from the singularity >= {dist.min():.2f} m")
 
 
-def test_turn_of_ninety_degrees(planner):
+@pytest.fixture(scope="module")
+def turn(planner):
+    return planner.plan("turn", angle=np.radians(90.0))
+
+
+def test_turn_of_ninety_degrees(planner, turn):
     """7.5.3: 90 deg to the left in segments no larger than the leg's joint ranges admit,
     each hip, foot 2, foot 1; every platform ends turned by 90 deg, the yaw rate within its limit."""
-    res = planner.plan("turn", angle=np.radians(90.0))
+    res = turn
     assert res.verification.ok, res.verification.violations[:3]
     x, _, _ = res.problem.unpack(res.solver.w)
     for b in range(3):
@@ -72,3 +77,27 @@ def test_turn_of_ninety_degrees(planner):
     assert np.abs(res.trajectory.twist[:, 5]).max() <= planner.model.limits.hip_yaw_rate_max * (1 + 1e-6)
     print(f"\nturn 90 deg: {n_seg} segments, duration {res.plan.duration:.1f} s, "
           f"{res.solver.iterations} iterations, {res.solver.solve_time_s:.1f} s")
+
+
+def test_the_turn_is_retimed_and_needed_the_non_negative_speed_row(planner, turn, monkeypatch):
+    """The 90 deg turn's path needs its speed in single support (the hip's acceleration keeps
+    the FRI over the stance sole): TOPP-RA retimes it, densely checked, some 30 % shorter than
+    the optimizer's timing. Without the ``s'^2 >= 0`` row the seidel LPs of TOPP-RA fail on it
+    (NaN controllable sets) and no law is found."""
+    from planner.profiles.segments import OptimizedSegment
+    from planner.timing import toppra
+
+    path = OptimizedSegment.from_result(turn)
+    rt = toppra.retime(planner.kin, planner.idm, path, finer_grid_step=None)
+    assert rt.verification.ok and rt.duration < 0.8 * path.duration
+    without_row = toppra._conditioned
+
+    def conditioned(rows):
+        a, b, c = without_row(rows)
+        return a[:, :-1], b[:, :-1], c[:, :-1]  # (the x >= 0 row is the last)
+
+    monkeypatch.setattr(toppra, "_conditioned", conditioned)
+    with pytest.raises(toppra.RetimeFailed):
+        toppra.retime(planner.kin, planner.idm, path, finer_grid_step=None)
+    print(f"\nturn 90 deg: optimizer {path.duration:.2f} s, retimed {rt.duration:.2f} s "
+          f"({rt.compute_time_s:.1f} s)")

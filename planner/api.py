@@ -52,6 +52,7 @@ from planner.profiles.segments import OptimizedSegment, Segment, Timeline
 from planner.requests import InvalidRequest, normalize_gait, normalize_step
 from planner.timing import ruckig
 from planner.timing.toppra import RetimeFailed, retime
+from planner.timing.toppra import preload as preload_toppra
 
 __all__ = ["Planner", "Progress", "shared_planner"]
 
@@ -117,6 +118,7 @@ class Planner:
             steps = cached_step_planner(self.model)  # (None without a compiler: the VM)
         self._use(steps or StepPlanner(self.model))
         self._recent: OrderedDict[str, Timeline] = OrderedDict()
+        preload_toppra()  # (its imports: here rather than in the first answer)
 
     def _use(self, steps: StepPlanner) -> None:
         self.steps = steps

@@ -155,6 +155,17 @@ def _conditioned(rows: PathRows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return a, b, c
 
 
+def preload() -> None:
+    """Import TOPP-RA now (with the SciPy modules it loads: about 1 s), not in the first
+    retiming: :class:`planner.api.Planner` calls it, so that a service worker pays it while
+    starting instead of in its first answer (which took 1.3 s in the retiming instead of
+    0.3 s)."""
+    import toppra  # noqa: F401
+    import toppra.algorithm  # noqa: F401
+    from toppra import constraint  # noqa: F401
+    from toppra.interpolator import AbstractGeometricPath  # noqa: F401
+
+
 def _toppra_profile(rows: PathRows) -> tuple[np.ndarray, np.ndarray]:
     """Path speeds (N+1,) of the time-optimal rest-to-rest profile under ``rows``, and the
     controllable sets (N+1, 2) of squared speeds (bounds from which rest at the end is still

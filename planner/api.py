@@ -42,7 +42,7 @@ import numpy as np
 from planner.compile_mode import compile_mode, compiler_path
 from planner.errors import PlannerError
 from planner.model import RobotModel, load
-from planner.optimization.compiled import build, cached_step_planner, stamp_time
+from planner.optimization.compiled import built_step_planner, cached_step_planner, stamp_time
 from planner.optimization.planner import Infeasible, StepPlanner, release_shared
 from planner.optimization.solve import SolverResult
 from planner.optimization.verify import Verification, verify
@@ -112,8 +112,7 @@ class Planner:
         self._stamp_seen = stamp_time()
         steps = None
         if self.compile_mode == "build" and compiler_path() is not None:
-            build(self.model, log=lambda _msg: None)
-            steps = cached_step_planner(self.model)
+            steps = built_step_planner(self.model, log=lambda _msg: None)
         elif self.compile_mode == "cached":
             steps = cached_step_planner(self.model)  # (None without a compiler: the VM)
         self._use(steps or StepPlanner(self.model))

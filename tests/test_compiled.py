@@ -119,7 +119,7 @@ def test_a_planner_switches_when_the_compiled_functions_load(model, monkeypatch)
 
 def test_compiled_true_without_a_compiler_plans_on_the_vm(model, monkeypatch):
     monkeypatch.setattr(api, "compiler_path", lambda: None)
-    monkeypatch.setattr(api, "build", lambda *a, **k: pytest.fail("no compiler: nothing to build"))
+    monkeypatch.setattr(api, "built_step_planner", lambda *a, **k: pytest.fail("no compiler: nothing to build"))
     planner = Planner(model, compiled=True)
     assert planner.compile_mode == "build" and not planner.compiled
 

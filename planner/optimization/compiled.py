@@ -25,7 +25,7 @@ from planner.compile_mode import compiler_path
 from planner.model import RobotModel, load
 from planner.optimization.planner import StepPlanner
 
-__all__ = ["build", "cached_step_planner", "stamp_path", "stamp_time", "add_parser"]
+__all__ = ["build", "built_step_planner", "cached_step_planner", "stamp_path", "stamp_time", "add_parser"]
 
 
 def stamp_path() -> Path:
@@ -75,14 +75,21 @@ def build(model: RobotModel, log: Callable[[str], None] = print) -> float:
     float
         Wall time [s] (seconds when everything was cached, minutes the first time).
     """
+    t0 = time.perf_counter()
+    built_step_planner(model, log)
+    return time.perf_counter() - t0
+
+
+def built_step_planner(model: RobotModel, log: Callable[[str], None] = print) -> StepPlanner:
+    """:func:`build`, and the compiled :class:`StepPlanner` it built (so that a caller who
+    wants one does not load every function a second time)."""
     if compiler_path() is None:
         raise RuntimeError("no C compiler found ($CC, gcc or cc): the planner runs on CasADi's virtual machine")
     t0 = time.perf_counter()
-    _all_functions(model)
+    steps = _all_functions(model)
     stamp_path().touch()
-    elapsed = time.perf_counter() - t0
-    log(f"compiled functions ready in {cache_dir()} ({elapsed:.1f} s)")
-    return elapsed
+    log(f"compiled functions ready in {cache_dir()} ({time.perf_counter() - t0:.1f} s)")
+    return steps
 
 
 def _watch_parent() -> None:

@@ -188,6 +188,34 @@ class KnotFunctions:
         """
         if turn in self._points:
             return self._points[turn]
+        kin_sx, _ = self._sx
+        xs = ca.SX.sym("x", 54)
+        length, l_rate, l_acc, lim, sole_z, foot_xy, lim_turn, _ = kin_sx(xs[0:18], xs[18:36], xs[36:54])
+        dist2 = (foot_xy[0] - foot_xy[2]) ** 2 + (foot_xy[1] - foot_xy[3]) ** 2
+        kin = ca.vertcat(length, l_rate, l_acc, lim_turn if turn else lim, sole_z, dist2, ca.sumsqr(xs[36:39]))
+        tag = "_turn" if turn else ""
+        fns = {
+            "kinematics": ca.Function(f"centaurob_point_kinematics{tag}", [xs], [kin], {"cse": True}),
+            "kinematics_jac": ca.Function(f"centaurob_point_kinematics{tag}_jac", [xs], [ca.jacobian(kin, xs)]),
+        }
+        fns = {k: self._compiled(k, f) for k, f in fns.items()}
+        fns.update(self._turn_free_functions())  # (the same for both: built and loaded once)
+        self._points[turn] = fns
+        return fns
+
+    def _compiled(self, key: str, fn: ca.Function) -> ca.Function:
+        """``fn`` compiled to C when the knot functions are (else ``fn``)."""
+        if not self.compiled:
+            return fn
+        # the common-subexpression pass on the Jacobians takes seconds for 13% fewer
+        # instructions: run only before their (minutes long, cached) compilation
+        return compile_function(fn, flags=("-O1",), cse=key.endswith("_jac"))
+
+    def _turn_free_functions(self) -> dict[str, ca.Function]:
+        """The per-point functions of :meth:`point_functions` that do not depend on ``turn``:
+        ``dynamics``, ``separation`` and their Jacobians (built once)."""
+        if "turn_free" in self._points:
+            return self._points["turn_free"]
         model = self.kin.model
         fmax = model.actuator.force_max
         weight = model.total_mass * model.gravity
@@ -196,8 +224,6 @@ class KnotFunctions:
         kin_sx, dyn_sx = self._sx
         resid, rate = dyn_sx(x[0:18], x[18:36], x[36:54], fmax * tau)
         dyn = ca.vertcat(resid / weight + ca.vertcat(ca.SX.zeros(6), wr), tau + self.friction(rate) / fmax)
-        xs = ca.SX.sym("x", 54)
-        length, l_rate, l_acc, lim, sole_z, foot_xy, lim_turn, joints = kin_sx(xs[0:18], xs[18:36], xs[36:54])
         # signed distances of the joint centres to a plane (normal azimuth theta, elevation
         # phi, offset d): leg 1 on the negative side, leg 2 on the positive one (when the hip
         # stands over one foot the plane leans: no vertical one separates the legs then)
@@ -206,20 +232,11 @@ class KnotFunctions:
         theta, phi, d = zs[54], zs[55], zs[56]
         normal = ca.vertcat(ca.cos(theta) * ca.cos(phi), ca.sin(theta) * ca.cos(phi), ca.sin(phi))
         sep = ca.vertcat(*[ca.dot(normal, pts[3 * i : 3 * i + 3]) - d for i in range(18)])
-        dist2 = (foot_xy[0] - foot_xy[2]) ** 2 + (foot_xy[1] - foot_xy[3]) ** 2
-        kin = ca.vertcat(length, l_rate, l_acc, lim_turn if turn else lim, sole_z, dist2, ca.sumsqr(xs[36:39]))
-        tag = "_turn" if turn else ""
         fns = {
             "dynamics": ca.Function("centaurob_point_dynamics", [z], [dyn], {"cse": True}),
             "dynamics_jac": ca.Function("centaurob_point_dynamics_jac", [z], [ca.jacobian(dyn, z)]),
-            "kinematics": ca.Function(f"centaurob_point_kinematics{tag}", [xs], [kin], {"cse": True}),
-            "kinematics_jac": ca.Function(f"centaurob_point_kinematics{tag}_jac", [xs], [ca.jacobian(kin, xs)]),
+            "separation": ca.Function("centaurob_point_separation", [zs], [sep], {"cse": True}),
+            "separation_jac": ca.Function("centaurob_point_separation_jac", [zs], [ca.jacobian(sep, zs)]),
         }
-        fns["separation"] = ca.Function("centaurob_point_separation", [zs], [sep], {"cse": True})
-        fns["separation_jac"] = ca.Function("centaurob_point_separation_jac", [zs], [ca.jacobian(sep, zs)])
-        if self.compiled:
-            # the common-subexpression pass on the Jacobians takes seconds for 13% fewer
-            # instructions: run only before their (minutes long, cached) compilation
-            fns = {k: compile_function(f, flags=("-O1",), cse=k.endswith("_jac")) for k, f in fns.items()}
-        self._points[turn] = fns
-        return fns
+        self._points["turn_free"] = {k: self._compiled(k, f) for k, f in fns.items()}
+        return self._points["turn_free"]

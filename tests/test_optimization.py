@@ -505,3 +505,39 @@ def test_a_shift_too_short_names_the_limit_that_holds_it_off(planner):
     assert "time" in d and ("platform" in d or "limb" in d)
     assert set(d["violated"]) <= {"dynamics", "gap"}
     print("\n" + err.value.message)
+
+
+def test_a_re_solve_after_a_failed_dense_check_gets_a_share_of_the_first_solves_time(planner, monkeypatch):
+    """When the dense check fails, the re-solves with tighter margins run under a wall-time
+    limit of REFINE_TIME (twice the first solve, at least 10 s; the request's limit if
+    smaller), so that a step at the edge of the workspace is answered in bounded time."""
+    from dataclasses import replace as dc_replace
+
+    import planner.optimization.planner as step_planner
+
+    walker = StepPlanner(planner.model)
+    target = {"hip": (np.array([0.08, 0.0, 1.05]), np.zeros(3))}
+    real_verify, real_solve = step_planner.verify, step_planner.StepPlanner._solve
+    calls, limits = [], []
+
+    def failing_once(*args, **kwargs):
+        ver = real_verify(*args, **kwargs)
+        calls.append(ver)
+        if len(calls) == 1:  # the first plan "breaks" the force limit between its knots
+            return dc_replace(ver, ok=False, violations=["force (1A) at t = 0.500 s: 1 vs bound 1"],
+                              first=("force", "1A", 0.5, 1.0, 1.0))
+        return ver
+
+    def recording(self, problem, opt, warm, key, solver, time_limit_s, *args, **kwargs):
+        limits.append(time_limit_s)
+        return real_solve(self, problem, opt, warm, key, solver, time_limit_s, *args, **kwargs)
+
+    monkeypatch.setattr(step_planner, "verify", failing_once)
+    monkeypatch.setattr(step_planner.StepPlanner, "_solve", recording)
+    res = walker.plan("shift", target=target, duration=1.5)
+    assert res.verification.ok and len(limits) == 2
+    assert limits[0] is None and limits[1] >= step_planner.REFINE_TIME[1]
+    limits.clear()
+    calls.clear()
+    walker.plan("shift", target={"hip": (np.array([0.09, 0.0, 1.05]), np.zeros(3))}, duration=1.5, time_limit_s=4.0)
+    assert limits == [4.0, 4.0]  # the request's limit is the smaller

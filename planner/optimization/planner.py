@@ -107,6 +107,12 @@ PREVIOUS_POSE_TOLERANCE = (0.25, 0.4)
 
 #: re-solves with tightened margins when the dense check fails between knots
 _REFINEMENTS = 3
+#: wall-time limit of each such re-solve: this factor times the first solve's, and at least
+#: the second number [s] (within any ``time_limit_s`` of the request). The re-solves from the
+#: last solution that succeeded took 7 and 23 iterations (one of 35 steps of a sweep needed
+#: one); a straight 0.8 m step, beyond the source's 0.7 m, spent 37 s and 39 s in two (132 and
+#: 120 iterations) before it was reported infeasible after 77-89 s (now after 33 s)
+REFINE_TIME = (2.0, 10.0)
 _RATE_LIMITS = {"velocity", "acceleration", "hip_acceleration", "hip_yaw_rate", "hip_tilt"}
 #: limits of the dense check that the OCP imposes as its ``joint_limits`` row group (the other
 #: kinematic limits are row groups of their own name, transcription.KINEMATIC_GROUPS)
@@ -424,6 +430,7 @@ class StepPlanner:
         opt = replace(self._refined.get((kind, astuple(base), self._size(plan, base)), base))
         warm = None
         ver = None
+        limit = time_limit_s
         for attempt in range(1 + _REFINEMENTS):
             problem = build(self.model, self.knots, plan, opt, self.structures)
             key = (kind, len(problem.x0), len(problem.lbg))
@@ -439,8 +446,14 @@ class StepPlanner:
                     and _same(problem, self._warm_problem.get(key))):
                 result = warm  # the same problem again: its solution (and its dense check)
                 checked = self._checked.get(key)
+                solve_s = result.solve_time_s
             else:
-                result = self._solve(problem, opt, warm, key, solver, time_limit_s, max_iter, retimed)
+                t_solve = time.perf_counter()
+                result = self._solve(problem, opt, warm, key, solver, limit, max_iter, retimed)
+                solve_s = time.perf_counter() - t_solve
+            if attempt == 0:  # the re-solves get a share of the first solve's time
+                limit = max(REFINE_TIME[1], REFINE_TIME[0] * solve_s)
+                limit = limit if time_limit_s is None else min(limit, time_limit_s)
             # a converged solve, or one stopped at its iteration/time limit at a feasible point
             # (suboptimal but within every constraint; the dense check below is the arbiter)
             if not _feasible(result):

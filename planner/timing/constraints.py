@@ -148,9 +148,8 @@ def _wrench_rows(wrenches: tuple[np.ndarray, np.ndarray, np.ndarray], geometry: 
     rows = poly_rows.copy()
     const = const.copy()
     e = np.eye(6)
-    rows[:, :n_poly, 2] += margin  # inside by `margin`: ... - margin f_z >= 0
-    used = poly_rows[:, :n_poly].any(axis=2)
-    rows[:, :n_poly, 2] *= used  # (unused slots stay empty)
+    used = poly_rows[:, :n_poly].any(axis=2)  # (unused slots stay empty)
+    rows[:, :n_poly, 2] += margin * used  # inside by `margin`: ... - margin f_z >= 0
     mu_p = mu / np.sqrt(2.0)
     rows[:, n_poly] = -e[2]
     const[:, n_poly] = fz_min

@@ -368,10 +368,10 @@ def _retime_on_grid(
     attempts: int,
     max_path_speed: float,
 ) -> Retiming:
-    """:func:`retime` on one TOPP-RA grid."""
-    t_start = time.perf_counter()
-    state = {"last": None, "raw_failed": None}  # the last failed check; the limit TOPP-RA's own law broke last
-    fallback: list[Retiming] = []  # the fastest TOPP-RA law that passed, should no smoothed one pass
+    """:func:`retime` on one TOPP-RA grid (its caller sets ``compute_time_s``)."""
+    last: Verification | None = None  # the last failed check
+    raw_failed: str | None = None  # the limit TOPP-RA's own law broke last
+    fallback: Retiming | None = None  # the fastest TOPP-RA law that passed, should no smoothed one pass
     pending: list[Retiming] = []  # TOPP-RA's own laws not checked yet, in attempt order
     smoothed_failures: list[tuple] = []  # (limit, where, path position) of each failed smoothed law
     margin = kin.model.limits.fri_margin if fri_margin is None else fri_margin
@@ -382,6 +382,7 @@ def _retime_on_grid(
     terms = path_terms(kin, idm, path, *path_grid(path, grid_step))  # (the model, once per grid)
 
     def check(found: Retiming) -> bool:
+        nonlocal last
         seg = found.segment
         samples = Timeline([seg], [""]).sample(rate_hz)
         ver = verify(kin, idm, samples)
@@ -392,20 +393,21 @@ def _retime_on_grid(
                    "smoothed" if found.smoothed else "TOPP-RA's", seg.duration,
                    "passed" if ver.ok else ver.violations[0])
         if not ver.ok:
-            state["last"] = ver
+            last = ver
         return ver.ok
 
     def have_fallback() -> bool:
         """Whether one of TOPP-RA's own laws passes (checked only when the answer matters: the
         smoothed law of a later attempt usually passes, and each check costs a dense check)."""
-        while not fallback and pending:
+        nonlocal fallback, raw_failed
+        while fallback is None and pending:
             found = pending.pop(0)
             if check(found):
-                fallback.append(found)
+                fallback = found
                 pending.clear()  # (the later laws are slower)
             else:
-                state["raw_failed"] = found.verification.first[0]
-        return bool(fallback)
+                raw_failed = found.verification.first[0]
+        return fallback is not None
 
     for k in range(attempts):
         if _same_failure(smoothed_failures, grid_step) and have_fallback():
@@ -425,7 +427,7 @@ def _retime_on_grid(
                 # to keep the FRI in, e.g. a turn): go back, and tighten what TOPP-RA's own law
                 # broke instead
                 margin -= FRI_MARGIN_STEP
-                if state["raw_failed"] in _ACCELERATION_LIMITS:
+                if raw_failed in _ACCELERATION_LIMITS:
                     acc_lowered += 1
                 else:
                     lowered += 1
@@ -442,14 +444,13 @@ def _retime_on_grid(
         raw = RetimedSegment(path, law)
         attempt = dict(raw=raw, toppra=par, safety=fac, acceleration_safety=fac_acc, fri_margin=margin,
                        attempts=k + 1, original_duration=path.duration, compute_time_s=0.0, verification=None)
-        if not fallback:
+        if fallback is None:
             pending.append(Retiming(segment=raw, duration=raw.duration, smoothed=False, **attempt))
         if smoothing > 0:
             # smoothed, and ramped into and out of rest (no acceleration step at the ends)
             seg = RetimedSegment(path, EndRampedLaw(smooth_profile(law.s, law.sd, smoothing)))
             smoothed = Retiming(segment=seg, duration=seg.duration, smoothed=True, **attempt)
             if check(smoothed):
-                smoothed.compute_time_s = time.perf_counter() - t_start
                 return smoothed
             limit, where, t_fail = smoothed.verification.first[:3]  # where on the path (clocks differ)
             smoothed_failures.append((limit, where, float(smoothed.segment.law(np.array([t_fail]))[0][0])))
@@ -469,9 +470,7 @@ def _retime_on_grid(
         else:
             lowered += 1
     if have_fallback():
-        fallback[0].compute_time_s = time.perf_counter() - t_start
-        return fallback[0]
-    last = state["last"]
+        return fallback
     if last is None:  # (every run found no law)
         raise RetimeFailed("TOPP-RA found no parametrization of the path within the limits",
                            limit="path", where="toppra")

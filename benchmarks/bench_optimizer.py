@@ -43,6 +43,7 @@ from planner.optimization.baselines import (  # noqa: E402
 )
 from planner.optimization.phases import Stance, phases_for  # noqa: E402
 from planner.optimization.planner import StepPlanner, nominal_stance  # noqa: E402
+from planner.optimization.search_scan import fold_line_grids, scan_settings, swing_search_settings  # noqa: E402
 from planner.optimization.transcription import OcpOptions  # noqa: E402
 
 SHIFT_TARGET = {"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}
@@ -81,6 +82,12 @@ SWING_OPTIONS = OcpOptions(knots_per_second=6.0)
 SHIFT = HipShiftSetup(amp=0.4, hip_height=1.0)
 SHIFT_PERIOD = 1.5
 SHIFT_OPTIONS = OcpOptions(objective="fri_range")
+#: the same OCPs weighted for the compared metric (the stance FRI's distance from its target;
+#: the FRI range): the optimizer's counterpart of tuning a search's settings
+SWING_FRI_OPTIONS = OcpOptions(knots_per_second=6.0, w_fri=100.0)
+SHIFT_RANGE_OPTIONS = OcpOptions(objective="fri_range", w_range=1000.0)
+#: the searches are tuned on a budget of this many optimizer plans
+BUDGET_FACTOR = 10.0
 
 
 def _row(tag: str, label: str, role: str, res, total: float, reused: bool = False) -> str:
@@ -119,89 +126,132 @@ def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES, solver:
     return rows
 
 
-def baseline_rows(model, compiled: bool) -> tuple[list[str], tuple[float, float]]:
-    """The source's searches and the OCP on the same problems: table rows, and the OCP's
-    metrics (max stance-FRI distance of the swing, FRI range of the shift) [m]."""
-    planner = StepPlanner(model, compiled=compiled)
-    kin, idm = planner.kin, planner.idm
-    rows = []
-    # 7.3.2: foot 1 swings 0.5 m along x
+def _swing_scene(kin) -> tuple[Stance, dict, SwingSetup]:
+    """7.3.2: foot 1 swings 0.5 m along x; the optimizer's request and the search's scene (the
+    forward half of Table 6.7 case 3 in the optimizer's single-support time)."""
     start = nominal_stance(kin)
     target = {"foot": 1, "pose": (start.foot1[0] + [SWING_LENGTH, 0.0, 0.0], np.zeros(3))}
-    t0 = time.perf_counter()
-    ocp = planner.plan("swing", start=start, target=target, duration=SWING_DURATION, options=SWING_OPTIONS)
-    t_ocp = time.perf_counter() - t0
-    plan = phases_for(model, "swing", start, target=target, duration=SWING_DURATION)
+    plan = phases_for(kin.model, "swing", start, target=target, duration=SWING_DURATION)
     single = sum(p.duration for p in plan.phases if p.support != "both")
-    search = hip_compensation_search(kin, idm, SwingSetup(amp=SWING_LENGTH, period=single, out_and_back=False))
-    m_ocp = plan_stance_fri_metric(kin, ocp.verification, ocp.trajectory.support)
-    rows.append(f"| 7.3.2 swing of foot 1 by 0.5 m, max stance-FRI distance from its target | "
-                f"{1e3 * search.fri_metric_uncompensated:.1f} mm (hip still) | {1e3 * search.fri_metric:.1f} mm, "
-                f"{search.wall_time_s:.2f} s ({search.evaluated} candidates) | {1e3 * m_ocp:.1f} mm, "
-                f"{t_ocp:.2f} s ({ocp.solver.iterations} it.) | 98 -> 36 mm |")
-    # 7.4.5: the double-support hip shift, FRI range
+    return start, target, SwingSetup(amp=SWING_LENGTH, period=single, out_and_back=False)
+
+
+def _shift_scene(kin) -> tuple[Stance, tuple[np.ndarray, np.ndarray]]:
+    """7.4.5: the double-support hip shift (start stance, goal hip pose)."""
     base = SHIFT.base_pose(kin)
     zero = np.zeros(3)
     start = Stance((base[0:3].copy(), zero), (base[7:10].copy(), zero), (base[14:17].copy(), zero))
-    hip = (base[0:3] + [SHIFT.amp, 0.0, 0.0], zero)
-    t0 = time.perf_counter()
-    ocp = planner.plan("shift", start=start, target={"hip": hip}, duration=SHIFT_PERIOD, options=SHIFT_OPTIONS)
-    t_ocp = time.perf_counter() - t0
-    fold = fold_line_search(kin, idm, SHIFT_PERIOD, SHIFT)
-    r_ocp = plan_fri_range(kin, ocp.verification, ocp.trajectory.support)
-    rows.append(f"| 7.4.5 hip shift 0.4 m at 1 m in 1.5 s, FRI range | - | {1e3 * fold.fri_range:.1f} mm, "
-                f"{fold.wall_time_s:.2f} s ({fold.evaluated} profiles) | {1e3 * r_ocp:.1f} mm, {t_ocp:.2f} s "
-                f"({ocp.solver.iterations} it.) | 318 mm at 1.5 s |")
-    return rows, (m_ocp, r_ocp)
+    return start, (base[0:3] + [SHIFT.amp, 0.0, 0.0], zero)
 
 
-#: finer settings of the searches: (label, keyword arguments)
-SWING_SEARCHES = [("default: dt 0.2 s, radius 0.5 mm, 3 x 8 grid", {}),
-                  ("6 x 16 grid", dict(n_rho=6, n_phi=16)),
-                  ("dt 0.1 s, radius 0.2 mm, 6 x 16 grid", dict(dt=0.1, rho_max=2e-4, n_rho=6, n_phi=16)),
-                  ("dt 0.4 s, radius 0.2 mm", dict(dt=0.4, rho_max=2e-4))]
-FOLD_GRIDS = (9, 13, 17, 25)
-
-
-def finer_search_rows(model, compiled: bool, ocp_metrics: tuple[float, float]) -> list[str]:
-    """The searches at finer settings than the source's: whether any reaches the optimizer's
-    metric, and at what cost."""
+def _ocp(model, compiled: bool, kind: str, options: OcpOptions, **request) -> tuple[float, float, object]:
+    """One cold plan (a planner without previous solutions; the NLP of the grid may be built
+    already): (plan total [s], metric [m], result)."""
     planner = StepPlanner(model, compiled=compiled)
-    kin, idm = planner.kin, planner.idm
-    start = nominal_stance(kin)
-    target = {"foot": 1, "pose": (start.foot1[0] + [SWING_LENGTH, 0.0, 0.0], np.zeros(3))}
-    plan = phases_for(model, "swing", start, target=target, duration=SWING_DURATION)
-    single = sum(p.duration for p in plan.phases if p.support != "both")
-    setup = SwingSetup(amp=SWING_LENGTH, period=single, out_and_back=False)
-    rows = []
-    for label, kw in SWING_SEARCHES:
-        r = hip_compensation_search(kin, idm, setup, **kw)
-        rows.append(f"| 7.3.2 swing | {label} | {1e3 * r.fri_metric:.1f} mm | {r.wall_time_s:.2f} s "
-                    f"({r.evaluated} candidates) | {1e3 * ocp_metrics[0]:.1f} mm |")
-    for grid in FOLD_GRIDS:
-        r = fold_line_search(kin, idm, SHIFT_PERIOD, SHIFT, grid=grid)
-        rows.append(f"| 7.4.5 hip shift | {grid} points per parameter | {1e3 * r.fri_range:.1f} mm | "
-                    f"{r.wall_time_s:.2f} s ({r.evaluated} profiles) | {1e3 * ocp_metrics[1]:.1f} mm |")
-    return rows
+    t0 = time.perf_counter()
+    res = planner.plan(kind, options=options, **request)
+    total = time.perf_counter() - t0
+    metric = (plan_stance_fri_metric if kind == "swing" else plan_fri_range)(
+        planner.kin, res.verification, res.trajectory.support)
+    return total, metric, res
+
+
+def _ocp_cell(total: float, metric: float, res) -> str:
+    return (f"{1e3 * metric:.1f} mm, {total:.2f} s ({res.solver.iterations} it., solve "
+            f"{res.solver.solve_time_s:.2f} s{'' if res.verification.ok else ', dense check FAILED'})")
+
+
+def baseline_rows(model, compiled: bool) -> tuple[list[str], list[str], list[str]]:
+    """The source's searches and the OCP on the same problems, and the searches tuned on a
+    budget of ten optimizer plans (:func:`scan_settings`): the two tables' rows and the
+    verdicts."""
+    shared = StepPlanner(model, compiled=compiled)
+    kin, idm = shared.kin, shared.idm
+    rows, scans, verdicts = [], [], []
+    # 7.3.2 swing
+    start, target, setup = _swing_scene(kin)
+    request = dict(start=start, target=target, duration=SWING_DURATION)
+    build_t0 = time.perf_counter()
+    _ocp(model, compiled, "swing", SWING_OPTIONS, **request)  # builds the grid's NLP
+    build_s = time.perf_counter() - build_t0
+    plain = _ocp(model, compiled, "swing", SWING_OPTIONS, **request)
+    weighted = _ocp(model, compiled, "swing", SWING_FRI_OPTIONS, **request)
+    search = hip_compensation_search(kin, idm, setup)
+    rows.append(f"| 7.3.2 swing of foot 1 by 0.5 m, max stance-FRI distance from its target | "
+                f"{1e3 * search.fri_metric_uncompensated:.1f} mm (hip still) | {1e3 * search.fri_metric:.1f} mm, "
+                f"{search.wall_time_s:.2f} s ({search.evaluated} candidates) | {_ocp_cell(*plain)} | "
+                f"{_ocp_cell(*weighted)} | 98 -> 36 mm |")
+
+    searched = []  # every search result, in the scan's order
+
+    def swing_run(kw):
+        searched.append(hip_compensation_search(kin, idm, setup, **kw))
+        return searched[-1].fri_metric, searched[-1].wall_time_s
+    scan = scan_settings(swing_run, swing_search_settings(setup.period), BUDGET_FACTOR * weighted[0], weighted[1])
+    best = searched[scan.best]
+    kw = scan.best_setting
+    scans.append(_scan_row("7.3.2 swing", scan, weighted,
+                           f"dt {kw['dt']:.2f} s, radius {1e3 * kw['rho_max']:.1f} mm, {kw['n_rho']} x {kw['n_phi']} grid"
+                           + ("" if best.limits_kept else f"; breaks a leg limit at t = {best.first_limit_break_s:.2f} s")))
+    verdicts.append(_verdict("7.3.2 swing", scan, weighted))
+    # 7.4.5 shift
+    start, hip = _shift_scene(kin)
+    request = dict(start=start, target={"hip": hip}, duration=SHIFT_PERIOD)
+    _ocp(model, compiled, "shift", SHIFT_OPTIONS, **request)  # builds the grid's NLP
+    plain = _ocp(model, compiled, "shift", SHIFT_OPTIONS, **request)
+    weighted = _ocp(model, compiled, "shift", SHIFT_RANGE_OPTIONS, **request)
+    fold = fold_line_search(kin, idm, SHIFT_PERIOD, SHIFT)
+    rows.append(f"| 7.4.5 hip shift 0.4 m at 1 m in 1.5 s, FRI range | - | {1e3 * fold.fri_range:.1f} mm, "
+                f"{fold.wall_time_s:.2f} s ({fold.evaluated} profiles) | {_ocp_cell(*plain)} | "
+                f"{_ocp_cell(*weighted)} | 318 mm at 1.5 s |")
+
+    def fold_run(kw):
+        r = fold_line_search(kin, idm, SHIFT_PERIOD, SHIFT, **kw)
+        return r.fri_range, r.wall_time_s
+    scan = scan_settings(fold_run, fold_line_grids(), BUDGET_FACTOR * weighted[0], weighted[1])
+    scans.append(_scan_row("7.4.5 hip shift", scan, weighted, f"{scan.best_setting['grid']} points per parameter"))
+    verdicts.append(_verdict("7.4.5 hip shift", scan, weighted))
+    return rows, scans, verdicts + [f"(the swing's NLP of {SWING_OPTIONS.knots_per_second:g} knots/s built in {build_s:.1f} s before the timed plans)"]
+
+
+def _scan_row(label: str, scan, ocp, best: str) -> str:
+    reached = "not reached" if scan.reached_s is None else f"{scan.reached_s:.2f} s"
+    return (f"| {label} | {scan.budget_s:.1f} s | {len(scan.settings)} settings, {scan.elapsed_s:.1f} s | "
+            f"{1e3 * scan.best_metric:.1f} mm after {scan.best_found_s:.2f} s ({best}) | {reached} | "
+            f"{1e3 * ocp[1]:.1f} mm in {ocp[0]:.2f} s |")
+
+
+def _verdict(label: str, scan, ocp) -> str:
+    if scan.reached_s is None:
+        return (f"- {label}: the search tuned for {scan.elapsed_s:.1f} s ({scan.elapsed_s / ocp[0]:.0f}x the optimizer's "
+                f"{ocp[0]:.2f} s) does not reach the optimizer's {1e3 * ocp[1]:.1f} mm (best {1e3 * scan.best_metric:.1f} mm): "
+                f"at an equal or better metric the optimizer is more than {scan.elapsed_s / ocp[0]:.0f}x faster, "
+                f"target 10x **{'met' if scan.elapsed_s >= 10 * ocp[0] else 'not shown'}**")
+    ratio = scan.reached_s / ocp[0]
+    return (f"- {label}: the search reaches the optimizer's {1e3 * ocp[1]:.1f} mm after {scan.reached_s:.2f} s of tuning, "
+            f"{ratio:.1f}x the optimizer's {ocp[0]:.2f} s: target 10x **{'met' if ratio >= 10 else 'not met'}**")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--write", type=Path, default=None)
     parser.add_argument("--vm", action="store_true", help="also CasADi's VM functions (slower)")
+    parser.add_argument("--baselines", action="store_true", help="only the comparison with the searches (printed)")
     args = parser.parse_args()
     model = load()
     t0 = time.perf_counter()
     StepPlanner(model, compiled=True).knots.point_functions(False)
     setup_c = time.perf_counter() - t0
+    if args.baselines:
+        print("\n".join(line for part in baseline_rows(model, True) for line in part))
+        return
     rows = step_rows(model, True)
     cold = [c for c in CASES if c[3] == "cold" and c[1] != "turn"]
     rows += step_rows(model, True, guess="default", cases=cold)
     rows += step_rows(model, True, cases=CASES[:6], solver="fatrop")
     if args.vm:
         rows += step_rows(model, False, cases=CASES[:5])
-    base, ocp_metrics = baseline_rows(model, True)
-    finer = finer_search_rows(model, True, ocp_metrics)
+    base, scans, verdicts = baseline_rows(model, True)
     compile_notes = ", ".join(f"{name} {rec['compile_s']:.0f} s ({rec['c_bytes'] / 1e6:.1f} MB of C)"
                               for name, rec in sorted(COMPILE_RECORDS.items()) if "compile_s" in rec
                               and name.startswith("centaurob_point"))
@@ -233,16 +283,25 @@ def main() -> None:
         "Targets (issue 4) for a full straight step: <= 1 s cold, <= 0.5 s changed, <= 0.15 s "
         "unchanged. Baselines on the same problems (compiled functions):",
         "",
-        "| problem | no compensation | source's search | optimizer | source |",
-        "|---|---|---|---|---|",
+        "| problem | no compensation | source's search | optimizer, default weights | optimizer, weighted for the metric | source |",
+        "|---|---|---|---|---|---|",
         *base,
         "",
-        "The searches at finer settings than the source's (does any reach the optimizer's metric, "
-        "and at what cost?):",
+        "Optimizer times are plan totals from a planner without previous solutions (guess, solve, dense check at "
+        f"200 Hz) once the grid's NLP is built; weighted for the metric: `w_fri = {SWING_FRI_OPTIONS.w_fri:g}` for the swing "
+        f"(default {SWING_OPTIONS.w_fri:g}), `w_range = {SHIFT_RANGE_OPTIONS.w_range:g}` for the shift (default "
+        f"{SHIFT_OPTIONS.w_range:g}).",
         "",
-        "| problem | search setting | its metric | its wall time | optimizer's metric |",
-        "|---|---|---|---|---|",
-        *finer,
+        f"The searches tuned on a budget of {BUDGET_FACTOR:g} weighted optimizer plans "
+        "(`planner.optimization.search_scan`: settings tried cheapest first until the budget is spent or one "
+        "reaches the optimizer's metric; the swing search over time steps of 2-30 intervals, 14 radii from 0.5 to "
+        "200 mm and two polar grids, the fold-line grid from 9 to 41 points per parameter):",
+        "",
+        "| problem | budget | tried | best metric, when found (setting) | time to the optimizer's metric | optimizer |",
+        "|---|---|---|---|---|---|",
+        *scans,
+        "",
+        *verdicts,
         "",
     ])
     print(text)

@@ -25,6 +25,7 @@ from planner.optimization.baselines import (
     table_6_7_case3,
 )
 from planner.optimization.minimum_time import rest_to_rest_time
+from planner.optimization.search_scan import fold_line_grids, scan_settings, swing_search_settings
 
 
 @pytest.fixture(scope="module")
@@ -150,3 +151,56 @@ def test_rest_to_rest_time():
     assert rest_to_rest_time(0.25, 0.5, 1.0) == pytest.approx(1.0)
     assert rest_to_rest_time(1.0, 0.5, 1.0) == pytest.approx(2.5)
     assert rest_to_rest_time(0.25 + 1e-9, 0.5, 1.0) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_hip_search_reports_whether_its_motion_keeps_the_leg_limits(model_fns):
+    """The search checks no limit (as in the source); its result says whether the dense
+    motion keeps them: a short swing does, the 0.5 m one reaches beyond leg 1's longest
+    actuator before touch-down (the hip stays at its height and barely moves)."""
+    kin, idm = model_fns
+    short = hip_compensation_search(kin, idm, SwingSetup(amp=0.1, period=3.0, out_and_back=False))
+    assert short.limits_kept and short.first_limit_break_s is None
+    long = hip_compensation_search(kin, idm, SwingSetup(amp=0.5, period=3.0, out_and_back=False))
+    assert not long.limits_kept
+    assert 1.5 < long.first_limit_break_s <= 3.0
+
+
+def _fake_search(table: dict[int, tuple[float, float]]):
+    """A search whose metric and wall time per setting ``k`` come from ``table``; records
+    the settings it ran."""
+    ran = []
+
+    def run(setting):
+        ran.append(setting["k"])
+        return table[setting["k"]]
+    return run, ran
+
+
+def test_scan_settings_spends_its_budget_and_keeps_the_best():
+    run, ran = _fake_search({0: (0.05, 0.4), 1: (0.02, 0.4), 2: (0.03, 0.4), 3: (0.001, 0.4)})
+    scan = scan_settings(run, [dict(k=k) for k in range(4)], budget_s=1.0)
+    assert ran == [0, 1, 2]  # the third crosses the budget, and still counts
+    assert scan.best == 1 and scan.best_metric == 0.02 and scan.best_setting == dict(k=1)
+    assert scan.best_found_s == pytest.approx(0.8)
+    assert scan.elapsed_s == pytest.approx(1.2)
+    assert scan.reached_s is None
+
+
+def test_scan_settings_stops_at_the_target_and_records_when():
+    run, ran = _fake_search({0: (0.05, 0.1), 1: (float("nan"), 0.2), 2: (0.01, 0.3), 3: (0.001, 0.1)})
+    scan = scan_settings(run, [dict(k=k) for k in range(4)], budget_s=10.0, target=0.02)
+    assert ran == [0, 1, 2]
+    assert scan.reached_s == pytest.approx(0.6)
+    assert scan.best == 2  # a NaN metric (a diverged search) never wins
+    with pytest.raises(ValueError, match="budget_s"):
+        scan_settings(run, [], budget_s=0.0)
+    with pytest.raises(ValueError, match="no setting"):
+        _ = scan_settings(run, [], budget_s=1.0).best
+
+
+def test_search_settings_run_cheapest_first():
+    swing = swing_search_settings(3.0, intervals=(2, 5), radii_m=(1e-3, 1e-2), grids=((3, 8),))
+    assert [round(s["dt"], 6) for s in swing] == [1.5, 1.5, 0.6, 0.6]
+    assert {s["rho_max"] for s in swing} == {1e-3, 1e-2}
+    grids = [s["grid"] for s in fold_line_grids()]
+    assert grids == sorted(grids) and grids[0] == 9

@@ -47,6 +47,11 @@ SWING_LENGTH = 0.5
 #: (the optimizer's separating plane between the legs is off by default: the dense check
 #: measures the real distance between the legs' limbs)
 SWING_OPTIONS = OcpOptions(knots_per_second=SWING_KNOTS_PER_SECOND)
+#: the same OCP weighted for the compared metric (the stance FRI's distance from its target)
+SWING_FRI_OPTIONS = OcpOptions(knots_per_second=SWING_KNOTS_PER_SECOND, w_fri=100.0)
+#: search settings around the best a budgeted scan finds (benchmarks/bench_optimizer.py):
+#: three to four time steps of the 3 s swing, radii of 20-100 mm
+TUNED_SEARCHES = [dict(dt=dt, rho_max=rho) for dt in (0.75, 1.0) for rho in (0.02, 0.05, 0.1)]
 #: 7.4.5 hip shift (see the module docstring for 0.4 m)
 SHIFT = HipShiftSetup(amp=0.4, hip_height=1.0)
 SHIFT_PERIOD = 1.5
@@ -81,6 +86,19 @@ def swing_ocp(planner):
     """Foot 1 by 0.5 m along x from the nominal stance (the optimizer shifts the weight onto
     foot 2 itself; the metric is taken in single support only)."""
     return planner.plan("swing", options=SWING_OPTIONS, **_swing_request(planner))
+
+
+@pytest.fixture(scope="module")
+def swing_fri_ocp(planner):
+    """The swing with the FRI's distance from its target weighted 10x the default."""
+    return planner.plan("swing", options=SWING_FRI_OPTIONS, **_swing_request(planner))
+
+
+def _swing_setup(planner: StepPlanner) -> SwingSetup:
+    req = _swing_request(planner)
+    plan = phases_for(planner.model, "swing", req["start"], target=req["target"], duration=req["duration"])
+    single = sum(p.duration for p in plan.phases if p.support != "both")
+    return SwingSetup(amp=SWING_LENGTH, period=single, out_and_back=False)
 
 
 @pytest.fixture(scope="module")
@@ -121,6 +139,25 @@ def test_swing_ocp_keeps_the_fri_nearer_its_target_than_the_hip_search(planner, 
     assert np.all(ver.margin[single] >= 0.0)
     # the searched hip actually compensates at first (it tracks the target), then fails
     assert np.abs(base.hip - base.hip[0]).max() > 1e-3
+
+
+def test_swing_ocp_weighted_for_the_fri_beats_the_tuned_search(planner, swing_ocp, swing_fri_ocp):
+    """Tuned, the search does far better than at the source-like setting (a few coarse time
+    steps with large radii: 6-7 mm against 64 mm) and better than the optimizer at its default
+    weights; the optimizer weighted for the same metric does better still, with every limit
+    held, while the tuned searches' motions break a leg limit (the search checks none)."""
+    ver = swing_fri_ocp.verification
+    assert ver.ok, ver.violations[:3]
+    ocp = plan_stance_fri_metric(planner.kin, ver, swing_fri_ocp.trajectory.support)
+    default = plan_stance_fri_metric(planner.kin, swing_ocp.verification, swing_ocp.trajectory.support)
+    setup = _swing_setup(planner)
+    tuned = [hip_compensation_search(planner.kin, planner.idm, setup, **kw) for kw in TUNED_SEARCHES]
+    best = min(tuned, key=lambda r: r.fri_metric)
+    print(f"\n7.3.2 swing: tuned search {1e3 * best.fri_metric:.1f} mm (dt {best.t[1]:.2f} s), optimizer "
+          f"{1e3 * ocp:.1f} mm weighted for the FRI, {1e3 * default:.1f} mm at the default weights")
+    assert best.fri_metric < default  # the weights matter, as the search's settings do
+    assert ocp < best.fri_metric
+    assert not any(r.limits_kept for r in tuned)
 
 
 def test_shift_ocp_fri_range_is_at_most_the_fold_line_search(planner, shift_ocp):

@@ -462,6 +462,10 @@ class SwingBaselineResult:
         Candidate states evaluated.
     start_pose
         (21,) the balanced start state.
+    limits_kept, first_limit_break_s
+        Whether every dense sample keeps the actuator and joint limits
+        (:func:`kinematic_limits_ok`; the search itself checks none, as in the source), and the
+        first time one breaks [s] (None when all hold).
     """
 
     fri_metric: float
@@ -477,6 +481,8 @@ class SwingBaselineResult:
     wall_time_s: float
     evaluated: int
     start_pose: np.ndarray
+    limits_kept: bool = True
+    first_limit_break_s: float | None = None
 
 
 def polar_grid(n_rho: int, n_phi: int) -> np.ndarray:
@@ -546,19 +552,18 @@ def _search_step(idm: InverseDynamics, foot: _StanceFoot, base: np.ndarray, setu
     return best[0], best[1], best[2], best[3], count
 
 
-def _dense_fri(idm: InverseDynamics, foot: _StanceFoot, base: np.ndarray, setup: SwingSetup,
-               t: np.ndarray, hip: np.ndarray, vel: np.ndarray, acc: np.ndarray,
-               per_interval: int) -> tuple[np.ndarray, np.ndarray]:
-    """Stance FRI along the piecewise-constant-acceleration hip motion of Table 7.1, sampled
-    ``per_interval + 1`` times in every interval (both ends, so both sides of each switch)."""
+def _dense_states(base: np.ndarray, setup: SwingSetup, t: np.ndarray, hip: np.ndarray, vel: np.ndarray,
+                  acc: np.ndarray, per_interval: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Times (M,) and states (:func:`_swing_states`) of the piecewise-constant-acceleration hip
+    motion of Table 7.1, sampled ``per_interval + 1`` times in every interval (both ends, so
+    both sides of each switch)."""
     tau = np.linspace(0.0, 1.0, per_interval + 1)[None, :] * np.diff(t)[:, None]  # (n, m)
     a = acc[1:, None, :]
     x = hip[:-1, None, :] + vel[:-1, None, :] * tau[..., None] + 0.5 * a * tau[..., None] ** 2
     v = vel[:-1, None, :] + a * tau[..., None]
     tt = (t[:-1, None] + tau).ravel()
-    fri = _stance_fri(idm, foot, *_swing_states(base, setup, tt, x.reshape(-1, 2), v.reshape(-1, 2),
-                                                np.broadcast_to(a, x.shape).reshape(-1, 2)))
-    return tt, fri
+    return tt, _swing_states(base, setup, tt, x.reshape(-1, 2), v.reshape(-1, 2),
+                             np.broadcast_to(a, x.shape).reshape(-1, 2))
 
 
 def hip_compensation_search(
@@ -646,7 +651,9 @@ def hip_compensation_search(
         evaluated += c
     wall = time.perf_counter() - wall
     fri_knots = _stance_fri(idm, foot, *_swing_states(base, setup, t, hip, vel, acc))
-    dense_t, dense_fri = _dense_fri(idm, foot, base, setup, t, hip, vel, acc, per_interval)
+    dense_t, dense_states = _dense_states(base, setup, t, hip, vel, acc, per_interval)
+    dense_fri = _stance_fri(idm, foot, *dense_states)
+    kept = kinematic_limits_ok(kin, *dense_states)
     still = np.repeat(hip[:1], len(dense_t), 0)
     zero = np.zeros_like(still)
     fri_still = _stance_fri(idm, foot, *_swing_states(base, setup, dense_t, still, zero, zero))
@@ -655,6 +662,7 @@ def hip_compensation_search(
         fri_metric_uncompensated=float(np.nanmax(np.linalg.norm(fri_still - foot.target, axis=1))),
         t=t, hip=hip, hip_velocity=vel, hip_acceleration=acc, fri=fri_knots, target=foot.target,
         dense_t=dense_t, dense_fri=dense_fri, wall_time_s=wall, evaluated=evaluated, start_pose=base,
+        limits_kept=bool(kept.all()), first_limit_break_s=float(dense_t[~kept][0]) if not kept.all() else None,
     )
 
 

@@ -279,6 +279,25 @@ def test_a_far_step_of_the_same_grid_starts_from_the_guess(planner):
     assert near.solver.stats["start"] == "previous with multipliers" and near.verification.ok
 
 
+def test_the_previous_multipliers_come_along_only_for_a_near_timing(planner):
+    """A shift of the same grid 20 ms shorter starts from the previous solution with its
+    multipliers (within MULTIPLIER_TIME_TOLERANCE) and needs few iterations; then one 80 ms
+    shorter still starts from the solution alone."""
+    from planner.optimization.planner import MULTIPLIER_TIME_TOLERANCE
+
+    assert 0.04 < MULTIPLIER_TIME_TOLERANCE < 0.1
+    walker = StepPlanner(planner.model)
+    target = {"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}
+    first = walker.plan("shift", target=target, duration=1.5)
+    near = walker.plan("shift", target=target, duration=1.48)
+    assert len(near.problem.x0) == len(first.problem.x0)  # the same grid
+    assert near.solver.stats["start"] == "previous with multipliers" and near.verification.ok
+    assert near.solver.iterations <= 6 < first.solver.iterations
+    far = walker.plan("shift", target=target, duration=1.40)
+    assert len(far.problem.x0) == len(first.problem.x0)
+    assert far.solver.stats["starts"][0][0] == "previous" and far.verification.ok
+
+
 def test_retimed_solution_keeps_the_motion_and_its_rates(shift):
     """A solution mapped onto a grid of other durations: at the phase boundaries the poses
     are the same, rates scale with the ratio of the durations, and the same grid gives the

@@ -104,6 +104,13 @@ RETIME_POSE_TOLERANCE = 0.05
 #: 116 against 34; side 0.3 -> -0.3 m 35 against 26; straight 0.5 -> -0.5 m 60 against 44;
 #: closer steps gain: turn 10 -> -10 deg 8 against 30, straight 0.3 -> 0.5 m 18 against 28)
 PREVIOUS_POSE_TOLERANCE = (0.25, 0.4)
+#: the previous solution's multipliers go with it when no knot or midpoint time of the two
+#: steps differs by more than this [s] (else the solution alone): at the default timing a
+#: straight step's duration grows by 8.8 ms per mm of length, and 0.3 -> 0.301 -> 0.303 ->
+#: 0.308 m took 7, 11, 8 iterations from the solution alone and 3, 4, 4 with its multipliers
+#: (plan 0.91-1.07 -> 0.65-0.80 s, 2026-12-18); a 1.5 s shift of 0.1 m shortened to 1.49,
+#: 1.48, 1.46, 1.44 s and a 3.5 s straight step to 3.48-3.44 s took 2-3 iterations with them
+MULTIPLIER_TIME_TOLERANCE = 0.05
 
 #: re-solves with tightened margins when the dense check fails between knots
 _REFINEMENTS = 3
@@ -301,11 +308,12 @@ class StepPlanner:
         solve fails (not converged, or stopped outside a constraint), within ``time_limit_s``:
 
         1. the previous solution of this kind and size, moved to where this step starts (the
-           next step of a walk), with its multipliers, when the two steps have the same timing
-           (a 5 cm longer straight step 16 -> 10 iterations, 5 cm shorter 13 -> 9, 10 cm longer
-           18 -> 15 than from the solution alone; with another timing they can be far off: a
-           1.5 s shift shortened to 1.46 s reached its iteration cap from them); Ipopt only
-           (fatrop takes no multipliers);
+           next step of a walk), with its multipliers, when the two steps' knot times differ by
+           at most :data:`MULTIPLIER_TIME_TOLERANCE` (a 5 cm longer straight step 16 -> 10
+           iterations, 5 cm shorter 13 -> 9, 10 cm longer 18 -> 15 than from the solution
+           alone; with a timing further off they can mislead: in an earlier version a 1.5 s
+           shift shortened to 1.46 s reached its iteration cap from them, now it takes 3
+           iterations); Ipopt only (fatrop takes no multipliers);
         2. the same without multipliers;
         3. without a solution of this size: ``retimed``, the last solution of this kind on
            another grid when the steps differ in their durations and by at most
@@ -327,7 +335,8 @@ class StepPlanner:
             before = self._warm_problem.get(key)
             starts = [("previous", moved, None), ("guess", None, None)]
             if (solver == "ipopt" and before is not None and len(warm.lam_g) == len(problem.lbg)
-                    and np.array_equal(before.point_times, problem.point_times)):
+                    and len(before.point_times) == len(problem.point_times)
+                    and np.abs(before.point_times - problem.point_times).max() <= MULTIPLIER_TIME_TOLERANCE):
                 starts.insert(0, ("previous with multipliers", moved, replace(warm, w=moved)))
         elif retimed is not None:
             starts.insert(0, ("retimed", retimed, None))

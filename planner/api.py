@@ -214,6 +214,9 @@ class Planner:
             except PlannerError as exc:
                 exc.details.setdefault("step", i)
                 raise
+            except Exception as exc:  # a bug: say where in the gait it struck
+                exc.add_note(f"in step {i} of the gait")
+                raise
             for seg in segments:
                 timeline.append(seg, prefix=f"step{i + 1}." if len(steps) > 1 else "")
             if timeline.segments:

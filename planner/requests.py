@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import math
+import unicodedata
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -57,6 +58,10 @@ MAX_PAYLOAD_BYTES = 1 << 20
 MAX_ABS_LENGTH = 5.0  # m
 MAX_ABS_ANGLE = 4.0 * math.pi  # rad
 MAX_DURATION = 120.0  # s
+#: shortest step or phase duration accepted [s]: far below any feasible step (a 0.1 m hip
+#: shift needs about 0.9 s), and above the durations whose knot intervals overflow the
+#: optimizer's scaled rates (from about 1e-12 s its solver stops on invalid numbers)
+MIN_DURATION = 1e-3  # s
 MAX_ABS_POSITION = 1000.0  # m, any pose coordinate
 MAX_ABS_TWIST = 10.0  # m/s, rad/s
 MAX_TIME_LIMIT = 3600.0  # s
@@ -110,13 +115,39 @@ class InvalidRequest(PlannerError):
 # payload
 
 
+class _Duplicated(dict):
+    """A JSON object with a key given twice (``duplicate``; the last value kept), marked while
+    parsing so that the key's whole path can be named afterwards."""
+
+    duplicate: str = ""
+
+
 def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in pairs:
         if key in out:
-            raise InvalidRequest(_key_name(key), "appears twice in the same object")
+            marked = _Duplicated(pairs)
+            marked.duplicate = key
+            return marked
         out[key] = value
     return out
+
+
+def _duplicate_path(value: Any, path: str = "") -> str | None:
+    """Field path of the first key given twice in a parsed payload (document order), or None."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            found = _duplicate_path(item, f"{path}.{_key_name(key)}" if path else _key_name(key))
+            if found is not None:
+                return found
+        if isinstance(value, _Duplicated):
+            return f"{path}.{_key_name(value.duplicate)}" if path else _key_name(value.duplicate)
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            found = _duplicate_path(item, f"{path}[{i}]")
+            if found is not None:
+                return found
+    return None
 
 
 def parse_payload(payload: Mapping[str, Any] | str | bytes | bytearray | memoryview) -> dict[str, Any]:
@@ -157,6 +188,14 @@ def parse_payload(payload: Mapping[str, Any] | str | bytes | bytearray | memoryv
                              line=exc.lineno, column=exc.colno) from None
     except RecursionError:
         raise InvalidRequest("payload", "nested too deeply") from None
+    except ValueError as exc:  # e.g. an integer literal beyond Python's 4300 digits
+        raise InvalidRequest("payload", f"not accepted as JSON: {str(exc).split(':')[0]}") from None
+    try:
+        duplicate = _duplicate_path(obj)
+    except RecursionError:
+        raise InvalidRequest("payload", "nested too deeply") from None
+    if duplicate is not None:
+        raise InvalidRequest(duplicate, "appears twice in the same object")
     if not isinstance(obj, dict):
         raise InvalidRequest("payload", f"expected a JSON object, got {_json_type(obj)}")
     return obj
@@ -218,8 +257,9 @@ def _string(value: Any, field: str, max_len: int) -> str:
         raise InvalidRequest(field, f"expected a string, got {_json_type(value)}")
     if len(value) > max_len:
         raise InvalidRequest(field, f"longer than {max_len} characters")
-    if any(ord(c) < 32 or 0xD800 <= ord(c) <= 0xDFFF for c in value):
-        raise InvalidRequest(field, "contains control characters or lone surrogates")
+    # control characters (C0, DEL, C1), lone surrogates, line and paragraph separators
+    if any(unicodedata.category(c) in ("Cc", "Cs", "Zl", "Zp") for c in value):
+        raise InvalidRequest(field, "contains control characters, line separators or lone surrogates")
     return value
 
 
@@ -409,7 +449,7 @@ def _target(kind: str, value: Any, field: str, model: RobotModel) -> dict[str, A
         item: dict[str, Any] = {
             "name": _string(ph.get("name", f"phase{n}"), f"{name}.name", 64),
             "support": _choice(ph["support"], f"{name}.support", _SUPPORTS),
-            "duration": _number(ph["duration"], f"{name}.duration", 0.0, MAX_DURATION, lo_open=True, unit="s"),
+            "duration": _number(ph["duration"], f"{name}.duration", MIN_DURATION, MAX_DURATION, unit="s"),
             "fri_target": _choice(ph.get("fri_target", "centre"), f"{name}.fri_target", _FRI_TARGETS),
         }
         if ph.get("foot_pose") is not None:
@@ -464,7 +504,7 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
         out["target"] = _target(kind, given["target"], f("target"), model)
     if "duration" in allowed:
         d = given.get("duration")
-        out["duration"] = None if d is None else _number(d, f("duration"), 0.0, MAX_DURATION, lo_open=True, unit="s")
+        out["duration"] = None if d is None else _number(d, f("duration"), MIN_DURATION, MAX_DURATION, unit="s")
 
     if "start" in given:
         if not start_allowed:

@@ -186,7 +186,22 @@ class PlannerService:
                     self._handle(name, query)
             except Exception as exc:  # never let one query stop the receiver
                 self.log.event("error", where=f"receive-{name}", error=f"{type(exc).__name__}: {exc}")
-                self._reply_error(query, "internal", f"service error: {type(exc).__name__}: {exc}", None)
+                self._answer_failure(name, query, exc)
+
+    def _answer_failure(self, name: str, query: Any, exc: Exception) -> None:
+        """Answer a query whose handling raised: ``internal``, counted and logged as any other
+        answer (a bare error reply should that fail too)."""
+        message = f"service error: {type(exc).__name__}: {exc}"
+        if name != "health":
+            try:
+                raw = query.payload.to_bytes() if query.payload is not None else b""
+                rid, kind = _id_and_kind(raw)
+                outcome = Outcome(False, code="internal", message=message, details={"exception": type(exc).__name__})
+                self._finish(query, rid, kind if name == "step" else "gait", time.monotonic(), None, outcome)
+                return
+            except Exception:
+                pass
+        self._reply_error(query, "internal", message, None)
 
     def _handle(self, op: str, query: Any) -> None:
         arrived = time.monotonic()

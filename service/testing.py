@@ -7,6 +7,8 @@ except:
 - ``side``: sleeps ``duration`` seconds first (provokes ``busy`` and ``timeout``);
 - ``straight`` with ``|length| >= 3``: raises an infeasible :class:`planner.errors.PlannerError`
   naming the limit ``length``;
+- ``stand`` with ``options.time_limit_s``: raises a ``timeout`` PlannerError (the request's own
+  time limit ran out; such an answer must not be cached);
 - ``turn``: raises ``ZeroDivisionError`` (not a PlannerError: the reply is ``internal``);
 - ``swing``: the process exits at once (a crashed worker: ``internal``, then replaced);
 - ``stop`` with ``duration``: returns a plan of ``duration`` seconds at ``rate_hz`` (a big
@@ -35,11 +37,15 @@ from typing import Any
 from planner.errors import PlannerError
 from planner.model import RobotModel
 
-__all__ = ["FakePlanner", "FakeInfeasible", "EchoPlanner", "CompilingPlanner", "ServiceProcess", "free_port", "send_all"]
+__all__ = ["FakePlanner", "FakeInfeasible", "FakeTimeLimit", "EchoPlanner", "CompilingPlanner", "ServiceProcess", "free_port", "send_all"]
 
 
 class FakeInfeasible(PlannerError):
     code = "infeasible"
+
+
+class FakeTimeLimit(PlannerError):
+    code = "timeout"
 
 
 class FakePlanner:
@@ -75,6 +81,9 @@ class FakePlanner:
             time.sleep(float(request.get("duration") or 0.0))
         elif kind == "straight" and abs(request["length"]) >= 3.0:
             raise FakeInfeasible("step out of reach: actuator length limit", limit="length", limb="1A", time=1.0)
+        elif kind == "stand" and (request.get("options") or {}).get("time_limit_s") is not None:
+            limit = request["options"]["time_limit_s"]
+            raise FakeTimeLimit(f"no plan within the time limit of {limit:g} s", time_limit_s=limit, limit="length")
         elif kind == "turn":
             return {"bad": 1 / 0}
         elif kind == "swing":

@@ -144,8 +144,10 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
         except Exception as exc:
             tb = traceback.extract_tb(exc.__traceback__)
             where = f"{tb[-1].filename}:{tb[-1].lineno}" if tb else ""
-            reply = (seq, "error", "internal", f"{type(exc).__name__}: {exc}",
-                     {"exception": type(exc).__name__, "where": where}, time.perf_counter() - t)
+            notes = [str(n) for n in getattr(exc, "__notes__", [])]  # e.g. the gait's step
+            details = {"exception": type(exc).__name__, "where": where, **({"notes": notes} if notes else {})}
+            reply = (seq, "error", "internal", "; ".join([f"{type(exc).__name__}: {exc}", *notes]),
+                     details, time.perf_counter() - t)
         try:
             conn.send(reply)
         except (BrokenPipeError, OSError):
@@ -169,6 +171,8 @@ class _Slot:
         self.info: dict[str, Any] = {}
         self.job: Job | None = None
         self.seq = 0
+        #: the worker was killed (time limit, crash): start another after the answer
+        self.respawn_due = False
         self.thread = threading.Thread(target=self._run, name=f"planner-runner-{index}", daemon=True)
 
     # ---- process life
@@ -214,11 +218,18 @@ class _Slot:
             self.conn.close()
 
     def _replace(self, reason: str) -> None:
+        """Kill the worker process; its successor is started once the job's answer is out
+        (:meth:`_respawn`: a start-up takes seconds, the client should not wait for it)."""
         pid = self.proc.pid if self.proc is not None else None
         self._kill()
         self.pool.log.event("worker", worker=self.index, pid=pid, state="replaced", reason=reason)
         self.pool.replaced += 1
-        if not self.pool.stopping:
+        self.respawn_due = True
+
+    def _respawn(self) -> None:
+        """Start the successor of a replaced worker (not while the pool stops)."""
+        if self.respawn_due and not self.pool.stopping:
+            self.respawn_due = False
             self._spawn()
             self._await_ready()
 
@@ -249,6 +260,7 @@ class _Slot:
                 outcome = Outcome(False, code="internal", message=f"service error: {type(exc).__name__}: {exc}")
             self.job = None
             self.pool._finished(job, outcome)
+            self._respawn()
             if self.pool.stopping and not self.ready:
                 return
 

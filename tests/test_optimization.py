@@ -528,8 +528,8 @@ def test_a_shift_too_short_names_the_limit_that_holds_it_off(planner):
 
 def test_a_re_solve_after_a_failed_dense_check_gets_a_share_of_the_first_solves_time(planner, monkeypatch):
     """When the dense check fails, the re-solves with tighter margins run under a wall-time
-    limit of REFINE_TIME (twice the first solve, at least 10 s; the request's limit if
-    smaller), so that a step at the edge of the workspace is answered in bounded time."""
+    limit of REFINE_TIME (twice the first solve, at least 10 s; what is left of the request's
+    limit if smaller), so that a step at the edge of the workspace is answered in bounded time."""
     from dataclasses import replace as dc_replace
 
     import planner.optimization.planner as step_planner
@@ -559,4 +559,39 @@ def test_a_re_solve_after_a_failed_dense_check_gets_a_share_of_the_first_solves_
     limits.clear()
     calls.clear()
     walker.plan("shift", target={"hip": (np.array([0.09, 0.0, 1.05]), np.zeros(3))}, duration=1.5, time_limit_s=4.0)
-    assert limits == [4.0, 4.0]  # the request's limit is the smaller
+    # the request's limit is the smaller, and it covers both solves: the re-solve gets what is left
+    assert limits[0] == 4.0 and 0.0 < limits[1] < 4.0
+
+
+def test_a_guess_ruckig_cannot_make_falls_back_to_the_default(planner):
+    """A swing target 100 m away: Ruckig finds no motion within the coordinate limits; the
+    planner starts from the default guess instead of failing (the solver then judges it)."""
+    from ruckig import RuckigError
+
+    from planner.optimization.ruckig_guess import ruckig_initial_guess
+    from planner.optimization.transcription import build, initial_guess
+
+    model = planner.model
+    start = nominal_stance(planner.kin)
+    target = {"foot": 1, "pose": (start.foot1[0] + [100.0, 0.0, 0.0], np.zeros(3))}
+    plan = phases_for(model, "swing", start, target=target)
+    opt = OcpOptions()
+    problem = build(model, planner.knots, plan, opt, planner.structures)
+    default = initial_guess(model, problem)
+    with pytest.raises(RuckigError):
+        ruckig_initial_guess(model, planner.kin, problem, default=default)
+    assert np.array_equal(planner._initial_guess(problem, opt), default)
+
+
+def test_running_out_of_the_requests_time_limit_is_a_timeout_not_infeasible(planner):
+    """A 0.3 m straight step is feasible (tests above); cut off after 50 ms the solver has no
+    plan yet: the error says so (code ``timeout``, the limit given), not that the step is
+    infeasible."""
+    from planner.optimization.planner import TimeLimitReached
+
+    with pytest.raises(TimeLimitReached) as err:
+        StepPlanner(planner.model).plan("straight", length=0.3, duration=3.5, time_limit_s=0.05)
+    assert err.value.code == "timeout"
+    assert err.value.details["time_limit_s"] == 0.05
+    assert err.value.details["solver_status"] == "Maximum_WallTime_Exceeded"
+    assert "limit" in err.value.details

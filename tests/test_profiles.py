@@ -223,3 +223,23 @@ def test_a_retimed_step_skips_the_optimizers_check_and_a_kept_timing_gets_it(pla
     assert checks == [False, True]  # no retiming: the optimizer's timing, checked
     assert plan["status"] == "ok" and plan["checks"]["ok"]
     assert plan["t"][-1] == pytest.approx(sum(p.duration for p in checked.plan.phases), abs=1e-9)
+
+
+def test_a_bug_in_a_gaits_step_says_which_step(planned, monkeypatch):
+    """An exception that is not a PlannerError (a bug) is not caught, but it carries the
+    gait's step in a note (the service's ``internal`` reply shows it)."""
+    planner = planned[0]
+    calls = []
+
+    def second_step_fails(req, state, rate_hz):
+        calls.append(req["kind"])
+        if len(calls) == 2:
+            raise ZeroDivisionError("a bug")
+        return real(req, state, rate_hz)
+
+    real = planner._step_segments
+    monkeypatch.setattr(planner, "_step_segments", second_step_fails)
+    gait = {"steps": [{"kind": "stop"}, {"kind": "stop"}]}
+    with pytest.raises(ZeroDivisionError) as err:
+        planner.gait_timeline(gait)
+    assert err.value.__notes__ == ["in step 1 of the gait"]

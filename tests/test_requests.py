@@ -102,6 +102,8 @@ def test_hip_height_defaults_and_range(model):
         ({"kind": "turn", "angle": 13.0}, "angle"),
         ({"kind": "straight", "length": 0.5, "duration": -1.0}, "duration"),
         ({"kind": "straight", "length": 0.5, "duration": 0}, "duration"),
+        ({"kind": "straight", "length": 0.5, "duration": 1e-300}, "duration"),
+        ({"kind": "custom", "target": {"phases": [{"support": "both", "duration": 1e-4}]}}, "target.phases[0].duration"),
         ({"kind": "straight", "length": 0.5, "rate_hz": 0.5}, "rate_hz"),
         ({"kind": "straight", "length": 0.5, "rate_hz": 2001}, "rate_hz"),
         ({"kind": "straight", "length": 0.5, "lead_foot": 3}, "lead_foot"),
@@ -111,6 +113,13 @@ def test_hip_height_defaults_and_range(model):
         ({"kind": "straight", "length": 0.5, "options": {"retime": 1}}, "options.retime"),
         ({"kind": "straight", "length": 0.5, "options": {"time_limit_s": -2}}, "options.time_limit_s"),
         ({"kind": "straight", "length": 0.5, "options": {"speed": 2}}, "options.speed"),
+        ({"kind": "straight", "length": 0.5, "id": "a\x7fb"}, "id"),
+        ({"kind": "straight", "length": 0.5, "id": "a\u2028b"}, "id"),
+        ({"kind": "straight", "length": 0.5, "id": "a\x85b"}, "id"),
+        # (JSON text: a key given twice names its whole path; a literal Python cannot read)
+        ('{"kind": "straight", "length": 0.3, "options": {"solver": "ipopt", "solver": "fatrop"}}', "options.solver"),
+        ('{"kind": "straight", "kind": "side", "length": 0.3}', "kind"),
+        ('{"kind": "straight", "length": ' + "1" * 5000 + "}", "payload"),
         ({"kind": "stop", "start": {"hip": POSE, "foot1": POSE}}, "start.foot2"),
         ({"kind": "stop", "start": {"hip": {"p": [0, 0, 1.07], "q": [0, 0, 0, 0]}, "foot1": POSE, "foot2": POSE}},
          "start.hip.q"),
@@ -208,3 +217,15 @@ def test_arbitrary_payloads_are_accepted_or_name_a_field(model, payload):
         normalize_step(payload, model)
     except InvalidRequest as exc:
         assert isinstance(exc.details["field"], str) and exc.details["field"]
+
+
+def test_a_key_given_twice_in_a_gait_names_its_step(model):
+    text = '{"steps": [{"kind": "straight", "length": 0.3}, {"kind": "straight", "length": 0.3, "id": "a", "id": "b"}]}'
+    with pytest.raises(InvalidRequest) as err:
+        normalize_gait(text, model)
+    assert err.value.details["field"] == "steps[1].id"
+
+
+def test_printable_ids_are_kept(model):
+    for rid in ("step-ü-7", "é", "🦿 walk"):
+        assert normalize_step({"kind": "straight", "length": 0.3, "id": rid}, model)["id"] == rid

@@ -77,12 +77,24 @@ def test_errors_are_answered_and_the_service_keeps_serving(fake, client):
     t0 = time.monotonic()
     err = expect_error(lambda: client.step({"kind": "side", "length": 0.1, "duration": 30, "id": "slow"}, timeout=20),
                        "timeout")
-    assert TIME_LIMIT <= time.monotonic() - t0 < TIME_LIMIT + 3
+    assert TIME_LIMIT <= time.monotonic() - t0 < TIME_LIMIT + 1.5  # (the successor starts after the answer)
     assert err.details["time_limit_s"] == TIME_LIMIT
     assert client.step({"kind": "straight", "length": 0.25, "id": "after"}, timeout=10)["id"] == "after"
     health = client.health()
     assert health["workers"]["replaced"] >= replaced + 2 and health["status"] == "ok"
     assert health["errors"] >= 4
+
+
+def test_a_request_that_ran_out_of_its_own_time_limit_is_not_cached(fake, client):
+    """``timeout`` depends on the machine, not only on the request: asked again, the same
+    request is planned again (the worker answers, not the cache)."""
+    hip = {"p": [0.0, 0.0, 1.05], "q": [0, 0, 0, 1]}
+    request = {"kind": "stand", "target": {"hip": hip}, "options": {"time_limit_s": 0.5}}
+    for rid in ("tl1", "tl2"):
+        err = expect_error(lambda: client.step({**request, "id": rid}, timeout=10), "timeout")
+        assert err.id == rid and err.details["time_limit_s"] == 0.5
+    answers = [line for line in fake.log_lines() if line["event"] == "request" and line.get("id") in ("tl1", "tl2")]
+    assert [(a["status"], a["cached"]) for a in answers] == [("timeout", False), ("timeout", False)]
 
 
 def test_overload_gets_busy_at_once_and_memory_stays_bounded(fake, client):

@@ -18,6 +18,7 @@ import time
 from dataclasses import astuple, dataclass, replace
 
 import numpy as np
+from ruckig import RuckigError
 
 from planner.dynamics import InverseDynamics
 from planner.errors import PlannerError
@@ -39,13 +40,21 @@ from planner.optimization.transcription import (
 )
 from planner.optimization.verify import DenseTrajectory, Verification, sample, verify
 
-__all__ = ["StepPlanner", "StepResult", "Infeasible", "nominal_stance", "release_shared"]
+__all__ = ["StepPlanner", "StepResult", "Infeasible", "TimeLimitReached", "nominal_stance", "release_shared"]
 
 
 class Infeasible(PlannerError):
     """The step cannot be planned within the limits; details name ``limit``, ``where`` and ``time``."""
 
     code = "infeasible"
+
+
+class TimeLimitReached(PlannerError):
+    """The request's ``time_limit_s`` ran out before the solver found a plan within the limits
+    (which says nothing about whether one exists); details give ``time_limit_s`` and what the
+    last iterate still violated (``limit``, ``where``, ``time``)."""
+
+    code = "timeout"
 
 
 @dataclass
@@ -290,7 +299,14 @@ class StepPlanner:
             raise ValueError(f"OcpOptions.initial_guess: '{opt.initial_guess}' (ruckig, default)")
         default = initial_guess(self.model, problem)
         if opt.initial_guess == "ruckig":
-            guess = ruckig_initial_guess(self.model, self.kin, problem, default=default)
+            try:
+                guess = ruckig_initial_guess(self.model, self.kin, problem, default=default)
+            except (RuckigError, RuntimeError, ArithmeticError) as exc:
+                # (phases far too short or targets far out of reach: Ruckig finds no motion,
+                # or its time scaling overflows; the solver and the dense check judge the step)
+                _log.debug("no Ruckig initial guess (%s: %s): default guess", type(exc).__name__,
+                           str(exc).strip().splitlines()[0] if str(exc).strip() else "")
+                return default
             if guess.ok:
                 return guess.x0
             _log.debug("Ruckig initial guess breaks the leg limits (%s): default guess", guess.violations[0])
@@ -353,8 +369,11 @@ class StepPlanner:
                 break
         return result
 
-    def _solver_infeasible(self, kind: str, problem: StepProblem, result: SolverResult) -> Infeasible:
-        """The error for a failed solve: the most fundamental violated limit of its final iterate."""
+    def _solver_infeasible(self, kind: str, problem: StepProblem, result: SolverResult,
+                           time_limit_s: float | None = None) -> PlannerError:
+        """The error for a failed solve: the most fundamental violated limit of its final iterate
+        (:class:`Infeasible`, or :class:`TimeLimitReached` when the solver was stopped by
+        ``time_limit_s``)."""
         gv = result.g if result.g is not None else problem.structure.constraint_values(result.w, problem.p)
         viol = np.maximum(np.maximum(problem.lbg - gv, gv - problem.ubg), 0.0)
         groups = np.array([problem.row_label(i).partition("@")[0] if viol[i] > 1e-5 else ""
@@ -379,6 +398,10 @@ class StepPlanner:
             what = f"the motion ({', '.join(violated)}) unmet with {problem.row_label(row)} at its bound"
         else:
             what = f"{problem.row_label(row)} violated by {viol[row]:.3g}"
+        if result.status == "Maximum_WallTime_Exceeded" and time_limit_s is not None:
+            return TimeLimitReached(f"step '{kind}': no plan within the time limit of {time_limit_s:g} s; the "
+                                    f"solver's last iterate has {what}", time_limit_s=time_limit_s,
+                                    solver_status=result.status, violation=float(viol[row]), **details)
         return Infeasible(f"step '{kind}' infeasible: the solver ended with '{result.status}' and {what}",
                           solver_status=result.status, violation=float(viol[row]), **details)
 
@@ -439,7 +462,10 @@ class StepPlanner:
         opt = replace(self._refined.get((kind, astuple(base), self._size(plan, base)), base))
         warm = None
         ver = None
+        # the request's time limit covers the first solve and every re-solve together
+        deadline = None if time_limit_s is None else time.perf_counter() + time_limit_s
         limit = time_limit_s
+        timed_out = False  # whether a re-solve was cut off by the request's time limit
         for attempt in range(1 + _REFINEMENTS):
             problem = build(self.model, self.knots, plan, opt, self.structures)
             key = (kind, len(problem.x0), len(problem.lbg))
@@ -461,14 +487,15 @@ class StepPlanner:
                 result = self._solve(problem, opt, warm, key, solver, limit, max_iter, retimed)
                 solve_s = time.perf_counter() - t_solve
             if attempt == 0:  # the re-solves get a share of the first solve's time
-                limit = max(REFINE_TIME[1], REFINE_TIME[0] * solve_s)
-                limit = limit if time_limit_s is None else min(limit, time_limit_s)
+                share = max(REFINE_TIME[1], REFINE_TIME[0] * solve_s)
             # a converged solve, or one stopped at its iteration/time limit at a feasible point
             # (suboptimal but within every constraint; the dense check below is the arbiter)
             if not _feasible(result):
                 if ver is None:
-                    raise self._solver_infeasible(kind, problem, result)
-                break  # a tightened re-solve failed: the last plan's dense check is the answer
+                    raise self._solver_infeasible(kind, problem, result, time_limit_s)
+                # a tightened re-solve failed: the last plan's dense check is the answer
+                timed_out = result.status == "Maximum_WallTime_Exceeded" and limit is not None and limit < share
+                break
             self._warm[key] = result
             self._warm_problem[key] = problem
             self._last[kind] = (problem, result.w)
@@ -484,6 +511,10 @@ class StepPlanner:
                 self._checked[key] = (result, rate_hz, fri_margin, traj, ver)
             if ver.ok or attempt == _REFINEMENTS or not _tighten(opt, ver, self.model):
                 break
+            limit = share if deadline is None else min(share, deadline - time.perf_counter())
+            if limit <= 0.0:
+                timed_out = True
+                break
             if duration is None and {v.split(" (")[0] for v in ver.violations} & _RATE_LIMITS:
                 # the timing is the planner's to choose: slow down a little (a new plan: the
                 # solved problem keeps its own, for a retimed start)
@@ -495,6 +526,11 @@ class StepPlanner:
             warm = result
         if not ver.ok:
             limit, where, t, value, bound = ver.first
+            if timed_out:
+                raise TimeLimitReached(
+                    f"step '{kind}': no plan within the time limit of {time_limit_s:g} s; the last plan "
+                    f"fails the dense check: {ver.violations[0]}",
+                    time_limit_s=time_limit_s, limit=limit, where=where, time=t, value=value, bound=bound)
             raise Infeasible(
                 f"step '{kind}': the optimized plan fails the dense check: {ver.violations[0]}",
                 limit=limit, where=where, time=t, value=value, bound=bound,

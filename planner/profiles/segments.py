@@ -182,10 +182,10 @@ class RetimedSegment(Segment):
         self.path = path
         self.law = law
         self.duration = float(law.duration)
-        self.phases = []
-        for p in path.phases:
-            t0, t1 = (float(v) for v in law.time_of(np.array([p.t0, p.t1])))
-            self.phases.append(PhaseSpan(p.name, p.support, list(p.moving), t0, t1))
+        # (the law's inverse is a bisection: one call for every phase boundary)
+        bounds = law.time_of(np.array([t for p in path.phases for t in (p.t0, p.t1)]))
+        self.phases = [PhaseSpan(p.name, p.support, list(p.moving), float(bounds[2 * i]), float(bounds[2 * i + 1]))
+                       for i, p in enumerate(path.phases)]
         self.phases[0].t0 = 0.0
         self.phases[-1].t1 = self.duration
         self.solver = dict(solver or path.solver)

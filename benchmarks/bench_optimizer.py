@@ -43,7 +43,12 @@ from planner.optimization.baselines import (  # noqa: E402
 )
 from planner.optimization.phases import Stance, phases_for  # noqa: E402
 from planner.optimization.planner import StepPlanner, nominal_stance  # noqa: E402
-from planner.optimization.search_scan import fold_line_grids, scan_settings, swing_search_settings  # noqa: E402
+from planner.optimization.search_scan import (  # noqa: E402
+    SearchScan,
+    fold_line_grids,
+    scan_settings,
+    swing_search_settings,
+)
 from planner.optimization.transcription import OcpOptions  # noqa: E402
 
 SHIFT_TARGET = {"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}
@@ -157,6 +162,7 @@ def _ocp(model, compiled: bool, kind: str, options: OcpOptions, **request) -> tu
 
 
 def _ocp_cell(total: float, metric: float, res) -> str:
+    """Table cell of one optimizer plan: metric [mm], plan time, iterations, solve time."""
     return (f"{1e3 * metric:.1f} mm, {total:.2f} s ({res.solver.iterations} it., solve "
             f"{res.solver.solve_time_s:.2f} s{'' if res.verification.ok else ', dense check FAILED'})")
 
@@ -214,14 +220,16 @@ def baseline_rows(model, compiled: bool) -> tuple[list[str], list[str], list[str
     return rows, scans, verdicts + [f"(the swing's NLP of {SWING_OPTIONS.knots_per_second:g} knots/s built in {build_s:.1f} s before the timed plans)"]
 
 
-def _scan_row(label: str, scan, ocp, best: str) -> str:
+def _scan_row(label: str, scan: SearchScan, ocp: tuple[float, float, object], best: str) -> str:
+    """Table row of a budgeted search scan against the optimizer's ``(plan time, metric, result)``."""
     reached = "not reached" if scan.reached_s is None else f"{scan.reached_s:.2f} s"
     return (f"| {label} | {scan.budget_s:.1f} s | {len(scan.settings)} settings, {scan.elapsed_s:.1f} s | "
             f"{1e3 * scan.best_metric:.1f} mm after {scan.best_found_s:.2f} s ({best}) | {reached} | "
             f"{1e3 * ocp[1]:.1f} mm in {ocp[0]:.2f} s |")
 
 
-def _verdict(label: str, scan, ocp) -> str:
+def _verdict(label: str, scan: SearchScan, ocp: tuple[float, float, object]) -> str:
+    """Whether the optimizer is 10x faster than the tuned search at an equal or better metric."""
     if scan.reached_s is None:
         return (f"- {label}: the search tuned for {scan.elapsed_s:.1f} s ({scan.elapsed_s / ocp[0]:.0f}x the optimizer's "
                 f"{ocp[0]:.2f} s) does not reach the optimizer's {1e3 * ocp[1]:.1f} mm (best {1e3 * scan.best_metric:.1f} mm): "

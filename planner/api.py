@@ -215,7 +215,7 @@ class Planner:
                 exc.details.setdefault("step", i)
                 raise
             except Exception as exc:  # a bug: say where in the gait it struck
-                exc.add_note(f"in step {i} of the gait")
+                exc.add_note(f"in steps[{i}] of the gait")
                 raise
             for seg in segments:
                 timeline.append(seg, prefix=f"step{i + 1}." if len(steps) > 1 else "")

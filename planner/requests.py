@@ -44,6 +44,7 @@ __all__ = [
     "normalize_step",
     "normalize_gait",
     "parse_payload",
+    "clean_text",
     "hip_height_range",
     "STEP_KINDS",
     "MAX_PAYLOAD_BYTES",
@@ -122,19 +123,28 @@ class _Duplicated(dict):
     duplicate: str = ""
 
 
-def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            marked = _Duplicated(pairs)
-            marked.duplicate = key
-            return marked
-        out[key] = value
-    return out
+class _PairsHook:
+    """``object_pairs_hook`` of one parse: objects with a key given twice become
+    :class:`_Duplicated`, and ``duplicated`` says whether there was one (so that only such a
+    payload is walked for its path)."""
+
+    def __init__(self) -> None:
+        self.duplicated = False
+
+    def __call__(self, pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key, value in pairs:
+            if key in out:
+                self.duplicated = True
+                marked = _Duplicated(pairs)
+                marked.duplicate = key
+                return marked
+            out[key] = value
+        return out
 
 
 def _duplicate_path(value: Any, path: str = "") -> str | None:
-    """Field path of the first key given twice in a parsed payload (document order), or None."""
+    """Field path of a key given twice in a parsed payload (the first one met depth first), or None."""
     if isinstance(value, dict):
         for key, item in value.items():
             found = _duplicate_path(item, f"{path}.{_key_name(key)}" if path else _key_name(key))
@@ -181,8 +191,9 @@ def parse_payload(payload: Mapping[str, Any] | str | bytes | bytearray | memoryv
             raise InvalidRequest("payload", f"more than the {MAX_PAYLOAD_BYTES} bytes accepted")
     else:
         raise InvalidRequest("payload", f"expected a JSON object, got {type(payload).__name__}")
+    hook = _PairsHook()
     try:
-        obj = json.loads(text, object_pairs_hook=_no_duplicates)
+        obj = json.loads(text, object_pairs_hook=hook)
     except json.JSONDecodeError as exc:
         raise InvalidRequest("payload", f"not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})",
                              line=exc.lineno, column=exc.colno) from None
@@ -190,14 +201,14 @@ def parse_payload(payload: Mapping[str, Any] | str | bytes | bytearray | memoryv
         raise InvalidRequest("payload", "nested too deeply") from None
     except ValueError as exc:  # e.g. an integer literal beyond Python's 4300 digits
         raise InvalidRequest("payload", f"not accepted as JSON: {str(exc).split(':')[0]}") from None
-    try:
-        duplicate = _duplicate_path(obj)
-    except RecursionError:
-        raise InvalidRequest("payload", "nested too deeply") from None
-    if duplicate is not None:
-        raise InvalidRequest(duplicate, "appears twice in the same object")
     if not isinstance(obj, dict):
         raise InvalidRequest("payload", f"expected a JSON object, got {_json_type(obj)}")
+    if hook.duplicated:
+        try:
+            duplicate = _duplicate_path(obj)
+        except RecursionError:
+            duplicate = None
+        raise InvalidRequest(duplicate or "payload", "a key appears twice in the same object")
     return obj
 
 
@@ -257,10 +268,15 @@ def _string(value: Any, field: str, max_len: int) -> str:
         raise InvalidRequest(field, f"expected a string, got {_json_type(value)}")
     if len(value) > max_len:
         raise InvalidRequest(field, f"longer than {max_len} characters")
-    # control characters (C0, DEL, C1), lone surrogates, line and paragraph separators
-    if any(unicodedata.category(c) in ("Cc", "Cs", "Zl", "Zp") for c in value):
+    if not clean_text(value):
         raise InvalidRequest(field, "contains control characters, line separators or lone surrogates")
     return value
+
+
+def clean_text(value: str) -> bool:
+    """Whether a string (an id, a phase name) has no control characters (C0, DEL, C1), lone
+    surrogates, or line and paragraph separators."""
+    return not any(unicodedata.category(c) in ("Cc", "Cs", "Zl", "Zp") for c in value)
 
 
 def _key_name(key: Any) -> str:

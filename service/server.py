@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from planner.model import RobotModel, load
-from planner.requests import MAX_PAYLOAD_BYTES, InvalidRequest, normalize_gait, normalize_step
+from planner.requests import MAX_ID_LENGTH, MAX_PAYLOAD_BYTES, InvalidRequest, clean_text, normalize_gait, normalize_step
 from service.cache import CachedAnswer, PlanCache, cache_key
 from service.compiling import BackgroundCompile
 from service.config import DEFAULT_PLANNER, ServiceConfig, server_session_config
@@ -64,7 +64,7 @@ def _id_and_kind(raw: bytes) -> tuple[str | None, str]:
     if not isinstance(obj, dict):
         return None, "?"
     rid, kind = obj.get("id"), obj.get("kind")
-    rid = rid if isinstance(rid, str) and len(rid) <= 256 and rid.isprintable() else None
+    rid = rid if isinstance(rid, str) and len(rid) <= MAX_ID_LENGTH and clean_text(rid) else None
     kind = kind if isinstance(kind, str) and len(kind) <= 16 and kind.isprintable() else "?"
     return rid, kind
 

@@ -227,11 +227,18 @@ class _Slot:
         self.respawn_due = True
 
     def _respawn(self) -> None:
-        """Start the successor of a replaced worker (not while the pool stops)."""
-        if self.respawn_due and not self.pool.stopping:
-            self.respawn_due = False
-            self._spawn()
-            self._await_ready()
+        """Start the successor of a replaced worker (not while the pool stops); should the
+        start fail (e.g. no file descriptors left), try again every second rather than leave
+        the slot without a process."""
+        while self.respawn_due and not self.pool.stopping:
+            try:
+                self._spawn()
+                self._await_ready()
+                self.respawn_due = False
+            except Exception as exc:
+                self.pool.log.event("worker", worker=self.index, state="start failed",
+                                    error=f"{type(exc).__name__}: {exc}")
+                time.sleep(1.0)
 
     def stop(self) -> None:
         """Ask the worker process to exit, kill it if it does not."""

@@ -559,8 +559,10 @@ def test_a_re_solve_after_a_failed_dense_check_gets_a_share_of_the_first_solves_
     limits.clear()
     calls.clear()
     walker.plan("shift", target={"hip": (np.array([0.09, 0.0, 1.05]), np.zeros(3))}, duration=1.5, time_limit_s=4.0)
-    # the request's limit is the smaller, and it covers both solves: the re-solve gets what is left
-    assert limits[0] == 4.0 and 0.0 < limits[1] < 4.0
+    # the request's limit is the smaller, and it covers the building and both solves: each
+    # gets what is left (rounded down to LIMIT_STEP)
+    assert 3.0 <= limits[0] <= 4.0 and 0.0 < limits[1] < limits[0]
+    assert all(limit % step_planner.LIMIT_STEP == 0.0 for limit in limits)
 
 
 def test_a_guess_ruckig_cannot_make_falls_back_to_the_default(planner):

@@ -242,4 +242,4 @@ def test_a_bug_in_a_gaits_step_says_which_step(planned, monkeypatch):
     gait = {"steps": [{"kind": "stop"}, {"kind": "stop"}]}
     with pytest.raises(ZeroDivisionError) as err:
         planner.gait_timeline(gait)
-    assert err.value.__notes__ == ["in step 1 of the gait"]
+    assert err.value.__notes__ == ["in steps[1] of the gait"]

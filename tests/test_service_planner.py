@@ -140,6 +140,20 @@ def test_infeasible_step_names_the_limit(first_batch):
     assert err["details"]["limit"] and ("time" in err["details"] or "where" in err["details"])
 
 
+def test_a_step_cut_off_by_its_own_time_limit_is_a_timeout_and_planned_again(first_batch, real, client):
+    """The real planner through a worker: a feasible step given 50 ms has no plan yet, which is
+    ``timeout`` naming the limit, not ``infeasible``; the same request again is planned again
+    (``timeout`` is not cached)."""
+    request = {"kind": "straight", "length": 0.31, "duration": 3.5, "options": {"time_limit_s": 0.05}}
+    for rid in ("tl-1", "tl-2"):
+        with pytest.raises(ServiceError) as err:
+            client.step({**request, "id": rid}, timeout=120)
+        assert err.value.code == "timeout" and err.value.id == rid
+        assert err.value.details["time_limit_s"] == 0.05 and err.value.details["limit"]
+    answers = [line for line in real.log_lines() if line["event"] == "request" and line["id"] in ("tl-1", "tl-2")]
+    assert [(a["status"], a["cached"]) for a in answers] == [("timeout", False), ("timeout", False)]
+
+
 MALFORMED = [
     (b'{"kind": "straight", "length": 0.3', "payload"),
     (b"\x80\x81", "payload"),

@@ -62,3 +62,58 @@ def test_config_checks_and_sessions():
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
     client = client_session_config(["tcp/127.0.0.1:1234"], user="u", password="p")
     assert json.loads(client.get_json("transport/auth/usrpwd/user")) == "u"
+
+
+def test_a_worker_that_fails_to_start_again_is_retried_and_no_job_is_lost(tmp_path, monkeypatch):
+    """A worker killed by the time limit is started again after its answer; if that start
+    fails (e.g. no file descriptors left) the runner tries again instead of dying with its
+    queue unanswered. (Processes faked: only the runner's bookkeeping runs.)"""
+    import threading
+    import time
+
+    from service import workers
+    from service.logs import JsonLog
+
+    spawns: list[float] = []
+
+    def spawn(self):
+        spawns.append(time.monotonic())
+        if len(spawns) == 2:
+            raise OSError("[Errno 24] Too many open files")
+        self.proc = type("Proc", (), {"pid": len(spawns), "join": lambda proc, timeout=None: None})()
+        self.conn = type("Conn", (), {"send": lambda conn, message: None})()
+        self.ready = False
+
+    def await_ready(self):
+        self.ready = True
+        return True
+
+    def execute(self, job):
+        self._replace("time limit")
+        return workers.Outcome(False, code="timeout", message="no plan within the time limit")
+
+    monkeypatch.setattr(workers._Slot, "_spawn", spawn)
+    monkeypatch.setattr(workers._Slot, "_await_ready", await_ready)
+    monkeypatch.setattr(workers._Slot, "_execute", execute)
+    monkeypatch.setattr(workers._Slot, "_kill", lambda self: setattr(self, "ready", False))
+    monkeypatch.setattr(workers.time, "sleep", lambda s: None)
+    pool = workers.WorkerPool(1, 2, 1.0, None, "x:y", JsonLog(str(tmp_path / "log.jsonl")))
+    pool.start()
+    done = threading.Event()
+    answered: list[tuple[int, str]] = []
+
+    def on_done(i):
+        def record(job, outcome):
+            answered.append((i, outcome.code))
+            if len(answered) == 3:
+                done.set()
+        return record
+
+    for i in range(3):
+        assert pool.submit(workers.Job("step", {}, on_done(i)))
+    assert done.wait(10.0), answered
+    assert answered == [(0, "timeout"), (1, "timeout"), (2, "timeout")]
+    assert pool.slots[0].thread.is_alive() and pool.ready == 1
+    events = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert any(e.get("state") == "start failed" for e in events)
+    pool.stop(0.1)

@@ -13,6 +13,7 @@ read off the solver's final iterate (its most violated constraint) or the dense 
 from __future__ import annotations
 
 import logging
+import math
 import re
 import time
 from dataclasses import astuple, dataclass, replace
@@ -25,7 +26,7 @@ from planner.errors import PlannerError
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.model import RobotModel
 from planner.optimization.phases import Stance, StepPlan, phases_for
-from planner.optimization.ruckig_guess import ruckig_initial_guess
+from planner.optimization.ruckig_guess import NoRuckigMotion, ruckig_initial_guess
 from planner.optimization.solve import SolverResult, check_solver, solve
 from planner.optimization.stage import KnotFunctions
 from planner.optimization.transcription import (
@@ -129,6 +130,19 @@ _REFINEMENTS = 3
 #: one); a straight 0.8 m step, beyond the source's 0.7 m, spent 37 s and 39 s in two (132 and
 #: 120 iterations) before it was reported infeasible after 77-89 s (now after 33 s)
 REFINE_TIME = (2.0, 10.0)
+#: wall-time limits cut from what is left of a request's ``time_limit_s`` are rounded down to
+#: this step [s] (a solver instance is built and kept per limit: few distinct values)
+LIMIT_STEP = 0.25
+
+
+def _time_left(deadline: float | None, time_limit_s: float | None) -> float | None:
+    """What is left until ``deadline`` (a ``time.perf_counter`` time) as a solver's wall-time
+    limit [s]: rounded down to :data:`LIMIT_STEP`, and at least the smaller of that step and
+    ``time_limit_s`` (a solver needs a positive limit; None: no limit)."""
+    if deadline is None or time_limit_s is None:
+        return None
+    left = LIMIT_STEP * math.floor((deadline - time.perf_counter()) / LIMIT_STEP)
+    return max(left, min(time_limit_s, LIMIT_STEP))
 _RATE_LIMITS = {"velocity", "acceleration", "hip_acceleration", "hip_yaw_rate", "hip_tilt"}
 #: limits of the dense check that the OCP imposes as its ``joint_limits`` row group (the other
 #: kinematic limits are row groups of their own name, transcription.KINEMATIC_GROUPS)
@@ -301,7 +315,7 @@ class StepPlanner:
         if opt.initial_guess == "ruckig":
             try:
                 guess = ruckig_initial_guess(self.model, self.kin, problem, default=default)
-            except (RuckigError, RuntimeError, ArithmeticError) as exc:
+            except (RuckigError, NoRuckigMotion, ArithmeticError) as exc:
                 # (phases far too short or targets far out of reach: Ruckig finds no motion,
                 # or its time scaling overflows; the solver and the dense check judge the step)
                 _log.debug("no Ruckig initial guess (%s: %s): default guess", type(exc).__name__,
@@ -358,10 +372,11 @@ class StepPlanner:
             starts.insert(0, ("retimed", retimed, None))
         t0 = time.perf_counter()
         tried = []
+        end = None if time_limit_s is None else t0 + time_limit_s  # (for every start together)
         for name, x0, dual in starts:
             t_start = time.perf_counter()
             problem.x0 = self._initial_guess(problem, opt) if x0 is None else x0
-            result = solve(problem, solver=solver, warm_start=dual, time_limit_s=time_limit_s,
+            result = solve(problem, solver=solver, warm_start=dual, time_limit_s=_time_left(end, time_limit_s),
                            max_iter=max_iter, from_guess=x0 is None)
             tried.append((name, result.iterations, time.perf_counter() - t_start, _feasible(result)))
             result.stats["start"], result.stats["starts"] = name, tried
@@ -462,10 +477,12 @@ class StepPlanner:
         opt = replace(self._refined.get((kind, astuple(base), self._size(plan, base)), base))
         warm = None
         ver = None
-        # the request's time limit covers the first solve and every re-solve together
+        # the request's time limit covers this call: building, the first solve (every start
+        # it tries) and the re-solves after failed dense checks together
         deadline = None if time_limit_s is None else time.perf_counter() + time_limit_s
-        limit = time_limit_s
-        timed_out = False  # whether a re-solve was cut off by the request's time limit
+        share = None  # the re-solves' own limit (REFINE_TIME), set by the first solve
+        limit: float | None = None  # the last solve's wall-time limit
+        out_of_time = False  # whether no time was left for a re-solve
         for attempt in range(1 + _REFINEMENTS):
             problem = build(self.model, self.knots, plan, opt, self.structures)
             key = (kind, len(problem.x0), len(problem.lbg))
@@ -483,6 +500,8 @@ class StepPlanner:
                 checked = self._checked.get(key)
                 solve_s = result.solve_time_s
             else:
+                left = _time_left(deadline, time_limit_s)
+                limit = left if share is None else (share if left is None else min(share, left))
                 t_solve = time.perf_counter()
                 result = self._solve(problem, opt, warm, key, solver, limit, max_iter, retimed)
                 solve_s = time.perf_counter() - t_solve
@@ -493,9 +512,7 @@ class StepPlanner:
             if not _feasible(result):
                 if ver is None:
                     raise self._solver_infeasible(kind, problem, result, time_limit_s)
-                # a tightened re-solve failed: the last plan's dense check is the answer
-                timed_out = result.status == "Maximum_WallTime_Exceeded" and limit is not None and limit < share
-                break
+                break  # a tightened re-solve failed: the last plan's dense check is the answer
             self._warm[key] = result
             self._warm_problem[key] = problem
             self._last[kind] = (problem, result.w)
@@ -511,9 +528,8 @@ class StepPlanner:
                 self._checked[key] = (result, rate_hz, fri_margin, traj, ver)
             if ver.ok or attempt == _REFINEMENTS or not _tighten(opt, ver, self.model):
                 break
-            limit = share if deadline is None else min(share, deadline - time.perf_counter())
-            if limit <= 0.0:
-                timed_out = True
+            if deadline is not None and time.perf_counter() >= deadline:
+                out_of_time = True
                 break
             if duration is None and {v.split(" (")[0] for v in ver.violations} & _RATE_LIMITS:
                 # the timing is the planner's to choose: slow down a little (a new plan: the
@@ -525,14 +541,18 @@ class StepPlanner:
             # re-solve from this solution with the violated limits tightened
             warm = result
         if not ver.ok:
-            limit, where, t, value, bound = ver.first
-            if timed_out:
+            limit_name, where, t, value, bound = ver.first
+            # cut off by the request's limit (not by a re-solve's own share of time): the
+            # answer depends on the machine, not only on the request
+            cut = (result.status == "Maximum_WallTime_Exceeded" and deadline is not None
+                   and (share is None or limit is None or limit < share))
+            if out_of_time or cut:
                 raise TimeLimitReached(
                     f"step '{kind}': no plan within the time limit of {time_limit_s:g} s; the last plan "
                     f"fails the dense check: {ver.violations[0]}",
-                    time_limit_s=time_limit_s, limit=limit, where=where, time=t, value=value, bound=bound)
+                    time_limit_s=time_limit_s, limit=limit_name, where=where, time=t, value=value, bound=bound)
             raise Infeasible(
                 f"step '{kind}': the optimized plan fails the dense check: {ver.violations[0]}",
-                limit=limit, where=where, time=t, value=value, bound=bound,
+                limit=limit_name, where=where, time=t, value=value, bound=bound,
             )
         return StepResult(plan=plan, problem=problem, solver=result, trajectory=traj, verification=ver)

@@ -80,7 +80,7 @@ from planner.optimization.transcription import (NT, StepProblem, _coords, _smoot
                                                 initial_guess, state_at)
 from planner.profiles.poses import PLATFORMS
 
-__all__ = ["CoordinateLimits", "Motion", "GuessResult", "coordinate_limits", "ruckig_initial_guess",
+__all__ = ["CoordinateLimits", "Motion", "GuessResult", "NoRuckigMotion", "coordinate_limits", "ruckig_initial_guess",
            "JERK_RAMP_TIME_S", "SWING_LIFT_EXTRA_M", "HIP_LEAN", "APEX_DECELERATION",
            "hip_keyframes", "check_leg_limits"]
 
@@ -99,6 +99,11 @@ APEX_DECELERATION = 0.8
 HIP_LEAN = 0.8
 
 _RUCKIG_OK = (Result.Working, Result.Finished)
+
+
+class NoRuckigMotion(RuntimeError):
+    """Ruckig found no motion between two keyframes within the coordinate limits and the
+    phase's time (e.g. a phase far too short, or a target far out of reach)."""
 _HORIZONTAL = np.array([0, 1, 3, 4, 5])  # a swing foot's coordinates but its height
 
 
@@ -298,7 +303,7 @@ def _calculate(start: np.ndarray, target: np.ndarray, lim: CoordinateLimits, dur
         traj = Trajectory(n)
         if Ruckig(n).calculate(inp, traj) in _RUCKIG_OK:
             return traj, name
-    raise RuntimeError(f"Ruckig found no trajectory from {start} to {target}")
+    raise NoRuckigMotion(f"Ruckig found no trajectory from {start} to {target}")
 
 
 def _motion(platform: str, dofs: np.ndarray, start: np.ndarray, target: np.ndarray, t0: float, t1: float,
@@ -318,7 +323,7 @@ def _motion(platform: str, dofs: np.ndarray, start: np.ndarray, target: np.ndarr
     used = base.scaled(scale)
     traj, sync = _calculate(start, target, used, span, accel)
     if abs(traj.duration - span) > 1e-6 * max(1.0, span):
-        raise RuntimeError(f"{platform} motion {t0:.3f}-{t1:.3f} s: Ruckig gave {traj.duration:.6f} s")
+        raise NoRuckigMotion(f"{platform} motion {t0:.3f}-{t1:.3f} s: Ruckig gave {traj.duration:.6f} s")
     if scale > 1.0 + 1e-9:
         notes.append(f"{platform} {t0:.3f}-{t1:.3f} s: needs {t_min:.3f} s at the model-derived limits, "
                      f"{span:.3f} s available: limits scaled by {scale:.3f} (velocity), {scale**2:.3f} "

@@ -9,7 +9,7 @@ tuning such a search tries settings until one is good enough. :func:`scan_settin
 that on a budget: it runs a search on a list of settings, cheapest first, until the
 budget is spent or a setting reaches a target metric (the optimizer's), and keeps the time
 at which the target was reached. "The optimizer is at least 10x faster at an equal or better
-metric" then reads: with a budget of 10 optimizer solves the scan does not reach the
+metric" then reads: with a budget of 10 optimizer plans the scan does not reach the
 optimizer's metric.
 """
 
@@ -65,10 +65,12 @@ class SearchScan:
 
     @property
     def best_metric(self) -> float:
+        """The smallest metric of the settings tried [m]."""
         return float(self.metrics[self.best])
 
     @property
     def best_setting(self) -> dict[str, Any]:
+        """The setting (keyword arguments) with the smallest metric."""
         return self.settings[self.best]
 
     @property
@@ -117,14 +119,39 @@ def scan_settings(run: SearchRun, settings: Iterable[Mapping[str, Any]], budget_
 def swing_search_settings(period_s: float, intervals: Iterable[int] = (2, 3, 4, 5, 6, 8, 10, 15, 20, 30),
                           radii_m: Iterable[float] = tuple(np.geomspace(5e-4, 0.2, 14)),
                           grids: Iterable[tuple[int, int]] = ((3, 8), (6, 16))) -> list[dict[str, Any]]:
-    """Settings of :func:`planner.optimization.baselines.hip_compensation_search` for a swing
-    of ``period_s`` [s]: time steps of ``period_s / n`` for ``n`` in ``intervals``, every
-    radius [m] and polar grid ``(n_rho, n_phi)``; fewer time steps (cheaper) first."""
+    """Settings of :func:`planner.optimization.baselines.hip_compensation_search` for a swing.
+
+    Parameters
+    ----------
+    period_s
+        Duration of the swing [s].
+    intervals
+        Numbers ``n`` of time steps: ``dt = period_s / n`` [s].
+    radii_m
+        Search radii ``rho_max`` [m].
+    grids
+        Polar grids ``(n_rho, n_phi)``.
+
+    Returns
+    -------
+    list of dict
+        Every combination, fewer time steps (cheaper) first.
+    """
     return [dict(dt=period_s / n, rho_max=float(rho), n_rho=nr, n_phi=nphi)
             for n in intervals for nr, nphi in grids for rho in radii_m]
 
 
 def fold_line_grids(points: Iterable[int] = (9, 13, 17, 21, 25, 29, 33, 41)) -> list[dict[str, Any]]:
-    """Settings of :func:`planner.optimization.baselines.fold_line_search`: grid points per
-    parameter (its cost grows with their cube), coarsest first."""
+    """Settings of :func:`planner.optimization.baselines.fold_line_search`.
+
+    Parameters
+    ----------
+    points
+        Grid points per parameter (the search's cost grows with their cube).
+
+    Returns
+    -------
+    list of dict
+        ``{"grid": points}``, in the given order (coarsest first by default).
+    """
     return [dict(grid=int(g)) for g in points]

@@ -628,6 +628,8 @@ def loads(text: str, source: Path | None = None) -> RobotModel:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ModelError("<file>", f"not valid TOML: {exc}") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ModelError("<file>", f"not accepted as TOML: {str(exc).split(':')[0]}") from None
     root = _Reader(data, "")
     robot = root.sub("robot")
     name = robot.string("name")
@@ -687,4 +689,6 @@ def load(path: str | Path | None = None) -> RobotModel:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ModelError("<file>", f"cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ModelError("<file>", f"{path} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     return loads(text, source=path.resolve())

@@ -132,12 +132,25 @@ def _client(args: argparse.Namespace):
 
 
 def _run_request(args: argparse.Namespace, call) -> int:
-    from service.client import NoReply, ServiceError
+    from planner.errors import PlannerError
+    from service.client import ClientConfigError, NoReply, ServiceError
 
+    out = getattr(args, "out", None)
+    if out:
+        try:  # (checked before the request: a plan may take minutes)
+            from planner.profiles.writers import output_folder
+        except ImportError:
+            pass
+        else:
+            try:
+                output_folder(out)
+            except PlannerError as exc:
+                _print_error(exc)
+                return 2
     try:
         with _client(args) as client:
             result = call(client)
-    except NoReply as exc:
+    except (NoReply, ClientConfigError) as exc:
         _print_error(exc)
         return 2
     except ServiceError as exc:
@@ -149,7 +162,6 @@ def _run_request(args: argparse.Namespace, call) -> int:
         print(_summary(result))
     else:
         print(json.dumps(result, indent=1))
-    out = getattr(args, "out", None)
     if out and "schema" in result:
         files = write_plan_files(result, Path(out), getattr(args, "model", None), title=getattr(args, "title", "Plan"))
         print(f"wrote {', '.join(str(p) for p in files)}")
@@ -169,7 +181,15 @@ def _step_payload(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_step(args: argparse.Namespace) -> int:
-    payload = _step_payload(args)
+    try:
+        payload = _step_payload(args)
+    except OSError as exc:
+        print(f"error: --request {args.request}: {exc.strerror}", file=sys.stderr)
+        return 2
+    except ValueError as exc:  # (json.JSONDecodeError)
+        which = "--target" if args.target and not args.request else "--request/--target"
+        print(f"error: {which}: not valid JSON: {exc}", file=sys.stderr)
+        return 2
     args.title = f"Step: {payload.get('kind')}"
     return _run_request(args, lambda c: c.step(payload, timeout=args.timeout))
 

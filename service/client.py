@@ -52,6 +52,10 @@ class NoReply(ServiceError):
         super().__init__("no_reply", message)
 
 
+class ClientConfigError(ValueError):
+    """The client's zenoh configuration (``--connect``, ``--zenoh-config``) is not valid."""
+
+
 class PlannerClient:
     """A zenoh session to one planner service.
 
@@ -73,7 +77,13 @@ class PlannerClient:
 
         zenoh.init_log_from_env_or("off")
         self.keys = Keys(prefix)
-        conf = client_session_config(connect, config, user, password)
+        try:
+            conf = client_session_config(connect, config, user, password)
+        except FileNotFoundError:
+            raise ClientConfigError(f"zenoh configuration {config}: no such file") from None
+        except Exception as exc:  # zenoh.ZError: a malformed endpoint or configuration file
+            what = f"configuration {config}" if config else f"endpoints {', '.join(connect or [])}"
+            raise ClientConfigError(f"zenoh {what}: {str(exc).strip()}") from None
         try:
             self.session = zenoh.open(conf)
         except Exception as exc:  # zenoh.ZError: nothing listening, or authentication refused

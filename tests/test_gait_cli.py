@@ -177,3 +177,107 @@ def test_shipped_problems_load(tmp_path):
         assert model_path is not None and model_path.is_file()
         g = normalize_gait(gait, model)
         assert g["steps"], f.name
+
+
+def _edited(plan: dict, edit) -> dict:
+    out = json.loads(json.dumps(plan))
+    edit(out)
+    return out
+
+
+def test_check_trusts_nothing_in_the_file(walk):
+    """Edits that keep every recorded profile within its bounds but do not belong to the
+    recorded motion are violations; a motion that cannot be read is a format error."""
+    from planner.kinematics.robot import RobotKinematics
+    from planner.profiles.check import check_plan
+    from planner.profiles.readback import PlanFormatError
+
+    model = load()
+    kin = RobotKinematics(model)
+    plan = json.loads((walk["out"] / "plan.json").read_text())
+    assert check_plan(plan, model, kin=kin).ok
+    k = len(plan["t"]) // 3
+
+    def faster(p):  # the same poses and twists on a clock 3 % faster
+        p["t"] = [0.97 * x for x in p["t"]]
+        p["rate_hz"] /= 0.97
+
+    def force(p):  # within force_max, not the force of the motion
+        p["actuators"]["force"][k][0] += 50.0
+
+    def fri(p):
+        p["stability"]["fri"][k][0] += 0.01
+
+    def passive(p):
+        p["actuators"]["passive_rotation"][k][3] = float("nan")
+
+    def status(p):
+        p["status"] = "infeasible"
+
+    def reversed_clock(p):
+        p["t"][k], p["t"][k + 1] = p["t"][k + 1], p["t"][k]
+
+    for edit, expected in ((faster, "platforms.hip: the position changes"), (force, "actuators.force of 1A"),
+                           (fri, "stability.fri"), (passive, "actuators.passive_rotation of 1D"),
+                           (status, "status is 'infeasible'"), (reversed_clock, f"t[{k + 1}]")):
+        res = check_plan(_edited(plan, edit), model, kin=kin)
+        assert not res.ok and any(expected in line for line in res.violations), (edit.__name__, res.violations[:3])
+
+    def nan_hip(p):
+        p["platforms"]["hip"]["p"][k][0] = float("nan")
+
+    def zero_quaternion(p):
+        p["platforms"]["foot1"]["q"][k] = [0.0, 0.0, 0.0, 0.0]
+
+    def schema(p):
+        p["schema"] = "centaurob.plan/2"
+
+    for edit, field in ((nan_hip, "platforms.hip.p"), (zero_quaternion, "platforms.foot1.q"), (schema, "schema")):
+        with pytest.raises(PlanFormatError) as err:
+            check_plan(_edited(plan, edit), model, kin=kin)
+        assert err.value.field == field
+    with pytest.raises(PlanFormatError):
+        check_plan([plan], model, kin=kin)
+
+
+def test_unreadable_inputs_and_outputs_are_clear_errors_before_any_planning(tmp_path, capsys):
+    """Exit 2 with the file named, and no traceback: a problem or plan file that is not UTF-8
+    or holds an integer Python will not read, a plan that is a JSON array, an output folder
+    that is a file (found before the planning, which may take minutes)."""
+    good = tmp_path / "good.toml"
+    good.write_text('[[steps]]\nkind = "stand"\n[steps.target.hip]\np = [0.0, 0.0, 1.05]\nq = [0, 0, 0, 1]\n')
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    cases = [
+        (["gait", str(good), "--out", str(afile)], "output folder"),
+        (["gait", str(_write(tmp_path / "latin1.toml", b'# caf\xe9\n[[steps]]\nkind = "stop"\n')), "--out", str(tmp_path)],
+         "not UTF-8"),
+        (["gait", str(_write(tmp_path / "big.toml", b"rate_hz = " + b"9" * 5000 + b"\n")), "--out", str(tmp_path)],
+         "4300 digits"),
+        (["check", str(_write(tmp_path / "latin1.json", b'{"schema": "caf\xe9"}'))], "not UTF-8"),
+        (["check", str(_write(tmp_path / "big.json", b'{"t": ' + b"9" * 5000 + b"}"))], "4300 digits"),
+        (["check", str(_write(tmp_path / "list.json", b"[]"))], "expected a JSON object"),
+    ]
+    for argv, expected in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert expected in err and "Traceback" not in err, (argv, err)
+
+
+def _write(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path
+
+
+def test_output_files_are_replaced_only_when_complete(tmp_path):
+    """A plan that cannot be written (a NaN, which the record never holds) leaves the earlier
+    plan.json as it was, and no temporary file behind."""
+    from planner.profiles.writers import write_plan
+
+    path = tmp_path / "plan.json"
+    write_plan({"schema": "centaurob.plan/1", "t": [0.0, 0.005]}, path)
+    before = path.read_text()
+    with pytest.raises(ValueError):
+        write_plan({"schema": "centaurob.plan/1", "t": [0.0, float("nan")]}, path)
+    assert path.read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.json"]

@@ -3,11 +3,17 @@
 ``centaurob check PLAN.json`` runs :func:`check_plan`. It trusts nothing the plan says about
 itself (``checks`` is ignored):
 
+0. the format: the schema version, the actuator columns, finite platform motion with unit
+   quaternions (else :class:`PlanFormatError`: the plan cannot be checked); the status
+   ``ok``; the sample times on the ``k / rate_hz`` grid; and the recorded twists against the
+   recorded poses (over each sample interval the change of position and orientation is the
+   integral of the velocity: a clock or twists edited apart from the poses fail);
 1. the recorded actuator profiles against the limits: lengths in their range, rates,
    accelerations and forces with friction within their bounds, every FRI margin >= 0;
-2. the recorded actuator lengths, commanded lengths, rates and accelerations against the
-   kinematics of the recorded platform poses, twists and accelerations (a profile that does
-   not belong to the motion it claims is a violation too);
+2. every recorded actuator profile (lengths, commanded lengths, rates, accelerations,
+   passive rotations, forces with and without friction) and the stability record (FRI, GCoM,
+   margin) against what the recorded platform motion gives (a profile that does not belong
+   to the motion it claims is a violation too);
 3. the platform motion itself through the dense check of the planner
    (:func:`planner.optimization.verify.verify`): lengths, joint ranges, flare, singularity,
    rates, accelerations, hip comfort bounds, forces from the inverse dynamics (the QP split
@@ -22,20 +28,28 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from planner.dynamics import InverseDynamics
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.model import RobotModel
-from planner.optimization.verify import verify
-from planner.profiles.readback import array, trajectory_of
+from planner.optimization.verify import DenseTrajectory, verify
+from planner.profiles.poses import PLATFORMS, rotations_from_quats
+from planner.profiles.readback import PlanFormatError, array, trajectory_of
 from planner.profiles.schema import SCHEMA, unwrapped_passive
 
 __all__ = ["CheckResult", "check_plan"]
 
 #: agreement demanded between recorded and recomputed actuator profiles (the file rounds
-#: to 1e-9; rates and accelerations follow from rounded poses and twists)
-_AGREE = {"length": 1e-6, "length_cmd": 1e-6, "velocity": 1e-5, "acceleration": 1e-4}
+#: to 1e-9; rates and accelerations follow from rounded poses and twists), relative to the
+#: largest recomputed value (at least 1)
+_AGREE = {"length": 1e-6, "length_cmd": 1e-6, "velocity": 1e-5, "acceleration": 1e-4, "passive_rotation": 1e-6,
+          "force": 1e-4, "force_friction": 1e-4}
+#: the same for the stability record [m]
+_AGREE_STABILITY = {"fri": 1e-6, "gcom": 1e-6, "margin": 1e-6}
 _MAX_PER_KIND = 20
+#: the sample times must be ``k / rate_hz`` within this [s]
+_TIME_TOL = 1e-6
 
 
 @dataclass
@@ -63,7 +77,7 @@ class CheckResult:
 def _bound_violations(name: str, values: np.ndarray, t: np.ndarray, lo: float | None, hi: float | None,
                       unit: str) -> list[str]:
     out = []
-    bad = np.zeros(values.shape, bool)
+    bad = ~np.isfinite(values)
     if lo is not None:
         bad |= values < lo * (1 + 1e-9) if lo < 0 else values < lo - 1e-9
     if hi is not None:
@@ -72,6 +86,66 @@ def _bound_violations(name: str, values: np.ndarray, t: np.ndarray, lo: float | 
         rng = f"[{lo:g}, {hi:g}]" if lo is not None and hi is not None else (f">= {lo:g}" if lo is not None else f"<= {hi:g}")
         out.append(f"actuators.{name} of {ACTUATOR_NAMES[c]} at t = {t[s]:.3f} s: {values[s, c]:.6g} {unit} "
                    f"outside {rng} {unit}")
+    return out
+
+
+def _time_violations(t: np.ndarray, rate_hz: float) -> list[str]:
+    """The sample times against the uniform grid ``k / rate_hz`` of the schema."""
+    out = []
+    back = np.flatnonzero(~(np.diff(t) > 0.0))
+    if back.size:
+        k = int(back[0]) + 1
+        out.append(f"t[{k}] = {t[k]:.6f} s does not follow t[{k - 1}] = {t[k - 1]:.6f} s")
+    grid = np.arange(len(t)) / rate_hz
+    off = np.flatnonzero(~(np.abs(t - grid) <= _TIME_TOL))
+    if off.size:
+        k = int(off[0])
+        out.append(f"t[{k}] = {t[k]:.6f} s, the {rate_hz:g} Hz grid gives {grid[k]:.6f} s ({off.size} samples off)")
+    return out
+
+
+def _motion_violations(traj: DenseTrajectory, rot: np.ndarray) -> list[str]:
+    """The recorded twists against the recorded poses: over each sample interval the change
+    of position (orientation) must be the trapezoidal integral of the linear (angular, world
+    frame) velocity, within the integration error that the recorded accelerations allow
+    (``dt^2 / 6 |delta a|``), 1e-6 m (rad) and 0.5 % of the change. A plan whose clock or
+    twists were edited apart from its poses fails here (3 % faster or slower: by 5x)."""
+    out = []
+    t = traj.t
+    dt = np.diff(t)
+    for b, name in enumerate(PLATFORMS):
+        v, a = traj.twist[:, 6 * b : 6 * b + 6], traj.accel[:, 6 * b : 6 * b + 6]
+        da = np.diff(a, axis=0)
+        dp = np.diff(traj.pose[:, 7 * b : 7 * b + 3], axis=0)
+        r = rot[:, b]
+        dth = Rotation.from_matrix(r[1:] @ np.transpose(r[:-1], (0, 2, 1))).as_rotvec()
+        for label, change, rate, jump in (("position", dp, v[:, :3], da[:, :3]), ("orientation", dth, v[:, 3:], da[:, 3:])):
+            err = np.linalg.norm(change - 0.5 * (rate[:-1] + rate[1:]) * dt[:, None], axis=1)
+            tol = 1e-6 + dt**2 / 6.0 * np.linalg.norm(jump, axis=1) + 0.005 * np.linalg.norm(change, axis=1)
+            bad = np.flatnonzero(~(err <= tol))
+            if bad.size:
+                k = int(bad[0])
+                unit = "m" if label == "position" else "rad"
+                out.append(f"platforms.{name}: the {label} changes by {np.linalg.norm(change[k]):.6g} {unit} from "
+                           f"t = {t[k]:.3f} s to {t[k + 1]:.3f} s, its recorded velocity gives "
+                           f"{np.linalg.norm(0.5 * (rate[k] + rate[k + 1]) * dt[k]):.6g} {unit} ({bad.size} intervals)")
+    return out
+
+
+def _agreement(prefix: str, recorded: np.ndarray, computed: np.ndarray, tol: float, t: np.ndarray,
+               column: list[str] | None = None, skip: np.ndarray | None = None) -> list[str]:
+    """Samples (and columns) where a recorded array differs from the recomputed one by more
+    than ``tol`` times the largest recomputed value (at least 1); NaN never agrees. Samples
+    where ``skip`` is True are not compared."""
+    diff = np.abs(recorded - computed).reshape(len(t), -1)
+    if skip is not None:
+        diff = np.where(skip[:, None], 0.0, diff)
+    scale = max(1.0, float(np.nanmax(np.abs(computed)))) if computed.size else 1.0
+    out = []
+    for s, c in np.argwhere(~(diff <= tol * scale))[:_MAX_PER_KIND]:
+        what = f"{prefix} of {column[c]}" if column else prefix
+        out.append(f"{what} at t = {t[s]:.3f} s: recorded {recorded.reshape(len(t), -1)[s, c]:.6g}, "
+                   f"the platform motion gives {computed.reshape(len(t), -1)[s, c]:.6g}")
     return out
 
 
@@ -84,22 +158,40 @@ def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None
     planner.profiles.readback.PlanFormatError
         A field is missing or has the wrong shape (the plan cannot be checked at all).
     """
+    if not isinstance(plan, dict):
+        raise PlanFormatError("plan", f"expected a JSON object, got {type(plan).__name__}")
+    if plan.get("schema") != SCHEMA:
+        raise PlanFormatError("schema", f"{plan.get('schema')!r}, this check reads {SCHEMA!r}")
+    actuators = plan.get("actuators")
+    if not isinstance(actuators, dict) or actuators.get("names") != list(ACTUATOR_NAMES):
+        raise PlanFormatError("actuators.names", f"expected {list(ACTUATOR_NAMES)} (the columns of every actuator array)")
+    rate_hz = plan.get("rate_hz")
+    if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) or not 0.0 < rate_hz < float("inf"):
+        raise PlanFormatError("rate_hz", f"expected a positive number, got {rate_hz!r}")
     kin = kin or RobotKinematics(model)
     idm = idm or InverseDynamics(kin)
     res = CheckResult(ok=True)
-    if plan.get("schema") != SCHEMA:
-        res.warnings.append(f"schema is {plan.get('schema')!r}, not {SCHEMA!r}")
-    sha = (plan.get("model") or {}).get("sha256")
+    model_record = plan.get("model")
+    sha = model_record.get("sha256") if isinstance(model_record, dict) else None
     if sha != model.sha256:
         res.warnings.append(f"the plan was made for model sha256 {sha}, checking against {model.sha256}")
     traj = trajectory_of(plan)
     t = traj.t
     m = len(t)
+    if m < 2:
+        raise PlanFormatError("t", f"{m} sample(s): a plan has at least its start and its end")
     res.samples = m
     act = model.actuator
     rec = {k: array(plan, f"actuators.{k}", (m, 12)) for k in
            ("length", "length_cmd", "velocity", "acceleration", "force", "force_friction", "passive_rotation")}
     v = res.violations
+    if plan.get("status") != "ok":
+        v.append(f"status is {plan.get('status')!r}, not 'ok'")
+    # 0. the clock and the motion's own consistency
+    v += _time_violations(t, float(rate_hz))
+    pos = kin.positions(traj.pose)
+    v += _motion_violations(traj, np.stack([rotations_from_quats(traj.pose[:, 7 * b + 3 : 7 * b + 7])
+                                            for b in range(3)], axis=1))
     # 1. recorded profiles against the limits
     v += _bound_violations("length", rec["length"], t, act.length_min, act.length_max, "m")
     v += _bound_violations("velocity", rec["velocity"], t, -act.velocity_max, act.velocity_max, "m/s")
@@ -108,19 +200,28 @@ def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None
     margin = array(plan, "stability.margin", (m,))
     for s in np.flatnonzero(~(margin >= -1e-9))[:_MAX_PER_KIND]:
         v.append(f"stability.margin at t = {t[s]:.3f} s: {margin[s]:.6g} m, the FRI is outside its support polygon")
-    # 2. recorded profiles against the kinematics of the recorded motion
-    pos = kin.positions(traj.pose)
+    # 2. the motion itself, and every recorded profile against what the motion gives
+    options = (plan.get("request") or {}).get("options") if isinstance(plan.get("request"), dict) else None
+    split = (options or {}).get("load_split", "qp") if isinstance(options, dict) else "qp"
+    ver = verify(kin, idm, traj, load_split=split if split in ("qp", "source") else "qp")
     mot = kin.motion(traj.pose, traj.twist, traj.accel)
-    _, length_cmd = unwrapped_passive(model, pos)
-    model_values = {"length": pos["length"], "length_cmd": length_cmd, "velocity": mot["length_rate"],
-                    "acceleration": mot["length_accel"]}
+    passive, length_cmd = unwrapped_passive(model, pos)
+    computed = {"length": pos["length"], "length_cmd": length_cmd, "velocity": mot["length_rate"],
+                "acceleration": mot["length_accel"], "passive_rotation": passive, "force": ver.force,
+                "force_friction": ver.force_friction}
+    # (a sample at the instant a phase starts, e.g. a lift-off, belongs to both phases: its
+    # forces and FRI depend on the support it is given; the limits hold for either, and the
+    # recorded values are compared everywhere else)
+    starts = np.array([ph["t0"] for ph in plan["phases"][1:]], float)
+    boundary = (np.abs(t[:, None] - starts[None, :]) <= _TIME_TOL).any(axis=1) if starts.size else None
+    support_dependent = ("force", "force_friction", "fri", "margin")
     for name, tol in _AGREE.items():
-        diff = np.abs(rec[name] - model_values[name])
-        for s, c in np.argwhere(~(diff <= tol * max(1.0, np.abs(model_values[name]).max())))[:_MAX_PER_KIND]:
-            v.append(f"actuators.{name} of {ACTUATOR_NAMES[c]} at t = {t[s]:.3f} s: recorded {rec[name][s, c]:.6g}, "
-                     f"the platform motion gives {model_values[name][s, c]:.6g}")
-    # 3. the motion itself
-    ver = verify(kin, idm, traj)
+        v += _agreement(f"actuators.{name}", rec[name], computed[name], tol, t, list(ACTUATOR_NAMES),
+                        skip=boundary if name in support_dependent else None)
+    for name, tol in _AGREE_STABILITY.items():
+        ours = np.asarray(getattr(ver, name), float)
+        v += _agreement(f"stability.{name}", array(plan, f"stability.{name}", ours.shape), ours, tol, t,
+                        skip=boundary if name in support_dependent else None)
     v += ver.violations
     res.ok = not v
     return res

@@ -60,10 +60,11 @@ def run_gait(problem: str | Path, out: str | Path, *, plots: bool = True, quiet:
     from planner.api import shared_planner
     from planner.compile_mode import compiler_path
     from planner.profiles.problem import load_problem
-    from planner.profiles.writers import write_actuators_csv, write_plan, write_report
+    from planner.profiles.writers import output_folder, write_actuators_csv, write_plan, write_report
 
     t0 = time.perf_counter()
     model_path, gait = load_problem(problem)
+    out = output_folder(out)  # (checked before the planning, which may take minutes)
     model = model_mod.load(model_path)
     planner = shared_planner(model)
     t1 = time.perf_counter()
@@ -73,8 +74,6 @@ def run_gait(problem: str | Path, out: str | Path, *, plots: bool = True, quiet:
     bar = None if quiet else ProgressBar(len(gait["steps"]))
     plan = planner.plan_gait(gait, progress=bar)
     t2 = time.perf_counter()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     files = [out / "plan.json", out / "actuators.csv", out / "report.md"]
     write_plan(plan, files[0])
     write_actuators_csv(plan, files[1])
@@ -94,8 +93,13 @@ def run_gait(problem: str | Path, out: str | Path, *, plots: bool = True, quiet:
 
 def _cmd_gait(args: argparse.Namespace) -> int:
     from planner.profiles.writers import summary
+    from planner.requests import InvalidRequest
 
-    res = run_gait(args.problem, args.out, plots=not args.no_plots)
+    try:
+        res = run_gait(args.problem, args.out, plots=not args.no_plots)
+    except InvalidRequest as exc:  # (a step of the file: name the file too)
+        print(f"error: {args.problem}: {exc}", file=sys.stderr)
+        return 2
     s = summary(res["plan"])
     print(f"wrote {', '.join(str(f) for f in res['files'])}")
     print(f"duration {s['duration_s']:.2f} s, distance {s['distance_m']:.3f} m, mean speed {s['speed_m_s']:.3f} m/s, "
@@ -108,8 +112,20 @@ def run_check(plan_path: str | Path, model_path: str | Path | None = None):
     from planner import model as model_mod
     from planner.profiles.check import check_plan
 
-    with open(plan_path) as fh:
-        plan = json.load(fh)
+    from planner.profiles.readback import PlanFormatError
+
+    with open(plan_path, "rb") as fh:
+        raw = fh.read()
+    try:
+        plan = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise PlanFormatError("file", f"not UTF-8 ({exc.reason} at byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise PlanFormatError("file", f"not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
+    except RecursionError:
+        raise PlanFormatError("file", "nested too deeply") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise PlanFormatError("file", f"not accepted as JSON: {str(exc).split(':')[0]}") from None
     return check_plan(plan, model_mod.load(model_path))
 
 
@@ -118,7 +134,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
     try:
         res = run_check(args.plan, args.model)
-    except (OSError, json.JSONDecodeError, PlanFormatError) as exc:
+    except (OSError, PlanFormatError) as exc:
         print(f"error: {args.plan}: {exc}", file=sys.stderr)
         return 2
     for w in res.warnings:

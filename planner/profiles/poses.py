@@ -23,7 +23,7 @@ from planner.optimization.stage import rpy_rate_matrix as stage_rpy_rate_matrix
 from planner.rotations import quat_from_rpy
 
 __all__ = [
-    "PLATFORMS", "State", "rpy_from_quat", "pose_to_coords", "coords_to_pose", "rpy_rate_matrix",
+    "PLATFORMS", "State", "rpy_from_quat", "rotations_from_quats", "pose_to_coords", "coords_to_pose", "rpy_rate_matrix",
     "state_from_request", "state_to_request", "stance_of",
 ]
 
@@ -42,6 +42,13 @@ _RATE_MATRIX = ca.Function("rpy_rate_matrix", [_RPY], [stage_rpy_rate_matrix(_RP
 def _rotation_from_quat(q: np.ndarray) -> np.ndarray:
     """Rotation matrix (3, 3) of a quaternion ``[qx, qy, qz, qw]`` (normalised first)."""
     return np.asarray(_ROTATION(np.asarray(q, float)))
+
+
+def rotations_from_quats(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) of quaternions (N, 4) ``[qx, qy, qz, qw]``."""
+    q = np.atleast_2d(np.asarray(q, float))
+    flat = np.asarray(_ROTATION.map(len(q))(q.T))  # (3, 3 N), column-major blocks
+    return flat.reshape(3, len(q), 3).transpose(1, 0, 2)
 
 
 def rpy_from_quat(q: np.ndarray) -> np.ndarray:

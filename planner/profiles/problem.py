@@ -78,13 +78,17 @@ def load_problem(path: str | Path) -> tuple[Path | None, dict[str, Any]]:
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ProblemError(path, "file", f"cannot be read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ProblemError(path, "file", f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(path, "file", f"not valid TOML: {exc}") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ProblemError(path, "file", f"not accepted as TOML: {str(exc).split(':')[0]}") from None
     for key in data:
         if key not in TOP_LEVEL_KEYS:
             raise ProblemError(path, key, f"unknown key (expected one of {list(TOP_LEVEL_KEYS)})")

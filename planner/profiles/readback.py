@@ -13,7 +13,7 @@ import numpy as np
 from planner.optimization.verify import DenseTrajectory
 from planner.profiles.poses import PLATFORMS, rpy_from_quat, rpy_rate_matrix
 
-__all__ = ["PlanFormatError", "trajectory_of", "support_of", "array"]
+__all__ = ["PlanFormatError", "trajectory_of", "support_of", "array", "finite_array", "QUATERNION_NORM_TOL"]
 
 
 class PlanFormatError(ValueError):
@@ -56,22 +56,55 @@ def support_of(plan: dict, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             labels.append(sup[0])
         else:
             raise PlanFormatError(f"phases[{i}].support", f"expected ['foot1'], ['foot2'] or both, got {sup!r}")
-    starts = np.array([float(ph["t0"]) for ph in phases])
+    starts = np.array([_number(ph, "t0", f"phases[{i}].t0") for i, ph in enumerate(phases)])
     idx = np.clip(np.searchsorted(starts, t + 1e-9, side="right") - 1, 0, len(phases) - 1)
     return np.array(labels)[idx], idx
 
 
+def _number(obj: dict, key: str, path: str) -> float:
+    """A finite number ``obj[key]``."""
+    value = obj.get(key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise PlanFormatError(path, f"expected a finite number, got {value!r}")
+    return float(value)
+
+
+def finite_array(plan: dict, path: str, shape: tuple[int | None, ...]) -> np.ndarray:
+    """:func:`array`, every entry finite (the motion a plan is checked by)."""
+    a = array(plan, path, shape)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        where = tuple(np.argwhere(bad)[0])
+        raise PlanFormatError(path, f"non-finite value ({a[where]}) at sample {int(where[0])}")
+    return a
+
+
+#: largest deviation of a recorded quaternion's norm from 1 (the file rounds to 1e-9)
+QUATERNION_NORM_TOL = 1e-6
+
+
 def trajectory_of(plan: dict) -> DenseTrajectory:
-    """The plan's samples as a :class:`DenseTrajectory`."""
-    t = array(plan, "t", (None,))
+    """The plan's samples as a :class:`DenseTrajectory`.
+
+    Raises
+    ------
+    PlanFormatError
+        A field missing, of the wrong shape or not finite, or a quaternion not of unit norm.
+    """
+    t = finite_array(plan, "t", (None,))
     m = len(t)
     pose, twist, accel, coords = np.zeros((m, 21)), np.zeros((m, 18)), np.zeros((m, 18)), np.zeros((m, 54))
     for b, name in enumerate(PLATFORMS):
-        p = array(plan, f"platforms.{name}.p", (m, 3))
-        q = array(plan, f"platforms.{name}.q", (m, 4))
-        q = q / np.linalg.norm(q, axis=1, keepdims=True)
-        v = array(plan, f"platforms.{name}.v", (m, 6))
-        a = array(plan, f"platforms.{name}.a", (m, 6))
+        p = finite_array(plan, f"platforms.{name}.p", (m, 3))
+        q = finite_array(plan, f"platforms.{name}.q", (m, 4))
+        norm = np.linalg.norm(q, axis=1)
+        off = np.flatnonzero(~(np.abs(norm - 1.0) <= QUATERNION_NORM_TOL))
+        if off.size:
+            raise PlanFormatError(f"platforms.{name}.q", f"not a unit quaternion at sample {int(off[0])} "
+                                                         f"(norm {norm[off[0]]:.9g})")
+        q = q / norm[:, None]
+        v = finite_array(plan, f"platforms.{name}.v", (m, 6))
+        a = finite_array(plan, f"platforms.{name}.a", (m, 6))
         pose[:, 7 * b : 7 * b + 3], pose[:, 7 * b + 3 : 7 * b + 7] = p, q
         twist[:, 6 * b : 6 * b + 6], accel[:, 6 * b : 6 * b + 6] = v, a
         rpy = np.array([rpy_from_quat(qi) for qi in q])

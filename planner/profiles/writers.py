@@ -10,24 +10,72 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import os
+import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 
+from planner.errors import PlannerError
 from planner.kinematics import limits
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.model import DCJ_NAMES, RobotModel
 from planner.profiles.readback import array, trajectory_of
 
-__all__ = ["write_plan", "write_actuators_csv", "write_report", "summary", "limit_margins", "LimitMargin"]
+__all__ = ["write_plan", "write_actuators_csv", "write_report", "summary", "limit_margins", "LimitMargin",
+           "output_folder", "OutputError"]
+
+
+class OutputError(PlannerError):
+    """An output folder that cannot be written; names it."""
+
+    code = "invalid_request"
+
+
+def output_folder(out: str | Path) -> Path:
+    """The output folder ``out``, created if need be and checked writable (before a long
+    planning run, not after it).
+
+    Raises
+    ------
+    OutputError
+        It is a file, cannot be created, or cannot be written to.
+    """
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=out, prefix=".centaurob-", delete=True)
+        probe.close()
+    except OSError as exc:
+        raise OutputError(f"output folder {out}: {exc.strerror or exc}", folder=str(out)) from None
+    return out
+
+
+@contextlib.contextmanager
+def _replacing(path: Path, newline: str | None = None) -> Iterator[IO[str]]:
+    """A text file that replaces ``path`` only once it is completely written (a full disk or an
+    interruption leaves the previous file, not a truncated one)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline=newline) as fh:
+            yield fh
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def write_plan(plan: dict, path: Path) -> None:
     """``plan.json`` (NaN never appears: the record holds None)."""
-    with open(path, "w") as fh:
+    with _replacing(path) as fh:
         json.dump(plan, fh, separators=(",", ":"), allow_nan=False)
 
 
@@ -37,7 +85,7 @@ def write_actuators_csv(plan: dict, path: Path) -> None:
     m = len(t)
     names = plan["actuators"]["names"]
     cols = {k: array(plan, f"actuators.{k}", (m, len(names))) for k in ("length_cmd", "velocity", "force_friction")}
-    with open(path, "w", newline="") as fh:
+    with _replacing(path, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["t"] + [f"{n}_{k}" for n in names for k in cols])
         for i in range(m):
@@ -194,4 +242,5 @@ def write_report(plan: dict, model: RobotModel, path: Path, *, title: str = "Gai
         lines.append(f"| {ph['name']} | {', '.join(ph['support'])} | {', '.join(ph['moving'])} | {ph['t0']:.3f} | {ph['t1']:.3f} |")
     lines += ["", "Plots: `fri.png` (FRI and GCoM over the support polygons), `lengths.png`, `velocities.png`, "
               "`forces.png` (with and without friction), `paths.png` (platform paths).", ""]
-    path.write_text("\n".join(lines))
+    with _replacing(path) as fh:
+        fh.write("\n".join(lines))

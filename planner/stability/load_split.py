@@ -201,6 +201,10 @@ def split_qp(
     out = np.empty((n, 12))
     qp = None
     c_rows, lows, labels = _contact_rows(system, contacts, mu, margin, fz_min)
+    finite = np.isfinite(system.A).all(axis=(1, 2)) & np.isfinite(system.b).all(axis=1)
+    finite &= np.isfinite(c_rows).all(axis=(1, 2)) & np.isfinite(lows).all(axis=1)
+    if not finite.all():  # (proxsuite would iterate on NaN to its iteration limit, sample after sample)
+        raise ValueError(f"load split: non-finite dynamics or contact data at sample {int(np.argmin(finite))}")
     m = lows.shape[1]
     c_rows = np.concatenate([c_rows, np.broadcast_to(np.eye(12), (n, 12, 12))], axis=1)
     lows = np.concatenate([lows, np.full((n, 12), -fmax)], axis=1)

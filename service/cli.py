@@ -128,7 +128,8 @@ def _client(args: argparse.Namespace):
 
     password = args.password if args.password is not None else os.environ.get("CENTAUROB_PASSWORD")
     return PlannerClient(connect=args.connect, config=args.zenoh_config, prefix=args.prefix,
-                         user=args.user, password=password if args.user or password else None)
+                         user=args.user, password=password if args.user or password else None,
+                         open_timeout_s=min(10.0, args.timeout))
 
 
 def _run_request(args: argparse.Namespace, call) -> int:

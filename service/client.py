@@ -69,16 +69,18 @@ class PlannerClient:
         The service's key prefix.
     user, password
         zenoh user/password credentials, overriding the file's.
+    open_timeout_s
+        Longest wait for the connection's handshake [s] (None: zenoh's 10 s).
     """
 
     def __init__(self, connect: list[str] | None = None, config: str | None = None, prefix: str = DEFAULT_PREFIX,
-                 user: str | None = None, password: str | None = None) -> None:
+                 user: str | None = None, password: str | None = None, open_timeout_s: float | None = None) -> None:
         import zenoh
 
         zenoh.init_log_from_env_or("off")
         self.keys = Keys(prefix)
         try:
-            conf = client_session_config(connect, config, user, password)
+            conf = client_session_config(connect, config, user, password, open_timeout_s)
         except FileNotFoundError:
             raise ClientConfigError(f"zenoh configuration {config}: no such file") from None
         except Exception as exc:  # zenoh.ZError: a malformed endpoint or configuration file

@@ -149,7 +149,8 @@ def server_session_config(path: str | None = None, listen: list[str] | None = No
 
 
 def client_session_config(connect: list[str] | None = None, path: str | None = None,
-                          user: str | None = None, password: str | None = None) -> Any:
+                          user: str | None = None, password: str | None = None,
+                          open_timeout_s: float | None = None) -> Any:
     """The zenoh configuration of a client.
 
     Parameters
@@ -161,8 +162,13 @@ def client_session_config(connect: list[str] | None = None, path: str | None = N
         operator's credentials); client mode, multicast scouting off when None.
     user, password
         Credentials for zenoh user/password authentication (override the file's).
+    open_timeout_s
+        Longest wait for a connection's handshake [s] (zenoh's default: 10 s; an endpoint
+        that accepts the connection but does not speak zenoh holds the client that long).
     """
     conf = _base_config(path, "client")
+    if open_timeout_s is not None:
+        conf.insert_json5("transport/unicast/open_timeout", json.dumps(max(1, int(1000 * open_timeout_s))))
     if connect is not None:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     elif path is None:

@@ -214,6 +214,17 @@ def _cmd_health(args: argparse.Namespace) -> int:
     return _run_request(args, lambda c: c.health(timeout=args.timeout))
 
 
+def _positive_seconds(text: str) -> float:
+    """``--timeout``: a positive, finite number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not 0.0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be > 0 s, got {text}")
+    return value
+
+
 def _client_options(p: argparse.ArgumentParser, timeout: float) -> None:
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="service endpoint (repeatable; default tcp/127.0.0.1:7447)")
@@ -221,7 +232,8 @@ def _client_options(p: argparse.ArgumentParser, timeout: float) -> None:
     p.add_argument("--user", help="zenoh user name (user/password authentication)")
     p.add_argument("--password", help="zenoh password (default $CENTAUROB_PASSWORD)")
     p.add_argument("--prefix", default=DEFAULT_PREFIX, help=f"key prefix (default {DEFAULT_PREFIX})")
-    p.add_argument("--timeout", type=float, default=timeout, metavar="S", help=f"seconds to wait (default {timeout:g})")
+    p.add_argument("--timeout", type=_positive_seconds, default=timeout, metavar="S",
+                   help=f"seconds to wait (default {timeout:g})")
     p.add_argument("--json", action="store_true", help="print the whole reply as JSON")
 
 

@@ -164,11 +164,15 @@ def client_session_config(connect: list[str] | None = None, path: str | None = N
         Credentials for zenoh user/password authentication (override the file's).
     open_timeout_s
         Longest wait for a connection's handshake [s] (zenoh's default: 10 s; an endpoint
-        that accepts the connection but does not speak zenoh holds the client that long).
+        that accepts the connection but does not speak zenoh holds the client that long);
+        a shorter value in the file is kept.
     """
     conf = _base_config(path, "client")
-    if open_timeout_s is not None:
-        conf.insert_json5("transport/unicast/open_timeout", json.dumps(max(1, int(1000 * open_timeout_s))))
+    if open_timeout_s is not None:  # (only shorter than the file's, or zenoh's default)
+        configured = json.loads(conf.get_json("transport/unicast/open_timeout"))
+        wanted = max(1, int(1000 * open_timeout_s))
+        if not isinstance(configured, int) or wanted < configured:
+            conf.insert_json5("transport/unicast/open_timeout", json.dumps(wanted))
     if connect is not None:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     elif path is None:

@@ -179,6 +179,21 @@ def test_shipped_problems_load(tmp_path):
         assert g["steps"], f.name
 
 
+def _head(plan: dict, n: int) -> dict:
+    """The plan's first ``n`` samples (every per-sample list cut; a shorter, still valid plan)."""
+    m = len(plan["t"])
+
+    def cut(obj):
+        if isinstance(obj, dict):
+            return {key: cut(value) for key, value in obj.items()}
+        if isinstance(obj, list) and len(obj) == m:
+            return obj[:n]
+        return obj
+    out = {key: (value if key in ("phases", "request") else cut(value)) for key, value in plan.items()}
+    out["phases"] = [ph for ph in plan["phases"] if ph["t0"] < plan["t"][n - 1]]
+    return out
+
+
 def _edited(plan: dict, edit) -> dict:
     out = json.loads(json.dumps(plan))
     edit(out)
@@ -194,9 +209,9 @@ def test_check_trusts_nothing_in_the_file(walk):
 
     model = load()
     kin = RobotKinematics(model)
-    plan = json.loads((walk["out"] / "plan.json").read_text())
+    plan = _head(json.loads((walk["out"] / "plan.json").read_text()), 160)  # (its first 0.8 s: a lift-off)
     assert check_plan(plan, model, kin=kin).ok
-    k = len(plan["t"]) // 3
+    k = 60
 
     def faster(p):  # the same poses and twists on a clock 3 % faster
         p["t"] = [0.97 * x for x in p["t"]]
@@ -217,9 +232,16 @@ def test_check_trusts_nothing_in_the_file(walk):
     def reversed_clock(p):
         p["t"][k], p["t"][k + 1] = p["t"][k + 1], p["t"][k]
 
+    def phase_per_sample(p):  # phases that change nothing must not excuse a wrong force
+        first = p["phases"][0]
+        p["phases"] = [{**first, "name": f"p{i}", "t0": t, "t1": t} for i, t in enumerate(p["t"][: k + 5])] + p["phases"][1:]
+        p["phases"].sort(key=lambda ph: ph["t0"])
+        p["actuators"]["force"][k][0] += 50.0
+
     for edit, expected in ((faster, "platforms.hip: the position changes"), (force, "actuators.force of 1A"),
                            (fri, "stability.fri"), (passive, "actuators.passive_rotation of 1D"),
-                           (status, "status is 'infeasible'"), (reversed_clock, f"t[{k + 1}]")):
+                           (status, "status is 'infeasible'"), (reversed_clock, f"t[{k + 1}]"),
+                           (phase_per_sample, "actuators.force of 1A")):
         res = check_plan(_edited(plan, edit), model, kin=kin)
         assert not res.ok and any(expected in line for line in res.violations), (edit.__name__, res.violations[:3])
 
@@ -232,7 +254,11 @@ def test_check_trusts_nothing_in_the_file(walk):
     def schema(p):
         p["schema"] = "centaurob.plan/2"
 
-    for edit, field in ((nan_hip, "platforms.hip.p"), (zero_quaternion, "platforms.foot1.q"), (schema, "schema")):
+    def absurd_acceleration(p):  # finite, but no motion of this robot (the load split's QP would spin)
+        p["platforms"]["hip"]["a"][k][0] = 1e300
+
+    for edit, field in ((nan_hip, "platforms.hip.p"), (zero_quaternion, "platforms.foot1.q"), (schema, "schema"),
+                        (absurd_acceleration, "platforms.hip.a")):
         with pytest.raises(PlanFormatError) as err:
             check_plan(_edited(plan, edit), model, kin=kin)
         assert err.value.field == field
@@ -255,7 +281,7 @@ def test_unreadable_inputs_and_outputs_are_clear_errors_before_any_planning(tmp_
         (["gait", str(_write(tmp_path / "big.toml", b"rate_hz = " + b"9" * 5000 + b"\n")), "--out", str(tmp_path)],
          "4300 digits"),
         (["check", str(_write(tmp_path / "latin1.json", b'{"schema": "caf\xe9"}'))], "not UTF-8"),
-        (["check", str(_write(tmp_path / "big.json", b'{"t": ' + b"9" * 5000 + b"}"))], "4300 digits"),
+        (["check", str(_write(tmp_path / "big.json", b'{"rate_hz": ' + b"9" * 5000 + b"}"))], "plan field"),
         (["check", str(_write(tmp_path / "list.json", b"[]"))], "expected a JSON object"),
     ]
     for argv, expected in cases:
@@ -281,3 +307,14 @@ def test_output_files_are_replaced_only_when_complete(tmp_path):
         write_plan({"schema": "centaurob.plan/1", "t": [0.0, float("nan")]}, path)
     assert path.read_text() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.json"]
+    # permissions as open(path, "w") gives them, an earlier file's kept, a link's target written
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+    path.chmod(0o640)
+    write_plan({"schema": "centaurob.plan/1", "t": [0.0]}, path)
+    assert path.stat().st_mode & 0o777 == 0o640
+    link = tmp_path / "link.json"
+    link.symlink_to(path)
+    write_plan({"schema": "centaurob.plan/1", "t": [1.0]}, link)
+    assert link.is_symlink() and json.loads(path.read_text())["t"] == [1.0]

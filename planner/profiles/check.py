@@ -35,7 +35,7 @@ from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.model import RobotModel
 from planner.optimization.verify import DenseTrajectory, verify
 from planner.profiles.poses import PLATFORMS, rotations_from_quats
-from planner.profiles.readback import PlanFormatError, array, trajectory_of
+from planner.profiles.readback import PlanFormatError, array, support_of, trajectory_of
 from planner.profiles.schema import SCHEMA, unwrapped_passive
 
 __all__ = ["CheckResult", "check_plan"]
@@ -50,6 +50,9 @@ _AGREE_STABILITY = {"fri": 1e-6, "gcom": 1e-6, "margin": 1e-6}
 _MAX_PER_KIND = 20
 #: the sample times must be ``k / rate_hz`` within this [s]
 _TIME_TOL = 1e-6
+#: below this rate [Hz] the recorded twists are not checked against the poses (at 20 Hz a
+#: valid plan's hip orientation differs from the integral of its angular velocity by 0.6 %)
+MOTION_CHECK_MIN_RATE_HZ = 50.0
 
 
 @dataclass
@@ -133,19 +136,50 @@ def _motion_violations(traj: DenseTrajectory, rot: np.ndarray) -> list[str]:
 
 
 def _agreement(prefix: str, recorded: np.ndarray, computed: np.ndarray, tol: float, t: np.ndarray,
-               column: list[str] | None = None, skip: np.ndarray | None = None) -> list[str]:
+               column: list[str] | None = None, alternative: np.ndarray | None = None) -> list[str]:
     """Samples (and columns) where a recorded array differs from the recomputed one by more
-    than ``tol`` times the largest recomputed value (at least 1); NaN never agrees. Samples
-    where ``skip`` is True are not compared."""
+    than ``tol`` times the largest recomputed value (at least 1); NaN never agrees. Where
+    ``alternative`` is finite, agreeing with it is as good (the other support of a sample on
+    a phase boundary)."""
     diff = np.abs(recorded - computed).reshape(len(t), -1)
-    if skip is not None:
-        diff = np.where(skip[:, None], 0.0, diff)
+    if alternative is not None:
+        other = np.abs(recorded - alternative).reshape(len(t), -1)
+        diff = np.where(other < diff, other, diff)
     scale = max(1.0, float(np.nanmax(np.abs(computed)))) if computed.size else 1.0
     out = []
     for s, c in np.argwhere(~(diff <= tol * scale))[:_MAX_PER_KIND]:
         what = f"{prefix} of {column[c]}" if column else prefix
         out.append(f"{what} at t = {t[s]:.3f} s: recorded {recorded.reshape(len(t), -1)[s, c]:.6g}, "
                    f"the platform motion gives {computed.reshape(len(t), -1)[s, c]:.6g}")
+    return out
+
+
+def _other_support(plan: dict, traj: DenseTrajectory, kin: RobotKinematics, idm: InverseDynamics,
+                   split: str) -> dict[str, np.ndarray]:
+    """Forces, FRI and margin (M, ...) at the samples where the support changes, computed with
+    the support of the phase that ends there (NaN elsewhere; empty without such samples)."""
+    phases = plan["phases"]
+    starts = np.array([float(ph["t0"]) for ph in phases])
+    labels, _ = support_of(plan, starts)
+    rows, before = [], []
+    for i in range(1, len(phases)):
+        if labels[i] == labels[i - 1]:
+            continue
+        at = np.flatnonzero(np.abs(traj.t - starts[i]) <= _TIME_TOL)
+        rows += at.tolist()
+        before += [i - 1] * len(at)
+    if not rows:
+        return {}
+    idx = np.array(rows)
+    sub = DenseTrajectory(t=traj.t[idx], coords=traj.coords[idx], pose=traj.pose[idx], twist=traj.twist[idx],
+                          accel=traj.accel[idx], support=labels[np.array(before)], phase=np.array(before))
+    other = verify(kin, idm, sub, load_split=split)
+    out = {}
+    for name in ("force", "force_friction", "fri", "margin"):
+        ours = np.asarray(getattr(other, name), float)
+        full = np.full((len(traj.t),) + ours.shape[1:], np.nan)
+        full[idx] = ours
+        out[name] = full
     return out
 
 
@@ -165,9 +199,12 @@ def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None
     actuators = plan.get("actuators")
     if not isinstance(actuators, dict) or actuators.get("names") != list(ACTUATOR_NAMES):
         raise PlanFormatError("actuators.names", f"expected {list(ACTUATOR_NAMES)} (the columns of every actuator array)")
-    rate_hz = plan.get("rate_hz")
-    if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) or not 0.0 < rate_hz < float("inf"):
-        raise PlanFormatError("rate_hz", f"expected a positive number, got {rate_hz!r}")
+    try:
+        rate_hz = float(plan.get("rate_hz")) if not isinstance(plan.get("rate_hz"), bool) else float("nan")
+    except (TypeError, ValueError, OverflowError):
+        rate_hz = float("nan")
+    if not 0.0 < rate_hz < float("inf"):
+        raise PlanFormatError("rate_hz", f"expected a positive number, got {str(plan.get('rate_hz'))[:40]}")
     kin = kin or RobotKinematics(model)
     idm = idm or InverseDynamics(kin)
     res = CheckResult(ok=True)
@@ -188,10 +225,14 @@ def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None
     if plan.get("status") != "ok":
         v.append(f"status is {plan.get('status')!r}, not 'ok'")
     # 0. the clock and the motion's own consistency
-    v += _time_violations(t, float(rate_hz))
+    v += _time_violations(t, rate_hz)
     pos = kin.positions(traj.pose)
-    v += _motion_violations(traj, np.stack([rotations_from_quats(traj.pose[:, 7 * b + 3 : 7 * b + 7])
-                                            for b in range(3)], axis=1))
+    if rate_hz >= MOTION_CHECK_MIN_RATE_HZ:
+        v += _motion_violations(traj, np.stack([rotations_from_quats(traj.pose[:, 7 * b + 3 : 7 * b + 7])
+                                                for b in range(3)], axis=1))
+    else:
+        res.warnings.append(f"at {rate_hz:g} Hz the recorded twists are not checked against the poses "
+                            f"(below {MOTION_CHECK_MIN_RATE_HZ:g} Hz the samples do not resolve the motion)")
     # 1. recorded profiles against the limits
     v += _bound_violations("length", rec["length"], t, act.length_min, act.length_max, "m")
     v += _bound_violations("velocity", rec["velocity"], t, -act.velocity_max, act.velocity_max, "m/s")
@@ -203,25 +244,25 @@ def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None
     # 2. the motion itself, and every recorded profile against what the motion gives
     options = (plan.get("request") or {}).get("options") if isinstance(plan.get("request"), dict) else None
     split = (options or {}).get("load_split", "qp") if isinstance(options, dict) else "qp"
-    ver = verify(kin, idm, traj, load_split=split if split in ("qp", "source") else "qp")
+    split = split if split in ("qp", "source") else "qp"
+    ver = verify(kin, idm, traj, load_split=split)
     mot = kin.motion(traj.pose, traj.twist, traj.accel)
     passive, length_cmd = unwrapped_passive(model, pos)
     computed = {"length": pos["length"], "length_cmd": length_cmd, "velocity": mot["length_rate"],
                 "acceleration": mot["length_accel"], "passive_rotation": passive, "force": ver.force,
                 "force_friction": ver.force_friction}
-    # (a sample at the instant a phase starts, e.g. a lift-off, belongs to both phases: its
-    # forces and FRI depend on the support it is given; the limits hold for either, and the
-    # recorded values are compared everywhere else)
-    starts = np.array([ph["t0"] for ph in plan["phases"][1:]], float)
-    boundary = (np.abs(t[:, None] - starts[None, :]) <= _TIME_TOL).any(axis=1) if starts.size else None
+    # a sample at the instant the support changes (a lift-off, a touch-down) belongs to both
+    # phases: its forces and FRI depend on the support it is given. The motion's limits are
+    # checked with the phase that starts there, and the recorded values may agree with either
+    alternative = _other_support(plan, traj, kin, idm, split)
     support_dependent = ("force", "force_friction", "fri", "margin")
     for name, tol in _AGREE.items():
         v += _agreement(f"actuators.{name}", rec[name], computed[name], tol, t, list(ACTUATOR_NAMES),
-                        skip=boundary if name in support_dependent else None)
+                        alternative=alternative.get(name) if name in support_dependent else None)
     for name, tol in _AGREE_STABILITY.items():
         ours = np.asarray(getattr(ver, name), float)
         v += _agreement(f"stability.{name}", array(plan, f"stability.{name}", ours.shape), ours, tol, t,
-                        skip=boundary if name in support_dependent else None)
+                        alternative=alternative.get(name) if name in support_dependent else None)
     v += ver.violations
     res.ok = not v
     return res

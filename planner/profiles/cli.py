@@ -117,7 +117,7 @@ def run_check(plan_path: str | Path, model_path: str | Path | None = None):
     with open(plan_path, "rb") as fh:
         raw = fh.read()
     try:
-        plan = json.loads(raw.decode("utf-8"))
+        plan = json.loads(raw.decode("utf-8"), parse_int=float)  # (a 400-digit integer: inf, refused below)
     except UnicodeDecodeError as exc:
         raise PlanFormatError("file", f"not UTF-8 ({exc.reason} at byte {exc.start})") from None
     except json.JSONDecodeError as exc:
@@ -130,11 +130,9 @@ def run_check(plan_path: str | Path, model_path: str | Path | None = None):
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from planner.profiles.readback import PlanFormatError
-
     try:
         res = run_check(args.plan, args.model)
-    except (OSError, PlanFormatError) as exc:
+    except (OSError, ValueError) as exc:  # (PlanFormatError is a ValueError)
         print(f"error: {args.plan}: {exc}", file=sys.stderr)
         return 2
     for w in res.warnings:

@@ -8,12 +8,14 @@ the file says is used; nothing is taken from the planner that wrote it.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from planner.optimization.verify import DenseTrajectory
 from planner.profiles.poses import PLATFORMS, rpy_from_quat, rpy_rate_matrix
 
-__all__ = ["PlanFormatError", "trajectory_of", "support_of", "array", "finite_array", "QUATERNION_NORM_TOL"]
+__all__ = ["PlanFormatError", "trajectory_of", "support_of", "array", "finite_array", "QUATERNION_NORM_TOL", "MOTION_BOUNDS"]
 
 
 class PlanFormatError(ValueError):
@@ -34,7 +36,7 @@ def array(plan: dict, path: str, shape: tuple[int | None, ...]) -> np.ndarray:
         obj = obj[key]
     try:
         a = np.array(obj, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise PlanFormatError(path, "not an array of numbers") from None
     if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape)):
         raise PlanFormatError(path, f"shape {a.shape}, expected {tuple('M' if s is None else s for s in shape)}")
@@ -64,19 +66,32 @@ def support_of(plan: dict, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _number(obj: dict, key: str, path: str) -> float:
     """A finite number ``obj[key]``."""
     value = obj.get(key)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-        raise PlanFormatError(path, f"expected a finite number, got {value!r}")
+    try:
+        ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(float(value))
+    except OverflowError:
+        ok = False
+    if not ok:
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:40] + "..."
+        raise PlanFormatError(path, f"expected a finite number, got {shown}")
     return float(value)
 
 
-def finite_array(plan: dict, path: str, shape: tuple[int | None, ...]) -> np.ndarray:
-    """:func:`array`, every entry finite (the motion a plan is checked by)."""
+def finite_array(plan: dict, path: str, shape: tuple[int | None, ...], bound: float = np.inf) -> np.ndarray:
+    """:func:`array`, every entry finite and of magnitude at most ``bound`` (the motion a plan
+    is checked by)."""
     a = array(plan, path, shape)
-    bad = ~np.isfinite(a)
+    bad = ~(np.abs(a) <= bound)
     if bad.any():
         where = tuple(np.argwhere(bad)[0])
-        raise PlanFormatError(path, f"non-finite value ({a[where]}) at sample {int(where[0])}")
+        what = "non-finite value" if not np.isfinite(a[where]) else f"value beyond {bound:g} (not a motion of this robot)"
+        raise PlanFormatError(path, f"{what} ({a[where]:.6g}) at sample {int(where[0])}")
     return a
+
+
+#: largest magnitudes of a platform's recorded position [m], twist [m/s, rad/s] and
+#: acceleration [m/s^2, rad/s^2]: far beyond any limit of the robot (larger values make no
+#: physical sense, and the load split's QP spins on forces of 1e300 N)
+MOTION_BOUNDS = {"p": 1e3, "v": 1e3, "a": 1e5}
 
 
 #: largest deviation of a recorded quaternion's norm from 1 (the file rounds to 1e-9)
@@ -89,13 +104,14 @@ def trajectory_of(plan: dict) -> DenseTrajectory:
     Raises
     ------
     PlanFormatError
-        A field missing, of the wrong shape or not finite, or a quaternion not of unit norm.
+        A field missing, of the wrong shape, not finite or beyond :data:`MOTION_BOUNDS`, or a
+        quaternion not of unit norm.
     """
     t = finite_array(plan, "t", (None,))
     m = len(t)
     pose, twist, accel, coords = np.zeros((m, 21)), np.zeros((m, 18)), np.zeros((m, 18)), np.zeros((m, 54))
     for b, name in enumerate(PLATFORMS):
-        p = finite_array(plan, f"platforms.{name}.p", (m, 3))
+        p = finite_array(plan, f"platforms.{name}.p", (m, 3), MOTION_BOUNDS["p"])
         q = finite_array(plan, f"platforms.{name}.q", (m, 4))
         norm = np.linalg.norm(q, axis=1)
         off = np.flatnonzero(~(np.abs(norm - 1.0) <= QUATERNION_NORM_TOL))
@@ -103,8 +119,8 @@ def trajectory_of(plan: dict) -> DenseTrajectory:
             raise PlanFormatError(f"platforms.{name}.q", f"not a unit quaternion at sample {int(off[0])} "
                                                          f"(norm {norm[off[0]]:.9g})")
         q = q / norm[:, None]
-        v = finite_array(plan, f"platforms.{name}.v", (m, 6))
-        a = finite_array(plan, f"platforms.{name}.a", (m, 6))
+        v = finite_array(plan, f"platforms.{name}.v", (m, 6), MOTION_BOUNDS["v"])
+        a = finite_array(plan, f"platforms.{name}.a", (m, 6), MOTION_BOUNDS["a"])
         pose[:, 7 * b : 7 * b + 3], pose[:, 7 * b + 3 : 7 * b + 7] = p, q
         twist[:, 6 * b : 6 * b + 6], accel[:, 6 * b : 6 * b + 6] = v, a
         rpy = np.array([rpy_from_quat(qi) for qi in q])

@@ -14,6 +14,7 @@ import contextlib
 import csv
 import json
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -61,9 +62,16 @@ def output_folder(out: str | Path) -> Path:
 def _replacing(path: Path, newline: str | None = None) -> Iterator[IO[str]]:
     """A text file that replaces ``path`` only once it is completely written (a full disk or an
     interruption leaves the previous file, not a truncated one)."""
-    path = Path(path)
+    path = Path(os.path.realpath(path))  # (a symbolic link: replace the file it names)
+    try:
+        mode = stat.S_IMODE(os.stat(path).st_mode)  # an earlier file keeps its permissions
+    except OSError:
+        umask = os.umask(0)
+        os.umask(umask)
+        mode = 0o666 & ~umask  # as open(path, "w") would create it
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, mode)
         with os.fdopen(fd, "w", encoding="utf-8", newline=newline) as fh:
             yield fh
         os.replace(tmp, path)

@@ -464,6 +464,9 @@ class StepPlanner:
             Bad request fields.
         Infeasible
             No plan meets the limits (details: limit, limb/platform, time).
+        TimeLimitReached
+            ``time_limit_s`` ran out before a plan met every limit (details: the limit, what
+            the last iterate or plan still violated).
         planner.optimization.solve.SolverUnavailable
             ``solver`` cannot solve this OCP (fatrop with the ``fri_range`` objective).
         """

@@ -288,6 +288,13 @@ def test_unreadable_inputs_and_outputs_are_clear_errors_before_any_planning(tmp_
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
         assert expected in err and "Traceback" not in err, (argv, err)
+    # an error found once the folder is made (a model file that does not load): the empty
+    # folder goes again
+    model_text = (Path(__file__).resolve().parents[1] / "models" / "centaurob.toml").read_text()
+    broken = _write(tmp_path / "broken.toml", model_text.replace("mass = 23.586", "mass = -1.0", 1).encode())
+    bad = _write(tmp_path / "bad_model.toml", f'model = "{broken}"\n[[steps]]\nkind = "stop"\n'.encode())
+    assert main(["gait", str(bad), "--out", str(tmp_path / "new")]) == 2
+    assert "mass" in capsys.readouterr().err and not (tmp_path / "new").exists()
 
 
 def _write(path: Path, data: bytes) -> Path:

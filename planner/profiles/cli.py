@@ -64,15 +64,21 @@ def run_gait(problem: str | Path, out: str | Path, *, plots: bool = True, quiet:
 
     t0 = time.perf_counter()
     model_path, gait = load_problem(problem)
+    created = not Path(out).exists()
     out = output_folder(out)  # (checked before the planning, which may take minutes)
-    model = model_mod.load(model_path)
-    planner = shared_planner(model)
-    t1 = time.perf_counter()
-    if not quiet and not planner.compiled and planner.compile_mode == "cached" and compiler_path() is not None:
-        print("planning on CasADi's virtual machine: `centaurob compile` (once, minutes) makes it 3-5x faster",
-              file=sys.stderr)
-    bar = None if quiet else ProgressBar(len(gait["steps"]))
-    plan = planner.plan_gait(gait, progress=bar)
+    try:
+        model = model_mod.load(model_path)
+        planner = shared_planner(model)
+        t1 = time.perf_counter()
+        if not quiet and not planner.compiled and planner.compile_mode == "cached" and compiler_path() is not None:
+            print("planning on CasADi's virtual machine: `centaurob compile` (once, minutes) makes it 3-5x faster",
+                  file=sys.stderr)
+        bar = None if quiet else ProgressBar(len(gait["steps"]))
+        plan = planner.plan_gait(gait, progress=bar)
+    except BaseException:
+        if created and not any(out.iterdir()):  # (a folder made for nothing)
+            out.rmdir()
+        raise
     t2 = time.perf_counter()
     files = [out / "plan.json", out / "actuators.csv", out / "report.md"]
     write_plan(plan, files[0])

@@ -12,6 +12,7 @@ read it from a :class:`RobotModel`.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import tomllib
@@ -165,10 +166,13 @@ class Leg:
         """Origin of the leg frame {Hi}: centroid of the six hip joints in {H} [m], (3,)."""
         return self.hip_joints_in_hip.mean(axis=0)
 
-    @property
+    @functools.cached_property
     def sole_centroid(self) -> np.ndarray:
-        """Area centroid of the sole polygon in {Fi} x-y [m], shape (2,): the default FRI target."""
-        return polygon_centroid(self.sole)
+        """Area centroid of the sole polygon in {Fi} x-y [m], shape (2,): the default FRI target
+        (computed once; read-only)."""
+        c = polygon_centroid(self.sole)
+        c.setflags(write=False)
+        return c
 
 
 @dataclass(frozen=True)

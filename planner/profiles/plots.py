@@ -16,6 +16,7 @@ import numpy as np
 
 from planner.model import RobotModel
 from planner.profiles.readback import array
+from planner.profiles.writers import replacing_file
 
 __all__ = ["write_plots", "PLOT_FILES"]
 
@@ -60,7 +61,8 @@ def _actuator_plot(plt, plan: dict, key: str, ylabel: str, bounds, path: Path, s
             ax.legend(fontsize=7, ncol=3, loc="best")
     fig.suptitle("grey: single support; dashed: limits", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    with replacing_file(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=90)
     plt.close(fig)
 
 
@@ -98,7 +100,8 @@ def _fri_plot(plt, plan: dict, path: Path) -> None:
     ax.legend(fontsize=8)
     ax.set_title("FRI and GCoM over the support polygons (blue: soles; dotted: double-support hulls)")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    with replacing_file(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=90)
     plt.close(fig)
 
 
@@ -120,7 +123,8 @@ def _paths_plot(plt, plan: dict, path: Path) -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    with replacing_file(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=90)
     plt.close(fig)
 
 

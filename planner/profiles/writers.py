@@ -30,7 +30,7 @@ from planner.model import DCJ_NAMES, RobotModel
 from planner.profiles.readback import array, trajectory_of
 
 __all__ = ["write_plan", "write_actuators_csv", "write_report", "summary", "limit_margins", "LimitMargin",
-           "output_folder", "OutputError"]
+           "output_folder", "OutputError", "replacing_file"]
 
 
 class OutputError(PlannerError):
@@ -59,20 +59,23 @@ def output_folder(out: str | Path) -> Path:
 
 
 @contextlib.contextmanager
-def _replacing(path: Path, newline: str | None = None) -> Iterator[IO[str]]:
-    """A text file that replaces ``path`` only once it is completely written (a full disk or an
-    interruption leaves the previous file, not a truncated one)."""
+def replacing_file(path: Path, mode: str = "w", newline: str | None = None) -> Iterator[IO]:
+    """A file (``mode`` ``"w"``: UTF-8 text, ``"wb"``: bytes) that replaces ``path`` only once
+    it is completely written (a full disk or an interruption leaves the previous file, not a
+    truncated one)."""
+    if mode not in ("w", "wb"):
+        raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
     path = Path(os.path.realpath(path))  # (a symbolic link: replace the file it names)
     try:
-        mode = stat.S_IMODE(os.stat(path).st_mode)  # an earlier file keeps its permissions
+        permissions = stat.S_IMODE(os.stat(path).st_mode)  # an earlier file keeps its permissions
     except OSError:
         umask = os.umask(0)
         os.umask(umask)
-        mode = 0o666 & ~umask  # as open(path, "w") would create it
+        permissions = 0o666 & ~umask  # as open(path, "w") would create it
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        os.fchmod(fd, mode)
-        with os.fdopen(fd, "w", encoding="utf-8", newline=newline) as fh:
+        os.fchmod(fd, permissions)
+        with (os.fdopen(fd, "w", encoding="utf-8", newline=newline) if mode == "w" else os.fdopen(fd, "wb")) as fh:
             yield fh
         os.replace(tmp, path)
     except BaseException:
@@ -83,7 +86,7 @@ def _replacing(path: Path, newline: str | None = None) -> Iterator[IO[str]]:
 
 def write_plan(plan: dict, path: Path) -> None:
     """``plan.json`` (NaN never appears: the record holds None)."""
-    with _replacing(path) as fh:
+    with replacing_file(path) as fh:
         json.dump(plan, fh, separators=(",", ":"), allow_nan=False)
 
 
@@ -93,7 +96,7 @@ def write_actuators_csv(plan: dict, path: Path) -> None:
     m = len(t)
     names = plan["actuators"]["names"]
     cols = {k: array(plan, f"actuators.{k}", (m, len(names))) for k in ("length_cmd", "velocity", "force_friction")}
-    with _replacing(path, newline="") as fh:
+    with replacing_file(path, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["t"] + [f"{n}_{k}" for n in names for k in cols])
         for i in range(m):
@@ -250,5 +253,5 @@ def write_report(plan: dict, model: RobotModel, path: Path, *, title: str = "Gai
         lines.append(f"| {ph['name']} | {', '.join(ph['support'])} | {', '.join(ph['moving'])} | {ph['t0']:.3f} | {ph['t1']:.3f} |")
     lines += ["", "Plots: `fri.png` (FRI and GCoM over the support polygons), `lengths.png`, `velocities.png`, "
               "`forces.png` (with and without friction), `paths.png` (platform paths).", ""]
-    with _replacing(path) as fh:
+    with replacing_file(path) as fh:
         fh.write("\n".join(lines))

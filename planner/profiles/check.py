@@ -226,7 +226,6 @@ def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None
         v.append(f"status is {plan.get('status')!r}, not 'ok'")
     # 0. the clock and the motion's own consistency
     v += _time_violations(t, rate_hz)
-    pos = kin.positions(traj.pose)
     if rate_hz >= MOTION_CHECK_MIN_RATE_HZ:
         v += _motion_violations(traj, np.stack([rotations_from_quats(traj.pose[:, 7 * b + 3 : 7 * b + 7])
                                                 for b in range(3)], axis=1))
@@ -242,14 +241,15 @@ def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None
     for s in np.flatnonzero(~(margin >= -1e-9))[:_MAX_PER_KIND]:
         v.append(f"stability.margin at t = {t[s]:.3f} s: {margin[s]:.6g} m, the FRI is outside its support polygon")
     # 2. the motion itself, and every recorded profile against what the motion gives
-    options = (plan.get("request") or {}).get("options") if isinstance(plan.get("request"), dict) else None
-    split = (options or {}).get("load_split", "qp") if isinstance(options, dict) else "qp"
+    request = plan.get("request")
+    options = request.get("options") if isinstance(request, dict) else None
+    split = options.get("load_split") if isinstance(options, dict) else None
     split = split if split in ("qp", "source") else "qp"
     ver = verify(kin, idm, traj, load_split=split)
-    mot = kin.motion(traj.pose, traj.twist, traj.accel)
-    passive, length_cmd = unwrapped_passive(model, pos)
-    computed = {"length": pos["length"], "length_cmd": length_cmd, "velocity": mot["length_rate"],
-                "acceleration": mot["length_accel"], "passive_rotation": passive, "force": ver.force,
+    # (the dense check has evaluated the kinematics of the motion: its lengths and rates)
+    passive, length_cmd = unwrapped_passive(model, ver.positions)
+    computed = {"length": ver.positions["length"], "length_cmd": length_cmd, "velocity": ver.length_rate,
+                "acceleration": ver.length_accel, "passive_rotation": passive, "force": ver.force,
                 "force_friction": ver.force_friction}
     # a sample at the instant the support changes (a lift-off, a touch-down) belongs to both
     # phases: its forces and FRI depend on the support it is given. The motion's limits are

@@ -1,4 +1,4 @@
-"""``centaurob analyze workspace|ellipsoids|condition|singularity|design``.
+"""``centaurob analyze workspace|ellipsoids|condition|singularity|design|calibrate``.
 
 Each subcommand studies one leg of a model file (default: the shipped model, leg 1), writes
 CSV files and PNG figures into ``--out DIR`` and prints a summary. Resolution options are in
@@ -30,6 +30,7 @@ _HELP = {
     "condition": "scaled condition number over the agile workspace, fitted slope, GCI (5.3.2)",
     "singularity": "screw singularity indicator over the scenarios of 5.4.2",
     "design": "GCI and slope over the hip-joint ellipse, a/b ratio and scale (5.3.2)",
+    "calibrate": "fit the model's joint layout to published figures (targets file)",
 }
 
 
@@ -143,6 +144,59 @@ _COMMANDS = {
 }
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from planner.analysis.calibration import FINE, Resolution, calibrate, load_targets, write
+
+    start = time.perf_counter()
+    model = model_mod.load(args.model)
+    targets = load_targets(args.targets)
+    if not args.budget_s > 0:
+        print("error: --budget-s must be > 0", file=sys.stderr)
+        return 2
+    coarse = Resolution(step=args.step_mm / 1e3, angle_step=math.radians(args.angle_step_deg))
+    verify = None if args.no_verify else FINE
+    cal = calibrate(model, targets, budget_s=args.budget_s, long_axes=args.long_axes,
+                    count=args.best, seed=args.seed, resolution=coarse, verify=verify,
+                    progress=args.progress is not False)
+    files = write(cal, Path(args.out), plots=_plots_on(args))
+    chosen = cal.best[cal.chosen]
+    final = cal.fine[cal.chosen] or chosen.measurement
+    text = [f"calibrated {model.source or 'model'} against {len(targets)} targets: cost "
+            f"{(cal.before_fine or cal.before).cost:.3f} -> {final.cost:.3f} (fit {cal.chosen + 1})"]
+    unmet = cal.unmet()
+    text.append("every target within 15 %" if not unmet else
+                f"{len(unmet)} figures outside 15 %: " + "; ".join(unmet))
+    return _finish(Path(args.out), files, [], "\n".join(text), start)
+
+
+def _add_calibrate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("calibrate", help=_HELP["calibrate"], description=(
+        "Fit the free joint layout of a model file (hip-joint angles on the ellipse, foot-joint "
+        "radius and angle, Cardan base yaws, nominal foot depth, the ellipse's long axis) to the "
+        "figures of a targets file; writes model.toml, report.md, figures.csv, candidates.csv "
+        "and layout.png into --out."))
+    p.add_argument("--targets", required=True, metavar="FILE",
+                   help="targets file (TOML; the source's figures: models/source_targets.toml)")
+    p.add_argument("--model", default=None, help="model file (default: models/centaurob.toml)")
+    p.add_argument("--out", default="calibration", metavar="DIR", help="output folder")
+    p.add_argument("--budget-s", type=float, default=900.0,
+                   help="wall time of the search [s] (default %(default)s; verification extra)")
+    p.add_argument("--long-axes", nargs="+", choices=("y", "x"), default=["y", "x"],
+                   help="directions of the hip ellipse's long axis to try (default: both)")
+    p.add_argument("--best", type=int, default=3, help="distinct best layouts to verify and report")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the search")
+    p.add_argument("--step-mm", type=float, default=40.0, help="grid step of the fit [mm]")
+    p.add_argument("--angle-step-deg", type=float, default=8.0, help="angle step of the fit [deg]")
+    p.add_argument("--no-verify", action="store_true",
+                   help="skip the verification of the best layouts on the 10 mm / 2 deg grid")
+    p.add_argument("--no-plots", action="store_true", help="no layout figure")
+    bar = p.add_mutually_exclusive_group()
+    bar.add_argument("--progress", dest="progress", action="store_true", default=None,
+                     help="print the search's progress (default)")
+    bar.add_argument("--no-progress", dest="progress", action="store_false")
+    p.set_defaults(func=_cmd_calibrate)
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Add ``analyze`` and its subcommands to the ``centaurob`` command line."""
     parser = subparsers.add_parser("analyze", help="kinematic analysis of one leg (Ch. 5)",
@@ -150,6 +204,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                                    "workspace, velocity ellipsoids, condition number, singularity, "
                                    "hip-layout design sweep.")
     sub = parser.add_subparsers(dest="analysis", required=True, metavar="ANALYSIS")
+    _add_calibrate(sub)
     for name, func in _COMMANDS.items():
         coarse = name == "design"  # one workspace per design: a coarser default grid
         p = sub.add_parser(name, help=_HELP[name], description=_HELP[name])

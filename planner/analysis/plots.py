@@ -7,19 +7,21 @@ drawn in mm and angles in degrees, the units of the source's figures.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from planner.analysis.condition import ConditionSurvey
-from planner.analysis.design import DesignSweep
+from planner.analysis.design import DesignSweep, hip_ellipse
 from planner.analysis.ellipsoids import EllipsoidSurvey
 from planner.analysis.singularity import SingularityMap
 from planner.analysis.workspace import Workspace
+from planner.model import RobotModel
 
 __all__ = ["available", "workspace_slices", "workspace_projections", "ellipsoid_figure",
-           "condition_figure", "singularity_figure", "design_figure"]
+           "condition_figure", "singularity_figure", "design_figure", "layout_figure"]
 
 
 def _pyplot() -> Any:
@@ -213,4 +215,38 @@ def design_figure(sweep: DesignSweep, path: Path) -> Path:
     axes[0].legend(fontsize=7)
     axes[1].set_xlabel("a / b")
     axes[1].set_ylabel("slope of kappa over |d| [1/mm]")
+    return _save(fig, path)
+
+
+def layout_figure(layouts: Sequence[tuple[str, RobotModel]], path: Path) -> Path:
+    """Hip joints in {H} and foot joints in {F1} of each model, one colour per model (PNG)."""
+    plt = _pyplot()
+    fig, (ax_h, ax_f) = plt.subplots(1, 2, figsize=(11, 5))
+    for k, (name, model) in enumerate(layouts):
+        colour = f"C{k}"
+        for leg in model.legs:
+            hj = leg.hip_joints_in_hip * 1e3
+            ax_h.plot(hj[:, 0], hj[:, 1], "o", color=colour, label=name if leg.id == 1 else None)
+            for j, letter in enumerate("ABCDEF"):
+                ax_h.annotate(f"{leg.id}{letter}", hj[j, :2], fontsize=7, color=colour,
+                              xytext=(3, 3), textcoords="offset points")
+        fj = model.legs[0].foot_joints_in_foot * 1e3
+        ax_f.plot(np.append(fj[:, 0], fj[0, 0]), np.append(fj[:, 1], fj[0, 1]), "o-", color=colour,
+                  label=name)
+        for j, dcj in enumerate(("BC", "DE", "FA")):
+            ax_f.annotate(dcj, fj[j, :2], fontsize=8, color=colour, xytext=(3, 3),
+                          textcoords="offset points")
+    t = np.linspace(0, 2 * np.pi, 200)
+    for k, (_, model) in enumerate(layouts):
+        try:
+            e = hip_ellipse(model)
+        except ValueError:
+            continue
+        ax_h.plot(e.b * 1e3 * np.cos(t), e.a * 1e3 * np.sin(t), ":", color=f"C{k}", lw=0.8)
+    ax_h.set(title="hip joints in {H} (x forward, y left)", xlabel="x [mm]", ylabel="y [mm]",
+             aspect="equal")
+    ax_f.set(title="foot joints of leg 1 in {F1}", xlabel="x [mm]", ylabel="y [mm]", aspect="equal")
+    for ax in (ax_h, ax_f):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
     return _save(fig, path)

@@ -1,0 +1,221 @@
+"""The free geometry of a calibration: a few layout parameters that generate a model's joints.
+
+The source fixes the hip ellipse's semi-axes (a = 405.16 mm, b = 315.2 mm, 5.3.2), which limb
+clusters sit where (AB rear, CD outer, EF front, A and F the inner ones, 5.2.3), the actuator
+lengths, the joint ranges and the masses. What its missing drawings held, and what this module
+makes free, is where on that ellipse the joints sit and how the foot joints are laid out:
+
+- ``t_a, t_b, t_c``: ellipse angles of the hip joints of limbs A, B and C of leg 1 [deg]; a
+  joint at angle ``t`` sits at ``(s_x cos t, s_y sin t, 0)`` in {H}. Limbs F, E and D are their
+  mirror images in the hip's y-z plane (``t -> 180 deg - t``), so a straight step forward and
+  one backward are the same problem;
+- ``long_axis``: which hip axis the ellipse's long semi-axis ``a`` lies along (``"y"``:
+  lateral, ``s_x = b, s_y = a``; ``"x"``: ``s_x = a, s_y = b``). The source gives a and b, not
+  their direction, so a calibration tries both;
+- ``foot_radius`` [m] and ``foot_angle`` [deg]: the DCJ centres in {F1} sit on a circle of that
+  radius, ``BC`` at ``foot_angle``, ``DE`` at its mirror ``180 deg - foot_angle`` and ``FA`` at
+  90 deg (the inner side, as the x-mirror symmetry requires);
+- ``yaw_a, yaw_b, yaw_c``: Cardan base yaws of limbs A, B, C [deg]; F, E, D take the mirrored
+  yaw ``-psi`` (D modulo a half turn, see :func:`_mirror_yaw`);
+- ``foot_depth``: depth of {Fi} below {Hi} in the nominal stance [m]; the model's
+  ``nominal_hip_height`` is this plus the sole offset.
+
+Leg 2 stays the mirror of leg 1 (y -> -y, model specification section 7), as in the file.
+:func:`apply` writes a parameter set into a copy of a model; :func:`extract` reads it back from
+a model whose joints have that structure (the round trip the tests check).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.model import RobotModel
+
+__all__ = ["HIP_SEMI_AXES", "GeometryParameters", "PARAMETER_NAMES", "PARAMETER_BOUNDS", "apply",
+           "extract", "mirror_leg"]
+
+#: The source's hip ellipse, (a, b) [m] (5.3.2): a is the long semi-axis.
+HIP_SEMI_AXES: tuple[float, float] = (0.40516, 0.3152)
+
+#: Continuous parameters, in vector order.
+PARAMETER_NAMES: tuple[str, ...] = ("t_a", "t_b", "t_c", "foot_radius", "foot_angle",
+                                    "yaw_a", "yaw_b", "yaw_c", "foot_depth")
+
+#: Search bounds of each parameter (units of :class:`GeometryParameters`). Leg 1's hip joints
+#: lie on the y < 0 half of the ellipse, A..C between the rear (180 deg) and the lateral end
+#: (270 deg); the foot radius spans small feet to the hip's own size; the depth keeps the
+#: nominal lengths inside the actuator range. A's yaw spans a full turn (the curve (5.1) is not
+#: symmetric under a half turn), B's and C's a half turn.
+PARAMETER_BOUNDS: dict[str, tuple[float, float]] = {
+    "t_a": (182.0, 266.0), "t_b": (184.0, 268.0), "t_c": (186.0, 269.5),
+    "foot_radius": (0.08, 0.30), "foot_angle": (185.0, 265.0),
+    "yaw_a": (-180.0, 180.0), "yaw_b": (-90.0, 90.0), "yaw_c": (0.0, 180.0),
+    "foot_depth": (0.90, 1.20),
+}
+
+#: Smallest spacing of neighbouring hip-joint angles [deg]: two Cardan joints need room.
+MIN_SPACING_DEG = 2.0
+
+
+@dataclass(frozen=True)
+class GeometryParameters:
+    """One leg layout (see the module docstring for each field's meaning).
+
+    Attributes
+    ----------
+    t_a, t_b, t_c
+        Ellipse angles of hip joints A, B, C of leg 1 [deg].
+    foot_radius
+        Radius of the DCJ circle in {F1} [m].
+    foot_angle
+        Angle of DCJ BC in {F1} [deg].
+    yaw_a, yaw_b, yaw_c
+        Cardan base yaws of limbs A, B, C [deg].
+    foot_depth
+        Depth of {Fi} below {Hi} in the nominal stance [m].
+    long_axis
+        ``"y"`` or ``"x"``: the hip axis of the ellipse's long semi-axis.
+    """
+
+    t_a: float
+    t_b: float
+    t_c: float
+    foot_radius: float
+    foot_angle: float
+    yaw_a: float
+    yaw_b: float
+    yaw_c: float
+    foot_depth: float
+    long_axis: str = "y"
+
+    def __post_init__(self) -> None:
+        if self.long_axis not in ("x", "y"):
+            raise ValueError(f"long_axis must be 'x' or 'y', got {self.long_axis!r}")
+
+    def vector(self) -> np.ndarray:
+        """The continuous parameters in :data:`PARAMETER_NAMES` order."""
+        return np.array([getattr(self, n) for n in PARAMETER_NAMES], float)
+
+    @classmethod
+    def from_vector(cls, v: np.ndarray, long_axis: str) -> GeometryParameters:
+        """Inverse of :meth:`vector`."""
+        return cls(*(float(x) for x in v), long_axis=long_axis)  # type: ignore[arg-type]
+
+    def violations(self) -> list[str]:
+        """Structural rules of 5.2.3 this layout breaks (empty when valid): the cluster order
+        A < B < C towards the lateral end, with room between neighbours."""
+        out = []
+        t = (self.t_a, self.t_b, self.t_c, 270.0)
+        for name, lo, hi in zip(("A-B", "B-C", "C-D"), t, t[1:]):
+            spacing = (hi - lo) if name != "C-D" else 2.0 * (hi - lo)
+            if spacing < MIN_SPACING_DEG:
+                out.append(f"hip joints {name} {spacing:.2f} deg apart (< {MIN_SPACING_DEG})")
+        if not 180.0 < self.t_a:
+            out.append("hip joint A must lie behind the lateral end (t_a > 180 deg)")
+        return out
+
+    def semi_axes(self) -> tuple[float, float]:
+        """``(s_x, s_y)`` [m] of the hip ellipse."""
+        a, b = HIP_SEMI_AXES
+        return (b, a) if self.long_axis == "y" else (a, b)
+
+    def hip_joints(self) -> np.ndarray:
+        """(6, 3) hip joints A..F of leg 1 in {H} [m]."""
+        sx, sy = self.semi_axes()
+        tl = [self.t_a, self.t_b, self.t_c]
+        t = np.radians(tl + [180.0 - x for x in reversed(tl)])
+        return np.column_stack([sx * np.cos(t), sy * np.sin(t), np.zeros(6)])
+
+    def foot_joints(self) -> np.ndarray:
+        """(3, 3) DCJ centres BC, DE, FA of leg 1 in {F1} [m]."""
+        ang = np.radians([self.foot_angle, 180.0 - self.foot_angle, 90.0])
+        return np.column_stack([self.foot_radius * np.cos(ang), self.foot_radius * np.sin(ang),
+                                np.zeros(3)])
+
+    def cardan_yaws_deg(self) -> np.ndarray:
+        """(6,) Cardan base yaws of limbs A..F [deg]."""
+        ya, yb, yc = self.yaw_a, self.yaw_b, self.yaw_c
+        return np.array([ya, yb, yc, _mirror_yaw(yc, True), _mirror_yaw(yb, False),
+                         _mirror_yaw(ya, False)])
+
+
+def _mirror_yaw(psi_deg: float, half_turn: bool) -> float:
+    """Yaw of the mirrored Cardan base, ``-psi``; with ``half_turn`` taken into [0, 180) deg.
+
+    Limbs C and D only see ``|alpha| + |beta|``, which a half turn of the base leaves alone, so
+    their yaws live in [0, 180); limbs A and F also obey the motor-collision curve (5.1), whose
+    mirror the model file's ``cardan_af_alpha_sign`` already gives, so F takes exactly ``-psi_A``
+    (and E, like B, ``-psi_B``).
+    """
+    m = -psi_deg
+    if half_turn:
+        m %= 180.0
+    return 0.0 if abs(m) < 1e-12 else m
+
+
+def mirror_leg(leg, joints: np.ndarray, foot: np.ndarray, yaws_deg: np.ndarray):
+    """Leg 2 from leg 1's layout: y negated, yaws kept (model specification section 7)."""
+    flip = np.array([1.0, -1.0, 1.0])
+    return dataclasses.replace(leg, hip_joints_in_hip=joints * flip, foot_joints_in_foot=foot * flip,
+                               cardan_yaw=np.radians(yaws_deg))
+
+
+def apply(model: RobotModel, params: GeometryParameters) -> RobotModel:
+    """A copy of ``model`` with leg 1 laid out by ``params`` and leg 2 its mirror.
+
+    Everything else (lengths, ranges, masses, soles, margins) is kept; ``raw`` and ``sha256``
+    still describe the original file (:func:`planner.analysis.calibration.report.model_toml`
+    writes the new one).
+    """
+    joints, foot, yaws = params.hip_joints(), params.foot_joints(), params.cardan_yaws_deg()
+    leg1 = dataclasses.replace(model.legs[0], hip_joints_in_hip=joints, foot_joints_in_foot=foot,
+                               cardan_yaw=np.radians(yaws))
+    leg2 = mirror_leg(model.legs[1], joints, foot, yaws)
+    height = params.foot_depth + model.legs[0].sole_offset
+    return dataclasses.replace(model, legs=(leg1, leg2), nominal_hip_height=height)
+
+
+def extract(model: RobotModel, long_axis: str | None = None) -> GeometryParameters:
+    """The parameters of a model laid out as :func:`apply` does.
+
+    Raises
+    ------
+    ValueError
+        When leg 1's joints are not on the source's ellipse, not x-mirror symmetric, or the
+        foot joints not on one circle with FA at 90 deg.
+    """
+    leg = model.legs[0]
+    hj, fj = leg.hip_joints_in_hip, leg.foot_joints_in_foot
+    axes = (long_axis,) if long_axis else ("y", "x")
+    a, b = HIP_SEMI_AXES
+    for ax in axes:
+        sx, sy = (b, a) if ax == "y" else (a, b)
+        if np.max(np.abs((hj[:, 0] / sx) ** 2 + (hj[:, 1] / sy) ** 2 - 1.0)) < 1e-4:
+            break
+    else:
+        raise ValueError("leg 1's hip joints are not on the source's hip ellipse")
+    t = np.degrees(np.arctan2(hj[:, 1] / sy, hj[:, 0] / sx)) % 360.0
+    radius = float(np.mean(np.hypot(fj[:, 0], fj[:, 1])))
+    angle = float(np.degrees(np.arctan2(fj[0, 1], fj[0, 0])) % 360.0)
+    params = GeometryParameters(
+        t_a=float(t[0]), t_b=float(t[1]), t_c=float(t[2]), foot_radius=radius, foot_angle=angle,
+        yaw_a=float(np.degrees(leg.cardan_yaw[0])), yaw_b=float(np.degrees(leg.cardan_yaw[1])),
+        yaw_c=float(np.degrees(leg.cardan_yaw[2])),
+        foot_depth=float(model.nominal_hip_height - leg.sole_offset), long_axis=ax)
+    check = apply(model, params)
+    for name, got, want in (("hip_joints", check.legs[0].hip_joints_in_hip, hj),
+                            ("foot_joints", check.legs[0].foot_joints_in_foot, fj)):
+        if np.max(np.abs(got - want)) > 1e-6:
+            raise ValueError(f"leg 1's {name} are not laid out as a calibration parameter set "
+                             f"(x-mirror symmetric, FA at 90 deg): off by "
+                             f"{np.max(np.abs(got - want)):.2e} m")
+    dy = np.degrees(check.legs[0].cardan_yaw - leg.cardan_yaw)
+    dy[[1, 2, 3, 4]] = (dy[[1, 2, 3, 4]] + 90.0) % 180.0 - 90.0  # B..E: modulo a half turn
+    dy[[0, 5]] = (dy[[0, 5]] + 180.0) % 360.0 - 180.0
+    if np.max(np.abs(dy)) > 1e-6:
+        raise ValueError("leg 1's Cardan yaws are not x-mirror symmetric (psi_F = -psi_A, ...)")
+    return params

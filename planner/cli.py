@@ -26,6 +26,7 @@ __all__ = ["main", "SUBCOMMANDS"]
 #: the command line keeps working while a part of the product is being built
 SUBCOMMANDS = (
     "planner.profiles.cli",   # gait, check
+    "planner.viewer.cli",     # view
     "planner.analysis.cli",   # analyze
     "planner.optimization.compiled",  # compile
     "service.cli",            # serve, request

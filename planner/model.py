@@ -51,8 +51,11 @@ LIMB_DCJ: tuple[int, ...] = (2, 0, 0, 1, 1, 2)
 
 
 def default_model_path() -> Path:
-    """Path of the shipped default model, ``models/centaurob.toml`` of the repository."""
-    return Path(__file__).resolve().parent.parent / "models" / "centaurob.toml"
+    """Path of the shipped default model, ``models/centaurob.toml``: in the checkout, or the
+    copy an installed wheel carries (:func:`planner._data.data_dir`)."""
+    from planner._data import data_dir
+
+    return data_dir("models") / "centaurob.toml"
 
 
 @dataclass(frozen=True)

@@ -42,18 +42,14 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 def write_plan_files(plan: dict[str, Any], out: Path, model_path: str | None = None,
                      title: str = "Plan") -> list[Path]:
     """Write the offline CLI's files for a plan into ``out``: ``plan.json``,
-    ``actuators.csv``, ``report.md`` and the plots (:mod:`planner.profiles.writers`,
-    :mod:`planner.profiles.plots`; only ``plan.json`` where they are missing). Returns the
-    files written."""
-    out.mkdir(parents=True, exist_ok=True)
-    try:
-        from planner.profiles.writers import write_actuators_csv, write_plan, write_report
-    except ImportError:  # the offline writers are not there: the plan alone
-        path = out / "plan.json"
-        path.write_text(json.dumps(plan), encoding="utf-8")
-        return [path]
+    ``actuators.csv``, ``report.md``, the plots and ``plan.html`` (:mod:`planner.profiles.writers`,
+    :mod:`planner.profiles.outputs`; the plots and the replay only with their extras, else a
+    warning naming the extra). Returns the files written."""
     from planner import model as model_mod
+    from planner.profiles.outputs import write_visuals
+    from planner.profiles.writers import write_actuators_csv, write_plan, write_report
 
+    out.mkdir(parents=True, exist_ok=True)
     model = model_mod.load(model_path)
     sha = (plan.get("model") or {}).get("sha256")
     if sha and sha != model.sha256:
@@ -62,35 +58,19 @@ def write_plan_files(plan: dict[str, Any], out: Path, model_path: str | None = N
     files = [out / "plan.json", out / "actuators.csv", out / "report.md"]
     write_plan(plan, files[0])
     write_actuators_csv(plan, files[1])
-    try:
-        from planner.profiles.plots import write_plots
-    except ImportError:  # matplotlib is optional
-        print("warning: no plots (matplotlib missing)", file=sys.stderr)
-    else:
-        files += write_plots(plan, model, out)
+    files += write_visuals(plan, model, out)
     write_report(plan, model, files[2], title=title)
     return files
 
 
 def load_gait_problem(path: str) -> tuple[str | None, dict[str, Any]]:
     """The model path (None: the default) and the gait payload of a problem file
-    (``problems/*.toml``). The service plans with its own model; the client uses the problem's
-    for the ``--out`` files."""
-    try:
-        from planner.profiles.problem import load_problem
-    except ImportError:
-        load_problem = None
-    if load_problem is not None:
-        model_path, gait = load_problem(path)
-        return (None if model_path is None else str(model_path)), dict(gait)
-    import tomllib
+    (``problems/*.toml``, or the name of a shipped one). The service plans with its own model;
+    the client uses the problem's for the ``--out`` files."""
+    from planner.profiles.problem import load_problem
 
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
-    model = data.get("model")
-    if isinstance(model, str) and not os.path.isabs(model) and (Path(path).parent / model).is_file():
-        model = str(Path(path).parent / model)
-    return model, {k: data[k] for k in ("rate_hz", "start", "options", "steps", "id") if k in data}
+    model_path, gait = load_problem(path)
+    return (None if model_path is None else str(model_path)), dict(gait)
 
 
 def _summary(plan: dict[str, Any]) -> str:
@@ -138,16 +118,13 @@ def _run_request(args: argparse.Namespace, call) -> int:
 
     out = getattr(args, "out", None)
     if out:
+        from planner.profiles.writers import output_folder
+
         try:  # (checked before the request: a plan may take minutes)
-            from planner.profiles.writers import output_folder
-        except ImportError:
-            pass
-        else:
-            try:
-                output_folder(out)
-            except PlannerError as exc:
-                _print_error(exc)
-                return 2
+            output_folder(out)
+        except PlannerError as exc:
+            _print_error(exc)
+            return 2
     try:
         with _client(args) as client:
             result = call(client)
@@ -275,14 +252,14 @@ def add_parser(subparsers: Any) -> None:
     step.add_argument("--solver-time-limit", type=float, metavar="S", help="options.time_limit_s")
     step.add_argument("--request", metavar="F", help="a JSON step request to start from (flags override it)")
     step.add_argument("--id", help="request id (echoed)")
-    step.add_argument("--out", metavar="DIR", help="write plan.json, actuators.csv, report.md and plots into DIR")
+    step.add_argument("--out", metavar="DIR", help="write plan.json, actuators.csv, report.md, plots and plan.html into DIR")
     step.add_argument("--model", metavar="F", help="model file for the --out files (default models/centaurob.toml)")
     _client_options(step, 300.0)
     step.set_defaults(func=_cmd_step)
     gait = which.add_parser("gait", help="plan the steps of a problem file")
     gait.add_argument("problem", metavar="PROBLEM.toml")
     gait.add_argument("--id", help="request id (echoed)")
-    gait.add_argument("--out", metavar="DIR", help="write plan.json, actuators.csv, report.md and plots into DIR")
+    gait.add_argument("--out", metavar="DIR", help="write plan.json, actuators.csv, report.md, plots and plan.html into DIR")
     gait.add_argument("--model", metavar="F", help="model file for the --out files (default: the problem's)")
     _client_options(gait, 900.0)
     gait.set_defaults(func=_cmd_gait)

@@ -2,8 +2,10 @@
 
 ``gait`` plans a problem file offline (:func:`planner.profiles.problem.load_problem`, then
 :meth:`planner.api.Planner.plan_gait`, with a progress bar over the steps on stderr) and
-writes ``DIR/plan.json``, ``DIR/actuators.csv``, ``DIR/report.md`` and the plots
-``DIR/*.png`` (:mod:`planner.profiles.writers`, :mod:`planner.profiles.plots`).
+writes ``DIR/plan.json``, ``DIR/actuators.csv``, ``DIR/report.md``, the plots ``DIR/*.png``
+and the 3-D replay ``DIR/plan.html`` (:mod:`planner.profiles.writers`,
+:mod:`planner.profiles.plots`, :mod:`planner.viewer`; the last two only with their extras).
+A shipped problem can be named alone: ``centaurob gait straight_walk``.
 
 ``check`` re-verifies a plan file on every sample (:func:`planner.profiles.check.check_plan`)
 and exits 0 if every limit holds, 1 listing each violation otherwise (2: the file cannot be
@@ -48,8 +50,11 @@ class ProgressBar:
         self.update(done, f"step {done}: {label} done")
 
 
-def run_gait(problem: str | Path, out: str | Path, *, plots: bool = True, quiet: bool = False) -> dict:
-    """Plan a problem file and write the output files; returns the plan and wall times.
+def run_gait(problem: str | Path, out: str | Path, *, plots: bool = True, view: bool = True,
+             quiet: bool = False) -> dict:
+    """Plan a problem (a file, or the name of a shipped one) and write the output files;
+    returns the plan and wall times. Plots and ``plan.html`` are skipped, with a warning, when
+    their extra is not installed.
 
     Returns
     -------
@@ -59,6 +64,7 @@ def run_gait(problem: str | Path, out: str | Path, *, plots: bool = True, quiet:
     from planner import model as model_mod
     from planner.api import shared_planner
     from planner.compile_mode import compiler_path
+    from planner.profiles.outputs import write_visuals
     from planner.profiles.problem import load_problem
     from planner.profiles.writers import output_folder, write_actuators_csv, write_plan, write_report
 
@@ -85,14 +91,11 @@ def run_gait(problem: str | Path, out: str | Path, *, plots: bool = True, quiet:
     write_actuators_csv(plan, files[1])
     t3 = time.perf_counter()
     timings = {"set-up (model, planner)": t1 - t0, "planning (all steps, profiles, dense check)": t2 - t1}
-    if plots:
-        from planner.profiles.plots import write_plots
-
-        files += write_plots(plan, model, out)
+    files += write_visuals(plan, model, out, kin=planner.kin, plots=plots, view=view)
     t4 = time.perf_counter()
     timings["files"] = t3 - t2
-    if plots:
-        timings["plots"] = t4 - t3
+    if plots or view:
+        timings["plots and plan.html" if plots and view else "plots" if plots else "plan.html"] = t4 - t3
     write_report(plan, model, files[2], title=f"Gait: {Path(problem).name}", timings=timings, kin=planner.kin)
     return {"plan": plan, "timings": timings, "files": files}
 
@@ -102,7 +105,7 @@ def _cmd_gait(args: argparse.Namespace) -> int:
     from planner.requests import InvalidRequest
 
     try:
-        res = run_gait(args.problem, args.out, plots=not args.no_plots)
+        res = run_gait(args.problem, args.out, plots=not args.no_plots, view=not args.no_view)
     except InvalidRequest as exc:  # (a step of the file: name the file too)
         print(f"error: {args.problem}: {exc}", file=sys.stderr)
         return 2
@@ -152,12 +155,21 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 1
 
 
+def _shipped() -> list[str]:
+    from planner.profiles.problem import shipped_problems
+
+    return shipped_problems()
+
+
 def add_parser(subparsers) -> None:
     """Register ``gait`` and ``check`` with the ``centaurob`` command line."""
-    g = subparsers.add_parser("gait", help="plan a problem file offline and write plan, CSV, report and plots")
-    g.add_argument("problem", help="problem file (problems/*.toml)")
+    g = subparsers.add_parser("gait", help="plan a problem file offline and write plan, CSV, report, plots and "
+                                           "plan.html")
+    g.add_argument("problem", help="problem file (a path, or the name of a shipped one: "
+                                   f"{', '.join(_shipped()) or 'none found'})")
     g.add_argument("--out", required=True, help="output directory")
     g.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    g.add_argument("--no-view", action="store_true", help="skip plan.html (the 3-D replay)")
     g.set_defaults(func=_cmd_gait)
     c = subparsers.add_parser("check", help="re-verify a plan file against the model's limits on every sample")
     c.add_argument("plan", help="plan file (plan.json)")

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.model import RobotModel
+from planner.profiles.extras import MissingExtra
 from planner.profiles.readback import array
 from planner.profiles.writers import replacing_file
 
@@ -24,7 +25,11 @@ PLOT_FILES = ("fri.png", "lengths.png", "velocities.png", "forces.png", "paths.p
 
 
 def _plt():
-    import matplotlib
+    """matplotlib's pyplot on the Agg backend; :class:`MissingExtra` without matplotlib."""
+    try:
+        import matplotlib
+    except ImportError:
+        raise MissingExtra("plots", "matplotlib", "plots") from None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -129,7 +134,13 @@ def _paths_plot(plt, plan: dict, path: Path) -> None:
 
 
 def write_plots(plan: dict, model: RobotModel, out: Path) -> list[Path]:
-    """Write the plots of :data:`PLOT_FILES` into ``out``; returns their paths."""
+    """Write the plots of :data:`PLOT_FILES` into ``out``; returns their paths.
+
+    Raises
+    ------
+    MissingExtra
+        matplotlib is not installed (the ``plots`` extra).
+    """
     plt = _plt()
     act = model.actuator
     paths = [out / name for name in PLOT_FILES]

@@ -11,6 +11,10 @@
     kind = "straight"
     length = 0.5
 
+A problem is named by its path or, for the shipped ones, by its name alone
+(``straight_walk``, :func:`resolve_problem`): those are found in the checkout's ``problems/``
+or in the copy an installed wheel carries (:func:`planner._data.data_dir`).
+
 :func:`load_problem` checks the file's own structure (TOML syntax, known top-level keys,
 ``steps`` a non-empty array of tables, ``model`` an existing file) and returns the model
 path and the gait payload; the steps themselves are validated by
@@ -28,7 +32,7 @@ from typing import Any
 
 from planner.errors import PlannerError
 
-__all__ = ["ProblemError", "load_problem", "TOP_LEVEL_KEYS"]
+__all__ = ["ProblemError", "load_problem", "resolve_problem", "shipped_problems", "TOP_LEVEL_KEYS"]
 
 #: keys a problem file may have at its top level
 TOP_LEVEL_KEYS = ("model", "rate_hz", "id", "start", "options", "steps")
@@ -42,6 +46,43 @@ class ProblemError(PlannerError, ValueError):
     def __init__(self, path: str | Path, key: str, problem: str) -> None:
         super().__init__(f"{path}: key '{key}': {problem}", key=key, file=str(path))
         self.key = key
+
+
+def shipped_problems() -> list[str]:
+    """Names of the shipped problem files (``problems/*.toml`` without the suffix), sorted."""
+    from planner._data import data_dir
+
+    folder = data_dir("problems")
+    return sorted(p.stem for p in folder.glob("*.toml")) if folder.is_dir() else []
+
+
+def resolve_problem(problem: str | Path) -> Path:
+    """The file of a problem given by path or by the name of a shipped one.
+
+    Parameters
+    ----------
+    problem
+        A path to a ``.toml`` file, or a bare name such as ``straight_walk`` (or
+        ``straight_walk.toml``) of a shipped problem. An existing file wins over a shipped name.
+
+    Raises
+    ------
+    ProblemError
+        Key ``file``: no such file, and no shipped problem of that name (the shipped ones are
+        listed).
+    """
+    from planner._data import data_dir
+
+    path = Path(problem)
+    if path.is_file():
+        return path
+    if path.parent == Path(".") and path.name:  # a bare name: a shipped problem?
+        name = path.name[:-5] if path.name.endswith(".toml") else path.name
+        candidate = data_dir("problems") / f"{name}.toml"
+        if candidate.is_file():
+            return candidate
+    shipped = ", ".join(shipped_problems()) or "none found"
+    raise ProblemError(path, "file", f"no such file, nor a shipped problem of that name (shipped: {shipped})")
 
 
 def _resolve_model(path: Path, value: Any) -> Path | None:
@@ -63,7 +104,7 @@ def load_problem(path: str | Path) -> tuple[Path | None, dict[str, Any]]:
     Parameters
     ----------
     path
-        The ``.toml`` file.
+        The ``.toml`` file, or the name of a shipped problem (:func:`resolve_problem`).
 
     Returns
     -------
@@ -77,6 +118,8 @@ def load_problem(path: str | Path) -> tuple[Path | None, dict[str, Any]]:
         Naming the key (``file`` when the file cannot be read or parsed).
     """
     path = Path(path)
+    if not path.exists():
+        path = resolve_problem(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:

@@ -252,6 +252,7 @@ def write_report(plan: dict, model: RobotModel, path: Path, *, title: str = "Gai
     for ph in plan["phases"]:
         lines.append(f"| {ph['name']} | {', '.join(ph['support'])} | {', '.join(ph['moving'])} | {ph['t0']:.3f} | {ph['t1']:.3f} |")
     lines += ["", "Plots: `fri.png` (FRI and GCoM over the support polygons), `lengths.png`, `velocities.png`, "
-              "`forces.png` (with and without friction), `paths.png` (platform paths).", ""]
+              "`forces.png` (with and without friction), `paths.png` (platform paths); `plan.html`: the motion "
+              "in 3-D, to open in a browser (the plots and the replay need the `plots` and `view` extras).", ""]
     with replacing_file(path) as fh:
         fh.write("\n".join(lines))

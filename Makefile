@@ -32,7 +32,12 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_service.py --write docs/benchmarks.md
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build dist *.egg-info
+
+# the wheel (planner/, service/, and models/ and problems/ as package data) into dist/
+.PHONY: wheel
+wheel: $(STAMP)
+	$(BIN)/python -m pip wheel --no-deps --no-build-isolation -w dist .
 
 # the planner service on zenoh (peer, tcp/127.0.0.1:7447); try it from another terminal with
 #   .venv/bin/centaurob request step --kind straight --length 0.3
@@ -40,7 +45,8 @@ clean:
 serve: $(STAMP)
 	$(BIN)/centaurob serve
 
-# start a service, send a straight step, write plan.json/actuators.csv/report.md/plots to out/demo, stop it
+# start a service, send a straight step, write plan.json/actuators.csv/report.md/plots/plan.html to
+# out/demo, stop it
 demo: $(STAMP)
 	$(BIN)/python -m service.demo --out out/demo
 
@@ -50,7 +56,7 @@ demo: $(STAMP)
 compile: $(STAMP)
 	$(BIN)/centaurob compile
 
-# offline gait: plan, actuator CSV, report and plots of the straight walk into out/straight_walk
+# offline gait: plan, actuator CSV, report, plots and plan.html of the straight walk into out/straight_walk
 .PHONY: gait
 gait: $(STAMP)
-	$(BIN)/centaurob gait problems/straight_walk.toml --out out/straight_walk
+	$(BIN)/centaurob gait straight_walk --out out/straight_walk

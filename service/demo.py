@@ -1,5 +1,8 @@
 """``make demo``: start a service, send a straight step, write the plan's files, stop it.
 
+The files are those of ``centaurob request step --out``: ``plan.json``, ``actuators.csv``,
+``report.md``, the plots and ``plan.html`` (open it in a browser to watch the step).
+
 ``python -m service.demo [--port P] [--out DIR] [--length M]``; the service runs in a
 subprocess on ``tcp/127.0.0.1:P`` (default 7449, so that it does not collide with a
 ``make serve`` on 7447) and the client is ``centaurob request step`` itself.
@@ -37,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.monotonic()
         code = subprocess.call(cmd)
         print(f"answered in {time.monotonic() - t0:.1f} s (exit code {code})", flush=True)
+        if code == 0:
+            print(f"open {args.out}/plan.html in a browser to watch the step", flush=True)
         return code
     finally:
         svc.stop()

@@ -28,16 +28,10 @@ def write_view(plan: dict, model: RobotModel, path: str | Path, *, kin: RobotKin
 
     Parameters
     ----------
-    plan
-        A plan record (``centaurob.plan/1``).
-    model
-        The robot it was planned for.
+    plan, model, kin, fps
+        As for :func:`planner.viewer.scene.build_scene`.
     path
         The ``.html`` file.
-    kin
-        The model's kinematics (made when None).
-    fps
-        Samples shown per second of motion.
     title
         The page's title (default: the plan's id).
 

@@ -157,7 +157,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     verify = None if args.no_verify else FINE
     cal = calibrate(model, targets, budget_s=args.budget_s, long_axes=args.long_axes,
                     count=args.best, seed=args.seed, resolution=coarse, verify=verify,
-                    progress=args.progress is not False)
+                    progress=args.progress is not False, workers=args.workers)
     files = write(cal, Path(args.out), plots=_plots_on(args))
     chosen = cal.best[cal.chosen]
     final = cal.fine[cal.chosen] or chosen.measurement
@@ -180,9 +180,12 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", default=None, help="model file (default: models/centaurob.toml)")
     p.add_argument("--out", default="calibration", metavar="DIR", help="output folder")
     p.add_argument("--budget-s", type=float, default=900.0,
-                   help="wall time of the search [s] (default %(default)s; verification extra)")
+                   help="wall time of the search [s] (default %(default)s; per direction with "
+                        "--workers 2; the verification comes on top)")
     p.add_argument("--long-axes", nargs="+", choices=("y", "x"), default=["y", "x"],
                    help="directions of the hip ellipse's long axis to try (default: both)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes: 2 searches the two long-axis directions in parallel")
     p.add_argument("--best", type=int, default=3, help="distinct best layouts to verify and report")
     p.add_argument("--seed", type=int, default=0, help="random seed of the search")
     p.add_argument("--step-mm", type=float, default=40.0, help="grid step of the fit [mm]")

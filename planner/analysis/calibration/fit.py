@@ -103,6 +103,7 @@ def search(
     seed: int = 0,
     start: GeometryParameters | None = None,
     progress: bool = False,
+    workers: int = 1,
 ) -> FitResult:
     """Differential evolution over the layout, once per long-axis direction.
 
@@ -115,58 +116,79 @@ def search(
     long_axes
         Directions of the hip ellipse's long axis to try.
     budget_s
-        Wall time for the whole search [s], shared equally between the directions; a
-        direction stops after the generation that uses up its share.
+        Wall time of each direction's search [s] when the directions run in parallel,
+        of all of them together when they run one after another; a direction stops after the
+        generation that uses up its share.
     resolution
         Grid of the figures.
     popsize
         Population size per parameter (SciPy's ``popsize``).
     seed
-        Random seed (the search is reproducible for a given seed and budget).
+        Random seed (the search is reproducible for a given seed and number of generations).
     start
         A layout put into the first population (e.g. the model's own), for its direction.
     progress
         Print one line per generation.
+    workers
+        Processes: with more than one, the directions are searched in parallel.
 
     Returns
     -------
     FitResult
     """
-    from scipy.optimize import differential_evolution
-
-    result = FitResult()
     t0 = time.perf_counter()
-    share = budget_s / len(long_axes)
-    for k, axis in enumerate(long_axes):
-        t_axis = time.perf_counter()
-        before = len(result.candidates)
+    result = FitResult()
+    jobs = [(model, list(targets), axis, budget_s if workers > 1 else budget_s / len(long_axes),
+             resolution, popsize, seed + k, start if start is not None and start.long_axis == axis
+             else None, progress) for k, axis in enumerate(long_axes)]
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
 
-        def cost(v: np.ndarray, axis: str = axis) -> float:
-            cand = evaluate(model, GeometryParameters.from_vector(v, axis), targets, resolution)
-            result.candidates.append(cand)
-            return cand.cost
-
-        rng = np.random.default_rng(seed + k)
-        lo, hi = np.array(_bounds()).T
-        n = len(PARAMETER_NAMES)
-        init = lo + (hi - lo) * _latin_hypercube(rng, popsize * n, n)
-        init = np.array([_ordered(x) for x in init])
-        if start is not None and start.long_axis == axis:
-            init[0] = np.clip(start.vector(), lo, hi)
-
-        def stop(*_args, **_kw) -> bool:
-            if progress:
-                best = min(c.cost for c in result.candidates[before:])
-                print(f"  calibrate axis {axis}: {len(result.candidates) - before} layouts, "
-                      f"best cost {best:.3f}, {time.perf_counter() - t_axis:.0f} s", flush=True)
-            return time.perf_counter() - t_axis > share
-
-        differential_evolution(cost, _bounds(), init=init, maxiter=10_000, tol=1e-8,
-                               seed=int(rng.integers(2**31)), polish=False, callback=stop,
-                               updating="deferred", mutation=(0.5, 1.0), recombination=0.7)
-        result.evaluations[axis] = len(result.candidates) - before
+        ctx = multiprocessing.get_context("spawn")  # no CasADi state shared with the parent
+        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx) as pool:
+            parts = list(pool.map(_search_axis, *zip(*jobs)))
+    else:
+        parts = [_search_axis(*job) for job in jobs]
+    for axis, cands in zip(long_axes, parts):
+        result.candidates.extend(cands)
+        result.evaluations[axis] = len(cands)
     result.seconds = time.perf_counter() - t0
     return result
+
+
+def _search_axis(model: RobotModel, targets: list[Target], axis: str, budget_s: float,
+                 resolution: Resolution, popsize: int, seed: int,
+                 start: GeometryParameters | None, progress: bool) -> list[Candidate]:
+    """Differential evolution of one long-axis direction; every evaluated candidate."""
+    from scipy.optimize import differential_evolution
+
+    found: list[Candidate] = []
+    t0 = time.perf_counter()
+
+    def cost(v: np.ndarray) -> float:
+        cand = evaluate(model, GeometryParameters.from_vector(v, axis), targets, resolution)
+        found.append(cand)
+        return cand.cost
+
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array(_bounds()).T
+    n = len(PARAMETER_NAMES)
+    init = lo + (hi - lo) * _latin_hypercube(rng, popsize * n, n)
+    init = np.array([_ordered(x) for x in init])
+    if start is not None:
+        init[0] = np.clip(start.vector(), lo, hi)
+
+    def stop(*_args, **_kw) -> bool:
+        if progress:
+            print(f"  calibrate axis {axis}: {len(found)} layouts, best cost "
+                  f"{min(c.cost for c in found):.3f}, {time.perf_counter() - t0:.0f} s", flush=True)
+        return time.perf_counter() - t0 > budget_s
+
+    differential_evolution(cost, _bounds(), init=init, maxiter=100_000, tol=1e-10,
+                           seed=int(rng.integers(2**31)), polish=False, callback=stop,
+                           updating="deferred", mutation=(0.5, 1.0), recombination=0.7)
+    return found
 
 
 def _latin_hypercube(rng: np.random.Generator, n: int, d: int) -> np.ndarray:

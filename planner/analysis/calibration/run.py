@@ -87,7 +87,7 @@ class Calibration:
 def calibrate(model: RobotModel, targets: Sequence[Target], budget_s: float = 900.0,
               long_axes: Sequence[str] = ("y", "x"), count: int = 3, seed: int = 0,
               resolution: Resolution = COARSE, verify: Resolution | None = FINE,
-              progress: bool = False) -> Calibration:
+              progress: bool = False, workers: int = 1) -> Calibration:
     """Fit the model's free layout to the targets (see :mod:`planner.analysis.calibration`).
 
     Parameters
@@ -97,7 +97,8 @@ def calibrate(model: RobotModel, targets: Sequence[Target], budget_s: float = 90
     targets
         The figures.
     budget_s
-        Wall time of the search [s] (the verification comes on top).
+        Wall time of the search [s] (the verification comes on top): of each direction's
+        search when they run in parallel (``workers > 1``).
     long_axes
         Directions of the hip ellipse's long axis to try.
     count
@@ -108,13 +109,15 @@ def calibrate(model: RobotModel, targets: Sequence[Target], budget_s: float = 90
         The fit grid and the verification grid (None: no verification).
     progress
         Print the search's progress.
+    workers
+        Processes for the search (one per long-axis direction at most).
     """
     start = extract(model)
     targets = list(targets)
     before = measure(FigureEvaluator(model, resolution), targets)
     before_fine = measure(FigureEvaluator(model, verify), targets) if verify else None
     result = search(model, targets, long_axes=long_axes, budget_s=budget_s, resolution=resolution,
-                    seed=seed, start=start, progress=progress)
+                    seed=seed, start=start, progress=progress, workers=workers)
     best = distinct_best(result.candidates, count)
     if not best:
         raise RuntimeError("no valid layout was found within the budget")

@@ -231,3 +231,26 @@ def test_measurement_matches_the_model_it_was_made_from(model) -> None:
     m = measure(FigureEvaluator(apply(model, SYNTHETIC), COARSE), targets)
     assert m.cost == pytest.approx(0.0, abs=1e-20)
     assert measure(FigureEvaluator(model, COARSE), targets).cost > 1e-3
+
+
+@pytest.mark.parametrize("long_axis", ["y", "x"])
+def test_an_800_mm_reach_leaves_the_bc_pair_too_close_for_its_flare(model, long_axis: str) -> None:
+    """Why this family of layouts cannot reach the source's +-852 mm (docs/model.md): limb A
+    runs to the DCJ FA at the foot's x = 0, so a foot 0.80 m ahead at the top of Table 5.2
+    (0.86 m below the hip) needs A's hip joint at x >= 0.80 - sqrt(1.28^2 - 0.86^2) = -0.148 m;
+    A is the inner joint of its cluster, so B and C sit between it and the lateral end, too
+    close together for the 9.85 deg flare of their DCJ at any leg length >= 0.86 m: the
+    workspace is empty."""
+    sx, _ = dataclasses.replace(SYNTHETIC, long_axis=long_axis).semi_axes()
+    act = model.actuator
+    x_a = 0.80 - math.sqrt(act.length_max**2 - act.length_min**2)
+    t_a = 360.0 - math.degrees(math.acos(x_a / sx))  # on the y < 0 half, behind the hip centre
+    # B and C as far apart as the rules allow: B next to A, C next to the lateral end
+    params = dataclasses.replace(SYNTHETIC, long_axis=long_axis, t_a=t_a, t_b=t_a + 2.0, t_c=269.0)
+    assert params.violations() == []
+    hj = params.hip_joints()
+    bound = 2.0 * math.asin(np.linalg.norm(hj[1] - hj[2]) / (2.0 * act.length_min))
+    assert bound < model.limits.flare_min
+    ev = FigureEvaluator(apply(model, params), COARSE)
+    lo, hi = ev.value("reach", {"set": "constant", "axis": "x", "frame": "hip"})
+    assert math.isnan(lo) and math.isnan(hi)  # not one level foot position inside the limits

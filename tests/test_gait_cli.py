@@ -81,8 +81,9 @@ def test_gait_writes_every_file(walk):
     assert walk["code"] == 0
     out = walk["out"]
     for name in ("plan.json", "actuators.csv", "report.md", "fri.png", "lengths.png", "velocities.png",
-                 "forces.png", "paths.png"):
+                 "forces.png", "paths.png", "plan.html"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    assert f'"duration":{json.loads((out / "plan.json").read_text())["t"][-1]}' in (out / "plan.html").read_text()
     plan = json.loads((out / "plan.json").read_text())
     assert plan["schema"] == "centaurob.plan/1" and plan["status"] == "ok" and plan["checks"]["ok"]
     assert plan["id"] == "straight-walk"

@@ -129,6 +129,7 @@ def test_client_writes_the_offline_files(first_batch, real, tmp_path):
     names = {p.name for p in (tmp_path / "out").iterdir()}
     assert {"plan.json", "actuators.csv", "report.md"} <= names
     assert any(n.endswith(".png") for n in names) or "matplotlib" in out.stderr
+    assert "plan.html" in names or "centaurob-planner[view]" in out.stderr  # the 3-D replay, or why not
     assert json.loads((tmp_path / "out" / "plan.json").read_text())["id"] == "files"
 
 

@@ -212,16 +212,17 @@ def test_installed_commands_from_another_folder(installed):
     assert run.returncode == 0, run.stderr
     assert "Nominal stance" in run.stdout
     t0 = time.monotonic()
-    run = _run(installed, "gait", "seed_hip_shift", "--out", "out")  # a shipped problem, by name
+    # a shipped problem, by name (no plots: seconds of matplotlib that say nothing of the wheel)
+    run = _run(installed, "gait", "seed_hip_shift", "--out", "out", "--no-plots")
     assert run.returncode == 0, run.stderr
     out = installed["cwd"] / "out"
-    for name in ("plan.json", "actuators.csv", "report.md", "plan.html", "fri.png"):
+    for name in ("plan.json", "actuators.csv", "report.md", "plan.html"):
         assert (out / name).stat().st_size > 1000, name
     assert "dense check passed" in run.stdout and time.monotonic() - t0 < 240
     run = _run(installed, "check", "out/plan.json")
     assert run.returncode == 0 and "every limit holds" in run.stdout, run.stdout + run.stderr
-    run = _run(installed, "analyze", "ellipsoids", "--out", "analysis", "--no-plots", "--step-mm", "60",
-               "--angle-step-deg", "20", "--tilt-step-deg", "30", "--no-progress")
+    run = _run(installed, "analyze", "ellipsoids", "--out", "analysis", "--no-plots", "--step-mm", "150",
+               "--angle-step-deg", "45", "--tilt-step-deg", "30", "--no-progress")  # (a coarse grid: seconds)
     assert run.returncode == 0, run.stderr
     assert (installed["cwd"] / "analysis" / "ellipsoids_translational.csv").exists()
 

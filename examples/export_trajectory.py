@@ -17,8 +17,8 @@ Positions are the commanded lengths (``length_cmd``: corrected for the passive r
 the ball screw, what an actuator's position controller tracks); velocities and accelerations
 are their rates (central differences of the samples; the plan records those of the geometric
 length, which differ by the passive rotation's rate times lead / 2 pi); efforts are the forces
-with friction. Without PLAN, a 0.3 m straight step is planned first. Needs the ``mcap``
-package (``pip install 'centaurob-planner[examples]'``).
+with friction. Without PLAN, a 0.3 m straight step is planned first. The MCAP file needs the
+``mcap`` package (``pip install 'centaurob-planner[examples]'``; without it, the JSON alone).
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.writer import Writer
 
 DURATION = {"type": "object", "properties": {"sec": {"type": "integer"}, "nanosec": {"type": "integer"}}}
 TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
@@ -77,6 +76,8 @@ def joint_trajectory(plan: dict) -> dict[str, Any]:
 
 def write_mcap(plan: dict, trajectory: dict[str, Any], path: Path) -> None:
     """``trajectory.mcap`` (module docstring); log times are the plan's times from 0."""
+    from mcap.writer import Writer
+
     with open(path, "wb") as fh:
         writer = Writer(fh)
         writer.start(profile="", library="centaurob examples/export_trajectory.py")
@@ -125,10 +126,15 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     trajectory = joint_trajectory(plan)
     (out / "joint_trajectory.json").write_text(json.dumps(trajectory), encoding="utf-8")
-    write_mcap(plan, trajectory, out / "trajectory.mcap")
+    files = [out / "joint_trajectory.json"]
+    try:
+        write_mcap(plan, trajectory, out / "trajectory.mcap")
+        files.append(out / "trajectory.mcap")
+    except ImportError:
+        print("no trajectory.mcap: the mcap package is not installed (pip install 'centaurob-planner[examples]')")
     t = trajectory["points"][-1]["time_from_start"]
     print(f"{len(trajectory['points'])} points of {len(trajectory['joint_names'])} joints over "
-          f"{t['sec'] + 1e-9 * t['nanosec']:.2f} s: wrote {out / 'joint_trajectory.json'}, {out / 'trajectory.mcap'}")
+          f"{t['sec'] + 1e-9 * t['nanosec']:.2f} s: wrote {', '.join(str(f) for f in files)}")
     return 0
 
 

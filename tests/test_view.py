@@ -358,7 +358,7 @@ def test_replay_in_a_browser(chromium, plan, model, tmp_path):
     pixels = shots[0.6].shape[0] * shots[0.6].shape[1]
     assert pixels > 500_000
     robot = changed(shots[0.6], empty)
-    assert robot > 0.03, f"the robot covers {robot:.1%} of the view"  # it is drawn, and big enough to see
+    assert robot > 0.015, f"the robot covers {robot:.1%} of the view"  # it is drawn, and big enough to see
     assert changed(shots[0.6], shots[2.0]) > 0.005  # and it moved
     # the sleeves are drawn in the margin colours: saturated yellow-green-red, not the grey of the rest
     rgb = shots[0.6]

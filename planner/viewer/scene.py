@@ -377,7 +377,7 @@ def build_scene(plan: dict, model: RobotModel, *, kin: RobotKinematics | None = 
                   "margin": _round(margin[np.arange(len(rows)), worst], 3),
                   "limit": [LIMIT_NAMES[which[i, a]] for i, a in enumerate(worst)]},
         "camera": {"target": _round([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.55], 3),
-                   "distance": round(float(max(2.2, 1.3 * np.max(hi[:2] - lo[:2]))), 3)},
+                   "distance": round(float(max(1.9, 1.2 * np.max(hi[:2] - lo[:2]))), 3)},
         "margin_stops": [[s, list(c)] for s, c in MARGIN_STOPS],
     }
     return ViewerScene(commands=b.commands(), duration=float(t[-1]), times=t[rows], info=info)

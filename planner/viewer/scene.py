@@ -171,7 +171,7 @@ class _Builder:
     """Collects the objects and the animation tracks of one scene."""
 
     def __init__(self, times: np.ndarray) -> None:
-        self.times = _round(times, 4)
+        self.times = _round(times, 6)
         self.objects: list[dict[str, Any]] = []
         self.clips: dict[str, list[dict[str, Any]]] = {}
 
@@ -267,7 +267,7 @@ def _stability(b: _Builder, plan: dict, model: RobotModel, rows: np.ndarray) -> 
             if not np.isfinite(shown[i]).all():
                 shown[i] = shown[i - 1] if i else (0.0, 0.0, -10.0)
         b.track(f"{ROOT}/markers/{name}", "position", "vector3", _round(shown))
-    polygons = plan["stability"]["support_polygon"]
+    polygons = (plan.get("stability") or {}).get("support_polygon") or []
     keys: dict[tuple, int] = {}
     which = np.full(len(t), -1)
     shapes: list[np.ndarray] = []
@@ -285,8 +285,8 @@ def _stability(b: _Builder, plan: dict, model: RobotModel, rows: np.ndarray) -> 
         b.add(path, threejs.line_object(f"support{k}", shape, _SUPPORT, closed=True))
         shown = which == k
         change = np.flatnonzero(np.diff(shown.astype(int))) + 1
-        at = np.concatenate([[0], change])
-        b.track(path, "visible", "bool", [bool(shown[i]) for i in at], times=_round(t[at], 4))
+        at = np.unique(np.concatenate([[0], change, [len(t) - 1]]))  # (a key at the end: each clip lasts the plan)
+        b.track(path, "visible", "bool", [bool(shown[i]) for i in at], times=_round(t[at], 6))
     for name, color in (("hip", (0.2, 0.2, 0.2)), ("foot1", _FEET[0]), ("foot2", _FEET[1])):
         p = array(plan, f"platforms.{name}.p", (len(t), 3))
         b.add(f"{ROOT}/traces/{name}", threejs.line_object(f"{name}-path", p, color, opacity=0.6))
@@ -372,7 +372,7 @@ def build_scene(plan: dict, model: RobotModel, *, kin: RobotKinematics | None = 
         "samples": int(len(t)), "shown": int(len(rows)), "terrain_patches": patches,
         "phases": [{"name": ph.get("name"), "t0": ph.get("t0"), "t1": ph.get("t1"),
                     "support": ph.get("support")} for ph in plan.get("phases", [])],
-        "times": _round(t[rows], 4),
+        "times": _round(t[rows], 6),
         "worst": {"actuator": [ACTUATOR_NAMES[a] for a in worst],
                   "margin": _round(margin[np.arange(len(rows)), worst], 3),
                   "limit": [LIMIT_NAMES[which[i, a]] for i, a in enumerate(worst)]},

@@ -30,7 +30,7 @@ TARGETS = ROOT / "models" / "source_targets.toml"
 
 #: a layout unlike any shipped model, for the recovery test
 SYNTHETIC = GeometryParameters(t_a=195.0, t_b=215.0, t_c=250.0, foot_radius=0.17, foot_angle=215.0,
-                               yaw_a=5.0, yaw_b=-10.0, yaw_c=80.0, foot_depth=1.02)
+                               yaw_a=90.0, yaw_b=0.0, yaw_c=90.0, foot_depth=1.02)
 
 
 # ----------------------------------------------------------------------------- layout
@@ -65,6 +65,14 @@ def test_layout_rules() -> None:
     assert SYNTHETIC.violations() == []
     assert dataclasses.replace(SYNTHETIC, t_b=196.0).violations()  # A and B 1 deg apart
     assert dataclasses.replace(SYNTHETIC, t_c=269.5).violations()  # C and D 1 deg apart
+    close = dataclasses.replace(SYNTHETIC, foot_radius=0.09, foot_angle=260.0)  # BC, DE 31 mm apart
+    assert any("foot joints BC and DE" in v for v in close.violations())
+    with pytest.raises(ValueError, match="yaw_b must be 0 or 90"):
+        dataclasses.replace(SYNTHETIC, yaw_b=45.0)
+    v = SYNTHETIC.vector()
+    v[5:8] = [44.0, 46.0, 89.0]  # the search's continuous yaws round to the two mountings
+    p = GeometryParameters.from_vector(v, "y")
+    assert (p.yaw_a, p.yaw_b, p.yaw_c) == (0.0, 90.0, 90.0)
     assert evaluate(load(), dataclasses.replace(SYNTHETIC, t_b=190.0), []).cost == INVALID_COST
     with pytest.raises(ValueError, match="long_axis"):
         dataclasses.replace(SYNTHETIC, long_axis="z")
@@ -200,7 +208,7 @@ def test_a_perturbed_synthetic_layout_is_recovered_from_its_own_figures(model) -
     truth = apply(model, SYNTHETIC)
     targets = _lab_targets(truth)
     start = dataclasses.replace(SYNTHETIC, t_a=198.0, t_b=212.0, t_c=253.0, foot_radius=0.18,
-                                foot_angle=212.0, yaw_a=8.0, yaw_b=-7.0, yaw_c=83.0, foot_depth=1.0)
+                                foot_angle=212.0, foot_depth=1.0)
     before = evaluate(model, start, targets)
     found = polish(model, targets, start)
     length, angle = parameter_distance(found.params, SYNTHETIC)

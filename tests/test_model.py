@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -87,11 +88,15 @@ def test_masses_match_spec() -> None:
     assert m.shaft.inertia[0, 2] == pytest.approx(0.000132)
 
 
+RECONSTRUCTION = Path(__file__).resolve().parent.parent / "models" / "centaurob_reconstruction_2026.toml"
+
+
 def test_geometry_matches_spec() -> None:
-    # MODEL.md section 2: hip joints on the ellipse (b cos t, a sin t), b = 0.3152, a = 0.40516,
-    # t = 190, 205, 255, 285, 335, 350 deg for A..F of leg 1; foot joints radius 0.150 at
-    # 210 (BC), 330 (DE), 90 (FA) deg; file values are rounded to 1e-6 m.
-    m = load()
+    # MODEL.md section 2 (the 2026 reconstruction, kept beside the calibrated default): hip
+    # joints on the ellipse (b cos t, a sin t), b = 0.3152, a = 0.40516, t = 190, 205, 255,
+    # 285, 335, 350 deg for A..F of leg 1; foot joints radius 0.150 at 210 (BC), 330 (DE),
+    # 90 (FA) deg; file values are rounded to 1e-6 m.
+    m = load(RECONSTRUCTION)
     leg1 = m.legs[0]
     t = np.radians([190, 205, 255, 285, 335, 350])
     np.testing.assert_allclose(leg1.hip_joints_in_hip[:, 0], 0.3152 * np.cos(t), atol=1e-6)

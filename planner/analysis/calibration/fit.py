@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.analysis.calibration.figures import COARSE, FigureEvaluator, Resolution
-from planner.analysis.calibration.geometry import (PARAMETER_BOUNDS, PARAMETER_NAMES,
+from planner.analysis.calibration.geometry import (DISCRETE, PARAMETER_BOUNDS, PARAMETER_NAMES,
                                                    GeometryParameters, apply)
 from planner.analysis.calibration.targets import MISSING_RESIDUAL, Measurement, Target, measure
 from planner.model import RobotModel
@@ -229,8 +229,9 @@ def _differs(a: GeometryParameters, b: GeometryParameters, angle: float, length:
 
 def polish(model: RobotModel, targets: Sequence[Target], start: GeometryParameters,
            resolution: Resolution = COARSE, max_evaluations: int = 400) -> Candidate:
-    """Local least squares from ``start`` (trust-region reflective, bounded, finite-difference
-    Jacobian), for targets that are smooth in the layout.
+    """Local least squares from ``start`` over the continuous parameters (trust-region
+    reflective, bounded, finite-difference Jacobian; the 0/90 deg yaws stay as they are), for
+    targets that are smooth in the layout.
 
     Returns
     -------
@@ -240,22 +241,28 @@ def polish(model: RobotModel, targets: Sequence[Target], start: GeometryParamete
     from scipy.optimize import least_squares
 
     axis = start.long_axis
+    free = np.array([n not in DISCRETE for n in PARAMETER_NAMES])
     lo, hi = np.array(_bounds()).T
     scale = np.array([0.01 if n in ("foot_radius", "foot_depth") else 1.0
                       for n in PARAMETER_NAMES])
+    base = start.vector()
 
-    def residuals(v: np.ndarray) -> np.ndarray:
-        cand = evaluate(model, GeometryParameters.from_vector(v, axis), targets, resolution)
+    def layout(u: np.ndarray) -> GeometryParameters:
+        v = base.copy()
+        v[free] = u
+        return GeometryParameters.from_vector(v, axis)
+
+    def residuals(u: np.ndarray) -> np.ndarray:
+        cand = evaluate(model, layout(u), targets, resolution)
         if cand.measurement is None:
-            n = sum(len(t.value) for t in targets)
-            return np.full(n, MISSING_RESIDUAL)
+            return np.full(sum(len(t.value) for t in targets), MISSING_RESIDUAL)
         m = cand.measurement
         return np.sqrt(m.weights) * m.residuals
 
-    fit = least_squares(residuals, np.clip(start.vector(), lo, hi), bounds=(lo, hi),
-                        x_scale=scale, diff_step=1e-7, xtol=1e-12, ftol=1e-14, gtol=1e-14,
-                        max_nfev=max_evaluations)
-    return evaluate(model, GeometryParameters.from_vector(fit.x, axis), targets, resolution)
+    fit = least_squares(residuals, np.clip(base[free], lo[free], hi[free]),
+                        bounds=(lo[free], hi[free]), x_scale=scale[free], diff_step=1e-7,
+                        xtol=1e-12, ftol=1e-14, gtol=1e-14, max_nfev=max_evaluations)
+    return evaluate(model, layout(fit.x), targets, resolution)
 
 
 def parameter_distance(a: GeometryParameters, b: GeometryParameters) -> tuple[float, float]:

@@ -15,8 +15,13 @@ makes free, is where on that ellipse the joints sit and how the foot joints are 
 - ``foot_radius`` [m] and ``foot_angle`` [deg]: the DCJ centres in {F1} sit on a circle of that
   radius, ``BC`` at ``foot_angle``, ``DE`` at its mirror ``180 deg - foot_angle`` and ``FA`` at
   90 deg (the inner side, as the x-mirror symmetry requires);
-- ``yaw_a, yaw_b, yaw_c``: Cardan base yaws of limbs A, B, C [deg]; F, E, D take the mirrored
-  yaw ``-psi`` (D modulo a half turn, see :func:`_mirror_yaw`);
+- ``yaw_a, yaw_b, yaw_c``: Cardan base yaws of limbs A, B, C, each 0 or 90 deg (axis 1 of the
+  Cardan joint along the hip's x or y axis, the two mountings of 5.2.3); F, E, D and leg 2 take
+  the same yaws. Only these two yaws are their own mirror images (``psi = -psi`` modulo a half
+  turn, under which the Cardan ranges are symmetric), which is what the model file's mirror
+  conventions (section 7 of the model specification: ``mirror_of`` keeps the yaws) and the
+  (5.1) curve's ``cardan_af_alpha_sign`` assume; the search rounds a continuous variable to
+  them;
 - ``foot_depth``: depth of {Fi} below {Hi} in the nominal stance [m]; the model's
   ``nominal_hip_height`` is this plus the sole offset.
 
@@ -48,17 +53,24 @@ PARAMETER_NAMES: tuple[str, ...] = ("t_a", "t_b", "t_c", "foot_radius", "foot_an
 #: Search bounds of each parameter (units of :class:`GeometryParameters`). Leg 1's hip joints
 #: lie on the y < 0 half of the ellipse, A..C between the rear (180 deg) and the lateral end
 #: (270 deg); the foot radius spans small feet to the hip's own size; the depth keeps the
-#: nominal lengths inside the actuator range. A's yaw spans a full turn (the curve (5.1) is not
-#: symmetric under a half turn), B's and C's a half turn.
+#: nominal lengths inside the actuator range. The yaws are rounded to 0 or 90 deg.
 PARAMETER_BOUNDS: dict[str, tuple[float, float]] = {
     "t_a": (182.0, 266.0), "t_b": (184.0, 268.0), "t_c": (186.0, 269.5),
     "foot_radius": (0.08, 0.30), "foot_angle": (185.0, 265.0),
-    "yaw_a": (-180.0, 180.0), "yaw_b": (-90.0, 90.0), "yaw_c": (0.0, 180.0),
+    "yaw_a": (0.0, 90.0), "yaw_b": (0.0, 90.0), "yaw_c": (0.0, 90.0),
     "foot_depth": (0.90, 1.20),
 }
 
+#: The parameters that take only the values 0 and 90 deg.
+DISCRETE = ("yaw_a", "yaw_b", "yaw_c")
+
 #: Smallest spacing of neighbouring hip-joint angles [deg]: two Cardan joints need room.
 MIN_SPACING_DEG = 2.0
+#: Smallest distance between two foot-joint (DCJ) centres [m]: each double Cardan joint
+#: carries two shaft ends, and the foot platform must hold three of them side by side (an
+#: assumption: the source gives no foot drawing). Without it the fit closes BC and DE up to
+#: a few centimetres, a foot that is nearly a line.
+MIN_FOOT_JOINT_SPACING = 0.10
 
 
 @dataclass(frozen=True)
@@ -74,7 +86,7 @@ class GeometryParameters:
     foot_angle
         Angle of DCJ BC in {F1} [deg].
     yaw_a, yaw_b, yaw_c
-        Cardan base yaws of limbs A, B, C [deg].
+        Cardan base yaws of limbs A, B, C [deg]: 0 or 90.
     foot_depth
         Depth of {Fi} below {Hi} in the nominal stance [m].
     long_axis
@@ -95,6 +107,9 @@ class GeometryParameters:
     def __post_init__(self) -> None:
         if self.long_axis not in ("x", "y"):
             raise ValueError(f"long_axis must be 'x' or 'y', got {self.long_axis!r}")
+        for name in DISCRETE:
+            if getattr(self, name) not in (0.0, 90.0):
+                raise ValueError(f"{name} must be 0 or 90 deg, got {getattr(self, name)}")
 
     def vector(self) -> np.ndarray:
         """The continuous parameters in :data:`PARAMETER_NAMES` order."""
@@ -102,12 +117,16 @@ class GeometryParameters:
 
     @classmethod
     def from_vector(cls, v: np.ndarray, long_axis: str) -> GeometryParameters:
-        """Inverse of :meth:`vector`."""
-        return cls(*(float(x) for x in v), long_axis=long_axis)  # type: ignore[arg-type]
+        """Inverse of :meth:`vector`; the yaws are rounded to 0 or 90 deg."""
+        values = {n: float(x) for n, x in zip(PARAMETER_NAMES, v)}
+        for name in DISCRETE:
+            values[name] = 90.0 if values[name] >= 45.0 else 0.0
+        return cls(**values, long_axis=long_axis)
 
     def violations(self) -> list[str]:
-        """Structural rules of 5.2.3 this layout breaks (empty when valid): the cluster order
-        A < B < C towards the lateral end, with room between neighbours."""
+        """Structural rules this layout breaks (empty when valid): the cluster order A < B < C
+        towards the lateral end (5.2.3), with room between neighbours, and room between the
+        foot joints (:data:`MIN_FOOT_JOINT_SPACING`)."""
         out = []
         t = (self.t_a, self.t_b, self.t_c, 270.0)
         for name, lo, hi in zip(("A-B", "B-C", "C-D"), t, t[1:]):
@@ -116,6 +135,13 @@ class GeometryParameters:
                 out.append(f"hip joints {name} {spacing:.2f} deg apart (< {MIN_SPACING_DEG})")
         if not 180.0 < self.t_a:
             out.append("hip joint A must lie behind the lateral end (t_a > 180 deg)")
+        fj = self.foot_joints()
+        names = ("BC", "DE", "FA")
+        for i, k in ((0, 1), (1, 2), (2, 0)):
+            a, b = names[i], names[k]
+            gap = float(np.linalg.norm(fj[i] - fj[k]))
+            if gap < MIN_FOOT_JOINT_SPACING:
+                out.append(f"foot joints {a} and {b} {gap:.3f} m apart (< {MIN_FOOT_JOINT_SPACING})")
         return out
 
     def semi_axes(self) -> tuple[float, float]:
@@ -137,24 +163,8 @@ class GeometryParameters:
                                 np.zeros(3)])
 
     def cardan_yaws_deg(self) -> np.ndarray:
-        """(6,) Cardan base yaws of limbs A..F [deg]."""
-        ya, yb, yc = self.yaw_a, self.yaw_b, self.yaw_c
-        return np.array([ya, yb, yc, _mirror_yaw(yc, True), _mirror_yaw(yb, False),
-                         _mirror_yaw(ya, False)])
-
-
-def _mirror_yaw(psi_deg: float, half_turn: bool) -> float:
-    """Yaw of the mirrored Cardan base, ``-psi``; with ``half_turn`` taken into [0, 180) deg.
-
-    Limbs C and D only see ``|alpha| + |beta|``, which a half turn of the base leaves alone, so
-    their yaws live in [0, 180); limbs A and F also obey the motor-collision curve (5.1), whose
-    mirror the model file's ``cardan_af_alpha_sign`` already gives, so F takes exactly ``-psi_A``
-    (and E, like B, ``-psi_B``).
-    """
-    m = -psi_deg
-    if half_turn:
-        m %= 180.0
-    return 0.0 if abs(m) < 1e-12 else m
+        """(6,) Cardan base yaws of limbs A..F [deg] (F, E, D as A, B, C)."""
+        return np.array([self.yaw_a, self.yaw_b, self.yaw_c, self.yaw_c, self.yaw_b, self.yaw_a])
 
 
 def mirror_leg(leg, joints: np.ndarray, foot: np.ndarray, yaws_deg: np.ndarray):
@@ -201,10 +211,12 @@ def extract(model: RobotModel, long_axis: str | None = None) -> GeometryParamete
     t = np.degrees(np.arctan2(hj[:, 1] / sy, hj[:, 0] / sx)) % 360.0
     radius = float(np.mean(np.hypot(fj[:, 0], fj[:, 1])))
     angle = float(np.degrees(np.arctan2(fj[0, 1], fj[0, 0])) % 360.0)
+    yaws = [float(round(np.degrees(leg.cardan_yaw[j]), 9)) for j in range(3)]
+    if any(y not in (0.0, 90.0) for y in yaws):
+        raise ValueError(f"leg 1's Cardan yaws {yaws} deg are not 0 or 90 deg")
     params = GeometryParameters(
         t_a=float(t[0]), t_b=float(t[1]), t_c=float(t[2]), foot_radius=radius, foot_angle=angle,
-        yaw_a=float(np.degrees(leg.cardan_yaw[0])), yaw_b=float(np.degrees(leg.cardan_yaw[1])),
-        yaw_c=float(np.degrees(leg.cardan_yaw[2])),
+        yaw_a=yaws[0], yaw_b=yaws[1], yaw_c=yaws[2],
         foot_depth=float(model.nominal_hip_height - leg.sole_offset), long_axis=ax)
     check = apply(model, params)
     for name, got, want in (("hip_joints", check.legs[0].hip_joints_in_hip, hj),
@@ -213,9 +225,7 @@ def extract(model: RobotModel, long_axis: str | None = None) -> GeometryParamete
             raise ValueError(f"leg 1's {name} are not laid out as a calibration parameter set "
                              f"(x-mirror symmetric, FA at 90 deg): off by "
                              f"{np.max(np.abs(got - want)):.2e} m")
-    dy = np.degrees(check.legs[0].cardan_yaw - leg.cardan_yaw)
-    dy[[1, 2, 3, 4]] = (dy[[1, 2, 3, 4]] + 90.0) % 180.0 - 90.0  # B..E: modulo a half turn
-    dy[[0, 5]] = (dy[[0, 5]] + 180.0) % 360.0 - 180.0
-    if np.max(np.abs(dy)) > 1e-6:
-        raise ValueError("leg 1's Cardan yaws are not x-mirror symmetric (psi_F = -psi_A, ...)")
+    if np.max(np.abs(check.legs[0].cardan_yaw - leg.cardan_yaw)) > 1e-9:
+        raise ValueError("leg 1's Cardan yaws are not 0 or 90 deg, the same for A and F, B and "
+                         "E, C and D")
     return params

@@ -114,6 +114,9 @@ class Actuator:
         Limits on |length rate| [m/s], |length acceleration| [m/s^2], |force| [N].
     friction
         Friction model.
+    jerk_max
+        Limit on |length jerk| [m/s^3] (model specification section 3: the passenger
+        excludes drastic changes of acceleration, 7.4.5); None (key absent): no jerk bound.
     """
 
     length_min: float
@@ -123,6 +126,7 @@ class Actuator:
     acceleration_max: float
     force_max: float
     friction: Friction
+    jerk_max: float | None = None
 
 
 @dataclass(frozen=True)
@@ -207,6 +211,9 @@ class Limits:
         Hip roll and pitch bound during steps [rad].
     hip_yaw_rate_max
         Hip yaw-rate bound [rad/s].
+    hip_jerk_max
+        Bound on the norm of the hip's linear jerk [m/s^3] (beside ``hip_acceleration_max``);
+        None (key absent): no jerk bound.
     """
 
     cardan_sum_max: float
@@ -222,6 +229,7 @@ class Limits:
     swing_clearance: float
     hip_tilt_max: float
     hip_yaw_rate_max: float
+    hip_jerk_max: float | None = None
 
 
 @dataclass(frozen=True)
@@ -367,6 +375,13 @@ class _Reader:
         if hi is not None and value > hi:
             raise ModelError(self.key(name), f"must be <= {hi}{u}, got {value}")
         return value
+
+    def optional_number(self, name: str, lo: float | None = None, hi: float | None = None, *,
+                        lo_open: bool = False, unit: str = "") -> float | None:
+        """:meth:`number` of an optional key without a default: None when the key is absent."""
+        if name not in self.table:
+            return None
+        return self.number(name, lo, hi, lo_open=lo_open, unit=unit)
 
     def boolean(self, name: str, default: bool | None = None) -> bool:
         if default is not None and name not in self.table:
@@ -579,6 +594,7 @@ def _read_limits(r: _Reader) -> Limits:
         swing_clearance=r.number("swing_clearance", 0.0, 1.0, unit="m"),
         hip_tilt_max=math.radians(r.number("hip_tilt_max_deg", 0.0, 90.0, unit="deg")),
         hip_yaw_rate_max=r.number("hip_yaw_rate_max", 0.0, 100.0, lo_open=True, unit="rad/s"),
+        hip_jerk_max=r.optional_number("hip_jerk_max", 0.0, 1e4, lo_open=True, unit="m/s^3"),
     )
     r.finish()
     return limits
@@ -607,6 +623,7 @@ def _read_actuator(r: _Reader) -> Actuator:
         acceleration_max=r.number("acceleration_max", 0.0, 1e4, lo_open=True, unit="m/s^2"),
         force_max=r.number("force_max", 0.0, 1e7, lo_open=True, unit="N"),
         friction=friction,
+        jerk_max=r.optional_number("jerk_max", 0.0, 1e6, lo_open=True, unit="m/s^3"),
     )
     r.finish()
     return act

@@ -7,6 +7,14 @@ singularity indicator, the distance between the two legs' limbs, actuator forces
 friction (single support: the unique forces; double support: the ``qp`` load split at every
 sample), the FRI against its support polygon and the swing sole above the ground. A plan
 passes only if every sample does.
+
+Jerk is measured from the delivered motion: the actuators' and the hip's accelerations at
+consecutive samples, differenced over the sample interval (:func:`sample_jerk`). On a grid of
+at least :data:`MIN_CHECK_HZ` this is the jerk of the motion between the samples to within
+its variation over one interval; on a coarse grid it is an average, so callers that check a
+plan for delivery sample it at :func:`check_rate` (a multiple of the output rate, at least
+:data:`MIN_CHECK_HZ`), where every output sample is a check sample. The jerk bounds
+(``actuator.jerk_max``, ``limits.hip_jerk_max``) are enforced when the model gives them.
 """
 
 from __future__ import annotations
@@ -25,9 +33,48 @@ from planner.optimization.stage import platform_map
 from planner.optimization.transcription import StepProblem, state_at
 from planner.stability.load_split import LoadSplitInfeasible
 
-__all__ = ["DenseTrajectory", "Verification", "sample", "verify"]
+__all__ = ["DenseTrajectory", "Verification", "sample", "verify", "sample_jerk", "check_rate", "MIN_CHECK_HZ"]
 
 _PLATFORM_MAP = BatchFunction(platform_map())
+
+#: least rate of a dense check for delivery [Hz]: its jerk is that of the motion, not an
+#: average over a coarse output interval (issue 18: a plan's safety must not depend on its
+#: output rate)
+MIN_CHECK_HZ = 1000.0
+
+
+def check_rate(rate_hz: float, least_hz: float = MIN_CHECK_HZ) -> float:
+    """The rate of the internal check grid for output rate ``rate_hz`` [Hz]: the smallest
+    integer multiple of ``rate_hz`` that is at least ``least_hz``, so that every output
+    sample ``k / rate_hz`` is also a check sample."""
+    if rate_hz <= 0.0:
+        raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
+    return float(rate_hz) * max(1, int(np.ceil(least_hz / float(rate_hz) - 1e-9)))
+
+
+def sample_jerk(t: np.ndarray, accel: np.ndarray) -> np.ndarray:
+    """Jerk on each sample interval from accelerations at the samples.
+
+    Parameters
+    ----------
+    t
+        (M,) sample times [s], increasing.
+    accel
+        (M, ...) accelerations at the samples [m/s^2].
+
+    Returns
+    -------
+    np.ndarray
+        (M, ...): ``(a[i+1] - a[i]) / (t[i+1] - t[i])`` [m/s^3] at sample ``i`` (the last
+        sample takes the last interval's); zero for a single sample.
+    """
+    t = np.asarray(t, float)
+    accel = np.asarray(accel, float)
+    if len(t) < 2:
+        return np.zeros_like(accel)
+    dt = np.diff(t).reshape((-1,) + (1,) * (accel.ndim - 1))
+    j = np.diff(accel, axis=0) / np.maximum(dt, 1e-12)
+    return np.concatenate([j, j[-1:]], axis=0)
 
 
 @dataclass
@@ -97,6 +144,10 @@ class Verification:
         Kinematic outputs per sample.
     length_rate, length_accel
         (M, 12).
+    length_jerk
+        (M, 12) actuator jerk [m/s^3] (:func:`sample_jerk`).
+    hip_jerk
+        (M,) norm of the hip's linear jerk [m/s^3].
     """
 
     ok: bool
@@ -113,6 +164,8 @@ class Verification:
     positions: dict = field(repr=False, default_factory=dict)
     length_rate: np.ndarray | None = None
     length_accel: np.ndarray | None = None
+    length_jerk: np.ndarray | None = None
+    hip_jerk: np.ndarray | None = None
 
 
 def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
@@ -164,6 +217,17 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
     a_hip = np.linalg.norm(traj.accel[:, 0:3], axis=1)
     for s_ in np.flatnonzero(a_hip > lim.hip_acceleration_max * tol)[:20]:
         report("hip_acceleration", "hip", s_, a_hip[s_], lim.hip_acceleration_max)
+    # jerk from the delivered accelerations (the passenger: no drastic changes, 7.4.5)
+    ljerk = sample_jerk(traj.t, lacc)
+    hip_jerk = np.linalg.norm(sample_jerk(traj.t, traj.accel[:, 0:3]), axis=1)
+    jerk_max = getattr(act, "jerk_max", None)
+    if jerk_max is not None:
+        for s_, c_ in np.argwhere(np.abs(ljerk) > jerk_max * tol)[:50]:
+            report("jerk", ACTUATOR_NAMES[c_], s_, ljerk[s_, c_], jerk_max)
+    hip_jerk_max = getattr(lim, "hip_jerk_max", None)
+    if hip_jerk_max is not None:
+        for s_ in np.flatnonzero(hip_jerk > hip_jerk_max * tol)[:20]:
+            report("hip_jerk", "hip", s_, hip_jerk[s_], hip_jerk_max)
     # the two legs apart
     leg_gap = leg_distance(pos)
     for s_ in np.flatnonzero(leg_gap < LIMB_CLEARANCE)[:20]:
@@ -253,12 +317,17 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
         "min_fri_margin": float(np.nanmin(margin)),
         "joint_ranges_ok": bool(joint_ok),
         "min_leg_distance": float(leg_gap.min()),
+        "max_abs_acceleration": float(np.abs(lacc).max()),
+        "max_hip_acceleration": float(a_hip.max()),
+        "max_abs_jerk": float(np.abs(ljerk).max()),
+        "max_hip_jerk": float(hip_jerk.max()),
     }
     text = [f"{f[0]} ({f[1]}) at t = {f[2]:.3f} s: {f[3]:.6g} vs bound {f[4]:.6g}" for f in found]
     return Verification(ok=not found, violations=text, first=found[0] if found else None,
                         checks=checks, force=force, force_friction=force_friction, fri=fri,
                         fri_local=fri_local, gcom=gc, margin=margin, polygons=polygons,
-                        positions=pos, length_rate=rate, length_accel=lacc)
+                        positions=pos, length_rate=rate, length_accel=lacc, length_jerk=ljerk,
+                        hip_jerk=hip_jerk)
 
 
 def _zero_stance(traj: DenseTrajectory, rows: np.ndarray, stance: int):

@@ -31,13 +31,16 @@ from planner.optimization.verify import DenseTrajectory, Verification
 from planner.profiles.poses import PLATFORMS
 from planner.profiles.segments import PhaseSpan, support_list
 
-__all__ = ["SCHEMA", "CHECK_KEYS", "build_plan", "to_json_array", "unwrapped_passive", "combine_solvers"]
+__all__ = ["SCHEMA", "CHECK_KEYS", "JERK_CHECK_KEYS", "build_plan", "to_json_array", "unwrapped_passive", "combine_solvers"]
 
 SCHEMA = "centaurob.plan/1"
 _DECIMALS = 9
 #: the ``checks`` record of the contract (the dense check may measure more; ``ok`` covers all)
 CHECK_KEYS = ("ok", "min_length_margin", "max_abs_velocity", "max_abs_force", "min_singularity_indicator",
               "min_flare_angle", "min_fri_margin", "joint_ranges_ok")
+#: added to ``checks`` when the model bounds jerk (``actuator.jerk_max`` or
+#: ``limits.hip_jerk_max``): the largest actuator |jerk| and hip jerk norm [m/s^3]
+JERK_CHECK_KEYS = ("max_abs_jerk", "max_hip_jerk")
 
 
 def to_json_array(a) -> list:
@@ -149,6 +152,13 @@ def build_plan(
             "support_polygon": [to_json_array(p) for p in ver.polygons],
             "margin": to_json_array(ver.margin),
         },
-        "checks": {k: ver.checks[k] for k in CHECK_KEYS},
+        "checks": {**{k: ver.checks[k] for k in CHECK_KEYS},
+                   **{k: ver.checks[k] for k in JERK_CHECK_KEYS if _bounds_jerk(model) and k in ver.checks}},
         "solver": dict(solver),
     }
+
+
+def _bounds_jerk(model: RobotModel) -> bool:
+    """Whether the model bounds actuator or hip jerk (the plan then reports both)."""
+    return (getattr(model.actuator, "jerk_max", None) is not None
+            or getattr(model.limits, "hip_jerk_max", None) is not None)

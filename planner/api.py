@@ -45,13 +45,13 @@ from planner.model import RobotModel, load
 from planner.optimization.compiled import built_step_planner, cached_step_planner, stamp_time
 from planner.optimization.planner import Infeasible, StepPlanner, release_shared
 from planner.optimization.solve import SolverResult
-from planner.optimization.verify import Verification, verify
+from planner.optimization.verify import Verification, check_rate, verify
 from planner.profiles.poses import State, pose_to_coords, state_from_request
 from planner.profiles.schema import build_plan, combine_solvers
 from planner.profiles.segments import OptimizedSegment, Segment, Timeline
 from planner.requests import InvalidRequest, normalize_gait, normalize_step
 from planner.timing import ruckig
-from planner.timing.toppra import RetimeFailed, retime
+from planner.timing.toppra import TIME_LAWS, RetimeFailed, retime
 from planner.timing.toppra import preload as preload_toppra
 
 __all__ = ["Planner", "Progress", "shared_planner"]
@@ -104,8 +104,15 @@ class Planner:
     #: how many recent gaits are remembered (an unchanged request is not planned again)
     MEMORY = 4
 
-    def __init__(self, model: RobotModel | None = None, compiled: bool | None = None) -> None:
+    def __init__(self, model: RobotModel | None = None, compiled: bool | None = None,
+                 time_law: str = "smoothed") -> None:
         self.model = model if model is not None else load()
+        if time_law not in TIME_LAWS:
+            raise ValueError(f"time_law '{time_law}' ({', '.join(TIME_LAWS)})")
+        #: the retimed steps' time law (:func:`planner.timing.toppra.retime`); with
+        #: ``jerk_limited`` every plan is also checked on a grid of at least 1 kHz
+        #: (:func:`planner.optimization.verify.check_rate`), whatever its ``rate_hz``
+        self.time_law = time_law
         #: "build" (compile what is missing, minutes the first time), "cached" (use the
         #: compiled functions if all are in the disk cache) or "off" (CasADi's VM)
         self.compile_mode = compile_mode(compiled)
@@ -238,6 +245,8 @@ class Planner:
         ver = _earlier_check(timeline, traj) if split == "qp" else None
         if ver is None:
             ver = verify(self.kin, self.idm, traj, load_split=split)
+        if self.time_law == "jerk_limited":
+            ver = self._fine_check(timeline, ver, rate_hz, split)
         for seg in timeline.segments:  # (a check of its own is of no further use: memory)
             seg.checked = None
         if not ver.ok:
@@ -247,6 +256,20 @@ class Planner:
         solver = combine_solvers([s.solver for s in timeline.segments])
         return build_plan(self.model, traj, ver, timeline.phases(rate_hz), request=request, rate_hz=rate_hz,
                           solver=solver, plan_id=request.get("id"))
+
+    def _fine_check(self, timeline: Timeline, ver: Verification, rate_hz: float, split: str) -> Verification:
+        """``ver`` (the check of the output samples) with the verdict and the ``checks``
+        extrema of the whole timeline on the internal grid of
+        :func:`planner.optimization.verify.check_rate` (every output sample is one of its
+        samples): a plan's safety does not depend on its output rate."""
+        fine_hz = check_rate(rate_hz)
+        if fine_hz == rate_hz:
+            return ver
+        fine = verify(self.kin, self.idm, timeline.sample(fine_hz), load_split=split)
+        ver.checks = dict(fine.checks, ok=bool(fine.ok and ver.ok))
+        if not fine.ok:
+            ver.ok, ver.first, ver.violations = False, fine.first, fine.violations + ver.violations
+        return ver
 
     # ------------------------------------------------------------------ steps
 
@@ -282,7 +305,7 @@ class Planner:
 
         def retimed(path: OptimizedSegment) -> Segment | None:
             try:
-                return retime(self.kin, self.idm, path, rate_hz=rate_hz).segment
+                return retime(self.kin, self.idm, path, rate_hz=rate_hz, time_law=self.time_law).segment
             except RetimeFailed:
                 return None
 

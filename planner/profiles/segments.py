@@ -158,6 +158,12 @@ class OptimizedSegment(Segment):
                   "solve_time_s": float(s.solve_time_s), "objective": float(s.objective)}
         return cls(problem.times, x, j, phases, solver)
 
+    @property
+    def knot_times(self) -> np.ndarray:
+        """(N+1,) knot times [s]: the platforms' jerk is constant between them (a time law
+        that bounds jerk along the path puts grid points there)."""
+        return self._times.copy()
+
     def coords(self, t: np.ndarray) -> np.ndarray:
         t = np.clip(np.asarray(t, float), 0.0, self.duration)
         k = np.clip(np.searchsorted(self._times, t, side="right") - 1, 0, len(self._times) - 2)

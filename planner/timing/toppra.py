@@ -52,7 +52,7 @@ from planner.profiles.segments import RetimedSegment, Segment, Timeline
 from planner.timing.constraints import PathRows, PathTerms, path_rows, path_terms
 from planner.timing.timelaw import EndRampedLaw, PiecewiseLaw, from_grid, smooth_profile
 
-__all__ = ["RetimeFailed", "Retiming", "Parametrization", "retime", "parametrize", "path_grid"]
+__all__ = ["RetimeFailed", "Retiming", "Parametrization", "retime", "parametrize", "path_grid", "TIME_LAWS"]
 
 
 class RetimeFailed(PlannerError):
@@ -88,6 +88,11 @@ class Retiming:
         FRI margin of the accepted attempt's TOPP-RA rows [m].
     grid_step
         Its TOPP-RA grid step [s of the path's clock].
+    jerk_safety
+        Fraction of the jerk bounds the jerk-limited law imposed at its nodes (None for the
+        other laws).
+    time_law
+        ``smoothed`` (this module) or ``jerk_limited`` (:mod:`planner.timing.jerk_retime`).
     acceleration_safety
         Safety factor of its acceleration rows (``safety`` or below).
     smoothed
@@ -108,12 +113,20 @@ class Retiming:
     fri_margin: float = 0.0
     acceleration_safety: float = 0.0
     grid_step: float = 0.0
+    jerk_safety: float | None = None
+    time_law: str = "smoothed"
 
 
-def path_grid(path: Segment, step: float) -> tuple[np.ndarray, np.ndarray]:
-    """Grid points on a path's own clock (uniform ``step`` plus every phase boundary) and the
-    support label at each; a boundary takes the single-support label of a neighbour."""
+def path_grid(path: Segment, step: float, extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Grid points on a path's own clock (uniform ``step`` plus every phase boundary and the
+    ``extra`` points, e.g. the optimizer's knots) and the support label at each; a boundary
+    takes the single-support label of a neighbour."""
     bounds = np.array([p.t0 for p in path.phases] + [path.duration])
+    if extra is not None:
+        extra = np.asarray(extra, float)
+        extra = extra[(extra > 0.0) & (extra < path.duration)]
+        far = np.min(np.abs(extra[:, None] - bounds[None, :]), axis=1) > 0.3 * step if extra.size else []
+        bounds = np.sort(np.concatenate([bounds, extra[far]])) if extra.size else bounds
     n = max(2, int(np.ceil(path.duration / step)))
     uniform = np.linspace(0.0, path.duration, n + 1)
     keep = np.min(np.abs(uniform[:, None] - bounds[None, :]), axis=1) > 0.3 * step
@@ -241,11 +254,13 @@ class Parametrization:
 def parametrize(kin: RobotKinematics, idm: InverseDynamics, path: Segment, *, safety: float = 0.97,
                 grid_step: float = 0.02, fri_margin: float | None = None,
                 max_path_speed: float = 4.0, acceleration_safety: float | None = None,
-                terms: PathTerms | None = None) -> Parametrization:
+                terms: PathTerms | None = None,
+                grid: tuple[np.ndarray, np.ndarray] | None = None) -> Parametrization:
     """TOPP-RA on a path (steps 1-3 of the module docstring); ``safety``,
-    ``acceleration_safety`` and ``terms`` (of this path on its ``grid_step`` grid) as in
-    :func:`planner.timing.constraints.path_rows`."""
-    s, support = path_grid(path, grid_step)
+    ``acceleration_safety`` and ``terms`` (of this path on its grid) as in
+    :func:`planner.timing.constraints.path_rows`; ``grid`` the path points and supports
+    (:func:`path_grid` of ``grid_step`` when None)."""
+    s, support = path_grid(path, grid_step) if grid is None else grid
     if terms is None:
         terms = path_terms(kin, idm, path, s, support)
     opts = dict(safety=safety, acceleration_safety=acceleration_safety, fri_margin=fri_margin,
@@ -258,6 +273,9 @@ def parametrize(kin: RobotKinematics, idm: InverseDynamics, path: Segment, *, sa
 
 
 _log = logging.getLogger(__name__)
+
+#: the time laws :func:`retime` can deliver
+TIME_LAWS = ("smoothed", "jerk_limited")
 
 #: dense-check limits about the FRI and the feet's loads (:func:`retime` raises the FRI
 #: margin of the TOPP-RA rows after a smoothed law broke one of them)
@@ -291,6 +309,7 @@ def retime(
     fri_margin: float | None = None,
     attempts: int = 5,
     max_path_speed: float = 4.0,
+    time_law: str = "smoothed",
 ) -> Retiming:
     """Shortest timing of a path that passes the dense check (see the module docstring).
 
@@ -331,19 +350,33 @@ def retime(
         Largest ``s'``: at most this many times faster than the path's own timing anywhere
         (near the path's rest points the platforms barely move, and an unbounded ``s'``
         there would make the time law jump).
+    time_law
+        ``smoothed``: steps 1-6 of the module docstring (the dense check at ``rate_hz``);
+        ``jerk_limited``: the jerk-limited law of :mod:`planner.timing.jerk_retime`
+        (continuous accelerations, the model's jerk bounds, checked on a grid of at least
+        1 kHz whatever ``rate_hz``; ``smoothing`` unused).
 
     Raises
     ------
     RetimeFailed
         TOPP-RA found no parametrization, or no attempt passed the dense check.
     """
+    if time_law not in TIME_LAWS:
+        raise ValueError(f"time_law '{time_law}' ({', '.join(TIME_LAWS)})")
     t_start = time.perf_counter()
     steps = [grid_step] + ([finer_grid_step] if finer_grid_step and finer_grid_step < grid_step else [])
     for i, step in enumerate(steps):
         try:
-            found = _retime_on_grid(kin, idm, path, rate_hz=rate_hz, safety=safety, grid_step=step,
-                                    smoothing=smoothing, fri_margin=fri_margin, attempts=attempts,
-                                    max_path_speed=max_path_speed)
+            if time_law == "jerk_limited":
+                from planner.timing.jerk_retime import retime_jerk_limited_on_grid
+
+                found = retime_jerk_limited_on_grid(kin, idm, path, rate_hz=rate_hz, safety=safety, grid_step=step,
+                                                    fri_margin=fri_margin, attempts=attempts,
+                                                    max_path_speed=max_path_speed)
+            else:
+                found = _retime_on_grid(kin, idm, path, rate_hz=rate_hz, safety=safety, grid_step=step,
+                                        smoothing=smoothing, fri_margin=fri_margin, attempts=attempts,
+                                        max_path_speed=max_path_speed)
         except RetimeFailed:
             if i == len(steps) - 1:
                 raise

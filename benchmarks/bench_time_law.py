@@ -82,7 +82,8 @@ def main() -> None:
         smooth = retime(kin0, idm0, path, rate_hz=200.0)  # today's retiming (no jerk bounds)
         wall = time.perf_counter() - t0
         lines.append(row(f"{tag}: TOPP-RA's own law", kin, idm, smooth.raw, None))
-        lines.append(row(f"{tag}: smoothed law", kin, idm, smooth.segment, wall))
+        name = "smoothed law" if smooth.smoothed else "retime's law (TOPP-RA's own: no smoothed law passed)"
+        lines.append(row(f"{tag}: {name}", kin, idm, smooth.segment, wall))
         ver = verify(kin, idm, Timeline([smooth.segment], [""]).sample(1000.0)).checks
         k = max(1.0, (ver["max_abs_jerk"] / model.actuator.jerk_max) ** (1 / 3),
                 (ver["max_hip_jerk"] / model.limits.hip_jerk_max) ** (1 / 3))

@@ -156,7 +156,8 @@ def path_jerk_terms(terms: PathTerms) -> dict[str, np.ndarray]:
 
 def _active_rows(rows: PathRows, u_max: float, x_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(node, row)`` index pairs of the rows that can bind within ``|u| <= u_max`` and
-    ``0 <= x <= x_max`` (N+1,) (the others hold for every law in that box)."""
+    ``0 <= x <= x_max`` (N+1,) (the others hold for every law in that box; a law outside it
+    is caught by the dense check)."""
     reach = np.abs(rows.a) * u_max + np.maximum(rows.b, 0.0) * np.asarray(x_max, float)[:, None]
     return np.nonzero((reach + rows.c > 0.0) & (np.abs(rows.a) + np.abs(rows.b) > 1e-12))
 
@@ -200,8 +201,9 @@ def jerk_limited_law(
         then stand still whatever ``s'`` (the law need not crawl out of ``s' = 0``, and a
         path that needs its speed soon after lift-off keeps it). Else rest at both ends.
     x_max
-        (N+1,) upper ends of TOPP-RA's controllable sets of ``s'^2``: every law within the
-        rows stays below them, so rows that cannot bind there are left out of the NLP.
+        (N+1,) upper ends of TOPP-RA's controllable sets of ``s'^2``: a law within the rows
+        stays below them (to the difference of the discretisations), so rows that cannot bind
+        there are left out of the NLP (None: a bound of 2500).
 
     Raises
     ------
@@ -235,8 +237,10 @@ def jerk_limited_law(
     add((v0 * dt + u0 * dt**2 / 2 + jk * dt**3 / 6) / ds - 1.0, 0.0, 0.0)
     add(v0 + u0 * dt + jk * dt**2 / 2 - v1, 0.0, 0.0)
     add(u0 + jk * dt - u1, 0.0, 0.0)
-    # TOPP-RA's rows at the nodes (those that can bind: every law within the rows has its
-    # squared speed in TOPP-RA's controllable sets)
+    # TOPP-RA's rows at the nodes, those that can bind in a box around TOPP-RA's law: a law
+    # within the rows has its squared speed in TOPP-RA's controllable sets (to the difference
+    # of the two discretisations), and a slower law needs no larger path accelerations than
+    # twice TOPP-RA's largest (most rows never bind, and the rows are most of the NLP)
     x = v**2
     x_cap = np.full(n + 1, 2.5e3) if x_max is None else np.asarray(x_max, float) * (1 + 1e-6) + 1e-9
     u_cap = 2.0 * float(np.max(np.abs(warm.sdd))) + 1.0

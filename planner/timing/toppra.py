@@ -354,7 +354,7 @@ def retime(
         ``smoothed``: steps 1-6 of the module docstring (the dense check at ``rate_hz``);
         ``jerk_limited``: the jerk-limited law of :mod:`planner.timing.jerk_retime`
         (continuous accelerations, the model's jerk bounds, checked on a grid of at least
-        1 kHz whatever ``rate_hz``; ``smoothing`` unused).
+        1 kHz whatever ``rate_hz``; ``smoothing`` and ``finer_grid_step`` unused).
 
     Raises
     ------
@@ -365,6 +365,11 @@ def retime(
         raise ValueError(f"time_law '{time_law}' ({', '.join(TIME_LAWS)})")
     t_start = time.perf_counter()
     steps = [grid_step] + ([finer_grid_step] if finer_grid_step and finer_grid_step < grid_step else [])
+    if time_law == "jerk_limited":
+        # one grid: it holds the path's knots, and a jerk-limited law that the NLP does not
+        # find on it (the path needs more jerk than the bounds allow) it does not find on a
+        # finer one either, at twice the cost
+        steps = steps[:1]
     for i, step in enumerate(steps):
         try:
             if time_law == "jerk_limited":

@@ -5,6 +5,11 @@ Every figure the analysis reports is checked against an independent path: the fu
 kinematics (:meth:`RobotKinematics.positions`, :func:`limits.check`), inverse Jacobians by
 central finite differences of the limb lengths, and numpy's eigen/singular value routines.
 The grids are coarse so that the file runs in well under a minute.
+
+The figures these tests state (reaches, the pole of terrain adaption along y, the design
+sweep's trends) are those of the 2026 reconstruction, ``models/centaurob_reconstruction_2026.toml``,
+on which the file runs: the machinery is the same for any model, and the calibrated default
+model's figures are checked in tests/test_calibration.py and measured in docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from planner.analysis.sampling import LegSampler
 from planner.analysis.singularity import singularity_map, singularity_scenarios
 from planner.analysis.workspace import IDENTITY, SearchRanges, search_workspace
 from planner.kinematics import limits
+from planner.model import load
 from planner.kinematics.measures import leg_geometry
 
 DEG = math.pi / 180.0
@@ -39,6 +45,15 @@ def coarse_ranges(model, **kw) -> SearchRanges:
                   yaw_step=10 * DEG, refine_tol=0.001)
     values.update(kw)
     return SearchRanges.table_5_2(model, **values)
+
+
+RECONSTRUCTION = Path(__file__).resolve().parent.parent / "models" / "centaurob_reconstruction_2026.toml"
+
+
+@pytest.fixture(scope="module")
+def model():
+    """The 2026 reconstruction (see the module docstring)."""
+    return load(RECONSTRUCTION)
 
 
 @pytest.fixture(scope="module")

@@ -30,7 +30,7 @@ TARGETS = ROOT / "models" / "source_targets.toml"
 
 #: a layout unlike any shipped model, for the recovery test
 SYNTHETIC = GeometryParameters(t_a=195.0, t_b=215.0, t_c=250.0, foot_radius=0.17, foot_angle=215.0,
-                               yaw_a=90.0, yaw_b=0.0, yaw_c=90.0, foot_depth=1.02)
+                               foot_depth=1.02)
 
 
 # ----------------------------------------------------------------------------- layout
@@ -67,12 +67,10 @@ def test_layout_rules() -> None:
     assert dataclasses.replace(SYNTHETIC, t_c=269.5).violations()  # C and D 1 deg apart
     close = dataclasses.replace(SYNTHETIC, foot_radius=0.09, foot_angle=260.0)  # BC, DE 31 mm apart
     assert any("foot joints BC and DE" in v for v in close.violations())
-    with pytest.raises(ValueError, match="yaw_b must be 0 or 90"):
-        dataclasses.replace(SYNTHETIC, yaw_b=45.0)
-    v = SYNTHETIC.vector()
-    v[5:8] = [44.0, 46.0, 89.0]  # the search's continuous yaws round to the two mountings
-    p = GeometryParameters.from_vector(v, "y")
-    assert (p.yaw_a, p.yaw_b, p.yaw_c) == (0.0, 90.0, 90.0)
+    tight = dataclasses.replace(SYNTHETIC, t_a=188.0, t_b=192.0)  # A and B 22 mm apart
+    assert any(("1A and 1B" in v or "1E and 1F" in v) and "0.028 m" in v for v in tight.violations())
+    inner = dataclasses.replace(SYNTHETIC, t_a=183.0)  # 1A and 2A 33 mm apart
+    assert any("1A and 2A" in v or "1F and 2F" in v for v in inner.violations())
     assert evaluate(load(), dataclasses.replace(SYNTHETIC, t_b=190.0), []).cost == INVALID_COST
     with pytest.raises(ValueError, match="long_axis"):
         dataclasses.replace(SYNTHETIC, long_axis="z")
@@ -249,16 +247,41 @@ def test_an_800_mm_reach_leaves_the_bc_pair_too_close_for_its_flare(model, long_
     A is the inner joint of its cluster, so B and C sit between it and the lateral end, too
     close together for the 9.85 deg flare of their DCJ at any leg length >= 0.86 m: the
     workspace is empty."""
-    sx, _ = dataclasses.replace(SYNTHETIC, long_axis=long_axis).semi_axes()
+    sx, sy = dataclasses.replace(SYNTHETIC, long_axis=long_axis).semi_axes()
     act = model.actuator
     x_a = 0.80 - math.sqrt(act.length_max**2 - act.length_min**2)
     t_a = 360.0 - math.degrees(math.acos(x_a / sx))  # on the y < 0 half, behind the hip centre
-    # B and C as far apart as the rules allow: B next to A, C next to the lateral end
-    params = dataclasses.replace(SYNTHETIC, long_axis=long_axis, t_a=t_a, t_b=t_a + 2.0, t_c=269.0)
-    assert params.violations() == []
+    # B and C as far apart as the rules allow: B just 0.06 m past A, C just 0.06 m from D
+    t_b = t_a + math.degrees(0.0625 / math.hypot(sx * math.sin(math.radians(t_a)), sy * math.cos(math.radians(t_a))))
+    t_c = 360.0 - math.degrees(math.acos(-0.0305 / sx))
+    params = dataclasses.replace(SYNTHETIC, long_axis=long_axis, t_a=t_a, t_b=t_b, t_c=t_c)
+    if params.violations():  # B and C do not even fit between A and the lateral end
+        assert any("1B and 1C" in v or "1D and 1E" in v for v in params.violations())
+        return
     hj = params.hip_joints()
     bound = 2.0 * math.asin(np.linalg.norm(hj[1] - hj[2]) / (2.0 * act.length_min))
     assert bound < model.limits.flare_min
     ev = FigureEvaluator(apply(model, params), COARSE)
     lo, hi = ev.value("reach", {"set": "constant", "axis": "x", "frame": "hip"})
     assert math.isnan(lo) and math.isnan(hi)  # not one level foot position inside the limits
+
+
+def test_the_shipped_calibrated_model_meets_the_source_far_better(model) -> None:
+    """models/centaurob_calibrated.toml is a valid layout of the calibration (every rule held),
+    and against the source's figures it costs a small fraction of the reconstruction's, its
+    I_s in particular within a factor 1.6 where the reconstruction's is 2.3 or more times off
+    (coarse grid; the fine-grid figures are in docs/model.md)."""
+    calibrated = load(ROOT / "models" / "centaurob_calibrated.toml")
+    params = extract(calibrated)
+    assert params.violations() == []
+    targets = load_targets(TARGETS)
+    new = measure(FigureEvaluator(calibrated, COARSE), targets)
+    old = measure(FigureEvaluator(load(ROOT / "models" / "centaurob_reconstruction_2026.toml"), COARSE),
+                  targets)
+    print(f"\ncost against the source's figures: reconstruction {old.cost:.1f}, calibrated {new.cost:.2f}")
+    assert new.cost < 0.1 * old.cost
+    for i, lab in enumerate(new.labels):
+        if lab.startswith("is_") and not lab.startswith("is_tilt_map.lo"):
+            ratio = new.computed[i] / new.wanted[i]
+            assert 1 / 1.6 < ratio < 1.6, lab
+            assert abs(math.log(old.computed[i] / old.wanted[i])) > math.log(2.3), lab

@@ -17,14 +17,19 @@ from planner.errors import ModelError
 from planner.model import RobotModel, default_model_path, load, loads
 
 
+#: the 2026 reconstruction: a fixed, known file for the format tests (the default model's
+#: layout is the calibration's and may change)
+RECONSTRUCTION = Path(__file__).resolve().parent.parent / "models" / "centaurob_reconstruction_2026.toml"
+
+
 @pytest.fixture(scope="module")
 def text() -> str:
-    return default_model_path().read_text(encoding="utf-8")
+    return RECONSTRUCTION.read_text(encoding="utf-8")
 
 
 def edit(text: str, old: str, new: str, count: int = 1) -> str:
-    """Replace ``old`` by ``new`` exactly ``count`` times (fails if the default file changed)."""
-    assert text.count(old) == count, f"default model no longer contains {old!r} {count} time(s)"
+    """Replace ``old`` by ``new`` exactly ``count`` times (fails if the file changed)."""
+    assert text.count(old) == count, f"the model file no longer contains {old!r} {count} time(s)"
     return text.replace(old, new)
 
 
@@ -50,12 +55,12 @@ def edit_in(text: str, header: str, old: str, new: str, nth: int = 0) -> str:
 # ----------------------------------------------------------------------------- default model
 
 
-def test_default_model_loads(text: str) -> None:
+def test_default_model_loads() -> None:
     m = load()
     assert isinstance(m, RobotModel)
     assert m.name == "centaurob"
     assert m.source == default_model_path().resolve()
-    same = loads(text)
+    same = loads(default_model_path().read_text(encoding="utf-8"))
     assert same.sha256 == m.sha256 and len(m.sha256) == 64
     assert [leg.id for leg in m.legs] == [1, 2]
     assert m.leg(2) is m.legs[1]
@@ -86,9 +91,6 @@ def test_masses_match_spec() -> None:
     assert m.legs[0].foot.inertia[1, 2] == pytest.approx(-0.001305)
     assert m.legs[1].foot.inertia[2, 1] == pytest.approx(0.001885)
     assert m.shaft.inertia[0, 2] == pytest.approx(0.000132)
-
-
-RECONSTRUCTION = Path(__file__).resolve().parent.parent / "models" / "centaurob_reconstruction_2026.toml"
 
 
 def test_geometry_matches_spec() -> None:

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.analysis.calibration.figures import COARSE, FigureEvaluator, Resolution
-from planner.analysis.calibration.geometry import (DISCRETE, PARAMETER_BOUNDS, PARAMETER_NAMES,
+from planner.analysis.calibration.geometry import (PARAMETER_BOUNDS, PARAMETER_NAMES,
                                                    GeometryParameters, apply)
 from planner.analysis.calibration.targets import MISSING_RESIDUAL, Measurement, Target, measure
 from planner.model import RobotModel
@@ -229,9 +229,8 @@ def _differs(a: GeometryParameters, b: GeometryParameters, angle: float, length:
 
 def polish(model: RobotModel, targets: Sequence[Target], start: GeometryParameters,
            resolution: Resolution = COARSE, max_evaluations: int = 400) -> Candidate:
-    """Local least squares from ``start`` over the continuous parameters (trust-region
-    reflective, bounded, finite-difference Jacobian; the 0/90 deg yaws stay as they are), for
-    targets that are smooth in the layout.
+    """Local least squares from ``start`` (trust-region reflective, bounded, finite-difference
+    Jacobian), for targets that are smooth in the layout.
 
     Returns
     -------
@@ -241,7 +240,7 @@ def polish(model: RobotModel, targets: Sequence[Target], start: GeometryParamete
     from scipy.optimize import least_squares
 
     axis = start.long_axis
-    free = np.array([n not in DISCRETE for n in PARAMETER_NAMES])
+    free = np.ones(len(PARAMETER_NAMES), bool)
     lo, hi = np.array(_bounds()).T
     scale = np.array([0.01 if n in ("foot_radius", "foot_depth") else 1.0
                       for n in PARAMETER_NAMES])

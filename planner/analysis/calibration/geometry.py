@@ -15,13 +15,11 @@ makes free, is where on that ellipse the joints sit and how the foot joints are 
 - ``foot_radius`` [m] and ``foot_angle`` [deg]: the DCJ centres in {F1} sit on a circle of that
   radius, ``BC`` at ``foot_angle``, ``DE`` at its mirror ``180 deg - foot_angle`` and ``FA`` at
   90 deg (the inner side, as the x-mirror symmetry requires);
-- ``yaw_a, yaw_b, yaw_c``: Cardan base yaws of limbs A, B, C, each 0 or 90 deg (axis 1 of the
-  Cardan joint along the hip's x or y axis, the two mountings of 5.2.3); F, E, D and leg 2 take
-  the same yaws. Only these two yaws are their own mirror images (``psi = -psi`` modulo a half
-  turn, under which the Cardan ranges are symmetric), which is what the model file's mirror
-  conventions (section 7 of the model specification: ``mirror_of`` keeps the yaws) and the
-  (5.1) curve's ``cardan_af_alpha_sign`` assume; the search rounds a continuous variable to
-  them;
+- not free: the Cardan base yaws. 5.2.3 fixes them (axis 1 along the hip's x axis for A, B,
+  E, F, along y for C and D: :data:`CARDAN_YAWS_DEG`), and they are the yaws the model file's
+  mirror conventions assume (``mirror_of`` keeps the yaws, ``cardan_af_alpha_sign`` mirrors
+  the curve (5.1)); with A and F turned by 90 deg the two legs' (5.1) ranges are no longer
+  mirror images;
 - ``foot_depth``: depth of {Fi} below {Hi} in the nominal stance [m]; the model's
   ``nominal_hip_height`` is this plus the sole offset.
 
@@ -40,32 +38,35 @@ import numpy as np
 
 from planner.model import RobotModel
 
-__all__ = ["HIP_SEMI_AXES", "GeometryParameters", "PARAMETER_NAMES", "PARAMETER_BOUNDS", "apply",
+__all__ = ["HIP_SEMI_AXES", "CARDAN_YAWS_DEG", "GeometryParameters", "PARAMETER_NAMES", "PARAMETER_BOUNDS", "apply",
            "extract", "mirror_leg"]
 
 #: The source's hip ellipse, (a, b) [m] (5.3.2): a is the long semi-axis.
 HIP_SEMI_AXES: tuple[float, float] = (0.40516, 0.3152)
 
 #: Continuous parameters, in vector order.
-PARAMETER_NAMES: tuple[str, ...] = ("t_a", "t_b", "t_c", "foot_radius", "foot_angle",
-                                    "yaw_a", "yaw_b", "yaw_c", "foot_depth")
+PARAMETER_NAMES: tuple[str, ...] = ("t_a", "t_b", "t_c", "foot_radius", "foot_angle", "foot_depth")
+
+#: Cardan base yaws of limbs A..F [deg] (5.2.3), kept fixed.
+CARDAN_YAWS_DEG: tuple[float, ...] = (0.0, 0.0, 90.0, 90.0, 0.0, 0.0)
 
 #: Search bounds of each parameter (units of :class:`GeometryParameters`). Leg 1's hip joints
 #: lie on the y < 0 half of the ellipse, A..C between the rear (180 deg) and the lateral end
 #: (270 deg); the foot radius spans small feet to the hip's own size; the depth keeps the
-#: nominal lengths inside the actuator range. The yaws are rounded to 0 or 90 deg.
+#: nominal lengths inside the actuator range.
 PARAMETER_BOUNDS: dict[str, tuple[float, float]] = {
     "t_a": (182.0, 266.0), "t_b": (184.0, 268.0), "t_c": (186.0, 269.5),
     "foot_radius": (0.08, 0.30), "foot_angle": (185.0, 265.0),
-    "yaw_a": (0.0, 90.0), "yaw_b": (0.0, 90.0), "yaw_c": (0.0, 90.0),
     "foot_depth": (0.90, 1.20),
 }
 
-#: The parameters that take only the values 0 and 90 deg.
-DISCRETE = ("yaw_a", "yaw_b", "yaw_c")
-
 #: Smallest spacing of neighbouring hip-joint angles [deg]: two Cardan joints need room.
 MIN_SPACING_DEG = 2.0
+#: Smallest distance between two hip-joint (Cardan) centres [m], within a leg and between
+#: the legs: each carries a sleeve with its parallel motor, at least 42 mm across on its
+#: narrowest side (5.2.3), so two need room side by side (an assumption: the source gives no
+#: hip drawing). Without it the fit puts A and B 27 mm apart.
+MIN_HIP_JOINT_SPACING = 0.06
 #: Smallest distance between two foot-joint (DCJ) centres [m]: each double Cardan joint
 #: carries two shaft ends, and the foot platform must hold three of them side by side (an
 #: assumption: the source gives no foot drawing). Without it the fit closes BC and DE up to
@@ -85,8 +86,6 @@ class GeometryParameters:
         Radius of the DCJ circle in {F1} [m].
     foot_angle
         Angle of DCJ BC in {F1} [deg].
-    yaw_a, yaw_b, yaw_c
-        Cardan base yaws of limbs A, B, C [deg]: 0 or 90.
     foot_depth
         Depth of {Fi} below {Hi} in the nominal stance [m].
     long_axis
@@ -98,18 +97,13 @@ class GeometryParameters:
     t_c: float
     foot_radius: float
     foot_angle: float
-    yaw_a: float
-    yaw_b: float
-    yaw_c: float
     foot_depth: float
     long_axis: str = "y"
 
     def __post_init__(self) -> None:
         if self.long_axis not in ("x", "y"):
             raise ValueError(f"long_axis must be 'x' or 'y', got {self.long_axis!r}")
-        for name in DISCRETE:
-            if getattr(self, name) not in (0.0, 90.0):
-                raise ValueError(f"{name} must be 0 or 90 deg, got {getattr(self, name)}")
+
 
     def vector(self) -> np.ndarray:
         """The continuous parameters in :data:`PARAMETER_NAMES` order."""
@@ -117,16 +111,14 @@ class GeometryParameters:
 
     @classmethod
     def from_vector(cls, v: np.ndarray, long_axis: str) -> GeometryParameters:
-        """Inverse of :meth:`vector`; the yaws are rounded to 0 or 90 deg."""
-        values = {n: float(x) for n, x in zip(PARAMETER_NAMES, v)}
-        for name in DISCRETE:
-            values[name] = 90.0 if values[name] >= 45.0 else 0.0
-        return cls(**values, long_axis=long_axis)
+        """Inverse of :meth:`vector`."""
+        return cls(**{n: float(x) for n, x in zip(PARAMETER_NAMES, v)}, long_axis=long_axis)
 
     def violations(self) -> list[str]:
         """Structural rules this layout breaks (empty when valid): the cluster order A < B < C
-        towards the lateral end (5.2.3), with room between neighbours, and room between the
-        foot joints (:data:`MIN_FOOT_JOINT_SPACING`)."""
+        towards the lateral end (5.2.3), with room between the hip joints
+        (:data:`MIN_HIP_JOINT_SPACING`) and between the foot joints
+        (:data:`MIN_FOOT_JOINT_SPACING`)."""
         out = []
         t = (self.t_a, self.t_b, self.t_c, 270.0)
         for name, lo, hi in zip(("A-B", "B-C", "C-D"), t, t[1:]):
@@ -135,6 +127,15 @@ class GeometryParameters:
                 out.append(f"hip joints {name} {spacing:.2f} deg apart (< {MIN_SPACING_DEG})")
         if not 180.0 < self.t_a:
             out.append("hip joint A must lie behind the lateral end (t_a > 180 deg)")
+        hj = self.hip_joints()
+        both = np.vstack([hj, hj * [1.0, -1.0, 1.0]])  # leg 2 is the mirror image
+        gaps = np.linalg.norm(both[:, None, :] - both[None, :, :], axis=2)
+        gaps[np.diag_indices(12)] = np.inf
+        i, k = np.unravel_index(np.argmin(gaps), gaps.shape)
+        if gaps[i, k] < MIN_HIP_JOINT_SPACING:
+            name = lambda n: f"{1 + n // 6}{'ABCDEF'[n % 6]}"  # noqa: E731
+            out.append(f"hip joints {name(i)} and {name(k)} {gaps[i, k]:.3f} m apart "
+                       f"(< {MIN_HIP_JOINT_SPACING})")
         fj = self.foot_joints()
         names = ("BC", "DE", "FA")
         for i, k in ((0, 1), (1, 2), (2, 0)):
@@ -163,8 +164,8 @@ class GeometryParameters:
                                 np.zeros(3)])
 
     def cardan_yaws_deg(self) -> np.ndarray:
-        """(6,) Cardan base yaws of limbs A..F [deg] (F, E, D as A, B, C)."""
-        return np.array([self.yaw_a, self.yaw_b, self.yaw_c, self.yaw_c, self.yaw_b, self.yaw_a])
+        """(6,) Cardan base yaws of limbs A..F [deg] (fixed, :data:`CARDAN_YAWS_DEG`)."""
+        return np.array(CARDAN_YAWS_DEG)
 
 
 def mirror_leg(leg, joints: np.ndarray, foot: np.ndarray, yaws_deg: np.ndarray):
@@ -211,12 +212,8 @@ def extract(model: RobotModel, long_axis: str | None = None) -> GeometryParamete
     t = np.degrees(np.arctan2(hj[:, 1] / sy, hj[:, 0] / sx)) % 360.0
     radius = float(np.mean(np.hypot(fj[:, 0], fj[:, 1])))
     angle = float(np.degrees(np.arctan2(fj[0, 1], fj[0, 0])) % 360.0)
-    yaws = [float(round(np.degrees(leg.cardan_yaw[j]), 9)) for j in range(3)]
-    if any(y not in (0.0, 90.0) for y in yaws):
-        raise ValueError(f"leg 1's Cardan yaws {yaws} deg are not 0 or 90 deg")
     params = GeometryParameters(
         t_a=float(t[0]), t_b=float(t[1]), t_c=float(t[2]), foot_radius=radius, foot_angle=angle,
-        yaw_a=yaws[0], yaw_b=yaws[1], yaw_c=yaws[2],
         foot_depth=float(model.nominal_hip_height - leg.sole_offset), long_axis=ax)
     check = apply(model, params)
     for name, got, want in (("hip_joints", check.legs[0].hip_joints_in_hip, hj),
@@ -226,6 +223,5 @@ def extract(model: RobotModel, long_axis: str | None = None) -> GeometryParamete
                              f"(x-mirror symmetric, FA at 90 deg): off by "
                              f"{np.max(np.abs(got - want)):.2e} m")
     if np.max(np.abs(check.legs[0].cardan_yaw - leg.cardan_yaw)) > 1e-9:
-        raise ValueError("leg 1's Cardan yaws are not 0 or 90 deg, the same for A and F, B and "
-                         "E, C and D")
+        raise ValueError(f"leg 1's Cardan yaws are not those of 5.2.3, {list(CARDAN_YAWS_DEG)} deg")
     return params

@@ -1,13 +1,13 @@
 """Benchmark: what the geometry changes, two model files side by side.
 
 Run ``python benchmarks/bench_geometry.py [--models OLD NEW] [--compiled] [--write
-docs/benchmarks.md]`` (default: the 2026 reconstruction against the shipped, calibrated model).
+docs/benchmarks.md]`` (default: the shipped model, the 2026 reconstruction, against the calibrated one).
 For each model, in one process:
 
 - the source's published figures (``models/source_targets.toml``) on the 10 mm / 2 deg grid of
   docs/analysis.md: reaches, I_s ranges, condition numbers, the 4.6.1 rates and shifts;
 - the longest straight and side steps that plan (``StepPlanner.plan`` at the default timing,
-  densely checked), found by bisection to 5 cm between a length that plans and one that does
+  densely checked), found by bisection to 10 cm between a length that plans and one that does
   not, with the limit that stops the longer one.
 
 Writes the section "Geometry" of the markdown file.
@@ -29,7 +29,7 @@ from bench_dynamics import machine, write_section  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def longest_step(planner, kind: str, lo: float, hi: float, tol: float = 0.05) -> tuple[float, str, float]:
+def longest_step(planner, kind: str, lo: float, hi: float, tol: float = 0.1) -> tuple[float, str, float]:
     """Bisect the longest ``kind`` step that plans: (length [m], why the next fails, seconds)."""
     from planner.errors import PlannerError
 
@@ -62,8 +62,8 @@ def longest_step(planner, kind: str, lo: float, hi: float, tol: float = 0.05) ->
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", nargs=2, type=Path,
-                    default=[ROOT / "models" / "centaurob_reconstruction_2026.toml",
-                             ROOT / "models" / "centaurob.toml"])
+                    default=[ROOT / "models" / "centaurob.toml",
+                             ROOT / "models" / "centaurob_calibrated.toml"])
     ap.add_argument("--targets", type=Path, default=ROOT / "models" / "source_targets.toml")
     ap.add_argument("--compiled", action="store_true", help="plan on the compiled functions")
     ap.add_argument("--no-steps", action="store_true", help="figures only")
@@ -111,7 +111,7 @@ def main() -> None:
         "- figures computed in " + ", ".join(f"{s:.0f} s" for s in seconds), ""]
     if steps:
         lines += ["Longest steps that plan from the nominal stance at the default timing, densely "
-                  "checked (bisection to 5 cm; the limit that stops the next length):", "",
+                  "checked (bisection to 10 cm; the limit that stops the next length):", "",
                   "| model | straight [m] | stopped by | side [m] | stopped by | seconds |",
                   "|---|---:|---|---:|---|---:|"]
         for n, s in zip(names, steps):

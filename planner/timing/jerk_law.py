@@ -43,7 +43,7 @@ import numpy as np
 from planner.errors import PlannerError
 from planner.model import RobotModel
 from planner.timing.constraints import PathRows, PathTerms
-from planner.timing.timelaw import PiecewiseLaw
+from planner.timing.timelaw import PiecewiseLaw, time_of
 
 __all__ = ["CubicLaw", "JerkLawFailed", "JerkLawResult", "jerk_limited_law", "path_jerk_terms"]
 
@@ -100,14 +100,7 @@ class CubicLaw:
 
     def time_of(self, s_query: np.ndarray) -> np.ndarray:
         """Times at which the law reaches ``s_query`` (``s`` is monotone: bisection)."""
-        s_query = np.asarray(s_query, float)
-        lo = np.zeros_like(s_query)
-        hi = np.full_like(s_query, self.duration)
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            below = self(mid)[0] < s_query
-            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-        return np.where(s_query <= self.s[0], 0.0, np.where(s_query >= self.s[-1], self.duration, hi))
+        return time_of(self, s_query)
 
 
 @dataclass

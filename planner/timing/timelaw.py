@@ -30,7 +30,21 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["PiecewiseLaw", "HermiteLaw", "EndRampedLaw", "from_grid", "smooth_profile", "END_RAMP_S"]
+__all__ = ["PiecewiseLaw", "HermiteLaw", "EndRampedLaw", "from_grid", "smooth_profile", "END_RAMP_S",
+           "time_of"]
+
+
+def time_of(law, s_query: np.ndarray) -> np.ndarray:
+    """Times at which a monotone time law reaches ``s_query``, by bisection (60 halvings of
+    its duration); ``law(t)[0]`` is ``s(t)`` and ``law.s`` its grid."""
+    s_query = np.asarray(s_query, float)
+    lo = np.zeros_like(s_query)
+    hi = np.full_like(s_query, law.duration)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        below = law(mid)[0] < s_query
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+    return np.where(s_query <= law.s[0], 0.0, np.where(s_query >= law.s[-1], law.duration, hi))
 
 #: time over which a smoothed law leaves and reaches rest [s] (:class:`EndRampedLaw`)
 END_RAMP_S = 0.1
@@ -130,14 +144,7 @@ class HermiteLaw:
 
     def time_of(self, s_query: np.ndarray) -> np.ndarray:
         """Times at which the law reaches ``s_query`` (monotone: bisection)."""
-        s_query = np.asarray(s_query, float)
-        lo = np.zeros_like(s_query)
-        hi = np.full_like(s_query, self.duration)
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            below = self(mid)[0] < s_query
-            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-        return np.where(s_query <= self.s[0], 0.0, np.where(s_query >= self.s[-1], self.duration, hi))
+        return time_of(self, s_query)
 
 
 class EndRampedLaw:

@@ -18,7 +18,11 @@ How a step becomes a plan:
    (:func:`planner.timing.ruckig.stop`), and the step is planned from that rest state; a
    ``stop`` request is that stop alone. The optimizer's steps start and end at rest, so
    consecutive steps meet in pose, rate and acceleration;
-2. the step optimizer (:class:`planner.optimization.planner.StepPlanner`) finds the path and a
+2. a reachability pre-check (:func:`planner.optimization.reachability.precheck`) answers
+   ``infeasible`` at once, naming the limit and the limb or foot, for a step that no motion
+   can meet (beyond the legs' reach, a fixed hip pose beyond the actuators' lengths, a turn
+   too fast for its duration); then
+   the step optimizer (:class:`planner.optimization.planner.StepPlanner`) finds the path and a
    timing of the requested length, or of its default length when ``duration`` is omitted;
 3. when ``duration`` is omitted, or ``options.retime`` is true, TOPP-RA retimes that path to
    the shortest timing within the limits (:func:`planner.timing.toppra.retime`, densely
@@ -44,6 +48,7 @@ from planner.errors import PlannerError
 from planner.model import RobotModel, load
 from planner.optimization.compiled import built_step_planner, cached_step_planner, stamp_time
 from planner.optimization.planner import Infeasible, StepPlanner, release_shared
+from planner.optimization.reachability import precheck
 from planner.optimization.solve import SolverResult
 from planner.optimization.verify import Verification, check_rate, verify
 from planner.profiles.poses import State, pose_to_coords, state_from_request
@@ -291,6 +296,13 @@ class Planner:
             raise InvalidRequest("start", f"a '{kind}' step starts with both feet on the ground at "
                                           f"rest; foot {({1, 2} - set(feet)).pop()} is not")
         opts = req.get("options") or {}
+        # what no motion can meet (a step beyond the legs' reach, a swing target out of it, a
+        # fixed hip pose beyond the actuators' lengths, a turn too fast for its duration) is
+        # answered 'infeasible' in milliseconds, before the optimizer is asked
+        precheck(self.kin, kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
+                 target=_target(kind, req.get("target")), duration=req.get("duration"),
+                 hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
+                 turn_segment_max=self.steps.turn_segment_max)
         # custom phases carry their own durations: retimed only on request
         retiming = (kind != "custom" and req.get("duration") is None) or bool(opts.get("retime"))
 

@@ -20,6 +20,7 @@ __all__ = [
     "DEFAULT_PREFIX",
     "DEFAULT_ENDPOINT",
     "DEFAULT_PLANNER",
+    "DEFAULT_TIME_LIMIT_S",
     "ServiceConfig",
     "server_session_config",
     "client_session_config",
@@ -29,6 +30,12 @@ DEFAULT_PREFIX = "centaurob/planner"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 #: ``module:callable`` building the planner in each worker (called with the RobotModel)
 DEFAULT_PLANNER = "planner.api:Planner"
+#: the service's default time limit per request [s]: what an operator waits for. Compiled,
+#: the slowest shipped requests take 3-9 s (a 0.7 m straight step, a 90 deg turn at their
+#: default durations); what no motion can meet is answered ``infeasible`` in milliseconds by
+#: the pre-check (planner.optimization.reachability). A request still unanswered after 30 s
+#: is answered ``timeout`` rather than kept waiting for minutes (docs/service.md, *Time limit*)
+DEFAULT_TIME_LIMIT_S = 30.0
 
 
 @dataclass
@@ -46,7 +53,7 @@ class ServiceConfig:
         once (requests identical to one already waiting or running join it and take no slot).
     time_limit_s
         Longest a worker may spend on one request [s]; then the request is answered
-        ``timeout`` and the worker replaced.
+        ``timeout`` and the worker replaced. Default :data:`DEFAULT_TIME_LIMIT_S`.
     model
         Robot description file; the shipped model when None.
     zenoh_config
@@ -73,7 +80,7 @@ class ServiceConfig:
     prefix: str = DEFAULT_PREFIX
     workers: int = 1
     queue_size: int = 8
-    time_limit_s: float = 300.0
+    time_limit_s: float = DEFAULT_TIME_LIMIT_S
     model: str | None = None
     zenoh_config: str | None = None
     listen: list[str] | None = None

@@ -302,7 +302,7 @@ class Planner:
         precheck(self.kin, kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
                  target=_target(kind, req.get("target")), duration=req.get("duration"),
                  hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
-                 turn_segment_max=self.steps.turn_segment_max)
+                 turn_segment_max=self.steps.turn_segment_max, rate_hz=rate_hz)
         # custom phases carry their own durations: retimed only on request
         retiming = (kind != "custom" and req.get("duration") is None) or bool(opts.get("retime"))
 

@@ -33,7 +33,7 @@ def _check(planner, req: dict, stance=None):
     return precheck(planner.kin, req["kind"], stance, length=req.get("length"), angle=req.get("angle"),
                     target=_target(req["kind"], req.get("target")), duration=req.get("duration"),
                     hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
-                    turn_segment_max=planner.steps.turn_segment_max)
+                    turn_segment_max=planner.steps.turn_segment_max, rate_hz=req["rate_hz"])
 
 
 def _usual(model) -> list[dict]:
@@ -163,3 +163,12 @@ def test_a_hip_height_outside_the_range_is_refused_at_once_and_named(planner, mo
 
 def test_the_service_default_time_limit_is_what_an_operator_waits_for():
     assert ServiceConfig().time_limit_s <= 30.0
+
+
+def test_the_yaw_rate_test_needs_dense_samples(planner, model):
+    """At a sparse output rate the dense check could miss a yaw rate between its samples: the
+    pre-check leaves such a turn to the optimizer."""
+    fast = {"kind": "turn", "angle": math.pi / 2, "duration": 2.0}
+    with pytest.raises(PrecheckFailed):
+        _check(planner, normalize_step(fast, model))
+    _check(planner, normalize_step({**fast, "rate_hz": 10}, model))

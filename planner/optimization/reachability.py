@@ -21,8 +21,9 @@ conditions derived from the model:
 - **Sole above ground** at a swing foot's target (every sole corner).
 - **Hip yaw rate**: between two phase ends that fix the hip's yaw (or the start, at rest),
   the yaw cannot change by more than ``hip_yaw_rate_max`` times the time between them (mean
-  value theorem): a turn too large for the duration given, the share of each segment's hip
-  turn fixed by :func:`phases_for`.
+  value theorem; with some play for the yaw angle against the world yaw rate the dense check
+  bounds, and only for plans sampled at :data:`YAW_RATE_MIN_RATE_HZ` or more): a turn too large
+  for the duration given, the share of each segment's hip turn fixed by :func:`phases_for`.
 
 Every test is a bound with a tolerance on the safe side (:data:`LENGTH_TOLERANCE`,
 :data:`SOLE_TOLERANCE`, :data:`YAW_RATE_SLACK`): it refuses only what the OCP's own constraints (lengths at the knots,
@@ -41,7 +42,7 @@ from planner.optimization.phases import Stance, StepPlan, phases_for
 from planner.optimization.planner import Infeasible
 from planner.rotations import quat_from_rpy
 
-__all__ = ["precheck", "PrecheckFailed", "LENGTH_TOLERANCE", "SOLE_TOLERANCE", "YAW_RATE_SLACK"]
+__all__ = ["precheck", "PrecheckFailed", "LENGTH_TOLERANCE", "SOLE_TOLERANCE", "YAW_RATE_SLACK", "YAW_RATE_MIN_RATE_HZ"]
 
 #: a length or distance bound is exceeded only by more than this [m]
 LENGTH_TOLERANCE = 1e-3
@@ -52,6 +53,10 @@ SOLE_TOLERANCE = 5e-3
 #: bounds the rate of the yaw coordinate at its knots, the dense check the rate on its
 #: samples; between them, and between the two measures of a yaw rate, there is some play)
 YAW_RATE_SLACK = 1.1
+#: the yaw-rate test runs only for plans sampled at least this often [Hz]: the dense check bounds
+#: the hip's yaw rate on the output samples (and the OCP at its knots, about 0.11 s apart);
+#: between sparse samples a quadratic rate could exceed the bound unseen
+YAW_RATE_MIN_RATE_HZ = 50.0
 #: body index of the first sleeve (hip joint) and shaft (foot joint) in ``body_origin``
 _SLEEVE0, _SHAFT0 = 3, 15
 
@@ -78,12 +83,13 @@ def _hip_joints(kin: RobotKinematics) -> np.ndarray:
 def precheck(kin: RobotKinematics, kind: str, start: Stance, *, length: float | None = None,
              angle: float | None = None, target: dict | None = None, duration: float | None = None,
              hip_height: float | None = None, lead_foot: int | None = None,
-             turn_segment_max: float | None = None) -> StepPlan:
+             turn_segment_max: float | None = None, rate_hz: float = 200.0) -> StepPlan:
     """Raise :class:`PrecheckFailed` (``infeasible``) for a step that no motion can meet.
 
     Parameters are those of :meth:`planner.optimization.planner.StepPlanner.plan` (pass the
-    planner's ``turn_segment_max``, so that the phases are the planner's). Returns the step's
-    phases when nothing was found (which does not mean the step is feasible).
+    planner's ``turn_segment_max``, so that the phases are the planner's; ``rate_hz`` the
+    request's output rate). Returns the step's phases when nothing was found (which does not
+    mean the step is feasible).
     """
     model = kin.model
     act, lim = model.actuator, model.limits
@@ -151,15 +157,18 @@ def precheck(kin: RobotKinematics, kind: str, start: Stance, *, length: float | 
                            f"{side[1]:g} m)", limit="length", limb=ACTUATOR_NAMES[j], time=round(tm, 6),
                            phase=name, value=float(ln[j]), bound=float(side[1]))
     # the hip yaw rate between the phase ends that fix the hip's yaw (the start at rest included)
+    # (the dense check bounds the world yaw rate, the change of the yaw angle differs from its
+    # integral by at most sin(tilt) times the roll's travel: one swing over the tilt range allowed)
     yaw_max = lim.hip_yaw_rate_max
+    play = 2.0 * lim.hip_tilt_max * math.sin(lim.hip_tilt_max)
     last_t, last_yaw = 0.0, float(moments[0][2].hip[1][2])
-    for name, tm, st, fixed, _ in moments[1:]:
+    for name, tm, st, fixed, _ in moments[1:] if rate_hz >= YAW_RATE_MIN_RATE_HZ else []:
         if not fixed:
             continue
         yaw = float(st.hip[1][2])
         dt = tm - last_t
         need = abs(yaw - last_yaw)
-        if need > YAW_RATE_SLACK * yaw_max * dt + 1e-9:
+        if need > YAW_RATE_SLACK * yaw_max * dt + play + 1e-9:
             raise fail(f": the hip turns {math.degrees(need):.1f} deg in {dt:.3f} s by the end of phase '{name}', "
                        f"a mean yaw rate of {need / dt if dt > 0 else math.inf:.3f} rad/s beyond hip_yaw_rate_max "
                        f"{yaw_max:g} rad/s (at least {need / yaw_max:.2f} s needed)",

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from planner.requests import STEP_KINDS
-from service.config import DEFAULT_PLANNER, DEFAULT_PREFIX, ServiceConfig
+from service.config import DEFAULT_PLANNER, DEFAULT_PREFIX, DEFAULT_TIME_LIMIT_S, ServiceConfig
 
 __all__ = ["add_parser", "write_plan_files", "load_gait_problem"]
 
@@ -224,8 +224,8 @@ def add_parser(subparsers: Any) -> None:
     serve.add_argument("--listen", action="append", metavar="ENDPOINT",
                        help="listen endpoint, replacing the configuration's (repeatable)")
     serve.add_argument("--queue", type=int, default=8, metavar="N", help="requests that may wait for a worker (default 8)")
-    serve.add_argument("--time-limit", type=float, default=300.0, metavar="S",
-                       help="longest solve per request before 'timeout' (default 300)")
+    serve.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT_S, metavar="S",
+                       help=f"longest solve per request before 'timeout' (default {DEFAULT_TIME_LIMIT_S:g})")
     serve.add_argument("--cache-entries", type=int, default=256, metavar="N", help="plan cache size (0: off; default 256)")
     serve.add_argument("--grace", type=float, default=30.0, metavar="S",
                        help="on SIGINT/SIGTERM, how long running solves may finish (default 30)")

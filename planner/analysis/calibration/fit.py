@@ -33,6 +33,9 @@ __all__ = ["Candidate", "FitResult", "evaluate", "search", "distinct_best", "pol
 #: Cost of a layout that breaks a structural rule or cannot be evaluated.
 INVALID_COST = 1e4
 
+#: Which parameters are lengths [m] (the others are angles [deg]).
+_LENGTHS = np.array([n in ("foot_radius", "foot_depth") for n in PARAMETER_NAMES])
+
 
 @dataclass(frozen=True)
 class Candidate:
@@ -222,9 +225,8 @@ def distinct_best(candidates: Sequence[Candidate], count: int = 3, min_angle_deg
 def _differs(a: GeometryParameters, b: GeometryParameters, angle: float, length: float) -> bool:
     if a.long_axis != b.long_axis:
         return True
-    d = np.abs(a.vector() - b.vector())
-    lengths = np.array([n in ("foot_radius", "foot_depth") for n in PARAMETER_NAMES])
-    return bool(np.any(d[lengths] >= length) or np.any(d[~lengths] >= angle))
+    d_length, d_angle = parameter_distance(a, b)
+    return d_length >= length or d_angle >= angle
 
 
 def polish(model: RobotModel, targets: Sequence[Target], start: GeometryParameters,
@@ -240,33 +242,24 @@ def polish(model: RobotModel, targets: Sequence[Target], start: GeometryParamete
     from scipy.optimize import least_squares
 
     axis = start.long_axis
-    free = np.ones(len(PARAMETER_NAMES), bool)
     lo, hi = np.array(_bounds()).T
-    scale = np.array([0.01 if n in ("foot_radius", "foot_depth") else 1.0
-                      for n in PARAMETER_NAMES])
-    base = start.vector()
+    scale = np.where(_LENGTHS, 0.01, 1.0)
 
-    def layout(u: np.ndarray) -> GeometryParameters:
-        v = base.copy()
-        v[free] = u
-        return GeometryParameters.from_vector(v, axis)
-
-    def residuals(u: np.ndarray) -> np.ndarray:
-        cand = evaluate(model, layout(u), targets, resolution)
+    def residuals(v: np.ndarray) -> np.ndarray:
+        cand = evaluate(model, GeometryParameters.from_vector(v, axis), targets, resolution)
         if cand.measurement is None:
             return np.full(sum(len(t.value) for t in targets), MISSING_RESIDUAL)
         m = cand.measurement
         return np.sqrt(m.weights) * m.residuals
 
-    fit = least_squares(residuals, np.clip(base[free], lo[free], hi[free]),
-                        bounds=(lo[free], hi[free]), x_scale=scale[free], diff_step=1e-7,
-                        xtol=1e-12, ftol=1e-14, gtol=1e-14, max_nfev=max_evaluations)
-    return evaluate(model, layout(fit.x), targets, resolution)
+    fit = least_squares(residuals, np.clip(start.vector(), lo, hi), bounds=(lo, hi),
+                        x_scale=scale, diff_step=1e-7, xtol=1e-12, ftol=1e-14, gtol=1e-14,
+                        max_nfev=max_evaluations)
+    return evaluate(model, GeometryParameters.from_vector(fit.x, axis), targets, resolution)
 
 
 def parameter_distance(a: GeometryParameters, b: GeometryParameters) -> tuple[float, float]:
     """Largest difference of two layouts: ``(length [m], angle [deg])``."""
     d = np.abs(a.vector() - b.vector())
-    lengths = np.array([n in ("foot_radius", "foot_depth") for n in PARAMETER_NAMES])
-    return float(d[lengths].max()), float(d[~lengths].max())
+    return float(d[_LENGTHS].max()), float(d[~_LENGTHS].max())
 

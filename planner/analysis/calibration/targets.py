@@ -49,9 +49,6 @@ _KEYS = ("name", "figure", "value", "weight", "section", "definition")
 class TargetError(PlannerError, ValueError):
     """A targets file that cannot be used; the message names the target and the key."""
 
-    def __init__(self, message: str) -> None:
-        super().__init__(message)
-
 
 @dataclass(frozen=True)
 class Target:

@@ -51,6 +51,7 @@ from planner.optimization.planner import Infeasible, StepPlanner, release_shared
 from planner.optimization.reachability import precheck
 from planner.optimization.solve import SolverResult
 from planner.optimization.verify import Verification, check_rate, verify
+from planner.optimization.walk import plan_walk
 from planner.profiles.poses import State, pose_to_coords, state_from_request
 from planner.profiles.schema import build_plan, combine_solvers
 from planner.profiles.segments import OptimizedSegment, Segment, Timeline
@@ -295,6 +296,8 @@ class Planner:
         if feet != [1, 2]:
             raise InvalidRequest("start", f"a '{kind}' step starts with both feet on the ground at "
                                           f"rest; foot {({1, 2} - set(feet)).pop()} is not")
+        if kind == "walk":
+            return out + self._walk_segments(req, state, rate_hz)
         opts = req.get("options") or {}
         # what no motion can meet (a step beyond the legs' reach, a swing target out of it, a
         # fixed hip pose beyond the actuators' lengths, a turn too fast for its duration) is
@@ -340,6 +343,30 @@ class Planner:
             if again is not None:
                 candidates.append(again)
         out.append(min(candidates, key=lambda seg: seg.duration))  # (the optimizer's on a tie)
+        return out
+
+    def _walk_segments(self, req: dict, state: State, rate_hz: float) -> list[Segment]:
+        """The segments of a normalised ``walk`` from ``state`` (at rest, both feet down): one
+        path per part of the walk (:func:`planner.optimization.walk.plan_walk`: windows
+        stitched while moving), each retimed like a step's path when ``duration`` is omitted
+        or ``options.retime`` asks for it (the shorter of the retimed and the optimizer's
+        timing is kept; the plan's dense check judges it)."""
+        opts = req.get("options") or {}
+        paths = plan_walk(self.steps, state.stance(), distance=req.get("distance", 0.0),
+                          lateral=req.get("lateral", 0.0), angle=req.get("angle", 0.0),
+                          step_length=req.get("step_length"), hip_height=req.get("hip_height"),
+                          lead_foot=req.get("lead_foot"), duration=req.get("duration"),
+                          solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"),
+                          rate_hz=rate_hz)
+        if req.get("duration") is not None and not opts.get("retime"):
+            return list(paths)
+        out: list[Segment] = []
+        for path in paths:
+            try:
+                seg = retime(self.kin, self.idm, path, rate_hz=rate_hz, time_law=self.time_law).segment
+            except RetimeFailed:
+                seg = path
+            out.append(seg if seg.duration < path.duration else path)
         return out
 
 

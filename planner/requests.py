@@ -51,13 +51,14 @@ __all__ = [
 ]
 
 #: the step kinds of the contract
-STEP_KINDS: tuple[str, ...] = ("straight", "side", "turn", "swing", "shift", "stand", "stop", "custom")
+STEP_KINDS: tuple[str, ...] = ("walk", "straight", "side", "turn", "swing", "shift", "stand", "stop", "custom")
 #: largest accepted payload [bytes]
 MAX_PAYLOAD_BYTES = 1 << 20
 
 #: bounds of the plausible (not the feasible: the optimizer decides that)
 MAX_ABS_LENGTH = 5.0  # m
 MAX_ABS_ANGLE = 4.0 * math.pi  # rad
+MAX_WALK_DISTANCE = 50.0  # m, a walk's distance or lateral
 MAX_DURATION = 120.0  # s
 #: shortest step or phase duration accepted [s]: far below any feasible step (a 0.1 m hip
 #: shift needs about 0.9 s), and above the durations whose knot intervals overflow the
@@ -81,6 +82,7 @@ _PLATFORMS = ("hip", "foot1", "foot2")
 #: fields that apply to each kind, besides the common ones
 _COMMON = ("id", "kind", "start", "rate_hz", "options")
 _KIND_FIELDS: dict[str, tuple[str, ...]] = {
+    "walk": ("distance", "lateral", "angle", "step_length", "duration", "hip_height", "lead_foot"),
     "straight": ("length", "duration", "hip_height", "lead_foot"),
     "side": ("length", "duration", "hip_height", "lead_foot"),
     "turn": ("angle", "duration", "hip_height", "lead_foot"),
@@ -484,6 +486,37 @@ def _target(kind: str, value: Any, field: str, model: RobotModel) -> dict[str, A
 # step and gait
 
 
+def _walk_fields(given: dict[str, Any], f: Callable[[str], str], model: RobotModel) -> dict[str, Any]:
+    """The ``walk`` kind's own fields: ``distance``, ``lateral`` [m] and ``angle`` [rad]
+    (0 when omitted, at least one of them non-zero) and ``step_length`` [m] (> 0; omitted:
+    the model's default for the walk's direction, :func:`planner.optimization.walk.
+    default_step_length`, or None for a turn alone)."""
+    out: dict[str, Any] = {}
+    for name, bound, unit in (("distance", MAX_WALK_DISTANCE, "m"), ("lateral", MAX_WALK_DISTANCE, "m"),
+                              ("angle", MAX_ABS_ANGLE, "rad")):
+        out[name] = _number(given[name], f(name), -bound, bound, unit=unit) if name in given else 0.0
+    if out["distance"] == 0.0 and out["lateral"] == 0.0 and out["angle"] == 0.0:
+        raise InvalidRequest(f("distance"), "a walk needs a non-zero 'distance', 'lateral' or 'angle'")
+    if "step_length" in given:
+        out["step_length"] = _number(given["step_length"], f("step_length"), 0.0, MAX_ABS_LENGTH, lo_open=True,
+                                     unit="m")
+    elif out["distance"] != 0.0 or out["lateral"] != 0.0:
+        from planner.optimization.walk import default_step_length  # lazy: the planner's modules
+
+        hip = given.get("hip_height")
+        defaults = default_step_length(model, hip if isinstance(hip, (int, float)) and not isinstance(hip, bool)
+                                       and math.isfinite(hip) else None)
+        # the default of the walk's direction; a walk both ways keeps None: each of its
+        # parts takes its own direction's default
+        if out["distance"] == 0.0 or out["lateral"] == 0.0:
+            out["step_length"] = defaults["x"] if out["distance"] != 0.0 else defaults["y"]
+        else:
+            out["step_length"] = None
+    else:
+        out["step_length"] = None
+    return out
+
+
 def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float | None,
           options: Mapping[str, Any], start: dict[str, Any] | None, start_allowed: bool,
           hip_height_default: float | None) -> dict[str, Any]:
@@ -514,7 +547,9 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
     out["kind"] = kind
     if "length" in allowed:
         out["length"] = _number(given["length"], f("length"), -MAX_ABS_LENGTH, MAX_ABS_LENGTH, unit="m")
-    if "angle" in allowed:
+    if kind == "walk":
+        out.update(_walk_fields(given, f, model))
+    elif "angle" in allowed:
         out["angle"] = _number(given["angle"], f("angle"), -MAX_ABS_ANGLE, MAX_ABS_ANGLE, unit="rad")
     if "target" in allowed:
         out["target"] = _target(kind, given["target"], f("target"), model)
@@ -553,8 +588,10 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
     if "lead_foot" in allowed:
         if "lead_foot" in given:
             out["lead_foot"] = _choice(given["lead_foot"], f("lead_foot"), (1, 2))
-        elif kind == "straight":
-            out["lead_foot"] = 1
+        elif kind == "straight" or (kind == "walk" and out["distance"] != 0.0):
+            out["lead_foot"] = 1  # the small foot leads (7.5.1)
+        elif kind == "walk" and out["lateral"] != 0.0:
+            out["lead_foot"] = 2 if out["lateral"] > 0 else 1  # the foot on the moving side
         elif kind == "side":
             out["lead_foot"] = 2 if out["length"] > 0 else 1  # the foot on the moving side
         else:  # turn: hip, foot 2, foot 1 per segment (7.5.3)

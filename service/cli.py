@@ -149,6 +149,7 @@ def _run_request(args: argparse.Namespace, call) -> int:
 def _step_payload(args: argparse.Namespace) -> dict[str, Any]:
     req: dict[str, Any] = json.loads(Path(args.request).read_text()) if args.request else {}
     fields = {"id": args.id, "kind": args.kind, "length": args.length, "angle": args.angle,
+              "distance": args.distance, "lateral": args.lateral, "step_length": args.step_length,
               "duration": args.duration, "hip_height": args.hip_height, "lead_foot": args.lead_foot,
               "rate_hz": args.rate, "target": json.loads(args.target) if args.target else None}
     req.update({k: v for k, v in fields.items() if v is not None})
@@ -242,7 +243,10 @@ def add_parser(subparsers: Any) -> None:
     step = which.add_parser("step", help="plan one step")
     step.add_argument("--kind", required=True, choices=STEP_KINDS)
     step.add_argument("--length", type=float, help="m (straight, side)")
-    step.add_argument("--angle", type=float, help="rad (turn)")
+    step.add_argument("--angle", type=float, help="rad (turn, walk)")
+    step.add_argument("--distance", type=float, help="m along hip x (walk; negative = backward)")
+    step.add_argument("--lateral", type=float, help="m along hip y (walk; negative = right)")
+    step.add_argument("--step-length", type=float, help="m, longest foot displacement per swing (walk)")
     step.add_argument("--duration", type=float, help="s (default: the shortest that meets every limit)")
     step.add_argument("--hip-height", type=float, help="m")
     step.add_argument("--lead-foot", type=int, choices=(1, 2))

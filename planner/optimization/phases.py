@@ -13,6 +13,9 @@ that stand are fixed. A step kind maps onto phases with boundary conditions:
 - ``swing``: weight shift, one foot to a pose, weight back.
 - ``shift`` / ``stand``: the hip to a pose in double support.
 - ``custom``: phases listed explicitly.
+- ``walk`` (:func:`walk_phases`): a straight or sideways walk of many swings as one phase
+  sequence without rest between its phases (7.5.1, Table 7.2: the feet pass each other;
+  7.5.2, Table 7.3: they do not); its turns are ``turn`` sequences (7.5.3).
 
 Poses here are ``(p (3,), rpy (3,))`` with ``rpy`` = roll, pitch, yaw [rad] of
 ``Rz(yaw) Ry(pitch) Rx(roll)``; the optimizer's platform coordinates.
@@ -29,7 +32,7 @@ import numpy as np
 from planner.errors import PlannerError
 from planner.model import RobotModel
 
-__all__ = ["Phase", "StepPlan", "Stance", "phases_for", "InvalidStep"]
+__all__ = ["Phase", "StepPlan", "Stance", "phases_for", "walk_phases", "InvalidStep"]
 
 Support = Literal["both", "foot1", "foot2"]
 
@@ -107,6 +110,10 @@ class StepPlan:
     goal: Stance
     hip_height: float
     notes: list[str] = field(default_factory=list)
+    #: the hip's rates at the start, ``[cd (6), cdd (6)]`` of its ``[p, rpy]`` [m/s, rad/s,
+    #: m/s^2, rad/s^2]; None: at rest. A window of a walk starts where the previous one was
+    #: cut, with the hip moving (both feet stand there).
+    start_rates: np.ndarray | None = None
 
     @property
     def duration(self) -> float:
@@ -292,3 +299,129 @@ def phases_for(
                                 foot_end=foot_end, fri_target=ph.get("fri_target", "centre")))
         return StepPlan(kind, phases, start, stance, hip_h)
     raise InvalidStep(f"unknown step kind '{kind}'", field="kind")
+
+
+#: nominal phase durations of a walk before retiming [s]: the first weight shift, each hip
+#: shift between two swings, the final centring (the swings' own follow from their length)
+WALK_SHIFT_TIMES = (0.6, 0.8, 0.6)
+
+
+def _swing_time(model: RobotModel, displacement: float) -> float:
+    """Nominal duration of a swing moving its foot by ``displacement`` [m] over the ground:
+    the hip moves on meanwhile, so the foot moves about half of it against the hip, with a
+    peak rate about twice the mean, within the actuators' velocity limit [s]."""
+    return max(1.0, 2.2 * 0.5 * abs(displacement) / model.actuator.velocity_max)
+
+
+def walk_phases(
+    model: RobotModel,
+    start: Stance,
+    *,
+    distance: float = 0.0,
+    lateral: float = 0.0,
+    step_length: float,
+    hip_height: float | None = None,
+    lead_foot: int | None = None,
+    duration: float | None = None,
+) -> StepPlan:
+    """The phase sequence of a straight or a sideways walk from rest to rest.
+
+    Straight (``distance``, along the start hip's x; 7.5.1, Table 7.2): with ``m =
+    ceil(2 |distance| / step_length)`` units ``u = distance / m``, the lead foot swings
+    ``0 -> u``, the other foot ``0 -> 2u`` past it, the lead foot ``u -> 3u``, ... until one
+    foot stands at ``m u``; the last swing brings the other foot beside it (``u``). Every
+    swing after the first moves its foot by ``2 u <= step_length``.
+
+    Sideways (``lateral``, along the start hip's y; 7.5.2, Table 7.3): ``m =
+    ceil(|lateral| / step_length)`` steps of ``u = lateral / m``; in each the foot on the
+    moving side swings by ``u``, then the other foot beside it. The feet never pass.
+
+    Between two swings the hip shifts in double support, its FRI target moving onto the foot
+    that stands next (no rest: only the start and the end are at rest); the sequence opens
+    with a weight shift and closes with a centring onto the goal hip pose.
+
+    Parameters
+    ----------
+    model
+        Robot description (the actuators' velocity limit sets the nominal swing times).
+    start
+        Start stance (at rest).
+    distance, lateral
+        Hip displacement along the start hip's x or y [m]; exactly one of them non-zero.
+    step_length
+        Longest foot displacement of one swing [m].
+    hip_height
+        Hip height during the walk [m] (the start's when None).
+    lead_foot
+        The foot that swings first: 1 for straight walking (7.5.1), the foot on the moving
+        side for sideways walking (2 for ``lateral > 0``) when None.
+    duration
+        Total [s]: the nominal phase durations scaled to it (None: nominal, to be retimed).
+
+    Returns
+    -------
+    StepPlan
+        Kind ``walk``; ``notes`` give the number of swings and the foot displacement.
+
+    Raises
+    ------
+    InvalidStep
+        Both or neither of ``distance`` and ``lateral`` given, or ``step_length <= 0``.
+    """
+    if not step_length > 0.0:
+        raise InvalidStep("'step_length' must be > 0", field="step_length")
+    if (distance != 0.0) == (lateral != 0.0):
+        raise InvalidStep("a walk sequence goes along x ('distance') or y ('lateral'), one at a time",
+                          field="lateral")
+    hip_h = float(hip_height if hip_height is not None else start.hip[0][2])
+    yaw = float(start.hip[1][2])
+    straight = distance != 0.0
+    axis = _rot_z(yaw) @ (np.array([1.0, 0.0, 0.0]) if straight else np.array([0.0, 1.0, 0.0]))
+    total = distance if straight else lateral
+    if lead_foot is None:
+        lead = 1 if straight else (2 if lateral > 0 else 1)
+    elif lead_foot in (1, 2):
+        lead = int(lead_foot)
+    else:
+        raise InvalidStep("lead_foot must be 1 or 2", field="lead_foot")
+    other = 3 - lead
+    # the swings as (foot, units of u it stands at afterwards)
+    if straight:
+        m = max(1, math.ceil(2.0 * abs(total) / step_length - 1e-9))
+        at = {lead: 0, other: 0}
+        swings: list[tuple[int, int]] = [(lead, 1)]
+        at[lead] = 1
+        while max(at.values()) < m:
+            f = 3 - swings[-1][0]
+            at[f] = at[3 - f] + 1
+            swings.append((f, at[f]))
+        f = 3 - swings[-1][0]
+        if at[f] != m:
+            swings.append((f, m))
+    else:
+        m = max(1, math.ceil(abs(total) / step_length - 1e-9))
+        swings = [pair for k in range(1, m + 1) for pair in ((lead, k), (other, k))]
+    u = total / m
+    base = {f: np.asarray(start.foot(f)[0], float) for f in (1, 2)}
+    feet = {f: (base[f].copy(), np.asarray(start.foot(f)[1], float).copy()) for f in (1, 2)}
+    t_first, t_shift, t_centre = WALK_SHIFT_TIMES
+    phases = [Phase("weight_shift", "both", t_first, fri_target=f"foot{3 - swings[0][0]}")]
+    for i, (f, k) in enumerate(swings):
+        pose = (base[f] + k * u * axis, feet[f][1].copy())
+        moved = float(np.linalg.norm(pose[0] - feet[f][0]))
+        feet[f] = pose
+        phases.append(Phase(f"swing_foot{f}_{i + 1}", f"foot{3 - f}", _swing_time(model, moved),
+                            foot_end=(pose[0].copy(), pose[1].copy()), fri_target=f"foot{3 - f}"))
+        if i + 1 < len(swings):
+            phases.append(Phase(f"hip_shift_{i + 1}", "both", t_shift, fri_target=f"foot{f}"))
+    hip_goal = (np.asarray(start.hip[0], float) + total * axis, np.array([0.0, 0.0, yaw]))
+    hip_goal[0][2] = hip_h
+    phases.append(Phase("centre", "both", t_centre, hip_end=hip_goal, fri_target="centre"))
+    if duration is not None:
+        scale = duration / sum(p.duration for p in phases)
+        phases = [Phase(p.name, p.support, p.duration * scale, p.hip_end, p.foot_end, p.fri_target) for p in phases]
+    goal = start.with_foot(1, feet[1]).with_foot(2, feet[2])
+    goal.hip = hip_goal
+    notes = [f"{len(swings)} swings, foot displacement {2 * abs(u) if straight and m > 1 else abs(u):.3f} m "
+             f"per swing ({'straight' if straight else 'sideways'}, {m} unit(s) of {abs(u):.3f} m)"]
+    return StepPlan("walk", phases, start, goal, hip_h, notes)

@@ -121,6 +121,9 @@ PREVIOUS_POSE_TOLERANCE = (0.25, 0.4)
 #: (plan 0.91-1.07 -> 0.65-0.80 s, 2026-12-18); a 1.5 s shift of 0.1 m shortened to 1.49,
 #: 1.48, 1.46, 1.44 s and a 3.5 s straight step to 3.48-3.44 s took 2-3 iterations with them
 MULTIPLIER_TIME_TOLERANCE = 0.05
+#: a previous solution is moved to where a step starts when the two start hips' yaws differ
+#: by at most this [rad]: the windows of a walk start with the hip's free yaw, a little off 0
+MOVE_YAW_TOLERANCE = 1e-3
 
 #: re-solves with tightened margins when the dense check fails between knots
 _REFINEMENTS = 3
@@ -287,7 +290,7 @@ class StepPlanner:
             return warm.w
         (p0, r0), (p1, r1) = before.plan.start.hip, problem.plan.start.hip
         delta = np.asarray(p1[:2], float) - np.asarray(p0[:2], float)
-        if abs(float(r1[2]) - float(r0[2])) > 1e-9 or not np.any(np.abs(delta) > 1e-9):
+        if abs(float(r1[2]) - float(r0[2])) > MOVE_YAW_TOLERANCE or not np.any(np.abs(delta) > 1e-9):
             return warm.w
         return before.moved(warm.w, delta)
 
@@ -300,7 +303,7 @@ class StepPlanner:
             return True  # (a result without its problem: only tests make those)
         (p0, r0), (p1, r1) = before.plan.start.hip, problem.plan.start.hip
         delta = None
-        if abs(float(r1[2]) - float(r0[2])) <= 1e-9:
+        if abs(float(r1[2]) - float(r0[2])) <= MOVE_YAW_TOLERANCE:
             delta = np.asarray(p1[:2], float) - np.asarray(p0[:2], float)
         d_pos, d_ang = pose_distance(before.plan, problem.plan, delta)
         return d_pos <= PREVIOUS_POSE_TOLERANCE[0] and d_ang <= PREVIOUS_POSE_TOLERANCE[1]
@@ -450,8 +453,13 @@ class StepPlanner:
         max_iter: int = 300,
         options: OcpOptions | None = None,
         check: bool = True,
+        step_plan: StepPlan | None = None,
     ) -> StepResult:
         """Plan one step (fields as in the step request).
+
+        ``step_plan`` gives the phases and boundary conditions themselves (``kind`` then only
+        keys the warm starts; the request fields are unused): the windows of a walk
+        (:mod:`planner.optimization.walk`).
 
         With ``check`` False the solution is returned without its dense check (and so
         without the re-solves that check may ask for): for a caller that retimes the path and
@@ -472,9 +480,12 @@ class StepPlanner:
         """
         check_solver(solver, (options or self.options).objective)  # at once, before anything is built
         start = start or nominal_stance(self.kin)
-        plan = phases_for(self.model, kind, start, length=length, angle=angle, target=target,
-                          duration=duration, hip_height=hip_height, lead_foot=lead_foot,
-                          turn_segment_max=self.turn_segment_max)
+        if step_plan is not None:  # phases built by the caller (a window of a walk)
+            plan = step_plan
+        else:
+            plan = phases_for(self.model, kind, start, length=length, angle=angle, target=target,
+                              duration=duration, hip_height=hip_height, lead_foot=lead_foot,
+                              turn_segment_max=self.turn_segment_max)
         base = options or self.options
         # margins tightened by earlier plans of this kind and size are kept
         opt = replace(self._refined.get((kind, astuple(base), self._size(plan, base)), base))

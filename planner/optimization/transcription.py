@@ -784,11 +784,13 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
                 x_lo[k, o + b : o + b + 6] = x_hi[k, o + b : o + b + 6] = 0.0
         for f in loaded[k]:
             w_lo[k, 6 * (f - 1) : 6 * f], w_hi[k, 6 * (f - 1) : 6 * f] = -inf, inf
-    for k, c in ((0, _coords(plan.start.hip)), (n, _coords(plan.goal.hip))):
+    # the hip starts at rest, or moving (a window of a walk: StepPlan.start_rates), and ends at rest
+    start_rates = np.zeros(12) if plan.start_rates is None else np.asarray(plan.start_rates, float)
+    for k, c, rates in ((0, _coords(plan.start.hip), start_rates), (n, _coords(plan.goal.hip), np.zeros(12))):
         if k == 0 or plan.phases[-1].hip_end is not None:
             x_lo[k, 0:6] = x_hi[k, 0:6] = c
-        x_lo[k, 18:24] = x_hi[k, 18:24] = 0.0
-        x_lo[k, 36:42] = x_hi[k, 36:42] = 0.0
+        x_lo[k, 18:24] = x_hi[k, 18:24] = rates[:6]
+        x_lo[k, 36:42] = x_hi[k, 36:42] = rates[6:]
     for p_idx, ph in enumerate(plan.phases):
         if ph.hip_end is not None:
             k1 = phase_knots[p_idx][1]

@@ -122,8 +122,8 @@ PREVIOUS_POSE_TOLERANCE = (0.25, 0.4)
 #: 1.48, 1.46, 1.44 s and a 3.5 s straight step to 3.48-3.44 s took 2-3 iterations with them
 MULTIPLIER_TIME_TOLERANCE = 0.05
 #: a previous solution is moved to where a step starts when the two start hips' yaws differ
-#: by at most this [rad]: the windows of a walk start with the hip's free yaw, a little off 0
-MOVE_YAW_TOLERANCE = 1e-3
+#: by at most this [rad]: the windows of a walk start with the hip's free yaw, some mrad off 0
+MOVE_YAW_TOLERANCE = 0.02
 
 #: re-solves with tightened margins when the dense check fails between knots
 _REFINEMENTS = 3

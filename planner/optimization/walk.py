@@ -12,6 +12,7 @@ A straight or sideways part of any length is planned in windows
 1. a window is the part's phases from its start (a lift-off, the hip moving) through
    :data:`WINDOW_SWINGS` swings, closed by a double-support ``hold`` that brings the robot to
    rest (a terminal state the optimizer can always reach, as in receding-horizon control);
+   the first window, from rest, is smaller (:data:`FIRST_WINDOW`);
 2. of its solution the phases up to the lift-off of swing :data:`COMMIT_SWINGS` + 1 are kept;
    at that knot both feet stand and the hip moves on;
 3. the next window starts at that knot's state (pose, rate and acceleration of the hip:
@@ -40,13 +41,16 @@ from planner.optimization.phases import InvalidStep, Phase, Stance, StepPlan, ph
 from planner.optimization.planner import StepPlanner
 from planner.profiles.segments import OptimizedSegment, PhaseSpan, moving_list
 
-__all__ = ["WINDOW_SWINGS", "COMMIT_SWINGS", "HOLD_TIME", "walk_reach", "default_step_length",
+__all__ = ["WINDOW_SWINGS", "COMMIT_SWINGS", "FIRST_WINDOW", "HOLD_TIME", "walk_reach", "default_step_length",
            "walk_parts", "windows", "plan_walk_part", "plan_walk"]
 
 #: swings planned in one window
 WINDOW_SWINGS = 3
 #: swings of a window kept before the next window starts (at the next lift-off)
 COMMIT_SWINGS = 2
+#: the first window (from rest: a weight shift first) plans this many swings and keeps one:
+#: it is solved from the initial guess, and a smaller window solves sooner
+FIRST_WINDOW = (2, 1)
 #: duration of the double-support phase that ends a window at rest [s]
 HOLD_TIME = 0.6
 #: share of the geometric reach (:func:`walk_reach`) a default step uses: the reach holds
@@ -160,24 +164,28 @@ def _swing_indices(plan: StepPlan) -> list[int]:
     return [i for i, ph in enumerate(plan.phases) if ph.support != "both"]
 
 
-def windows(plan: StepPlan, window_swings: int = WINDOW_SWINGS,
-            commit_swings: int = COMMIT_SWINGS) -> list[tuple[int, int, int]]:
+def windows(plan: StepPlan, window_swings: int = WINDOW_SWINGS, commit_swings: int = COMMIT_SWINGS,
+            first_window: tuple[int, int] = FIRST_WINDOW) -> list[tuple[int, int, int]]:
     """How a walk part is cut into windows: ``(first, last, keep)`` phase indices per window,
     the window holding phases ``first..last`` (inclusive; ``last`` the part's final phase for
     the last window, else a swing, after which the window adds its ``hold``) and keeping
-    phases ``first..keep - 1``."""
-    if not 1 <= commit_swings < window_swings:
-        raise ValueError("need 1 <= commit_swings < window_swings")
+    phases ``first..keep - 1``. The first window plans ``first_window[0]`` swings and keeps
+    ``first_window[1]``, every other one ``window_swings`` and ``commit_swings``."""
+    for w, c in ((window_swings, commit_swings), first_window):
+        if not 1 <= c < w:
+            raise ValueError("a window keeps at least one of its swings and plans at least one more")
     swings = _swing_indices(plan)
     out = []
     first, s = 0, 0  # first phase of the window, index into swings of its first swing
+    size, keeps = first_window
     while True:
-        if len(swings) - s <= window_swings:
+        if len(swings) - s <= size:
             out.append((first, len(plan.phases) - 1, len(plan.phases)))
             return out
-        keep = swings[s + commit_swings]  # the lift-off of the first swing not kept
-        out.append((first, swings[s + window_swings - 1], keep))
-        first, s = keep, s + commit_swings
+        keep = swings[s + keeps]  # the lift-off of the first swing not kept
+        out.append((first, swings[s + size - 1], keep))
+        first, s = keep, s + keeps
+        size, keeps = window_swings, commit_swings
 
 
 def _window_plan(part: StepPlan, first: int, last: int, start: Stance, rates: np.ndarray | None) -> StepPlan:

@@ -1,0 +1,148 @@
+"""Benchmark: the ``walk`` kind (straight 3 m, side 1.5 m, turn 90 deg) against the source's
+walks (7.5.1-7.5.3), the planning time per metre of straight walks of growing length, and the
+old stop-and-go ``problems/straight_walk.toml``.
+
+Run ``python benchmarks/bench_walk.py [--write docs/benchmarks.md]`` (writes or replaces the
+``## Walk`` section). Compiled functions when they are in the cache. Every walk is planned by a
+planner of its own (no warm start from an earlier walk) sharing the process's built functions
+and optimizer structures (the first walk of a window size builds its structure once).
+
+Per walk: the plan's duration and mean speed (rest to rest), the steady speed (hip advance
+between the lift-offs of the second and the second-to-last swing over the time between them),
+the longest foot displacement of a swing, the mean swing and hip-shift durations, the smallest
+FRI margin, the largest actuator rate and acceleration (the plan's dense check) and jerk
+(differences of the delivered accelerations), and the planning wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from bench_dynamics import machine, write_section  # noqa: E402
+
+from planner.api import Planner  # noqa: E402
+from planner.profiles.problem import load_problem  # noqa: E402
+
+WALKS = (("straight 3 m", {"kind": "walk", "distance": 3.0}, "0.28 m/s steady (7.5.1)"),
+         ("side 1.5 m", {"kind": "walk", "lateral": 1.5}, "0.12 m/s (0.5 m in 4.2 s, 7.5.2)"),
+         ("turn 90 deg", {"kind": "walk", "angle": math.pi / 2}, "3 x 30 deg segments, 4.2 s (7.5.3, Fig. 7.29)"))
+#: straight walks for the planning time per metre
+LENGTHS = (1.5, 3.0, 6.0)
+
+
+def _planned(model, request: dict) -> tuple[dict, float]:
+    """A plan of ``request`` by a planner of its own, and the planning wall time [s]."""
+    planner = Planner(model)
+    t = time.perf_counter()
+    plan = planner.plan_step(request)
+    return plan, time.perf_counter() - t
+
+
+def _swings(plan: dict) -> list[dict]:
+    return [p for p in plan["phases"] if len(p["support"]) == 1]
+
+
+def _actuator_jerk(plan: dict) -> float:
+    acc = np.asarray(plan["actuators"]["acceleration"])
+    return float(np.abs(np.diff(acc, axis=0)).max() * plan["rate_hz"])
+
+
+def _foot_step(plan: dict) -> float:
+    """Longest foot displacement of one swing [m] (horizontal, lift-off to touch-down)."""
+    t = np.asarray(plan["t"])
+    best = 0.0
+    for ph in _swings(plan):
+        foot = ({"foot1", "foot2"} - set(ph["support"])).pop()
+        p = np.asarray(plan["platforms"][foot]["p"])[:, :2]
+        k0, k1 = int(np.argmin(np.abs(t - ph["t0"]))), int(np.argmin(np.abs(t - ph["t1"])))
+        best = max(best, float(np.linalg.norm(p[k1] - p[k0])))
+    return best
+
+
+def _steady_speed(plan: dict) -> float | None:
+    swings = _swings(plan)
+    if len(swings) < 4:
+        return None
+    t = np.asarray(plan["t"])
+    hip = np.asarray(plan["platforms"]["hip"]["p"])[:, :2]
+    ta, tb = swings[1]["t0"], swings[-2]["t0"]
+    ka, kb = int(np.argmin(np.abs(t - ta))), int(np.argmin(np.abs(t - tb)))
+    return float(np.linalg.norm(hip[kb] - hip[ka]) / (t[kb] - t[ka]))
+
+
+def _mean(names: list[float]) -> str:
+    return f"{np.mean(names):.2f}" if names else "-"
+
+
+def row(label: str, plan: dict, wall: float, distance: float | None, source: str) -> str:
+    c = plan["checks"]
+    dur = float(plan["t"][-1])
+    swings = [p["t1"] - p["t0"] for p in _swings(plan)]
+    shifts = [p["t1"] - p["t0"] for p in plan["phases"] if "hip_shift" in p["name"] or p["name"].startswith("shift")]
+    steady = _steady_speed(plan)
+    speed = f"{distance / dur:.3f}" if distance else f"{90.0 / dur:.1f} deg/s"
+    return (f"| {label} | {source} | {dur:.2f} | {speed} | {'-' if steady is None else f'{steady:.3f}'} | "
+            f"{_foot_step(plan):.3f} | {len(swings)} | {_mean(swings)} | {_mean(shifts)} | "
+            f"{1000 * c['min_fri_margin']:.1f} | {c['max_abs_velocity']:.3f} | "
+            f"{np.abs(np.asarray(plan['actuators']['acceleration'])).max():.2f} | {_actuator_jerk(plan):.1f} | "
+            f"{'yes' if c['ok'] else 'no'} | {wall:.1f} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--write", type=Path, help="replace the '## Walk' section of this markdown file")
+    args = ap.parse_args()
+    load = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    planner = Planner()
+    setup = time.perf_counter() - t0
+    head = ["| walk | source | duration [s] | mean speed [m/s] | steady speed [m/s] | longest swing [m] | swings | "
+            "swing [s] | hip shift [s] | min FRI margin [mm] | max actuator rate [m/s] | max actuator acc. [m/s^2] | "
+            "max actuator jerk [m/s^3] | check | planning wall [s] |",
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"]
+    lines = list(head)
+    for label, req, source in WALKS:
+        plan, wall = _planned(planner.model, req)
+        lines.append(row(label, plan, wall, req.get("distance") or req.get("lateral"), source))
+        print(lines[-1], flush=True)
+    per_metre = ["| straight walk [m] | walk duration [s] | planning wall [s] | planning per metre [s/m] | "
+                 "walk time / planning time |", "|---:|---:|---:|---:|---:|"]
+    for length in LENGTHS:
+        plan, wall = _planned(planner.model, {"kind": "walk", "distance": length})
+        dur = float(plan["t"][-1])
+        per_metre.append(f"| {length:.1f} | {dur:.2f} | {wall:.1f} | {wall / length:.2f} | {dur / wall:.2f} |")
+        print(per_metre[-1], flush=True)
+    _, gait = load_problem("straight_walk")
+    t = time.perf_counter()
+    old = Planner(planner.model).plan_gait(gait)
+    wall = time.perf_counter() - t
+    dist = float(np.asarray(old["platforms"]["hip"]["p"])[-1, 0] - np.asarray(old["platforms"]["hip"]["p"])[0, 0])
+    lines.append(row(f"old straight_walk.toml ({len(gait['steps'])} stop-and-go steps)", old, wall, dist,
+                     "0.28 m/s"))
+    print(lines[-1], flush=True)
+    body = "\n".join(["## Walk", "",
+                      f"`benchmarks/bench_walk.py` on {machine()}; load average at the start {load:.1f} (a shared VM: "
+                      f"wall times vary with the other jobs). Planner on {'compiled functions' if planner.compiled else 'CasADi VM'}"
+                      f", set-up {setup:.1f} s; the walks in this order in one process; default step length, timing "
+                      "left to the planner (TOPP-RA retiming of each part's stitched path). Speeds are of the hip, "
+                      "rest to rest (mean) and between the lift-offs of the second and the second-to-last swing "
+                      "(steady); swing and hip-shift durations are means; actuator jerk from differences of the "
+                      "delivered accelerations at the plan's rate (200 Hz).", ""] + lines
+                     + ["", "Planning time of straight walks by length (each by a planner of its own):", ""]
+                     + per_metre)
+    print(body)
+    if args.write:
+        write_section(args.write, "## Walk", body)
+
+
+if __name__ == "__main__":
+    main()

@@ -361,9 +361,12 @@ class Planner:
         if req.get("duration") is not None and not opts.get("retime"):
             return list(paths)
         out: list[Segment] = []
+        # retimed and checked on the plan's internal grid (check_rate), where its final check
+        # judges it
+        check_hz = check_rate(rate_hz)
         for path in paths:
             try:
-                seg = retime(self.kin, self.idm, path, rate_hz=rate_hz, time_law=self.time_law).segment
+                seg = retime(self.kin, self.idm, path, rate_hz=check_hz, time_law=self.time_law).segment
             except RetimeFailed:
                 seg = path
             out.append(seg if seg.duration < path.duration else path)

@@ -1,6 +1,6 @@
 """Benchmark: the ``walk`` kind (straight 3 m, side 1.5 m, turn 90 deg) against the source's
 walks (7.5.1-7.5.3), the planning time per metre of straight walks of growing length, and the
-old stop-and-go ``problems/straight_walk.toml``.
+old stop-and-go ``problems/straight_walk.toml`` and ``problems/turn_90.toml``.
 
 Run ``python benchmarks/bench_walk.py [--write docs/benchmarks.md]`` (writes or replaces the
 ``## Walk`` section). Compiled functions when they are in the cache. Every walk is planned by a
@@ -121,14 +121,19 @@ def main() -> None:
         dur = float(plan["t"][-1])
         per_metre.append(f"| {length:.1f} | {dur:.2f} | {wall:.1f} | {wall / length:.2f} | {dur / wall:.2f} |")
         print(per_metre[-1], flush=True)
-    _, gait = load_problem("straight_walk")
-    t = time.perf_counter()
-    old = Planner(planner.model).plan_gait(gait)
-    wall = time.perf_counter() - t
-    dist = float(np.asarray(old["platforms"]["hip"]["p"])[-1, 0] - np.asarray(old["platforms"]["hip"]["p"])[0, 0])
-    lines.append(row(f"old straight_walk.toml ({len(gait['steps'])} stop-and-go steps)", old, wall, dist,
-                     "0.28 m/s"))
-    print(lines[-1], flush=True)
+    for name, source in (("straight_walk", "0.28 m/s"), ("turn_90", "4.2 s")):
+        _, gait = load_problem(name)
+        t = time.perf_counter()
+        try:
+            old = Planner(planner.model).plan_gait(gait)
+        except Exception as exc:  # (reported: the old problem does not plan)
+            lines.append(f"| old {name}.toml | {source} | {type(exc).__name__}: {str(exc)[:100]} |")
+            continue
+        wall = time.perf_counter() - t
+        hip = np.asarray(old["platforms"]["hip"]["p"])
+        dist = float(np.linalg.norm(hip[-1, :2] - hip[0, :2])) if name == "straight_walk" else None
+        lines.append(row(f"old {name}.toml ({len(gait['steps'])} stop-and-go steps)", old, wall, dist, source))
+        print(lines[-1], flush=True)
     body = "\n".join(["## Walk", "",
                       f"`benchmarks/bench_walk.py` on {machine()}; load average at the start {load:.1f} (a shared VM: "
                       f"wall times vary with the other jobs). Planner on {'compiled functions' if planner.compiled else 'CasADi VM'}"

@@ -32,6 +32,7 @@ densely like any other step's path (:class:`planner.api.Planner`).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -243,9 +244,7 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
     planner.optimization.planner.Infeasible, TimeLimitReached
         A window finds no solution (details add ``window``).
     """
-    import time as _time
-
-    t_end = None if time_limit_s is None else _time.perf_counter() + time_limit_s
+    t_end = None if time_limit_s is None else time.perf_counter() + time_limit_s
     if part.kind == "turn":
         result = steps.plan("turn", step_plan=part, solver=solver, time_limit_s=time_limit_s, rate_hz=rate_hz,
                             check=False)
@@ -256,7 +255,7 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
     x_start = None
     for w, (first, last, keep) in enumerate(cuts):
         plan = _window_plan(part, first, last, start, rates)
-        left = None if t_end is None else max(0.25, t_end - _time.perf_counter())
+        left = None if t_end is None else max(0.25, t_end - time.perf_counter())
         try:
             result = steps.plan("walk", step_plan=plan, solver=solver, time_limit_s=left, rate_hz=rate_hz,
                                 check=False)
@@ -304,6 +303,10 @@ def plan_walk(steps: StepPlanner, start: Stance, *, distance: float = 0.0, later
                        hip_height=hip_height, lead_foot=lead_foot, duration=duration,
                        turn_segment_max=steps.turn_segment_max)
     # each part ends exactly at its goal (footholds and the final hip pose are fixed in the
-    # optimizer), where the next part starts
-    return [plan_walk_part(steps, part, solver=solver, time_limit_s=time_limit_s, rate_hz=rate_hz)
-            for part in parts]
+    # optimizer), where the next part starts; the time limit covers the parts together
+    end = None if time_limit_s is None else time.perf_counter() + time_limit_s
+    out = []
+    for part in parts:
+        left = None if end is None else max(0.25, end - time.perf_counter())
+        out.append(plan_walk_part(steps, part, solver=solver, time_limit_s=left, rate_hz=rate_hz))
+    return out

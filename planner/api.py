@@ -50,7 +50,7 @@ from planner.optimization.compiled import built_step_planner, cached_step_planne
 from planner.optimization.planner import Infeasible, StepPlanner, release_shared
 from planner.optimization.reachability import precheck
 from planner.optimization.solve import SolverResult
-from planner.optimization.verify import Verification, check_rate, verify
+from planner.optimization.verify import JERK_CHECKS, Verification, check_rate, merge_checks, verify
 from planner.optimization.walk import plan_walk
 from planner.profiles.poses import State, pose_to_coords, state_from_request
 from planner.profiles.schema import build_plan, combine_solvers
@@ -115,8 +115,8 @@ class Planner:
         self.model = model if model is not None else load()
         if time_law not in TIME_LAWS:
             raise ValueError(f"time_law '{time_law}' ({', '.join(TIME_LAWS)})")
-        #: the retimed steps' time law (:func:`planner.timing.toppra.retime`); with
-        #: ``jerk_limited`` every plan is also checked on a grid of at least 1 kHz
+        #: the retimed steps' time law (:func:`planner.timing.toppra.retime`); whatever the
+        #: law, every plan is also checked on a grid of at least 1 kHz
         #: (:func:`planner.optimization.verify.check_rate`), whatever its ``rate_hz``
         self.time_law = time_law
         #: "build" (compile what is missing, minutes the first time), "cached" (use the
@@ -251,14 +251,12 @@ class Planner:
         ver = _earlier_check(timeline, traj) if split == "qp" else None
         if ver is None:
             ver = verify(self.kin, self.idm, traj, load_split=split)
-        if self.time_law == "jerk_limited":
-            ver = self._fine_check(timeline, ver, rate_hz, split)
+        # whatever rate_hz asks (1 Hz included), the plan is judged on a grid of at least 1 kHz
+        ver = self._fine_check(timeline, ver, rate_hz, split)
         for seg in timeline.segments:  # (a check of its own is of no further use: memory)
             seg.checked = None
         if not ver.ok:
-            limit, where, t, value, bound = ver.first
-            raise Infeasible(f"the plan fails the dense check: {ver.violations[0]}", limit=limit,
-                             where=where, time=t, value=value, bound=bound)
+            raise Infeasible(f"the plan fails the dense check: {ver.violations[0]}", **ver.first.details())
         solver = combine_solvers([s.solver for s in timeline.segments])
         return build_plan(self.model, traj, ver, timeline.phases(rate_hz), request=request, rate_hz=rate_hz,
                           solver=solver, plan_id=request.get("id"))
@@ -266,15 +264,24 @@ class Planner:
     def _fine_check(self, timeline: Timeline, ver: Verification, rate_hz: float, split: str) -> Verification:
         """``ver`` (the check of the output samples) with the verdict and the ``checks``
         extrema of the whole timeline on the internal grid of
-        :func:`planner.optimization.verify.check_rate` (every output sample is one of its
-        samples): a plan's safety does not depend on its output rate."""
+        :func:`planner.optimization.verify.check_rate` (at least 1 kHz; every output sample
+        is one of its samples): a plan's safety does not depend on its output rate. The
+        ``checks`` extrema stay those of the output samples (a reader of the plan can
+        recompute them), but for the jerk, which only a fine grid measures (on a coarse one it
+        is an average). A check that a segment already passed on exactly those samples is not
+        repeated."""
         fine_hz = check_rate(rate_hz)
         if fine_hz == rate_hz:
             return ver
-        fine = verify(self.kin, self.idm, timeline.sample(fine_hz), load_split=split)
-        ver.checks = dict(fine.checks, ok=bool(fine.ok and ver.ok))
+        samples = timeline.sample(fine_hz)
+        fine = _earlier_check(timeline, samples) if split == "qp" else None
+        if fine is None:
+            fine = verify(self.kin, self.idm, samples, load_split=split)
+        ver.checks = merge_checks(ver.checks, {k: fine.checks[k] for k in JERK_CHECKS}, ok=fine.ok)
         if not fine.ok:
-            ver.ok, ver.first, ver.violations = False, fine.first, fine.violations + ver.violations
+            records = sorted(fine.records + ver.records, key=lambda r: r.time)
+            ver.ok, ver.records, ver.first = False, records, records[0]
+            ver.violations = [str(r) for r in records]
         return ver
 
     # ------------------------------------------------------------------ steps
@@ -283,9 +290,13 @@ class Planner:
         """The segments of one normalised step from ``state``."""
         out: list[Segment] = []
         kind = req["kind"]
+        # every segment is checked on the plan's internal grid (at least 1 kHz), where the
+        # plan's final check judges it: a motion that passes on the output samples alone may
+        # break a limit between them (the plan's check then reuses the segment's)
+        check_hz = check_rate(rate_hz)
         if not state.at_rest() or kind == "stop":
             duration = req.get("duration") if kind == "stop" else None
-            tr = ruckig.stop(self.kin, self.idm, state, rate_hz=rate_hz, duration=duration)
+            tr = ruckig.stop(self.kin, self.idm, state, rate_hz=check_hz, duration=duration)
             if tr.segment.duration > 0.0 or kind == "stop":
                 out.append(tr.segment)
             state = State.from_row(tr.segment.end_row())
@@ -314,13 +325,13 @@ class Planner:
                 kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
                 target=_target(kind, req.get("target")), duration=req.get("duration"),
                 hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
-                solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=rate_hz,
+                solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=check_hz,
                 check=check)
             return OptimizedSegment.from_result(result), result.solver
 
         def retimed(path: OptimizedSegment) -> Segment | None:
             try:
-                return retime(self.kin, self.idm, path, rate_hz=rate_hz, time_law=self.time_law).segment
+                return retime(self.kin, self.idm, path, rate_hz=check_hz, time_law=self.time_law).segment
             except RetimeFailed:
                 return None
 

@@ -15,9 +15,24 @@ itself (``checks`` is ignored):
    margin) against what the recorded platform motion gives (a profile that does not belong
    to the motion it claims is a violation too);
 3. the platform motion itself through the dense check of the planner
-   (:func:`planner.optimization.verify.verify`): lengths, joint ranges, flare, singularity,
-   rates, accelerations, hip comfort bounds, forces from the inverse dynamics (the QP split
-   in double support), FRI in the support polygon and the swing sole above the ground.
+   (:func:`planner.optimization.verify.verify`): lengths, joint ranges, flare, I_s against
+   the model's ``singularity_min``, rates, accelerations, jerk, hip comfort bounds, forces
+   from the inverse dynamics (the request's split in double support), the contacts of the
+   standing feet (vertical load, friction, FRI in the sole and support polygon, yaw moment),
+   collisions (limbs, feet, ground) and the swing sole's clearance.
+
+Which feet stand is not taken from the file's phases: a foot the phases call standing must be
+standing in the recorded motion (on the ground, flat, still, not slipping) at every sample,
+else that foot and time are a violation (a swing relabelled as double support fails there). A
+foot that rests on the ground while the phases call it swinging is checked as unloaded, which
+asks more of the other foot.
+
+The check judges the samples the file holds; it cannot resample the plan (between samples it
+knows nothing of the motion). Below :data:`FINE_RATE_MIN_HZ` the samples do not show the
+motion between them (a jerk, a slip, an FRI excursion of a few milliseconds), so such a plan
+fails with a violation that says so, unless a coarse check is asked for (``coarse=True``,
+``centaurob check --coarse``); the planner itself checks every plan on a grid of at least
+1 kHz whatever its rate.
 
 Each violation is one line naming the quantity, the actuator or platform, the time, the value
 and the bound.
@@ -38,7 +53,7 @@ from planner.profiles.poses import PLATFORMS, rotations_from_quats
 from planner.profiles.readback import PlanFormatError, array, support_of, trajectory_of
 from planner.profiles.schema import SCHEMA, unwrapped_passive
 
-__all__ = ["CheckResult", "check_plan"]
+__all__ = ["CheckResult", "check_plan", "FINE_RATE_MIN_HZ"]
 
 #: agreement demanded between recorded and recomputed actuator profiles (the file rounds
 #: to 1e-9; rates and accelerations follow from rounded poses and twists), relative to the
@@ -53,6 +68,9 @@ _TIME_TOL = 1e-6
 #: below this rate [Hz] the recorded twists are not checked against the poses (at 20 Hz a
 #: valid plan's hip orientation differs from the integral of its angular velocity by 0.6 %)
 MOTION_CHECK_MIN_RATE_HZ = 50.0
+#: below this rate [Hz] a plan's samples do not show its motion between them: the check fails
+#: unless a coarse check is asked for
+FINE_RATE_MIN_HZ = 100.0
 
 
 @dataclass
@@ -184,8 +202,20 @@ def _other_support(plan: dict, traj: DenseTrajectory, kin: RobotKinematics, idm:
 
 
 def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None,
-               idm: InverseDynamics | None = None) -> CheckResult:
+               idm: InverseDynamics | None = None, coarse: bool = False) -> CheckResult:
     """Re-verify a plan record (see the module docstring).
+
+    Parameters
+    ----------
+    plan
+        The plan record (``centaurob.plan/1``).
+    model
+        The robot description to check against.
+    kin, idm
+        Its numeric model (built when None).
+    coarse
+        Check a plan sampled below :data:`FINE_RATE_MIN_HZ` on its samples alone (with a
+        warning) instead of failing it.
 
     Raises
     ------
@@ -224,6 +254,13 @@ def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None
     v = res.violations
     if plan.get("status") != "ok":
         v.append(f"status is {plan.get('status')!r}, not 'ok'")
+    if rate_hz < FINE_RATE_MIN_HZ:
+        said = (f"the plan is sampled at {rate_hz:g} Hz: below {FINE_RATE_MIN_HZ:g} Hz its samples do not show "
+                f"the motion between them, which this check cannot verify")
+        if coarse:
+            res.warnings.append(said + " (coarse check: the samples alone are checked)")
+        else:
+            v.append(said + " (ask for a coarse check to check the samples alone)")
     # 0. the clock and the motion's own consistency
     v += _time_violations(t, rate_hz)
     if rate_hz >= MOTION_CHECK_MIN_RATE_HZ:

@@ -116,8 +116,9 @@ def _cmd_gait(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_check(plan_path: str | Path, model_path: str | Path | None = None):
-    """Load and check a plan file; returns a :class:`planner.profiles.check.CheckResult`."""
+def run_check(plan_path: str | Path, model_path: str | Path | None = None, coarse: bool = False):
+    """Load and check a plan file; returns a :class:`planner.profiles.check.CheckResult`
+    (``coarse``: a plan sampled below 100 Hz is checked on its samples alone, not failed)."""
     from planner import model as model_mod
     from planner.profiles.check import check_plan
 
@@ -135,12 +136,12 @@ def run_check(plan_path: str | Path, model_path: str | Path | None = None):
         raise PlanFormatError("file", "nested too deeply") from None
     except ValueError as exc:  # e.g. an integer of more than 4300 digits
         raise PlanFormatError("file", f"not accepted as JSON: {str(exc).split(':')[0]}") from None
-    return check_plan(plan, model_mod.load(model_path))
+    return check_plan(plan, model_mod.load(model_path), coarse=coarse)
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
     try:
-        res = run_check(args.plan, args.model)
+        res = run_check(args.plan, args.model, coarse=args.coarse)
     except (OSError, ValueError) as exc:  # (PlanFormatError is a ValueError)
         print(f"error: {args.plan}: {exc}", file=sys.stderr)
         return 2
@@ -174,4 +175,7 @@ def add_parser(subparsers) -> None:
     c = subparsers.add_parser("check", help="re-verify a plan file against the model's limits on every sample")
     c.add_argument("plan", help="plan file (plan.json)")
     c.add_argument("--model", default=None, help="model file (default: models/centaurob.toml)")
+    c.add_argument("--coarse", action="store_true",
+                   help="check a plan sampled below 100 Hz on its samples alone (without it such a plan fails: "
+                        "its samples do not show the motion between them)")
     c.set_defaults(func=_cmd_check)

@@ -407,8 +407,9 @@ def test_turn_honours_the_lead_foot(planner):
     start = nominal_stance(planner.kin)
     default = phases_for(planner.model, "turn", start, angle=np.radians(20))
     led = phases_for(planner.model, "turn", start, angle=np.radians(20), lead_foot=1)
-    assert [p.support for p in default.phases[:4]] == ["both", "foot1", "both", "foot2"]
-    assert [p.support for p in led.phases[:4]] == ["both", "foot2", "both", "foot1"]
+    # (turn the hip, shift the weight, swing, shift, swing)
+    assert [p.support for p in default.phases[:5]] == ["both", "both", "foot1", "both", "foot2"]
+    assert [p.support for p in led.phases[:5]] == ["both", "both", "foot2", "both", "foot1"]
     assert np.allclose(led.goal.foot1[0], default.goal.foot1[0])  # same footholds either way
     assert np.allclose(led.goal.foot2[0], default.goal.foot2[0])
 

@@ -79,25 +79,15 @@ def test_turn_of_ninety_degrees(planner, turn):
           f"{res.solver.iterations} iterations, {res.solver.solve_time_s:.1f} s")
 
 
-def test_the_turn_is_retimed_and_needed_the_non_negative_speed_row(planner, turn, monkeypatch):
-    """The 90 deg turn's path needs its speed in single support (the hip's acceleration keeps
-    the FRI over the stance sole): TOPP-RA retimes it, densely checked, some 30 % shorter than
-    the optimizer's timing. Without the ``s'^2 >= 0`` row the seidel LPs of TOPP-RA fail on it
-    (NaN controllable sets) and no law is found."""
+def test_the_turn_is_retimed(planner, turn):
+    """TOPP-RA retimes the 90 deg turn's path, densely checked, some 30 % shorter than the
+    optimizer's timing (the ``s'^2 >= 0`` row TOPP-RA's LPs need is tested in
+    tests/test_timing.py)."""
     from planner.profiles.segments import OptimizedSegment
     from planner.timing import toppra
 
     path = OptimizedSegment.from_result(turn)
     rt = toppra.retime(planner.kin, planner.idm, path, finer_grid_step=None)
     assert rt.verification.ok and rt.duration < 0.8 * path.duration
-    without_row = toppra._conditioned
-
-    def conditioned(rows):
-        a, b, c = without_row(rows)
-        return a[:, :-1], b[:, :-1], c[:, :-1]  # (the x >= 0 row is the last)
-
-    monkeypatch.setattr(toppra, "_conditioned", conditioned)
-    with pytest.raises(toppra.RetimeFailed):
-        toppra.retime(planner.kin, planner.idm, path, finer_grid_step=None)
     print(f"\nturn 90 deg: optimizer {path.duration:.2f} s, retimed {rt.duration:.2f} s "
           f"({rt.compute_time_s:.1f} s)")

@@ -124,7 +124,7 @@ def revised(model):
 
 
 def _path(planner: StepPlanner, kind: str, length: float) -> OptimizedSegment:
-    return OptimizedSegment.from_result(planner.plan(kind, length=length, check=False))
+    return OptimizedSegment.from_result(planner.plan(kind, length=length, check=False, jerk_limits=False))
 
 
 def _assert_smooth(kin, idm, seg: RetimedSegment, model) -> None:

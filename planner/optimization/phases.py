@@ -212,12 +212,13 @@ def phases_for(
         nseg = max(1, math.ceil(abs(angle) / seg_max - 1e-9))
         seg = angle / nseg
         if duration is not None:
-            per = duration / nseg
-            t_turn, t_swing, t_shift, t_centre = 0.2 * per, 0.3 * per, 0.2 * per, 0.15 * per
+            # shares of a segment, and the closing centring, that add up to ``duration``
+            per = duration / (0.9 * nseg + 0.1)
+            t_turn, t_pre, t_swing, t_shift, t_centre = 0.15 * per, 0.1 * per, 0.25 * per, 0.15 * per, 0.1 * per
         else:
             # the hip's yaw rate bound sets the turning phase (peak about twice the mean)
             t_turn = max(1.0, 2.0 * abs(seg) / model.limits.hip_yaw_rate_max)
-            t_swing, t_shift, t_centre = 1.4, 0.8, 0.6
+            t_pre, t_swing, t_shift, t_centre = 0.6, 1.4, 0.8, 0.6
         phases: list[Phase] = []
         first = lead_foot or 2  # 7.5.3: hip, foot 2, foot 1 per segment
         if first not in (1, 2):
@@ -237,7 +238,12 @@ def phases_for(
             turned[2][0][2] = stance.foot2[0][2]
             a, b = first, 3 - first  # the foot that swings first, the other
             phases += [
-                Phase(f"turn_hip_{k + 1}", "both", t_turn, hip_end=hip_pose, fri_target=f"foot{b}"),
+                # the hip turns about its vertical, then shifts the weight onto the stance
+                # foot from wherever suits it: a hip held at the centre at lift-off would
+                # have to throw the FRI over the foot by accelerating, more jerk than a
+                # passenger's bound allows
+                Phase(f"turn_hip_{k + 1}", "both", t_turn, hip_end=hip_pose, fri_target="centre"),
+                Phase(f"weight_shift_{k + 1}", "both", t_pre, fri_target=f"foot{b}"),
                 Phase(f"swing_foot{a}_{k + 1}", f"foot{b}", t_swing, foot_end=turned[a], fri_target=f"foot{b}"),
                 Phase(f"shift_{k + 1}", "both", t_shift, fri_target=f"foot{a}"),
                 Phase(f"swing_foot{b}_{k + 1}", f"foot{a}", t_swing, foot_end=turned[b], fri_target=f"foot{a}"),

@@ -36,6 +36,7 @@ from planner.optimization.transcription import (
     build,
     grid,
     initial_guess,
+    jerk_bounds,
     midpoint_imposes,
     pose_distance,
 )
@@ -147,6 +148,7 @@ def _time_left(deadline: float | None, time_limit_s: float | None) -> float | No
     left = LIMIT_STEP * math.floor((deadline - time.perf_counter()) / LIMIT_STEP)
     return max(left, min(time_limit_s, LIMIT_STEP))
 _RATE_LIMITS = {"velocity", "acceleration", "hip_acceleration", "hip_yaw_rate", "hip_tilt"}
+_JERK_LIMITS = {"jerk", "hip_jerk"}
 #: limits of the dense check that the OCP imposes as its ``joint_limits`` row group (the other
 #: kinematic limits are row groups of their own name, transcription.KINEMATIC_GROUPS)
 _JOINT_ANGLE_LIMITS = {"cardan_sum", "cardan_af_curve", "dcj_section", "flare", "singularity_indicator"}
@@ -180,6 +182,9 @@ def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
     if "force" in limits:
         opt.force_max = 0.97 * (model.actuator.force_max if opt.force_max is None else opt.force_max)
         changed = True
+    if limits & _JERK_LIMITS:
+        opt.jerk_safety *= 0.8
+        changed = True
     if "sole_above_ground" in limits:
         opt.sole_margin += 0.002
         changed = True
@@ -187,6 +192,37 @@ def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
         opt.leg_separation = 0.025 if opt.leg_separation is None else opt.leg_separation + 0.01
         changed = True
     return changed
+
+
+#: a swing lasts at least this many times the shortest rest-to-rest motion of its foot's
+#: displacement under the OCP's per-axis jerk bound (the lift-off and touch-down take the rest)
+SWING_JERK_FACTOR = 1.2
+
+
+def _swings_within_jerk(plan: StepPlan, model: RobotModel, options: OcpOptions) -> StepPlan:
+    """``plan`` with every swing phase at least as long as its foot can travel with the
+    model's actuator jerk bound (no change without one).
+
+    A rest-to-rest motion over ``d`` [m] with jerk bounded by ``J`` [m/s^3] takes at least
+    ``(32 d / J)^(1/3)`` [s] (bang-bang jerk); the bound ``J`` is the OCP's per-axis one
+    (:func:`planner.optimization.transcription.jerk_bounds`), and the swing gets
+    :data:`SWING_JERK_FACTOR` times that. The kinds' default timings were set by the
+    velocity bound alone.
+    """
+    bound = jerk_bounds(model, options)[6]
+    if not np.isfinite(bound):
+        return plan
+    feet = {1: np.asarray(plan.start.foot1[0], float), 2: np.asarray(plan.start.foot2[0], float)}
+    phases = []
+    for ph in plan.phases:
+        f = ph.swing_foot
+        if f is not None and ph.foot_end is not None:
+            end = np.asarray(ph.foot_end[0], float)
+            shortest = (32.0 * float(np.linalg.norm(end - feet[f])) / bound) ** (1.0 / 3.0)
+            feet[f] = end
+            ph = replace(ph, duration=max(ph.duration, SWING_JERK_FACTOR * shortest))
+        phases.append(ph)
+    return replace(plan, phases=phases)
 
 
 def _feasible(result: SolverResult) -> bool:
@@ -447,6 +483,8 @@ class StepPlanner:
         duration: float | None = None,
         hip_height: float | None = None,
         lead_foot: int | None = None,
+        phase_durations: list[float] | None = None,
+        jerk_limits: bool = True,
         solver: str = "ipopt",
         time_limit_s: float | None = None,
         rate_hz: float = 200.0,
@@ -456,6 +494,11 @@ class StepPlanner:
         step_plan: StepPlan | None = None,
     ) -> StepResult:
         """Plan one step (fields as in the step request).
+
+        ``phase_durations`` [s], one per phase of the step, replace the phases' own (from
+        ``duration`` or the kind's default timing): a time law found for the path, e.g. by
+        TOPP-RA, re-solved as the optimizer's own smooth motion. ``jerk_limits`` False
+        leaves the jerk unbounded: for a path whose timing a time law replaces.
 
         ``step_plan`` gives the phases and boundary conditions themselves (``kind`` then only
         keys the warm starts; the request fields are unused): the windows of a walk
@@ -486,7 +529,16 @@ class StepPlanner:
             plan = phases_for(self.model, kind, start, length=length, angle=angle, target=target,
                               duration=duration, hip_height=hip_height, lead_foot=lead_foot,
                               turn_segment_max=self.turn_segment_max)
+        if phase_durations is None and duration is None and jerk_limits:
+            plan = _swings_within_jerk(plan, self.model, self.options)
+        if phase_durations is not None:
+            if len(phase_durations) != len(plan.phases):
+                raise ValueError(f"{len(phase_durations)} phase durations for {len(plan.phases)} phases")
+            plan = replace(plan, phases=[replace(ph, duration=float(d))
+                                         for ph, d in zip(plan.phases, phase_durations)])
         base = options or self.options
+        if not jerk_limits:
+            base = replace(base, jerk_limits=False)
         # margins tightened by earlier plans of this kind and size are kept
         opt = replace(self._refined.get((kind, astuple(base), self._size(plan, base)), base))
         warm = None
@@ -545,7 +597,7 @@ class StepPlanner:
             if deadline is not None and time.perf_counter() >= deadline:
                 out_of_time = True
                 break
-            if duration is None and {v.split(" (")[0] for v in ver.violations} & _RATE_LIMITS:
+            if duration is None and {v.split(" (")[0] for v in ver.violations} & (_RATE_LIMITS | _JERK_LIMITS):
                 # the timing is the planner's to choose: slow down a little (a new plan: the
                 # solved problem keeps its own, for a retimed start)
                 plan = replace(plan, phases=[replace(ph, duration=1.1 * ph.duration) for ph in plan.phases])

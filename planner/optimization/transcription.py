@@ -58,7 +58,7 @@ from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
 from planner.optimization.stage import KnotFunctions
 
-__all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "grid", "pose_distance", "state_at"]
+__all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "grid", "jerk_bounds", "pose_distance", "state_at"]
 
 NX, NT, NW, NS, NJ = 54, 12, 12, 3, 18
 NK = NX + NT + NW + NS  # variables of a knot (the jerk follows, but for the last knot)
@@ -130,6 +130,23 @@ class OcpOptions:
         their bounds (every row in the third round; :func:`planner.optimization.solve.
         screened_rows`). None: every row always. A straight step keeps about 4.2k of its 6.3k
         bounded rows.
+    jerk_limits
+        Whether the jerk controls are bounded by the model's jerk bounds (False for a path
+        that a time law retimes: its timing is not the one delivered).
+    jerk_safety
+        Fraction of the model's jerk bounds imposed on the platforms' jerk controls (lowered
+        when the dense check finds a jerk bound crossed).
+    jerk_share
+        Share of the actuators' ``jerk_max`` given to each platform coordinate's jerk (None:
+        none): an actuator's length jerk is, to first order, its unit vector dotted with the
+        jerk of its two joints; the terms of the velocities and accelerations come on top and
+        are left to the dense check, which lowers ``jerk_safety`` when they matter.
+    hip_jerk_split
+        Relative shares of the hip's ``hip_jerk_max`` for each horizontal axis and for the
+        vertical (the hip moves mostly in the horizontal plane).
+    lever_arm
+        Distance of the joints from a platform's origin used to turn the actuators' jerk share
+        into a bound on the platform's angular jerk [m].
     """
 
     knots_per_second: float = 8.0
@@ -154,6 +171,11 @@ class OcpOptions:
     sole_margin: float = 0.0
     initial_guess: str = "ruckig"
     screen_slack: float | None = 0.3
+    jerk_limits: bool = True
+    jerk_safety: float = 0.9
+    jerk_share: float | None = 0.8
+    hip_jerk_split: tuple[float, float] = (1.0, 0.25)
+    lever_arm: float = 0.4
 
 
 #: threads evaluating the compiled per-point Jacobians (the machines here have two cores)
@@ -707,6 +729,36 @@ def grid(plan: StepPlan, opt: OcpOptions) -> tuple[np.ndarray, np.ndarray, list[
     return np.array(times), np.array(steps), phase_of
 
 
+def jerk_bounds(model: RobotModel, opt: OcpOptions) -> np.ndarray:
+    """Bounds on the 18 jerk controls ``[hip, foot 1, foot 2] x [p, rpy]`` [m/s^3, rad/s^3]
+    from the model's jerk bounds (infinite where the model gives none), times
+    ``jerk_safety``.
+
+    Every platform coordinate gets ``jerk_share`` of the actuators' ``jerk_max`` divided by
+    ``sqrt(3)`` (the angular ones also by ``lever_arm``). The hip's linear jerk is split by
+    ``hip_jerk_split`` (horizontal, vertical) so that the norm of its three axes stays within
+    the passenger's ``hip_jerk_max`` (MODEL.md section 3; 7.4.5 of the source). Constant jerk
+    per interval makes these box bounds exact for the whole motion, not only at the knots.
+    """
+    bound = np.full(NJ, np.inf)
+    if not opt.jerk_limits:
+        return bound
+    jerk_max = getattr(model.actuator, "jerk_max", None)
+    if jerk_max is not None and opt.jerk_share is not None:
+        linear = opt.jerk_share * jerk_max / np.sqrt(3.0)
+        for b in range(3):
+            bound[6 * b : 6 * b + 3] = linear
+            bound[6 * b + 3 : 6 * b + 6] = linear / opt.lever_arm
+    hip_jerk_max = getattr(model.limits, "hip_jerk_max", None)
+    if hip_jerk_max is not None:
+        # the hip moves mostly in the horizontal plane: most of the bound goes to x and y,
+        # a little to z, with the norm of the three within hip_jerk_max
+        share = np.array([opt.hip_jerk_split[0], opt.hip_jerk_split[0], opt.hip_jerk_split[1]])
+        share = share / np.linalg.norm(share)
+        bound[0:3] = np.minimum(bound[0:3], hip_jerk_max * share)
+    return opt.jerk_safety * bound
+
+
 def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpOptions | None = None,
           structures: dict | None = None) -> StepProblem:
     """Transcribe a step plan: pick (or build) the NLP structure of its size and fill in the
@@ -796,6 +848,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             k1 = phase_knots[p_idx][1]
             x_lo[k1, 0:6] = x_hi[k1, 0:6] = _coords(ph.hip_end)
     j_lo, j_hi = np.full((n, NJ), -inf), np.full((n, NJ), inf)
+    j_lo[:], j_hi[:] = -jerk_bounds(model, opt), jerk_bounds(model, opt)
     moving = np.ones((n, 3), bool)
     for k in range(n):
         for f in (1, 2):

@@ -319,6 +319,11 @@ class Planner:
                  turn_segment_max=self.steps.turn_segment_max, rate_hz=rate_hz)
         # custom phases carry their own durations: retimed only on request
         retiming = (kind != "custom" and req.get("duration") is None) or bool(opts.get("retime"))
+        if retiming and self.time_law == "smoothed" and _bounds_jerk(self.model):
+            # TOPP-RA's law, smoothed or not, changes the path speed faster than jerk bounds
+            # allow: the delivered motion is the optimizer's own, whose jerk controls are
+            # bounded (planner.optimization.transcription.jerk_bounds)
+            retiming = False
 
         def optimized(check: bool) -> tuple[OptimizedSegment, SolverResult]:
             result = self.steps.plan(
@@ -326,7 +331,7 @@ class Planner:
                 target=_target(kind, req.get("target")), duration=req.get("duration"),
                 hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                 solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=check_hz,
-                check=check)
+                check=check, jerk_limits=check)  # (a path to be retimed: its jerk is the law's)
             return OptimizedSegment.from_result(result), result.solver
 
         def retimed(path: OptimizedSegment) -> Segment | None:
@@ -382,6 +387,11 @@ class Planner:
                 seg = path
             out.append(seg if seg.duration < path.duration else path)
         return out
+
+
+def _bounds_jerk(model: RobotModel) -> bool:
+    """Whether the model bounds the actuators' or the hip's jerk (MODEL.md section 3)."""
+    return model.actuator.jerk_max is not None or model.limits.hip_jerk_max is not None
 
 
 def _earlier_check(timeline: Timeline, traj) -> Verification | None:

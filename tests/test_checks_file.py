@@ -67,3 +67,12 @@ def test_a_file_below_100_hz_fails_unless_a_coarse_check_is_asked_for(plan):
     res = check_plan(coarse, planner.kin.model, kin=planner.kin, idm=planner.idm, coarse=True)
     assert res.ok, res.violations[:5]
     assert any("below 100 Hz" in w for w in res.warnings)
+
+
+def test_a_broken_clock_is_named(plan):
+    planner, p = plan
+    bad = _copy(p)
+    k = 40
+    bad["t"][k] += 1e-3  # one sample 1 ms late
+    res = check_plan(bad, planner.kin.model, kin=planner.kin, idm=planner.idm)
+    assert not res.ok and any(line.startswith(f"t[{k}] = ") for line in res.violations), res.violations[:3]

@@ -437,3 +437,54 @@ def test_the_gate_names_limb_or_platform_in_the_error():
     assert v.details()["platform"] == "foot2" and "limb" not in v.details()
     limit, where, t, value, bound = v  # (a tuple too, for the callers that unpack it)
     assert (limit, where) == ("foot_height", "foot2")
+
+
+def test_double_cardan_sections_just_past_and_just_inside(planned):
+    """Table 5.1 replaced by one box that just holds the window's DCJ angles but for the
+    largest shaft angle gamma_x: that shaft alone is outside every section."""
+    planner, traj, ver = planned
+    pos = ver.positions
+    gx = np.abs(pos["shaft_gamma_x"])
+    s, c = _argmax(gx)
+    rows = np.arange(max(0, s - 3), min(len(traj.t), s + 4))
+    window = _rows(traj, rows)
+    top_z = np.abs(pos["dcj_gamma_z"][rows]).max() * (1 + 1e-6)
+    top_y = np.abs(pos["dcj_gamma_y"][rows]).max() * (1 + 1e-6)
+    past, inside = _just_past(gx, s)
+    for bound, fails in ((past, True), (inside, False)):
+        box = np.array([[0.0, bound, 0.0, top_z, 0.0, top_y]])
+        kin, idm = _with(planner, limits_={"dcj_sections": box})
+        got = verify(kin, idm, window)
+        if fails:
+            _only(got, "dcj_section", vmod.ACTUATOR_NAMES[c], traj.t[s])
+        else:
+            assert got.ok, got.violations[:3]
+
+
+def test_hip_tilt_and_yaw_rate_just_past_and_just_inside(planned):
+    planner, traj, _ = planned
+    for key, values in (("hip_tilt_max", np.abs(traj.coords[:, 3:5]).max(axis=1)),
+                        ("hip_yaw_rate_max", np.abs(traj.twist[:, 5]))):
+        s = int(np.argmax(values))
+        window = _window(traj, s, 3)
+        past, inside = _just_past(values[:, None], s, tol=1e-6)
+        kin, idm = _with(planner, limits_={key: past})
+        _only(verify(kin, idm, window), key.removesuffix("_max"), "hip", traj.t[s])
+        kin, idm = _with(planner, limits_={key: inside})
+        assert verify(kin, idm, window).ok
+
+
+def test_the_global_fri_in_double_support(planned):
+    """In double support the FRI of both feet's wrenches against the hull of both soles."""
+    planner, traj, ver = planned
+    rows = np.flatnonzero(traj.support == "both")
+    k = int(np.argmin(ver.margin[rows]))
+    window = _rows(traj, rows[max(0, k - 2) : k + 3])
+    margin = ver.margin[rows[k]]
+    got = verify(planner.kin, planner.idm, window, fri_margin=margin + 1.5e-9)
+    # (the split keeps the local FRIs in by the same margin: there it cannot either, so the
+    # foot that carries the global FRI's load is named at the same time)
+    assert ("fri_margin", "feet", traj.t[rows[k]]) in {(r.limit, r.where, r.time) for r in got.records}
+    assert {(r.limit, r.time) for r in got.records} == {("fri_margin", traj.t[rows[k]])}
+    # (just inside is the plan itself: with that margin the local FRIs cannot keep it too)
+    assert verify(planner.kin, planner.idm, window).ok and margin > 0.0

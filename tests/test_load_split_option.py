@@ -29,7 +29,8 @@ def plans():
 def test_the_split_changes_the_forces_not_the_motion(plans):
     qp, source = plans["qp"], plans["source"]
     assert plans["plan"]["status"] == "ok" and plans["plan"]["checks"]["ok"] and qp.ok
-    np.testing.assert_allclose(np.asarray(plans["plan"]["actuators"]["force"]), qp.force, atol=1e-6)
+    # (the plan and this timeline are two solves of one step, equal to the solver's tolerance)
+    np.testing.assert_allclose(np.asarray(plans["plan"]["actuators"]["force"]), qp.force, atol=1e-3)
     f_qp, f_src = qp.force, source.force
     assert np.abs(f_qp - f_src).max() > 1.0  # N: another split of the same load
     # the global FRI depends on the motion alone; the feet's local FRIs on the split

@@ -47,6 +47,8 @@ import numpy as np
 from planner import stability as st
 from planner.casadi_tools import BatchFunction
 from planner.dynamics import InverseDynamics
+from planner.dynamics.inverse import RCOND_MIN, DoubleSupportSystem, platform_columns
+from planner.errors import SingularConfigurationError
 from planner.kinematics import limits
 from planner.kinematics import clearance
 from planner.kinematics.clearance import LIMB_CLEARANCE
@@ -318,8 +320,12 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
     smin = lim.singularity_min if singularity_min is None else float(singularity_min)
     m = len(traj.t)
     pos = kin.positions(traj.pose)
-    mot = kin.motion(traj.pose, traj.twist, traj.accel)
-    rate, lacc = mot["length_rate"], mot["length_accel"]
+    # one evaluation of the generalized forces for every sample, the standing feet held at
+    # rest (as _standing_violations verifies they are): the actuators' rates and
+    # accelerations come with it, and the supports' forces are solved from it below
+    held_twist, held_accel = _held(traj)
+    gen = idm.generalized(traj.pose, held_twist, held_accel)
+    rate, lacc = gen["length_rate"], gen["length_accel"]
     found: list[CheckViolation] = []
 
     def report(limit, where, idx, value, bound):
@@ -368,7 +374,7 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
         if rows.size == 0:
             continue
         if sup == "both":
-            ds = idm.double_support(traj.pose[rows], *_zero_feet(traj, rows, (1, 2)))
+            ds = _double_support(gen, rows)
             sub = st.FootContacts(contacts.origin[rows], contacts.sole_height[rows],
                                   (contacts.polygon[0][rows], contacts.polygon[1][rows]),
                                   contacts.target[rows], contacts.foot_mass, contacts.foot_com[rows])
@@ -406,7 +412,7 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
                     polygons[r_] = hull
         else:
             stance = int(sup[-1])
-            ss = idm.single_support(traj.pose[rows], *_zero_feet(traj, rows, (stance,)), stance=stance)
+            ss = _single_support(gen, rows, stance)
             force[rows] = ss.force
             o = contacts.origin[rows, stance - 1]
             fri[rows] = st.fri_from_wrench(ss.ground_wrench, o, contacts.sole_height[rows, stance - 1])
@@ -453,14 +459,55 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
                         hip_jerk=hip_jerk, records=found)
 
 
-def _zero_feet(traj: DenseTrajectory, rows: np.ndarray, feet: tuple[int, ...]):
-    """Twists and accelerations of ``rows`` with the standing ``feet`` held at rest exactly
-    (:func:`_standing_violations` has checked that they are, to :data:`STANDING_TOL`)."""
-    twist, accel = traj.twist[rows].copy(), traj.accel[rows].copy()
-    for f in feet:
-        twist[:, 6 * f : 6 * f + 6] = 0.0
-        accel[:, 6 * f : 6 * f + 6] = 0.0
+def _held(traj: DenseTrajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Twists and accelerations with the feet each sample's support names standing held at
+    rest exactly (:func:`_standing_violations` checks that they are, to :data:`STANDING_TOL`)."""
+    twist, accel = traj.twist.copy(), traj.accel.copy()
+    for f in (1, 2):
+        on = (traj.support == "both") | (traj.support == f"foot{f}")
+        twist[on, 6 * f : 6 * f + 6] = 0.0
+        accel[on, 6 * f : 6 * f + 6] = 0.0
     return twist, accel
+
+
+@dataclass
+class _Stance:
+    """Single-support forces (N, 12) [N] and the stance foot's ground wrench (N, 6)."""
+
+    force: np.ndarray
+    ground_wrench: np.ndarray
+
+
+def _single_support(gen: dict[str, np.ndarray], rows: np.ndarray, stance: int) -> _Stance:
+    """(6.46) in single support from the generalized forces ``Q`` and the inverse Jacobian
+    ``J`` of the samples ``rows``: the 12 forces that drive the hip and the swinging foot,
+    ``J_free^T tau = Q_free``, and the ground wrench ``Q_st - J_st^T tau`` on the stance foot
+    (as :meth:`planner.dynamics.InverseDynamics.single_support`, phase ``swing_both``)."""
+    q, jac = gen["Q"][rows], gen["J"][rows]
+    hip, swing, st_cols = platform_columns(0), platform_columns(3 - stance), platform_columns(stance)
+    cols = np.r_[np.arange(18)[hip], np.arange(18)[swing]]
+    mat = np.swapaxes(jac[:, :, cols], 1, 2)
+    sv = np.linalg.svd(mat, compute_uv=False)
+    rcond = sv[:, -1] / sv[:, 0]
+    bad = np.flatnonzero(~(rcond > RCOND_MIN))
+    if bad.size:
+        raise SingularConfigurationError(
+            f"the 12 x 12 inverse Jacobian of hip and swing foot is singular at sample {int(rows[bad[0]])} "
+            f"(reciprocal condition {rcond[bad[0]]:.2e})", sample=int(rows[bad[0]]), quantity="jacobian",
+            rcond=float(rcond[bad[0]]))
+    tau = np.linalg.solve(mat, q[:, cols][..., None])[..., 0]
+    wrench = q[:, st_cols] - np.einsum("nji,nj->ni", jac[:, :, st_cols], tau)
+    return _Stance(force=tau, ground_wrench=wrench)
+
+
+def _double_support(gen: dict[str, np.ndarray], rows: np.ndarray) -> DoubleSupportSystem:
+    """The affine system of double support (6.53)-(6.54) of the samples ``rows`` (as
+    :meth:`planner.dynamics.InverseDynamics.double_support`)."""
+    q, jac = gen["Q"][rows], gen["J"][rows]
+    a = np.swapaxes(jac[:, :, platform_columns(0)], 1, 2)
+    b_mats = np.stack([np.swapaxes(jac[:, :, platform_columns(p)], 1, 2) for p in (1, 2)], 1)
+    c = np.stack([q[:, platform_columns(p)] for p in (1, 2)], 1)
+    return DoubleSupportSystem(A=a, b=q[:, platform_columns(0)], B=b_mats, c=c, length_rate=gen["length_rate"][rows])
 
 
 def _split_condition(condition: str, fri_margin: float) -> tuple[str, str]:

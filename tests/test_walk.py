@@ -104,6 +104,13 @@ def test_default_step_length_comes_from_the_reach(model):
     assert lower["x"] != reach["x"]  # (the reach depends on the hip's height)
 
 
+def test_walk_parts_side_part_leads_with_its_moving_side(model):
+    start = nominal_stance(shared_planner().kin)
+    parts = walk_parts(model, start, distance=0.6, lateral=0.3, lead_foot=1)
+    assert [p.phases[1].swing_foot for p in parts] == [1, 2]
+    assert np.allclose(parts[1].goal.hip[0][:2], [0.6, 0.3])
+
+
 def test_walk_parts_turn_after_walking(model):
     start = nominal_stance(shared_planner().kin)
     parts = walk_parts(model, start, distance=0.5, angle=0.5, turn_segment_max=0.45)

@@ -127,7 +127,9 @@ def walk_parts(model: RobotModel, start: Stance, *, distance: float = 0.0, later
     ``distance`` and ``lateral`` are along the start hip's x and y (the turn comes last, so
     they are also the hip's axes while it walks them); ``angle`` turns about the vertical
     through the hip (the ``turn`` kind's segments, 7.5.3). ``step_length`` None: the
-    default of each direction (:func:`default_step_length`). ``duration`` is shared by the
+    default of each direction (:func:`default_step_length`). ``lead_foot`` is the first
+    part's (a later sideways part leads with the foot on its moving side, the turn with foot
+    2 as the ``turn`` kind). ``duration`` is shared by the
     parts in proportion to their nominal durations.
 
     Raises
@@ -148,7 +150,10 @@ def walk_parts(model: RobotModel, start: Stance, *, distance: float = 0.0, later
             continue
         d = step_length if step_length is not None else defaults[key]
         kw = {"distance": value} if key == "x" else {"lateral": value}
-        part = walk_phases(model, stance, step_length=d, hip_height=hip_h, lead_foot=lead_foot, **kw)
+        # lead_foot is the first part's: the sideways part of a walk both ways leads with the
+        # foot on its moving side (the other one would swing into it)
+        lead = lead_foot if not parts else None
+        part = walk_phases(model, stance, step_length=d, hip_height=hip_h, lead_foot=lead, **kw)
         parts.append(part)
         stance = part.goal.copy()
     if angle != 0.0:

@@ -226,3 +226,17 @@ def test_the_service_accepts_walk_requests():
             assert err.value.code == "invalid_request" and err.value.details["field"] == "step_length"
     finally:
         svc.stop()
+
+
+def test_request_step_flags_build_a_walk_request(model):
+    import argparse
+
+    from service import cli
+
+    parser = argparse.ArgumentParser()
+    cli.add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["request", "step", "--kind", "walk", "--distance", "3", "--lateral", "-0.5",
+                              "--angle", "0.2", "--step-length", "0.5"])
+    req = cli._step_payload(args)
+    assert req == {"kind": "walk", "distance": 3.0, "lateral": -0.5, "angle": 0.2, "step_length": 0.5}
+    assert normalize_step(req, model)["step_length"] == 0.5

@@ -488,3 +488,29 @@ def test_the_global_fri_in_double_support(planned):
     assert {(r.limit, r.time) for r in got.records} == {("fri_margin", traj.t[rows[k]])}
     # (just inside is the plan itself: with that margin the local FRIs cannot keep it too)
     assert verify(planner.kin, planner.idm, window).ok and margin > 0.0
+
+
+def test_the_motor_collision_curve_of_limbs_a_and_f(planned):
+    """(5.1) on limb 1A: its Cardan beta planted just above (and just below) the curve at the
+    sample nearest to it, through the kinematics' outputs of the real samples."""
+    planner, traj, ver = planned
+    model = planner.kin.model
+    sign = model.legs[0].cardan_af_alpha_sign[0]
+    s = int(np.argmin(limits.margins(model, ver.positions)["cardan_af_curve"][:, 0]))
+    window = _window(traj, s, 2)
+    i = int(np.flatnonzero(window.t == traj.t[s])[0])
+    base = planner.kin.positions(window.pose)
+    upper = float(limits.cardan_af_upper(np.array([sign * base["cardan_alpha"][i, 0]]))[0])
+    for beta, fails in ((upper + 1e-7, True), (upper - 1e-7, False)):
+        planted = {k: v.copy() for k, v in base.items()}
+        planted["cardan_beta"][i, 0] = beta
+
+        class Planted(_Kin):
+            def positions(self, pose):
+                return planted
+
+        got = verify(Planted(planner.kin, model), planner.idm, window)
+        if fails:
+            _only(got, "cardan_af_curve", "1A", traj.t[s])
+        else:
+            assert got.ok, got.violations[:3]

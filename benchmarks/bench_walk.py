@@ -8,7 +8,8 @@ planner of its own (no warm start from an earlier walk) sharing the process's bu
 and optimizer structures (the first walk of a window size builds its structure once).
 
 Per walk: the plan's duration and mean speed (rest to rest), the steady speed (hip advance
-between the lift-offs of the second and the second-to-last swing over the time between them),
+between the lift-offs of the second swing and of the last one of the same foot before the
+final swing, over the time between them),
 the longest foot displacement of a swing, the mean swing and hip-shift durations, the smallest
 FRI margin, the largest actuator rate and acceleration (the plan's dense check) and jerk
 (differences of the delivered accelerations), and the planning wall time.
@@ -28,6 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench_dynamics import machine, write_section  # noqa: E402
+from bench_time_law import revised  # noqa: E402
 
 from planner.api import Planner  # noqa: E402
 from planner.profiles.problem import load_problem  # noqa: E402
@@ -39,9 +41,9 @@ WALKS = (("straight 3 m", {"kind": "walk", "distance": 3.0}, "0.28 m/s steady (7
 LENGTHS = (1.5, 3.0, 6.0)
 
 
-def _planned(model, request: dict) -> tuple[dict, float]:
+def _planned(model, request: dict, time_law: str = "smoothed") -> tuple[dict, float]:
     """A plan of ``request`` by a planner of its own, and the planning wall time [s]."""
-    planner = Planner(model)
+    planner = Planner(model, time_law=time_law)
     t = time.perf_counter()
     plan = planner.plan_step(request)
     return plan, time.perf_counter() - t
@@ -69,12 +71,15 @@ def _foot_step(plan: dict) -> float:
 
 
 def _steady_speed(plan: dict) -> float | None:
+    """Hip speed between the lift-offs of the second swing and the last swing of the same foot
+    before the final one (whole strides, so that the hip stands over the same foot) [m/s]."""
     swings = _swings(plan)
-    if len(swings) < 4:
+    last = len(swings) - 2 if (len(swings) - 3) % 2 == 0 else len(swings) - 3
+    if last <= 1:
         return None
     t = np.asarray(plan["t"])
     hip = np.asarray(plan["platforms"]["hip"]["p"])[:, :2]
-    ta, tb = swings[1]["t0"], swings[-2]["t0"]
+    ta, tb = swings[1]["t0"], swings[last]["t0"]
     ka, kb = int(np.argmin(np.abs(t - ta))), int(np.argmin(np.abs(t - tb)))
     return float(np.linalg.norm(hip[kb] - hip[ka]) / (t[kb] - t[ka]))
 
@@ -88,18 +93,20 @@ def row(label: str, plan: dict, wall: float, distance: float | None, source: str
     dur = float(plan["t"][-1])
     swings = [p["t1"] - p["t0"] for p in _swings(plan)]
     shifts = [p["t1"] - p["t0"] for p in plan["phases"] if "hip_shift" in p["name"] or p["name"].startswith("shift")]
-    steady = _steady_speed(plan)
+    steady = _steady_speed(plan) if distance else None  # (a turn's hip does not travel)
     speed = f"{distance / dur:.3f}" if distance else f"{90.0 / dur:.1f} deg/s"
     return (f"| {label} | {source} | {dur:.2f} | {speed} | {'-' if steady is None else f'{steady:.3f}'} | "
             f"{_foot_step(plan):.3f} | {len(swings)} | {_mean(swings)} | {_mean(shifts)} | "
             f"{1000 * c['min_fri_margin']:.1f} | {c['max_abs_velocity']:.3f} | "
-            f"{np.abs(np.asarray(plan['actuators']['acceleration'])).max():.2f} | {_actuator_jerk(plan):.1f} | "
+            f"{np.abs(np.asarray(plan['actuators']['acceleration'])).max():.2f} | {c.get('max_abs_jerk', _actuator_jerk(plan)):.1f} | "
             f"{'yes' if c['ok'] else 'no'} | {wall:.1f} |")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--write", type=Path, help="replace the '## Walk' section of this markdown file")
+    ap.add_argument("--no-revised", action="store_true",
+                    help="skip the walks under the revised envelope of MODEL.md section 3 (jerk-limited law)")
     args = ap.parse_args()
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
@@ -114,6 +121,17 @@ def main() -> None:
         plan, wall = _planned(planner.model, req)
         lines.append(row(label, plan, wall, req.get("distance") or req.get("lateral"), source))
         print(lines[-1], flush=True)
+    if not args.no_revised:
+        model = revised(planner.model, 15.0)
+        for label, req, source in WALKS:
+            try:
+                plan, wall = _planned(model, req, time_law="jerk_limited")
+            except Exception as exc:  # (reported: it does not plan)
+                lines.append(f"| {label}, revised envelope | {source} | {type(exc).__name__}: {str(exc)[:100]} |")
+                continue
+            lines.append(row(f"{label}, revised envelope, jerk-limited law", plan, wall,
+                             req.get("distance") or req.get("lateral"), source))
+            print(lines[-1], flush=True)
     per_metre = ["| straight walk [m] | walk duration [s] | planning wall [s] | planning per metre [s/m] | "
                  "walk time / planning time |", "|---:|---:|---:|---:|---:|"]
     for length in LENGTHS:
@@ -139,9 +157,12 @@ def main() -> None:
                       f"wall times vary with the other jobs). Planner on {'compiled functions' if planner.compiled else 'CasADi VM'}"
                       f", set-up {setup:.1f} s; the walks in this order in one process; default step length, timing "
                       "left to the planner (TOPP-RA retiming of each part's stitched path). Speeds are of the hip, "
-                      "rest to rest (mean) and between the lift-offs of the second and the second-to-last swing "
-                      "(steady); swing and hip-shift durations are means; actuator jerk from differences of the "
-                      "delivered accelerations at the plan's rate (200 Hz).", ""] + lines
+                      "rest to rest (mean) and over whole strides between the lift-offs of the second swing and "
+                      "the last one of the same foot before the final swing (steady); swing and hip-shift durations are means; actuator jerk: the plan's `checks.max_abs_jerk` "
+                      "where it reports one (its 1 kHz check grid), else differences of the delivered accelerations "
+                      "at the plan's rate (200 Hz). Rows marked *revised envelope*: the "
+                      "model with MODEL.md section 3's envelope (actuator 0.60 m/s, 4.0 m/s^2, 40 m/s^3, hip jerk "
+                      "15 m/s^3) and the jerk-limited time law, as in the *Time law* section.", ""] + lines
                      + ["", "Planning time of straight walks by length (each by a planner of its own):", ""]
                      + per_metre)
     print(body)

@@ -9,8 +9,12 @@ Modules, one job each:
 - :mod:`service.workers`: the pool of planner processes with a bounded queue and per-request
   time limits;
 - :mod:`service.server`: the queryables, health, liveliness, logging and shutdown;
+- :mod:`service.routing`: the live instances (liveliness tokens) and one query to one of them;
+- :mod:`service.election`: which instance serves the shared step and gait keys;
+- :mod:`service.forwarder`: that instance's forwarding of each request to one instance;
+- :mod:`service.router`: ``centaurob router``, a zenoh router for several hosts;
 - :mod:`service.client`: a small client for the three queryables;
-- :mod:`service.cli`: ``centaurob serve`` and ``centaurob request``;
+- :mod:`service.cli`: ``centaurob serve``, ``router`` and ``request``;
 - :mod:`service.testing`: fake planners and a service subprocess for tests and benchmarks;
 - :mod:`service.demo`: ``make demo``.
 

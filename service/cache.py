@@ -86,5 +86,10 @@ class PlanCache:
     def nbytes(self) -> int:
         return self._bytes
 
+    def __contains__(self, key: str) -> bool:
+        """Whether ``key`` is cached (not counted as a hit or a miss)."""
+        with self._lock:
+            return key in self._items
+
     def __len__(self) -> int:
         return len(self._items)

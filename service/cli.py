@@ -1,4 +1,4 @@
-"""``centaurob serve`` and ``centaurob request step|gait|health``.
+"""``centaurob serve``, ``centaurob router`` and ``centaurob request step|gait|health``.
 
 Registered by :mod:`planner.cli` through :func:`add_parser`. Exit codes of ``request``: 0 for
 a plan (or a health report), 1 for an error reply (printed to stderr), 2 for no reply (no
@@ -28,7 +28,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         prefix=args.prefix, workers=args.workers, queue_size=args.queue, time_limit_s=args.time_limit,
         model=args.model, zenoh_config=args.config, listen=args.listen, cache_entries=args.cache_entries,
         shutdown_grace_s=args.grace, log_file=args.log, planner_factory=args.planner,
-        compile_in_background=not args.no_compile,
+        compile_in_background=not args.no_compile, connect=args.connect, instance=args.instance,
     )
     try:
         config.validate()
@@ -36,6 +36,13 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return serve(config)
+
+
+def _cmd_router(args: argparse.Namespace) -> int:
+    from service.logs import JsonLog
+    from service.router import run_router
+
+    return run_router(args.listen, args.connect, args.config, JsonLog(args.log))
 
 
 # -------------------------------------------------------------------------------- request
@@ -189,7 +196,9 @@ def _cmd_gait(args: argparse.Namespace) -> int:
 
 def _cmd_health(args: argparse.Namespace) -> int:
     args.json = True
-    return _run_request(args, lambda c: c.health(timeout=args.timeout))
+    if args.all:  # every live instance's report, by instance id
+        return _run_request(args, lambda c: {"instances": c.instances(timeout=args.timeout)})
+    return _run_request(args, lambda c: c.health(timeout=args.timeout, instance=args.instance))
 
 
 def _positive_seconds(text: str) -> float:
@@ -236,7 +245,20 @@ def add_parser(subparsers: Any) -> None:
     serve.add_argument("--no-compile", action="store_true",
                        help="do not build missing compiled functions in the background (the workers use "
                             "those in the cache, else CasADi's VM)")
+    serve.add_argument("--connect", action="append", metavar="ENDPOINT",
+                       help="connect to a router (repeatable); without --listen and --config the instance is a "
+                            "zenoh client of it and listens nowhere")
+    serve.add_argument("--instance", metavar="NAME",
+                       help="instance id: keys <prefix>/@NAME/..., token <prefix>/alive/NAME (default: a fresh one)")
     serve.set_defaults(func=_cmd_serve)
+
+    router = subparsers.add_parser("router", help="run a zenoh router for instances and clients on several hosts")
+    router.add_argument("--listen", action="append", metavar="ENDPOINT",
+                        help="listen endpoint (repeatable; default tcp/127.0.0.1:7447; tcp/0.0.0.0:7447 for other hosts)")
+    router.add_argument("--connect", action="append", metavar="ENDPOINT", help="another router to join (repeatable)")
+    router.add_argument("--config", metavar="F", help="zenoh JSON5 configuration (its mode is set to router)")
+    router.add_argument("--log", metavar="F", help="append the JSON log lines to F (default stderr)")
+    router.set_defaults(func=_cmd_router)
 
     request = subparsers.add_parser("request", help="send a request to a running planner service")
     which = request.add_subparsers(dest="request_kind", required=True)
@@ -268,5 +290,7 @@ def add_parser(subparsers: Any) -> None:
     _client_options(gait, 900.0)
     gait.set_defaults(func=_cmd_gait)
     health = which.add_parser("health", help="the service's health report")
+    health.add_argument("--instance", metavar="ID", help="the report of this instance (its own key)")
+    health.add_argument("--all", action="store_true", help="the report of every live instance")
     _client_options(health, 5.0)
     health.set_defaults(func=_cmd_health)

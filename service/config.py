@@ -24,10 +24,15 @@ __all__ = [
     "ServiceConfig",
     "server_session_config",
     "client_session_config",
+    "router_session_config",
+    "DEFAULT_ROUTER_ENDPOINT",
 ]
 
 DEFAULT_PREFIX = "centaurob/planner"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: where ``centaurob router`` listens by default (zenoh's own router port; on a host that
+#: also runs ``centaurob serve`` the instance then connects to it with ``--connect``)
+DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 #: ``module:callable`` building the planner in each worker (called with the RobotModel)
 DEFAULT_PLANNER = "planner.api:Planner"
 #: the service's default time limit per request [s]: what an operator waits for. Compiled,
@@ -59,7 +64,14 @@ class ServiceConfig:
     zenoh_config
         Standard zenoh JSON5 configuration file; the contract's default session when None.
     listen
-        Endpoints to listen on, overriding the configuration's (None: keep them).
+        Endpoints to listen on, overriding the configuration's (None: keep them; with
+        ``connect`` and no configuration file: listen nowhere, the session is a client of
+        the router it connects to).
+    connect
+        Endpoints to connect to (a ``centaurob router``), added to the configuration's.
+    instance
+        This instance's id (its keys ``<prefix>/@<instance>/...`` and liveliness token);
+        None: a fresh one that sorts by start time.
     cache_entries, cache_mb
         Bounds of the plan cache (entries, total size in MB); 0 entries disables it.
     shutdown_grace_s
@@ -84,6 +96,8 @@ class ServiceConfig:
     model: str | None = None
     zenoh_config: str | None = None
     listen: list[str] | None = None
+    connect: list[str] | None = None
+    instance: str | None = None
     cache_entries: int = 256
     cache_mb: float = 512.0
     shutdown_grace_s: float = 30.0
@@ -106,6 +120,10 @@ class ServiceConfig:
             raise ValueError(f"time_limit_s: must be > 0, got {self.time_limit_s}")
         if self.cache_entries < 0 or self.cache_mb < 0:
             raise ValueError("cache_entries and cache_mb must be >= 0")
+        if self.instance is not None:
+            from service.protocol import validate_instance_id
+
+            validate_instance_id(self.instance)
         if ":" not in self.planner_factory:
             raise ValueError(f"planner_factory {self.planner_factory!r}: expected 'module:callable'")
 
@@ -136,7 +154,8 @@ def _base_config(path: str | None, mode: str) -> Any:
     return conf
 
 
-def server_session_config(path: str | None = None, listen: list[str] | None = None) -> Any:
+def server_session_config(path: str | None = None, listen: list[str] | None = None,
+                          connect: list[str] | None = None) -> Any:
     """The zenoh configuration of the service.
 
     Parameters
@@ -146,12 +165,49 @@ def server_session_config(path: str | None = None, listen: list[str] | None = No
         listening on ``tcp/127.0.0.1:7447``, multicast scouting off).
     listen
         Listen endpoints that replace the configuration's.
+    connect
+        Endpoints to connect to (a router), added to the configuration's. Without ``path``
+        and ``listen`` the session is then a zenoh *client* of the router: it listens
+        nowhere and everything goes through the router. (Peers connected only to a router do
+        not see each other: zenoh expects peers to mesh, and the router does not route
+        between them; with ``listen`` too, the instance is a peer that meshes with the
+        others through the endpoints it listens on.)
     """
-    conf = _base_config(path, "peer")
+    router_client = bool(connect) and listen is None and path is None
+    conf = _base_config(path, "client" if router_client else "peer")
+    if listen is not None:
+        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    elif path is None and not router_client:
+        conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_ENDPOINT]))
+    if connect:
+        _add_endpoints(conf, "connect/endpoints", connect)
+    return conf
+
+
+def _add_endpoints(conf: Any, key: str, endpoints: list[str]) -> None:
+    try:
+        present = json.loads(conf.get_json(key)) or []
+    except Exception:  # no such key in this configuration
+        present = []
+    if isinstance(present, dict):  # (per-mode endpoints: keep the file's as they are)
+        present = []
+    conf.insert_json5(key, json.dumps([*present, *[e for e in endpoints if e not in present]]))
+
+
+def router_session_config(path: str | None = None, listen: list[str] | None = None,
+                          connect: list[str] | None = None) -> Any:
+    """The zenoh configuration of ``centaurob router``: router mode, multicast scouting off,
+    listening on ``listen`` (default :data:`DEFAULT_ROUTER_ENDPOINT`), connected to the
+    other routers in ``connect`` (routers do not find each other by themselves)."""
+    conf = _base_config(path, "router")
+    if path is not None:
+        conf.insert_json5("mode", json.dumps("router"))
     if listen is not None:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     elif path is None:
-        conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_ENDPOINT]))
+        conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_ROUTER_ENDPOINT]))
+    if connect:
+        _add_endpoints(conf, "connect/endpoints", connect)
     return conf
 
 

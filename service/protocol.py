@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from typing import Any
 
 __all__ = [
@@ -21,6 +22,9 @@ __all__ = [
     "make_template",
     "render_plan",
     "ID_PLACEHOLDER",
+    "InstanceKeys",
+    "validate_instance_id",
+    "RETRY_ATTACHMENT",
 ]
 
 ERROR_SCHEMA = "centaurob.error/1"
@@ -32,8 +36,50 @@ ID_PLACEHOLDER = "\x00centaurob-request-id\x00"
 _PLACEHOLDER_JSON = json.dumps(ID_PLACEHOLDER).encode()
 
 
+#: the attachment of a request sent again after its first query ended without a reply (the
+#: leader then asks the instances which of them already holds it, :mod:`service.forwarder`)
+RETRY_ATTACHMENT = b"centaurob-retry"
+
+#: characters of an instance id: one key chunk, no wildcard, no ``@`` of its own
+_INSTANCE_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+
+
+def validate_instance_id(instance_id: str) -> str:
+    """``instance_id`` if it is 1-64 characters of ``A-Za-z0-9_.-``; else ``ValueError``
+    naming the field ``instance``."""
+    if not isinstance(instance_id, str) or not _INSTANCE_ID.fullmatch(instance_id):
+        raise ValueError(f"instance {instance_id!r}: expected 1-64 characters of A-Z a-z 0-9 _ . -")
+    return instance_id
+
+
+class InstanceKeys:
+    """The keys of one instance: ``<prefix>/@<instance>/step|gait|health``.
+
+    ``@<instance>`` is a verbatim chunk (zenoh 1.x): only that very chunk matches it, no
+    wildcard does, so ``<prefix>/**`` or ``<prefix>/*/step`` never reaches an instance's own
+    queryables: a wildcard query cannot make every instance plan the same request.
+    """
+
+    def __init__(self, prefix: str, instance_id: str) -> None:
+        self.id = instance_id
+        self.base = f"{prefix}/@{instance_id}"
+        self.step = f"{self.base}/step"
+        self.gait = f"{self.base}/gait"
+        self.health = f"{self.base}/health"
+
+    def has(self, op: str) -> str:
+        """The key that says whether the instance holds a request of ``op`` (planning it, or
+        its answer in the cache): ``{"holds": "pending" | "cached" | null}``."""
+        return f"{self.base}/has/{op}"
+
+    def op(self, name: str) -> str:
+        """The key of ``step``, ``gait`` or ``health``."""
+        return f"{self.base}/{name}"
+
+
 class Keys:
-    """The key expressions of one service instance under ``prefix``."""
+    """The key expressions of the service under ``prefix``: the shared ``step``, ``gait``,
+    ``health``, the liveliness tokens ``alive/<instance>`` and each instance's own keys."""
 
     def __init__(self, prefix: str) -> None:
         self.prefix = prefix.rstrip("/")
@@ -44,6 +90,13 @@ class Keys:
 
     def alive(self, instance_id: str) -> str:
         return f"{self.prefix}/alive/{instance_id}"
+
+    def instance(self, instance_id: str) -> InstanceKeys:
+        return InstanceKeys(self.prefix, instance_id)
+
+    def instance_of(self, alive_key: str) -> str:
+        """The instance id of a liveliness token's key."""
+        return str(alive_key).rsplit("/", 1)[-1]
 
 
 def _jsonable(value: Any) -> Any:

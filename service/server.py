@@ -1,5 +1,10 @@
-"""The planner service: queryables ``<prefix>/step``, ``/gait``, ``/health`` and a liveliness
-token ``<prefix>/alive/<instance-id>``.
+"""The planner service: queryables ``<prefix>/step``, ``/gait``, ``/health``, each instance's own
+``<prefix>/@<instance>/step|gait|health`` and a liveliness token ``<prefix>/alive/<instance>``.
+
+Several instances may serve one prefix. Each answers its own keys and the shared ``health``;
+the shared ``step`` and ``gait`` are declared by one instance only, the elected leader
+(:mod:`service.election`), which sends each of their queries to one instance, itself included,
+and relays the answer (:mod:`service.forwarder`): no request is planned by two instances.
 
 zenoh delivers the queries of a queryable on one thread, so each queryable is declared with a
 channel (FIFO) handler and read by its own receiver thread, which only validates, looks in the
@@ -29,8 +34,11 @@ from planner.requests import MAX_ID_LENGTH, MAX_PAYLOAD_BYTES, InvalidRequest, c
 from service.cache import CachedAnswer, PlanCache, cache_key
 from service.compiling import BackgroundCompile
 from service.config import DEFAULT_PLANNER, ServiceConfig, server_session_config
+from service.election import Election
+from service.forwarder import Forwarder
 from service.logs import JsonLog
 from service.protocol import Keys, dumps, error_payload, render_plan
+from service.routing import InstanceDirectory
 from service.workers import Job, Outcome, WorkerPool
 
 __all__ = ["PlannerService", "serve"]
@@ -50,6 +58,20 @@ class _Pending:
     key: str
     kind: str
     waiters: list[_Waiter] = field(default_factory=list)
+
+
+def default_instance_id() -> str:
+    """A fresh instance id: the start time in milliseconds (hex), then 4 random hex digits.
+    Ids that sort by start time make the oldest instance the leader, so that one joining
+    later never takes the shared keys over (:mod:`service.election`)."""
+    return f"{int(time.time() * 1000):011x}{uuid.uuid4().hex[:4]}"
+
+
+def _reply_key(query: Any, default: str) -> str:
+    """The key to answer ``query`` on: its own key, or ``default`` when it holds wildcards
+    (a reply's key must be a concrete key that the query's key matches)."""
+    key = str(query.key_expr)
+    return default if "*" in key or "$" in key else key
 
 
 def _id_and_kind(raw: bytes) -> tuple[str | None, str]:
@@ -86,7 +108,8 @@ class PlannerService:
         self.log = log or JsonLog(config.log_file)
         self.model: RobotModel = load(config.model)
         self.keys = Keys(config.prefix)
-        self.instance_id = uuid.uuid4().hex[:12]
+        self.instance_id = config.instance or default_instance_id()
+        self.own_keys = self.keys.instance(self.instance_id)
         self.cache = PlanCache(config.cache_entries, int(config.cache_mb * (1 << 20)))
         self.pool = WorkerPool(config.workers, config.queue_size, config.time_limit_s, config.model,
                                config.planner_factory, self.log)
@@ -102,6 +125,10 @@ class PlannerService:
         self._token: Any = None
         self._stopped = threading.Event()
         self._compile: BackgroundCompile | None = None
+        self._shared: dict[str, Any] = {}
+        self.directory: InstanceDirectory | None = None
+        self.election: Election | None = None
+        self.forwarder: Forwarder | None = None
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> None:
@@ -111,18 +138,56 @@ class PlannerService:
 
         zenoh.init_log_from_env_or("error")
         self.pool.start()
-        self._session = zenoh.open(server_session_config(self.config.zenoh_config, self.config.listen))
-        for name, key in (("step", self.keys.step), ("gait", self.keys.gait), ("health", self.keys.health)):
-            queryable = self._session.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
-            self._queryables[name] = queryable
-            thread = threading.Thread(target=self._receive, args=(name, queryable.handler),
-                                      name=f"receive-{name}", daemon=True)
-            thread.start()
-            self._threads.append(thread)
+        self._session = zenoh.open(server_session_config(self.config.zenoh_config, self.config.listen,
+                                                         self.config.connect))
+        own = (("step", self.own_keys.step), ("gait", self.own_keys.gait), ("health", self.own_keys.health),
+               ("health", self.keys.health),  # (health on the shared key too: answering it plans nothing)
+               ("has-step", self.own_keys.has("step")), ("has-gait", self.own_keys.has("gait")))
+        for name, key in own:
+            self._queryables[key] = self._declare(name, key, self._receive)
+        self.directory = InstanceDirectory(self._session, self.keys)
+        self.directory.add_listener(self._instance_seen)
+        self.forwarder = Forwarder(self._session, self.keys, self.directory, self.instance_id, self._handle,
+                                   self._local_load, self.holds, self.log,
+                                   timeout_s=self.config.time_limit_s * (self.config.queue_size + 2) + 10.0)
+        self.election = Election(self.directory, self.instance_id, self._take_shared_keys, self._drop_shared_keys,
+                                 self.log)
         self.log.event("start", instance=self.instance_id, prefix=self.keys.prefix, workers=self.config.workers,
                        queue_size=self.config.queue_size, time_limit_s=self.config.time_limit_s,
                        model=self.model.name, planner=self.config.planner_factory)
         threading.Thread(target=self._become_ready, name="ready", daemon=True).start()
+
+    def _declare(self, name: str, key: str, receive: Any) -> Any:
+        """A queryable on ``key`` with a FIFO channel, read by its own thread ``receive``."""
+        import zenoh
+
+        queryable = self._session.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
+        thread = threading.Thread(target=receive, args=(name, queryable.handler), name=f"receive-{key}", daemon=True)
+        thread.start()
+        self._threads.append(thread)
+        return queryable
+
+    def _take_shared_keys(self) -> None:
+        """Elected: declare the shared ``step`` and ``gait``."""
+        for name, key in (("step", self.keys.step), ("gait", self.keys.gait)):
+            self._shared[name] = self._declare(name, key, self._receive_shared)
+
+    def _drop_shared_keys(self) -> None:
+        """No longer the leader (or stopping): withdraw the shared ``step`` and ``gait``."""
+        shared, self._shared = self._shared, {}
+        for queryable in shared.values():
+            try:
+                queryable.undeclare()
+            except Exception:  # the session is closing
+                pass
+
+    def _local_load(self) -> float:
+        return (self.pool.in_flight + self.pool.queued) / self.pool.size
+
+    def _instance_seen(self, instance: str, present: bool) -> None:
+        if instance != self.instance_id:
+            self.log.event("instance", instance=instance, state="joined" if present else "left",
+                           seen_by=self.instance_id)
 
     def _start_compile(self) -> None:
         """The background build of the compiled functions (see :mod:`service.compiling`),
@@ -148,6 +213,9 @@ class PlannerService:
             self.state = "ok"
         self.log.event("ready", instance=self.instance_id, setup_s=round(time.monotonic() - self.started_at, 3),
                        **({"failures": self.pool.failures} if self.pool.failures else {}))
+        assert self.forwarder is not None and self.election is not None
+        self.forwarder.start()
+        self.election.start()
         self._start_compile()
 
     def stop(self) -> None:
@@ -159,15 +227,21 @@ class PlannerService:
             self.state = "stopping"
             token, self._token = self._token, None
         self.log.event("stop", instance=self.instance_id, in_flight=self.pool.in_flight, queued=self.pool.queued)
+        if self.election is not None:  # the shared keys first: another instance takes them over
+            self.election.stop()
         if token is not None:
             token.undeclare()
         if self._compile is not None:
             self._compile.stop()
+        if self.forwarder is not None:  # forwards in flight get their answers relayed
+            self.forwarder.stop(self.config.shutdown_grace_s)
         self.pool.stop(self.config.shutdown_grace_s)
         for queryable in self._queryables.values():
             queryable.undeclare()
         for thread in self._threads:
             thread.join(5.0)
+        if self.directory is not None:
+            self.directory.close()
         self._session.close()
         self.log.event("stopped", instance=self.instance_id, served=self.served, errors=self.errors)
         self._stopped.set()
@@ -182,11 +256,44 @@ class PlannerService:
             try:
                 if name == "health":
                     self._reply(query, self.keys.health, dumps(self.health()))
+                elif name.startswith("has-"):
+                    raw = query.payload.to_bytes() if query.payload is not None else b""
+                    self._reply(query, str(query.key_expr), dumps({"holds": self.holds(name[4:], raw)}))
                 else:
                     self._handle(name, query)
             except Exception as exc:  # never let one query stop the receiver
                 self.log.event("error", where=f"receive-{name}", error=f"{type(exc).__name__}: {exc}")
                 self._answer_failure(name, query, exc)
+
+    def _receive_shared(self, name: str, handler: Any) -> None:
+        """The leader's receiver of a shared key: each query to the instance that plans it."""
+        while True:
+            try:
+                query = handler.recv()
+            except Exception:  # undeclared: no longer the leader
+                return
+            try:
+                if self.state == "stopping" or self.forwarder is None:
+                    self._handle(name, query)  # (answers busy: shutting down)
+                else:
+                    self.forwarder.dispatch(name, query)
+            except Exception as exc:
+                self.log.event("error", where=f"receive-shared-{name}", error=f"{type(exc).__name__}: {exc}")
+                self._answer_failure(name, query, exc)
+
+    def holds(self, op: str, raw: bytes) -> str | None:
+        """Whether this instance holds the request ``raw`` of ``op``: ``"pending"`` (being
+        planned or waiting), ``"cached"`` (its answer is in the cache) or None."""
+        try:
+            request = normalize_step(raw, self.model) if op == "step" else normalize_gait(raw, self.model)
+        except InvalidRequest:
+            return None
+        request.pop("id", None)
+        key = cache_key(op, request)
+        with self._lock:
+            if key in self._pending:
+                return "pending"
+        return "cached" if key in self.cache else None
 
     def _answer_failure(self, name: str, query: Any, exc: Exception) -> None:
         """Answer a query whose handling raised: ``internal``, counted and logged as any other
@@ -294,7 +401,7 @@ class PlannerService:
         import zenoh
 
         try:
-            query.reply(key_expr, body, encoding=zenoh.Encoding.APPLICATION_JSON)
+            query.reply(_reply_key(query, key_expr), body, encoding=zenoh.Encoding.APPLICATION_JSON)
         except Exception as exc:  # the client went away
             self.log.event("reply_failed", error=f"{type(exc).__name__}: {exc}")
         finally:
@@ -318,7 +425,10 @@ class PlannerService:
 
         ``status``: ``starting`` (workers still building their planners), ``ok``, ``busy``
         (a new request would be refused), ``degraded`` (a worker could not build its
-        planner; every request gets ``internal``), ``stopping``. ``compile`` (running,
+        planner; every request gets ``internal``), ``stopping``. ``leader``: whether this
+        instance serves the shared step and gait keys; ``load``: what the leader balances on
+        (``queued``, ``busy_workers``, ``workers``, ``compiled``: every ready worker plans on
+        compiled functions). ``compile`` (running,
         finished, failed) while or after the compiled functions are built in the background.
         """
         from planner import __version__
@@ -338,6 +448,9 @@ class PlannerService:
             "served": self.served,
             "errors": self.errors,
             "instance": self.instance_id,
+            "leader": bool(self.election is not None and self.election.leader),
+            "load": {"queued": self.pool.queued, "busy_workers": self.pool.in_flight, "workers": self.pool.size,
+                     "compiled": self.pool.compiled},
             "workers": {"total": self.pool.size, "ready": self.pool.ready, "replaced": self.pool.replaced},
             "cache": {"entries": len(self.cache), "hits": self.cache.hits, "bytes": self.cache.nbytes},
         }

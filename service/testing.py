@@ -17,7 +17,7 @@ except:
 ``CENTAUROB_FAKE_SETUP_S`` delays the start-up (to observe the ``starting`` state).
 :class:`EchoPlanner` answers every request with a fake plan at once (for fuzzing the
 service's input handling). :class:`ServiceProcess` runs ``centaurob serve`` in a subprocess on
-a free loopback port, for tests and benchmarks.
+a free loopback port, :class:`RouterProcess` ``centaurob router``, for tests and benchmarks.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from typing import Any
 from planner.errors import PlannerError
 from planner.model import RobotModel
 
-__all__ = ["FakePlanner", "FakeInfeasible", "FakeTimeLimit", "EchoPlanner", "CompilingPlanner", "ServiceProcess", "free_port", "send_all"]
+__all__ = ["FakePlanner", "FakeInfeasible", "FakeTimeLimit", "EchoPlanner", "CompilingPlanner", "ServiceProcess", "RouterProcess", "free_port", "send_all"]
 
 
 class FakeInfeasible(PlannerError):
@@ -232,6 +232,50 @@ class ServiceProcess:
         """Send ``sig`` and wait for the exit; the return code (killed after ``timeout``)."""
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10)
+        return int(self.proc.returncode)
+
+
+class RouterProcess:
+    """``centaurob router`` in a subprocess, listening on a free loopback port.
+
+    Parameters
+    ----------
+    port
+        Port to listen on (a free one when None).
+    log
+        File for the router's JSON log lines.
+    """
+
+    def __init__(self, port: int | None = None, log: str | Path | None = None) -> None:
+        self.port = port or free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        cmd = [sys.executable, "-m", "service", "router", "--listen", self.endpoint]
+        if log is not None:
+            cmd += ["--log", str(log)]
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                     stderr=None if log is None else subprocess.DEVNULL)
+
+    def wait_ready(self, timeout: float = 30.0) -> None:
+        """Wait until the router accepts TCP connections."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"the router exited with {self.proc.returncode}")
+            try:
+                with socket.create_connection(("127.0.0.1", self.port), timeout=0.5):
+                    return
+            except OSError:
+                time.sleep(0.05)
+        raise TimeoutError(f"router not listening on {self.endpoint} within {timeout} s")
+
+    def stop(self, timeout: float = 20.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:

@@ -367,6 +367,12 @@ class WorkerPool:
         return any(s.ready and not s.info.get("compiled", False) for s in self.slots)
 
     @property
+    def compiled(self) -> bool:
+        """Whether every ready worker plans on compiled functions (False before any is ready)."""
+        ready = [s for s in self.slots if s.ready]
+        return bool(ready) and all(s.info.get("compiled", False) for s in ready)
+
+    @property
     def failures(self) -> list[str]:
         """Why workers could not build their planner (empty when all could)."""
         return sorted({s.failure for s in self.slots if s.ready and s.failure})

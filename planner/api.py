@@ -366,15 +366,20 @@ class Planner:
         path per part of the walk (:func:`planner.optimization.walk.plan_walk`: windows
         stitched while moving), each retimed like a step's path when ``duration`` is omitted
         or ``options.retime`` asks for it (the shorter of the retimed and the optimizer's
-        timing is kept; the plan's dense check judges it)."""
+        timing is kept; the plan's dense check judges it). As for the other kinds, a model
+        with jerk bounds and the ``smoothed`` law deliver the optimizer's own jerk-bounded
+        motion, not retimed."""
         opts = req.get("options") or {}
+        retiming = req.get("duration") is None or bool(opts.get("retime"))
+        if retiming and self.time_law == "smoothed" and _bounds_jerk(self.model):
+            retiming = False  # (TOPP-RA's laws change the path speed faster than jerk bounds allow)
         paths = plan_walk(self.steps, state.stance(), distance=req.get("distance", 0.0),
                           lateral=req.get("lateral", 0.0), angle=req.get("angle", 0.0),
                           step_length=req.get("step_length"), hip_height=req.get("hip_height"),
                           lead_foot=req.get("lead_foot"), duration=req.get("duration"),
                           solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"),
-                          rate_hz=rate_hz)
-        if req.get("duration") is not None and not opts.get("retime"):
+                          rate_hz=rate_hz, jerk_limits=not retiming)
+        if not retiming:
             return list(paths)
         out: list[Segment] = []
         # retimed and checked on the plan's internal grid (check_rate), where its final check

@@ -231,7 +231,8 @@ def _solver_record(results: list) -> dict:
 
 def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
                    time_limit_s: float | None = None, rate_hz: float = 200.0,
-                   window_swings: int = WINDOW_SWINGS, commit_swings: int = COMMIT_SWINGS) -> OptimizedSegment:
+                   window_swings: int = WINDOW_SWINGS, commit_swings: int = COMMIT_SWINGS,
+                   jerk_limits: bool = True) -> OptimizedSegment:
     """One part of a walk as one continuous path from rest to rest (see the module docstring).
 
     Parameters
@@ -241,8 +242,9 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
     part
         A ``walk`` phase sequence (:func:`planner.optimization.phases.walk_phases`) or a
         ``turn`` (planned in one window).
-    solver, time_limit_s, rate_hz
-        As for :meth:`StepPlanner.plan`; ``time_limit_s`` covers the whole part.
+    solver, time_limit_s, rate_hz, jerk_limits
+        As for :meth:`StepPlanner.plan`; ``time_limit_s`` covers the whole part;
+        ``jerk_limits`` False for a path whose timing a time law replaces.
 
     Raises
     ------
@@ -252,7 +254,7 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
     t_end = None if time_limit_s is None else time.perf_counter() + time_limit_s
     if part.kind == "turn":
         result = steps.plan("turn", step_plan=part, solver=solver, time_limit_s=time_limit_s, rate_hz=rate_hz,
-                            check=False)
+                            check=False, jerk_limits=jerk_limits)
         return OptimizedSegment.from_result(result)
     cuts = windows(part, window_swings, commit_swings)
     times, xs, js, spans, solved = [0.0], [], [], [], []
@@ -263,7 +265,7 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
         left = None if t_end is None else max(0.25, t_end - time.perf_counter())
         try:
             result = steps.plan("walk", step_plan=plan, solver=solver, time_limit_s=left, rate_hz=rate_hz,
-                                check=False)
+                                check=False, jerk_limits=jerk_limits)
         except Exception as exc:
             if hasattr(exc, "details"):
                 exc.details.setdefault("window", w)
@@ -301,7 +303,8 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
 def plan_walk(steps: StepPlanner, start: Stance, *, distance: float = 0.0, lateral: float = 0.0,
               angle: float = 0.0, step_length: float | None = None, hip_height: float | None = None,
               lead_foot: int | None = None, duration: float | None = None, solver: str = "ipopt",
-              time_limit_s: float | None = None, rate_hz: float = 200.0) -> list[OptimizedSegment]:
+              time_limit_s: float | None = None, rate_hz: float = 200.0,
+              jerk_limits: bool = True) -> list[OptimizedSegment]:
     """The paths of a walk's parts (:func:`walk_parts`), each from rest to rest; each part
     starts where the previous one ends."""
     parts = walk_parts(steps.model, start, distance=distance, lateral=lateral, angle=angle, step_length=step_length,
@@ -313,5 +316,6 @@ def plan_walk(steps: StepPlanner, start: Stance, *, distance: float = 0.0, later
     out = []
     for part in parts:
         left = None if end is None else max(0.25, end - time.perf_counter())
-        out.append(plan_walk_part(steps, part, solver=solver, time_limit_s=left, rate_hz=rate_hz))
+        out.append(plan_walk_part(steps, part, solver=solver, time_limit_s=left, rate_hz=rate_hz,
+                                  jerk_limits=jerk_limits))
     return out

@@ -232,7 +232,7 @@ def _solver_record(results: list) -> dict:
 def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
                    time_limit_s: float | None = None, rate_hz: float = 200.0,
                    window_swings: int = WINDOW_SWINGS, commit_swings: int = COMMIT_SWINGS,
-                   jerk_limits: bool = True) -> OptimizedSegment:
+                   jerk_limits: bool = True, timed: bool = False) -> OptimizedSegment:
     """One part of a walk as one continuous path from rest to rest (see the module docstring).
 
     Parameters
@@ -245,6 +245,9 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
     solver, time_limit_s, rate_hz, jerk_limits
         As for :meth:`StepPlanner.plan`; ``time_limit_s`` covers the whole part;
         ``jerk_limits`` False for a path whose timing a time law replaces.
+    timed
+        The part's phase durations come from the request's ``duration``: kept as they are
+        (else the optimizer may lengthen swings to the jerk bound).
 
     Raises
     ------
@@ -253,8 +256,8 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
     """
     t_end = None if time_limit_s is None else time.perf_counter() + time_limit_s
     if part.kind == "turn":
-        result = steps.plan("turn", step_plan=part, solver=solver, time_limit_s=time_limit_s, rate_hz=rate_hz,
-                            check=False, jerk_limits=jerk_limits)
+        result = steps.plan("turn", step_plan=part, duration=part.duration if timed else None, solver=solver,
+                            time_limit_s=time_limit_s, rate_hz=rate_hz, check=False, jerk_limits=jerk_limits)
         return OptimizedSegment.from_result(result)
     cuts = windows(part, window_swings, commit_swings)
     times, xs, js, spans, solved = [0.0], [], [], [], []
@@ -264,8 +267,8 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
         plan = _window_plan(part, first, last, start, rates)
         left = None if t_end is None else max(0.25, t_end - time.perf_counter())
         try:
-            result = steps.plan("walk", step_plan=plan, solver=solver, time_limit_s=left, rate_hz=rate_hz,
-                                check=False, jerk_limits=jerk_limits)
+            result = steps.plan("walk", step_plan=plan, duration=plan.duration if timed else None, solver=solver,
+                                time_limit_s=left, rate_hz=rate_hz, check=False, jerk_limits=jerk_limits)
         except Exception as exc:
             if hasattr(exc, "details"):
                 exc.details.setdefault("window", w)
@@ -317,5 +320,5 @@ def plan_walk(steps: StepPlanner, start: Stance, *, distance: float = 0.0, later
     for part in parts:
         left = None if end is None else max(0.25, end - time.perf_counter())
         out.append(plan_walk_part(steps, part, solver=solver, time_limit_s=left, rate_hz=rate_hz,
-                                  jerk_limits=jerk_limits))
+                                  jerk_limits=jerk_limits, timed=duration is not None))
     return out

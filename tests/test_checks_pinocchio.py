@@ -2,8 +2,8 @@
 
 The planner's inverse dynamics (virtual work on planner.kinematics.symbolic) and Pinocchio's
 closed-loop multibody model share no code but the model file. On samples of a planned
-straight step (lift-off, swing, touch-down and double support, not states near the nominal
-stance), with the standing feet held as the verifier holds them:
+straight step and a turn (lift-off, swing, touch-down and double support, not states near the
+nominal stance), with the standing feet held as the verifier holds them:
 
 - single support: Pinocchio's actuator forces equal the planner's, and its ZMP (from the total
   momentum rate of all 27 bodies) equals the stance foot's FRI;
@@ -29,14 +29,24 @@ REL = 1e-6
 FRI_TOL = 1e-6  # m
 
 
+STEPS = {"straight": {"kind": "straight", "length": 0.3}, "turn": {"kind": "turn", "angle": 0.3}}
+
+
 @pytest.fixture(scope="module")
-def planned():
+def robot():
+    return PinocchioRobot(shared_planner().kin.model)
+
+
+@pytest.fixture(scope="module", params=sorted(STEPS))
+def planned(request, robot):
+    """A planned step (straight; a turn, whose feet and hip are yawed), its 1 kHz samples and
+    their check."""
     planner = shared_planner()
-    timeline, _ = planner.gait_timeline({"steps": [{"kind": "straight", "length": 0.3}]})
+    timeline, _ = planner.gait_timeline({"steps": [STEPS[request.param]]})
     traj = timeline.sample(1000.0)
     ver = verify(planner.kin, planner.idm, traj)
     assert ver.ok
-    return planner, traj, ver, PinocchioRobot(planner.kin.model)
+    return planner, traj, ver, robot
 
 
 def _held(traj, i):

@@ -514,3 +514,22 @@ def test_the_motor_collision_curve_of_limbs_a_and_f(planned):
             _only(got, "cardan_af_curve", "1A", traj.t[s])
         else:
             assert got.ok, got.violations[:3]
+
+
+def test_a_limb_against_the_other_legs_foot(planned, monkeypatch):
+    """The limb radius at which a limb first meets the other leg's foot box (bisection over
+    the whole plan), then the check with the radius just past and just inside it."""
+    planner, traj, ver = planned
+    model, pos = planner.kin.model, ver.positions
+    lo, hi = 0.0, 1.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        monkeypatch.setattr(clearance, "LIMB_RADIUS", mid)
+        lo, hi = (lo, mid) if clearance.limb_foot_hits(model, pos).any() else (mid, hi)
+    monkeypatch.setattr(clearance, "LIMB_RADIUS", hi * (1 + 1e-9))
+    s, c = (int(i) for i in np.argwhere(clearance.limb_foot_hits(model, pos))[0])
+    window = _window(traj, s, 0)
+    _only(verify(planner.kin, planner.idm, window), "limb_foot_collision", vmod.ACTUATOR_NAMES[c], traj.t[s])
+    assert hi > clearance.LIMB_CLEARANCE / 2  # (the plan keeps the real housings apart)
+    monkeypatch.setattr(clearance, "LIMB_RADIUS", lo * (1 - 1e-9))
+    assert verify(planner.kin, planner.idm, window).ok

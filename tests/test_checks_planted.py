@@ -533,3 +533,23 @@ def test_a_limb_against_the_other_legs_foot(planned, monkeypatch):
     assert hi > clearance.LIMB_CLEARANCE / 2  # (the plan keeps the real housings apart)
     monkeypatch.setattr(clearance, "LIMB_RADIUS", lo * (1 - 1e-9))
     assert verify(planner.kin, planner.idm, window).ok
+
+
+def test_a_screening_check_gives_the_same_verdict(planned):
+    """``screen=5``: a passing motion gets the full check; a failing one the answer of every
+    fifth sample when they show it, else the full check's (a violation between them)."""
+    planner, traj, ver = planned
+    window = _rows(traj, np.arange(1000, 1400))
+    full = verify(planner.kin, planner.idm, window)
+    quick = verify(planner.kin, planner.idm, window, screen=5)
+    assert full.ok and quick.ok and not quick.screened and len(quick.force) == len(window.t)
+    np.testing.assert_array_equal(quick.force, full.force)
+    a_hip = np.linalg.norm(window.accel[:, :3], axis=1)
+    bound = 1.01 * float(a_hip.max())
+    kin, idm = _with(planner, limits_={"hip_acceleration_max": bound})
+    for s, screened in ((200, True), (201, False)):  # (every fifth sample from the first is screened)
+        w = _rows(window, np.arange(len(window.t)))
+        w.accel[s, :3] *= 1.02 * bound / a_hip[s]  # one sample 2 % past the bound
+        got = verify(kin, idm, w, screen=5)
+        assert not got.ok and got.screened == screened
+        assert ("hip_acceleration", "hip", window.t[s]) in {(r.limit, r.where, r.time) for r in got.records}

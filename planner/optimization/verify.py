@@ -269,6 +269,9 @@ class Verification:
         (M,) norm of the hip's linear jerk [m/s^3].
     records
         Every violation as a :class:`CheckViolation`, in time order.
+    screened
+        The answer of a screening check (``verify(..., screen=k)``): only every k-th sample
+        was checked, and one of them failed.
     """
 
     ok: bool
@@ -288,11 +291,12 @@ class Verification:
     length_jerk: np.ndarray | None = None
     hip_jerk: np.ndarray | None = None
     records: list[CheckViolation] = field(default_factory=list)
+    screened: bool = False
 
 
 def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
            length_margin: float = 0.0, fri_margin: float = 0.0, load_split: str = "qp",
-           singularity_min: float | None = None) -> Verification:
+           singularity_min: float | None = None, screen: int = 1) -> Verification:
     """Measure every limit on every sample (see the module docstring).
 
     Parameters
@@ -311,9 +315,24 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
         condition, so its feet's loads, friction and local FRIs are checked like any other).
     singularity_min
         Least I_s [m] (5.4.1); the model's ``limits.singularity_min`` when None.
+    screen
+        With ``screen > 1``, every ``screen``-th sample (and the last) is checked first; if
+        they break a limit, that check is the answer (a failing motion is judged at a fraction
+        of the cost: a retiming's rejected attempts), else every sample is checked. The
+        verdict is the same either way; a failing screened answer's arrays, ``checks`` and
+        violations are those of the screening samples (``Verification.screened``). The
+        clearance of a swing is left to the full check (its apex may fall between the
+        screening samples).
     """
     if load_split not in ("qp", "source"):
         raise ValueError(f"load_split '{load_split}' (qp, source)")
+    if screen > 1 and len(traj.t) > 2 * screen:
+        rows = np.unique(np.r_[np.arange(0, len(traj.t), screen), len(traj.t) - 1])
+        coarse = verify(kin, idm, _take(traj, rows), length_margin=length_margin, fri_margin=fri_margin,
+                        load_split=load_split, singularity_min=singularity_min)
+        if any(r.limit != "swing_clearance" for r in coarse.records):
+            coarse.screened = True
+            return coarse
     model = kin.model
     act = model.actuator
     lim = model.limits
@@ -457,6 +476,12 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
                         fri_local=fri_local, gcom=gc, margin=margin, polygons=polygons,
                         positions=pos, length_rate=rate, length_accel=lacc, length_jerk=ljerk,
                         hip_jerk=hip_jerk, records=found)
+
+
+def _take(traj: DenseTrajectory, rows: np.ndarray) -> DenseTrajectory:
+    """The samples ``rows`` of a trajectory."""
+    return DenseTrajectory(t=traj.t[rows], coords=traj.coords[rows], pose=traj.pose[rows], twist=traj.twist[rows],
+                           accel=traj.accel[rows], support=traj.support[rows], phase=traj.phase[rows])
 
 
 def _held(traj: DenseTrajectory) -> tuple[np.ndarray, np.ndarray]:

@@ -56,6 +56,8 @@ class Election:
         self.handover_s = handover_s
         self.leader = False
         self._wake = threading.Event()
+        #: set once the first decision is made (the shared keys declared here, or not)
+        self.settled = threading.Event()
         self._stopped = False
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._run, name="election", daemon=True)
@@ -76,6 +78,7 @@ class Election:
             self._wake.clear()  # (before looking: a change from now on wakes the next round)
             with self._lock:
                 if self._stopped:
+                    self.settled.set()
                     return
                 should = self._should_lead()
                 if should and not self.leader:
@@ -89,6 +92,7 @@ class Election:
                 continue
             with self._lock:
                 if self._stopped:
+                    self.settled.set()
                     return
                 if should and not self.leader and self._should_lead():
                     self.on_elected()
@@ -98,6 +102,7 @@ class Election:
                     self.on_deposed()
                     self.leader = False
                     self.log.event("leader", instance=self.id, state="withdrawn", alive=self.directory.alive())
+            self.settled.set()
             first = False
             self._wake.wait(1.0)
 

@@ -210,12 +210,18 @@ class PlannerService:
             if self.state != "starting":
                 return
             self._token = self._session.liveliness().declare_token(self.keys.alive(self.instance_id))
-            self.state = "ok"
-        self.log.event("ready", instance=self.instance_id, setup_s=round(time.monotonic() - self.started_at, 3),
-                       **({"failures": self.pool.failures} if self.pool.failures else {}))
         assert self.forwarder is not None and self.election is not None
         self.forwarder.start()
         self.election.start()
+        # "ok" once the election has decided: a client that waited for "ok" finds the shared
+        # keys served (by this instance or by the leader it saw)
+        self.election.settled.wait(self.election.handover_s + 2.0)
+        with self._lock:
+            if self.state != "starting":
+                return
+            self.state = "ok"
+        self.log.event("ready", instance=self.instance_id, setup_s=round(time.monotonic() - self.started_at, 3),
+                       **({"failures": self.pool.failures} if self.pool.failures else {}))
         self._start_compile()
 
     def stop(self) -> None:

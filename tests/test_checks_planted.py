@@ -553,3 +553,16 @@ def test_a_screening_check_gives_the_same_verdict(planned):
         got = verify(kin, idm, w, screen=5)
         assert not got.ok and got.screened == screened
         assert ("hip_acceleration", "hip", window.t[s]) in {(r.limit, r.where, r.time) for r in got.records}
+
+
+def test_the_feet_standing_in_the_motion_are_those_of_its_phases(planned):
+    """From the motion alone (planner.optimization.verify.standing_feet): every foot a phase
+    calls standing stands; a foot the phases call swinging stands only at the instants of its
+    lift-off and touch-down (at rest on the ground, unloaded)."""
+    planner, traj, ver = planned
+    derived = vmod.standing_feet(planner.kin.model, traj, ver.positions)
+    labelled = np.stack([(traj.support == "both") | (traj.support == f"foot{f}") for f in (1, 2)], 1)
+    assert np.all(derived[labelled])
+    extra = np.flatnonzero((derived & ~labelled).any(axis=1))
+    boundaries = traj.t[np.flatnonzero(np.diff(traj.phase)) + 1]
+    assert all(np.abs(boundaries - traj.t[k]).min() <= 0.01 for k in extra)

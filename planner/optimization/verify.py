@@ -406,7 +406,7 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
                 except LoadSplitInfeasible as exc:
                     # no split keeps the feet's contacts: the condition the QP names (the
                     # stand-in forces below are not checked against the contacts)
-                    report(*_split_condition(exc.details.get("condition", ""), fri_margin),
+                    report(*_split_condition(exc.details.get("condition", "")),
                            rows[exc.details["sample"]], -1.0, fri_margin)
                     tau = np.einsum("nij,nj->ni", np.linalg.pinv(ds.A), ds.b)
                     split_failed = True
@@ -535,7 +535,7 @@ def _double_support(gen: dict[str, np.ndarray], rows: np.ndarray) -> DoubleSuppo
     return DoubleSupportSystem(A=a, b=q[:, platform_columns(0)], B=b_mats, c=c, length_rate=gen["length_rate"][rows])
 
 
-def _split_condition(condition: str, fri_margin: float) -> tuple[str, str]:
+def _split_condition(condition: str) -> tuple[str, str]:
     """Limit and platform of the condition a load split could not meet (the labels of
     :func:`planner.stability.load_split.split_qp`)."""
     foot = "foot1" if condition.startswith("foot1") else "foot2" if condition.startswith("foot2") else "feet"

@@ -8,7 +8,7 @@ instances' logs: one ``request`` line with ``cached`` false per solve. The fake 
 ``side`` steps sleep their ``duration``, so that requests overlap and a kill lands mid-request.
 
 The tests run in order on the same processes: plain load, a non-leader killed, a newcomer
-joining, the leader killed.
+joining, the leader killed, a newcomer that sorts first taking the shared keys over.
 """
 
 from __future__ import annotations
@@ -231,3 +231,23 @@ def test_the_leader_killed_mid_request_loses_no_request(cluster):
     wait_leader(cluster, "b2", ["b2", "d4"])
     plans = cluster.plans()
     assert all(len(plans[r["id"]]) == 1 for r in requests), plans  # (the retries found their holder)
+
+
+def test_a_newcomer_with_a_smaller_id_takes_over_without_a_gap_in_answers(cluster):
+    """``a0`` sorts before the leader ``b2``: ``b2`` withdraws when it sees it, ``a0`` declares
+    the shared keys 0.5 s later; a query in between finds no queryable, and the client asks
+    again."""
+    requests = slow("h", 24, 0.3)
+    box: dict = {}
+    load = threading.Thread(target=lambda: box.update(a=run_load(cluster, requests)))
+    load.start()
+    cluster.start("a0")
+    load.join(120)
+    answers = box["a"]
+    assert all(got == [("ok", rid)] for rid, got in answers.items()), answers
+    wait_leader(cluster, "a0", ["a0", "b2", "d4"])
+    plans = cluster.plans()
+    assert all(len(plans[r["id"]]) == 1 for r in requests), plans
+    withdrawn = [line for line in cluster.log("b2") if line["event"] == "leader" and line["state"] == "withdrawn"]
+    elected = [line for line in cluster.log("a0") if line["event"] == "leader" and line["state"] == "elected"]
+    assert withdrawn and elected and ts(withdrawn[-1]) <= ts(elected[0])  # never both at once

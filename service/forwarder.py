@@ -77,12 +77,18 @@ class Forwarder:
         Where ``reroute`` and ``instance`` events go.
     timeout_s
         Longest wait for an instance's answer [s].
+    attempts
+        Tries of a request beyond one per live instance (when instances vanish meanwhile).
+    refresh_s
+        How often the leader asks the other instances for their health [s].
+    max_threads
+        Forwards waiting for their answers at once (one thread each; more wait their turn).
     """
 
     def __init__(self, session: Any, keys: Keys, directory: InstanceDirectory, instance_id: str,
                  handle_local: Callable[[str, Any], None], local_load: Callable[[], float],
                  local_holds: Callable[[str, bytes], str | None], log: JsonLog,
-                 timeout_s: float, attempts: int = 4, refresh_s: float = 0.5, max_threads: int = 64) -> None:
+                 timeout_s: float, attempts: int = 4, refresh_s: float = 0.5, max_threads: int = 256) -> None:
         self.session = session
         self.keys = keys
         self.directory = directory
@@ -104,6 +110,9 @@ class Forwarder:
         self._refresher = threading.Thread(target=self._refresh, name="forward-health", daemon=True)
         self.forwarded = 0
         self.rerouted = 0
+        #: whether this instance leads (the server sets it): only the leader asks for the
+        #: others' health, so that N instances do not ask each other N x N times a second
+        self.active = False
 
     def start(self) -> None:
         self._refresher.start()
@@ -164,6 +173,8 @@ class Forwarder:
     def _refresh(self) -> None:
         """Every ``refresh_s``: each other instance's health report (in parallel)."""
         while not self._stopping.wait(self.refresh_s):
+            if not self.active:
+                continue
             others = [i for i in self.directory.alive() if i != self.id]
             for instance in list(self._reports):
                 if instance not in others:

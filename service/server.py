@@ -171,10 +171,14 @@ class PlannerService:
         """Elected: declare the shared ``step`` and ``gait``."""
         for name, key in (("step", self.keys.step), ("gait", self.keys.gait)):
             self._shared[name] = self._declare(name, key, self._receive_shared)
+        if self.forwarder is not None:
+            self.forwarder.active = True
 
     def _drop_shared_keys(self) -> None:
         """No longer the leader (or stopping): withdraw the shared ``step`` and ``gait``."""
         shared, self._shared = self._shared, {}
+        if self.forwarder is not None:
+            self.forwarder.active = False
         for queryable in shared.values():
             try:
                 queryable.undeclare()

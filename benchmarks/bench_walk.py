@@ -106,7 +106,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--write", type=Path, help="replace the '## Walk' section of this markdown file")
     ap.add_argument("--no-revised", action="store_true",
-                    help="skip the walks under the revised envelope of MODEL.md section 3 (jerk-limited law)")
+                    help="skip the walks under the revised envelope of MODEL.md section 3")
+    ap.add_argument("--revised-law", default="smoothed", choices=("smoothed", "jerk_limited"),
+                    help="time law of the planner for the revised envelope (smoothed: with jerk bounds in the model "
+                         "the optimizer's own jerk-bounded motion, not retimed)")
+    ap.add_argument("--revised-only", action="store_true", help="plan only the walks under the revised envelope")
     args = ap.parse_args()
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
@@ -117,7 +121,7 @@ def main() -> None:
             "max actuator jerk [m/s^3] | check | planning wall [s] |",
             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"]
     lines = list(head)
-    for label, req, source in WALKS:
+    for label, req, source in ([] if args.revised_only else WALKS):
         plan, wall = _planned(planner.model, req)
         lines.append(row(label, plan, wall, req.get("distance") or req.get("lateral"), source))
         print(lines[-1], flush=True)
@@ -125,21 +129,21 @@ def main() -> None:
         model = revised(planner.model, 15.0)
         for label, req, source in WALKS:
             try:
-                plan, wall = _planned(model, req, time_law="jerk_limited")
+                plan, wall = _planned(model, req, time_law=args.revised_law)
             except Exception as exc:  # (reported: it does not plan)
                 lines.append(f"| {label}, revised envelope | {source} | {type(exc).__name__}: {str(exc)[:100]} |")
                 continue
-            lines.append(row(f"{label}, revised envelope, jerk-limited law", plan, wall,
+            lines.append(row(f"{label}, revised envelope, {args.revised_law} law", plan, wall,
                              req.get("distance") or req.get("lateral"), source))
             print(lines[-1], flush=True)
     per_metre = ["| straight walk [m] | walk duration [s] | planning wall [s] | planning per metre [s/m] | "
                  "walk time / planning time |", "|---:|---:|---:|---:|---:|"]
-    for length in LENGTHS:
+    for length in ([] if args.revised_only else LENGTHS):
         plan, wall = _planned(planner.model, {"kind": "walk", "distance": length})
         dur = float(plan["t"][-1])
         per_metre.append(f"| {length:.1f} | {dur:.2f} | {wall:.1f} | {wall / length:.2f} | {dur / wall:.2f} |")
         print(per_metre[-1], flush=True)
-    for name, source in (("straight_walk", "0.28 m/s"), ("turn_90", "4.2 s")):
+    for name, source in ([] if args.revised_only else (("straight_walk", "0.28 m/s"), ("turn_90", "4.2 s"))):
         _, gait = load_problem(name)
         t = time.perf_counter()
         try:
@@ -162,7 +166,7 @@ def main() -> None:
                       "where it reports one (its 1 kHz check grid), else differences of the delivered accelerations "
                       "at the plan's rate (200 Hz). Rows marked *revised envelope*: the "
                       "model with MODEL.md section 3's envelope (actuator 0.60 m/s, 4.0 m/s^2, 40 m/s^3, hip jerk "
-                      "15 m/s^3) and the jerk-limited time law, as in the *Time law* section.", ""] + lines
+                      f"15 m/s^3) and the planner's {args.revised_law} time law.", ""] + lines
                      + ["", "Planning time of straight walks by length (each by a planner of its own):", ""]
                      + per_metre)
     print(body)

@@ -370,6 +370,11 @@ class Planner:
         with jerk bounds and the ``smoothed`` law deliver the optimizer's own jerk-bounded
         motion, not retimed."""
         opts = req.get("options") or {}
+        # (the pre-check of every part's phase ends, as for the other kinds)
+        precheck(self.kin, "walk", state.stance(), angle=req.get("angle"), duration=req.get("duration"),
+                 hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
+                 turn_segment_max=self.steps.turn_segment_max, rate_hz=rate_hz, distance=req.get("distance"),
+                 lateral=req.get("lateral"), step_length=req.get("step_length"))
         retiming = req.get("duration") is None or bool(opts.get("retime"))
         if retiming and self.time_law == "smoothed" and _bounds_jerk(self.model):
             retiming = False  # (TOPP-RA's laws change the path speed faster than jerk bounds allow)

@@ -33,7 +33,8 @@ def _check(planner, req: dict, stance=None):
     return precheck(planner.kin, req["kind"], stance, length=req.get("length"), angle=req.get("angle"),
                     target=_target(req["kind"], req.get("target")), duration=req.get("duration"),
                     hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
-                    turn_segment_max=planner.steps.turn_segment_max, rate_hz=req["rate_hz"])
+                    turn_segment_max=planner.steps.turn_segment_max, rate_hz=req["rate_hz"],
+                    distance=req.get("distance"), lateral=req.get("lateral"), step_length=req.get("step_length"))
 
 
 def _usual(model) -> list[dict]:

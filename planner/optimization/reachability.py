@@ -83,18 +83,33 @@ def _hip_joints(kin: RobotKinematics) -> np.ndarray:
 def precheck(kin: RobotKinematics, kind: str, start: Stance, *, length: float | None = None,
              angle: float | None = None, target: dict | None = None, duration: float | None = None,
              hip_height: float | None = None, lead_foot: int | None = None,
-             turn_segment_max: float | None = None, rate_hz: float = 200.0) -> StepPlan:
+             turn_segment_max: float | None = None, rate_hz: float = 200.0,
+             distance: float | None = None, lateral: float | None = None, step_length: float | None = None,
+             step_plan: StepPlan | None = None) -> StepPlan:
     """Raise :class:`PrecheckFailed` (``infeasible``) for a step that no motion can meet.
 
     Parameters are those of :meth:`planner.optimization.planner.StepPlanner.plan` (pass the
     planner's ``turn_segment_max``, so that the phases are the planner's; ``rate_hz`` the
-    request's output rate). Returns the step's phases when nothing was found (which does not
-    mean the step is feasible).
+    request's output rate); ``distance``, ``lateral`` and ``step_length`` those of a ``walk``,
+    whose parts (:func:`planner.optimization.walk.walk_parts`) are checked one by one;
+    ``step_plan`` phases built by the caller. Returns the step's phases when nothing was found
+    (which does not mean the step is feasible).
     """
     model = kin.model
+    if kind == "walk" and step_plan is None:
+        from planner.optimization.walk import walk_parts  # (walk builds on the step planner)
+
+        parts = walk_parts(model, start, distance=distance or 0.0, lateral=lateral or 0.0, angle=angle or 0.0,
+                           step_length=step_length, hip_height=hip_height, lead_foot=lead_foot, duration=duration,
+                           turn_segment_max=turn_segment_max)
+        for part in parts:
+            precheck(kin, part.kind, part.start, rate_hz=rate_hz, step_plan=part)
+        return StepPlan("walk", [ph for part in parts for ph in part.phases], parts[0].start, parts[-1].goal,
+                        parts[0].hip_height)
     act, lim = model.actuator, model.limits
-    plan = phases_for(model, kind, start, length=length, angle=angle, target=target, duration=duration,
-                      hip_height=hip_height, lead_foot=lead_foot, turn_segment_max=turn_segment_max)
+    plan = step_plan if step_plan is not None else phases_for(
+        model, kind, start, length=length, angle=angle, target=target, duration=duration, hip_height=hip_height,
+        lead_foot=lead_foot, turn_segment_max=turn_segment_max)
     # the platform poses at every phase end (the start first); hip None where the OCP leaves it free
     stance = plan.start.copy()
     moments: list[tuple[str, float, Stance, bool, int | None]] = [("start", 0.0, stance.copy(), True, None)]

@@ -147,6 +147,14 @@ def _walk(model: RobotModel, start: Stance, delta_hip: np.ndarray, lead: int, hi
     return StepPlan(kind, phases, start, goal, hip_h)  # type: ignore[arg-type]
 
 
+def _on_the_ground(pose: tuple[np.ndarray, np.ndarray], standing: tuple[np.ndarray, np.ndarray],
+                   tol: float = 1e-6) -> bool:
+    """Whether a foot pose ``(p, rpy)`` [m, rad] is on the ground a standing foot's pose is on:
+    the same height and level (flat ground)."""
+    p, rpy = (np.asarray(a, float) for a in pose)
+    return abs(p[2] - float(np.asarray(standing[0], float)[2])) <= tol and bool(np.all(np.abs(rpy[:2]) <= tol))
+
+
 def phases_for(
     model: RobotModel,
     kind: str,
@@ -262,11 +270,22 @@ def phases_for(
         other = 3 - foot
         total = duration if duration is not None else 3.0
         goal = start.with_foot(foot, pose)
-        phases = [
-            Phase("weight_shift", "both", 0.25 * total, fri_target=f"foot{other}"),
-            Phase(f"swing_foot{foot}", f"foot{other}", 0.5 * total, foot_end=goal.foot(foot), fri_target=f"foot{other}"),
-            Phase("weight_back", "both", 0.25 * total, fri_target="centre"),
-        ]
+        if _on_the_ground(goal.foot(foot), start.foot(foot)):
+            phases = [
+                Phase("weight_shift", "both", 0.25 * total, fri_target=f"foot{other}"),
+                Phase(f"swing_foot{foot}", f"foot{other}", 0.5 * total, foot_end=goal.foot(foot),
+                      fri_target=f"foot{other}"),
+                Phase("weight_back", "both", 0.25 * total, fri_target="centre"),
+            ]
+        else:
+            # a target off the ground (raised, or tilted): the step ends with the foot held
+            # there, at rest, in single support; a double-support phase would have it carry
+            # load in the air
+            phases = [
+                Phase("weight_shift", "both", 0.25 * total, fri_target=f"foot{other}"),
+                Phase(f"swing_foot{foot}", f"foot{other}", 0.75 * total, foot_end=goal.foot(foot),
+                      fri_target=f"foot{other}"),
+            ]
         return StepPlan(kind, phases, start, goal, hip_h)
     if kind in ("shift", "stand"):
         if not target or "hip" not in target:

@@ -423,7 +423,7 @@ def _retime_on_grid(
         nonlocal last
         seg = found.segment
         samples = Timeline([seg], [""]).sample(rate_hz)
-        ver = verify(kin, idm, samples)
+        ver = verify(kin, idm, samples, screen=5)  # (a failing attempt: known from a fifth of the samples)
         seg.checked = (samples, ver)
         found.verification = ver
         _log.debug("retime attempt %d (safety %.3f, acceleration %.3f, FRI margin %.3f m), %s law %.3f s: %s",

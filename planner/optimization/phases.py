@@ -327,8 +327,10 @@ def phases_for(
 
 
 #: nominal phase durations of a walk before retiming [s]: the first weight shift, each hip
-#: shift between two swings, the final centring (the swings' own follow from their length)
-WALK_SHIFT_TIMES = (0.6, 0.8, 0.6)
+#: shift between two swings (short: the hip moves on during the swings too, and a model with
+#: jerk bounds delivers this timing unretimed), the final centring (the swings' own follow
+#: from their length); docs/walking.md gives the measured effect
+WALK_SHIFT_TIMES = (0.6, 0.3, 0.6)
 
 
 def _swing_time(model: RobotModel, displacement: float) -> float:

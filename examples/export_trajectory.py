@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         from planner.api import Planner
         from planner.model import load
 
-        plan = Planner(load()).plan_step({"id": "export", "kind": "straight", "length": 0.3, "duration": 3.5})
+        plan = Planner(load()).plan_step({"id": "export", "kind": "straight", "length": 0.3, "duration": 4.0})
         out = Path(args.out or "out/examples/export")
     out.mkdir(parents=True, exist_ok=True)
     trajectory = joint_trajectory(plan)

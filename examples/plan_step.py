@@ -22,8 +22,8 @@ from planner.profiles.writers import limit_margins, summary, write_actuators_csv
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--length", type=float, default=0.3, help="step length [m] (default 0.3)")
-    parser.add_argument("--duration", type=float, default=3.5,
-                        help="duration [s] (default 3.5; 0: the shortest that meets every limit, slower to plan)")
+    parser.add_argument("--duration", type=float, default=4.0,
+                        help="duration [s] (default 4.0; 0: the shortest that meets every limit, slower to plan)")
     parser.add_argument("--out", default="out/examples/plan_step", help="output folder")
     args = parser.parse_args(argv)
 

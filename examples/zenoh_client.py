@@ -67,15 +67,15 @@ def main(argv: list[str] | None = None) -> int:
             return 1
 
         # one step: the duration given, so the planner need not search for the shortest
-        step = {"id": "zenoh-step", "kind": "straight", "length": 0.25, "duration": 3.0}
+        step = {"id": "zenoh-step", "kind": "straight", "length": 0.25, "duration": 4.0}
         ok, plan = query(session, f"{args.prefix}/step", step, args.timeout)
         print(describe(plan) if ok else f"step refused: {plan}")
         if not ok:
             return 1
 
         # a gait: steps planned one after the other into one plan
-        gait = {"id": "zenoh-gait", "steps": [{"kind": "straight", "length": 0.2, "duration": 3.0},
-                                              {"kind": "straight", "length": 0.2, "duration": 3.0}]}
+        gait = {"id": "zenoh-gait", "steps": [{"kind": "straight", "length": 0.2, "duration": 4.0},
+                                              {"kind": "straight", "length": 0.2, "duration": 4.0}]}
         ok, plan = query(session, f"{args.prefix}/gait", gait, args.timeout)
         print(describe(plan) if ok else f"gait refused: {plan}")
         if not ok:

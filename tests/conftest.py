@@ -6,6 +6,7 @@ foot 2 p, q, all in {E}.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -25,6 +26,37 @@ os.environ.setdefault("CENTAUROB_COMPILED", "0")
 @pytest.fixture(scope="session")
 def model() -> RobotModel:
     return load()
+
+
+def without_jerk_bounds(model: RobotModel) -> RobotModel:
+    """``model`` without its jerk bounds (``actuator.jerk_max``, ``limits.hip_jerk_max``).
+
+    TOPP-RA's time laws change the path speed faster than any jerk bound allows, so with the
+    bounds the planner delivers the optimizer's own timing and never retimes; the tests of
+    the retiming machinery (and the comparisons with the source's searches, which bound no
+    jerk either) run on this copy. Its ``sha256`` is the file's: do not hand it to
+    :func:`planner.api.shared_planner`, which keys planners by it.
+    """
+    return dataclasses.replace(model, actuator=dataclasses.replace(model.actuator, jerk_max=None),
+                               limits=dataclasses.replace(model.limits, hip_jerk_max=None))
+
+
+#: the first reconstruction, frozen (docs/model.md): no jerk bounds, the first actuator
+#: envelope (0.25 m/s, 2 m/s^2) on which TOPP-RA's retiming and the source's searches were tuned
+RECONSTRUCTION_2026 = "centaurob_reconstruction_2026.toml"
+
+
+@pytest.fixture(scope="session")
+def retiming_model() -> RobotModel:
+    """A model without jerk bounds, for TOPP-RA's retiming (the frozen 2026 reconstruction)."""
+    return reconstruction_2026()
+
+
+def reconstruction_2026() -> RobotModel:
+    """The frozen first reconstruction (:data:`RECONSTRUCTION_2026`)."""
+    from planner._data import data_dir
+
+    return load(data_dir("models") / RECONSTRUCTION_2026)
 
 
 @pytest.fixture(scope="session")

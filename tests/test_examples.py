@@ -41,7 +41,7 @@ def test_every_example_is_listed_and_tested():
 @pytest.fixture(scope="module")
 def step(tmp_path_factory) -> dict:
     cwd = tmp_path_factory.mktemp("plan_step")
-    run = _run("plan_step.py", "--length", "0.25", "--duration", "3.0", "--out", "step", cwd=cwd)
+    run = _run("plan_step.py", "--length", "0.25", "--duration", "4.0", "--out", "step", cwd=cwd)
     return {"out": cwd / "step", "stdout": run.stdout}
 
 
@@ -50,9 +50,9 @@ def test_plan_step(step):
     for name in ("plan.json", "actuators.csv", "report.md", "plan.html", "lengths.png"):
         assert (out / name).stat().st_size > 1000, name
     plan = json.loads((out / "plan.json").read_text())
-    assert plan["checks"]["ok"] and plan["request"]["length"] == 0.25 and plan["t"][-1] == pytest.approx(3.0)
+    assert plan["checks"]["ok"] and plan["request"]["length"] == 0.25 and plan["t"][-1] == pytest.approx(4.0)
     lines = step["stdout"].splitlines()
-    assert lines[0].startswith("plan example-step: 0.250 m in 3.00 s")
+    assert lines[0].startswith("plan example-step: 0.250 m in 4.00 s")
     margins = [line for line in lines if line.startswith("  ")]
     assert len(margins) >= 10 and any(line.split()[0] == "velocity" for line in margins)
 
@@ -123,8 +123,8 @@ def test_zenoh_client(tmp_path):
         service.stop()
     lines = run.stdout.splitlines()
     assert lines[0].startswith("health: ok")
-    assert lines[1].startswith("plan zenoh-step: 3.00 s") and "dense check ok" in lines[1]
-    assert lines[2].startswith("plan zenoh-gait: 6.00 s")
+    assert lines[1].startswith("plan zenoh-step: 4.00 s") and "dense check ok" in lines[1]
+    assert lines[2].startswith("plan zenoh-gait: 8.00 s")
     assert "invalid_request on field 'lenght'" in lines[3]
     # the service saw exactly these requests (the client reached the real one)
     seen = [(e.get("id"), e.get("status")) for e in service.log_lines() if e.get("event") == "request"]

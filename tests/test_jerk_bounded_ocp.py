@@ -97,3 +97,19 @@ def test_steps_keep_the_jerk_bounds_at_any_output_rate(planner, kind, length):
     np.testing.assert_allclose(lengths_coarse, lengths_fine[::20][: len(lengths_coarse)], atol=1e-6)
     # and the 50 Hz plan's verdict was reached on the fine grid (its jerk is the motion's)
     assert coarse["checks"]["max_hip_jerk"] == pytest.approx(fine["checks"]["max_hip_jerk"], rel=0.05)
+
+
+def test_with_jerk_bounds_no_step_is_retimed(planner, monkeypatch):
+    """TOPP-RA's laws change the path speed faster than the jerk bounds allow: the planner
+    asks the optimizer once, for its own checked timing, and delivers that."""
+    calls = []
+    plan_of = planner.steps.plan
+
+    def recording(*args, **kwargs):
+        calls.append((kwargs.get("check", True), kwargs.get("jerk_limits", True)))
+        return plan_of(*args, **kwargs)
+
+    monkeypatch.setattr(planner.steps, "plan", recording)
+    plan = planner.plan_step({"kind": "straight", "length": 0.25})
+    assert calls == [(True, True)] and plan["checks"]["ok"]
+    assert plan["solver"]["name"] == "ipopt"

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.model import load
+from conftest import reconstruction_2026
 from planner.optimization.baselines import (
     HipShiftSetup,
     SwingSetup,
@@ -64,7 +64,9 @@ MIN_TIME_MAX_ITER = 60
 
 @pytest.fixture(scope="module")
 def planner() -> StepPlanner:
-    return StepPlanner(load())
+    # the source's searches bound no jerk: the optimizer is compared under the same limits,
+    # on the model they were tuned on (the frozen reconstruction with the first envelope)
+    return StepPlanner(reconstruction_2026())
 
 
 def _swing_request(planner: StepPlanner) -> dict:

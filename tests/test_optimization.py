@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import reconstruction_2026, without_jerk_bounds
 from planner.model import load
 from planner.optimization.phases import InvalidStep, phases_for
 from planner.optimization.planner import Infeasible, StepPlanner, nominal_stance
@@ -29,7 +30,7 @@ def shift(planner):
 
 @pytest.fixture(scope="module")
 def straight(planner):
-    return planner.plan("straight", length=0.3, duration=3.5)
+    return planner.plan("straight", length=0.3, duration=4.0)
 
 
 def test_every_kind_maps_to_phases(planner):
@@ -86,12 +87,15 @@ def test_ipopt_sees_the_bounded_rows_and_every_row_holds(straight):
     assert np.all(g_full >= problem.lbg - 1e-6) and np.all(g_full <= problem.ubg + 1e-6)
 
 
-def test_multipliers_land_on_their_rows(shift):
+def test_multipliers_land_on_their_rows():
     """With the multipliers placed back among the structure's rows (Ipopt saw a subset:
     bounded, screened), the Lagrangian is stationary in every variable inside its bounds; one
-    row off, it is not."""
+    row off, it is not. (On a model without jerk bounds: with them the shift stops at Ipopt's
+    acceptable level, whose multipliers are not stationary to this tolerance.)"""
     import casadi as ca
 
+    shift = StepPlanner(reconstruction_2026()).plan(
+        "shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}, duration=1.5)
     problem, res = shift.problem, shift.solver
     s = problem.structure
     assert res.stats["n_rows"] < len(problem.lbg)
@@ -218,17 +222,20 @@ def test_a_step_retimed_starts_from_the_last_solution_on_its_new_grid(planner):
     iterations; a target 2 cm away too (within RETIME_POSE_TOLERANCE), to its own optimum;
     one 10 cm away starts from the guess."""
     target = {"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}
-    walker = StepPlanner(planner.model)
+    # (without jerk bounds: a shorter shift's jerk-bounded optimum is not near the longer
+    # one's mapped solution, and the comparison of starts says nothing)
+    model = without_jerk_bounds(planner.model)
+    walker = StepPlanner(model)
     walker.plan("shift", target=target, duration=2.0)
     retimed = walker.plan("shift", target=target, duration=1.5)
-    fresh = StepPlanner(planner.model).plan("shift", target=target, duration=1.5)
+    fresh = StepPlanner(model).plan("shift", target=target, duration=1.5)
     assert retimed.solver.stats["start"] == "retimed" and fresh.solver.stats["start"] == "guess"
     assert retimed.verification.ok
     assert retimed.solver.objective == pytest.approx(fresh.solver.objective, rel=1e-3)
     assert retimed.solver.iterations < fresh.solver.iterations  # (12 against 15)
     near_target = {"hip": (np.array([0.12, 0.0, 1.05]), np.zeros(3))}
     near = walker.plan("shift", target=near_target, duration=1.7)
-    near_fresh = StepPlanner(planner.model).plan("shift", target=near_target, duration=1.7)
+    near_fresh = StepPlanner(model).plan("shift", target=near_target, duration=1.7)
     assert near.solver.stats["start"] == "retimed" and near.verification.ok
     assert near.solver.objective == pytest.approx(near_fresh.solver.objective, rel=1e-3)
     far = walker.plan("shift", target={"hip": (np.array([0.1, 0.0, 0.95]), np.zeros(3))}, duration=1.6)
@@ -499,10 +506,10 @@ def test_the_next_step_of_a_walk_starts_from_the_last_one_moved(planner, straigh
     from planner.optimization.phases import Stance
 
     goal = straight.plan.goal
-    nxt = planner.plan("straight", Stance(goal.hip, goal.foot1, goal.foot2), length=0.3, duration=3.5)
+    nxt = planner.plan("straight", Stance(goal.hip, goal.foot1, goal.foot2), length=0.3, duration=4.0)
     assert nxt.verification.ok
     assert straight.problem.is_moved(nxt.problem, np.array([0.3, 0.0]))
-    assert nxt.solver.iterations <= 5, nxt.solver.iterations
+    assert nxt.solver.iterations <= 8, nxt.solver.iterations  # (a cold start takes some 20)
     x0, _, _ = straight.problem.unpack(straight.solver.w)
     x1, _, _ = nxt.problem.unpack(nxt.solver.w)
     x0[:, [0, 6, 12]] += 0.3  # every platform 0.3 m further along x
@@ -566,14 +573,16 @@ def test_a_re_solve_after_a_failed_dense_check_gets_a_share_of_the_first_solves_
     assert all(limit % step_planner.LIMIT_STEP == 0.0 for limit in limits)
 
 
-def test_a_guess_ruckig_cannot_make_falls_back_to_the_default(planner):
+def test_a_guess_ruckig_cannot_make_falls_back_to_the_default():
     """A swing target 100 m away: Ruckig finds no motion within the coordinate limits; the
-    planner starts from the default guess instead of failing (the solver then judges it)."""
+    planner starts from the default guess instead of failing (the solver then judges it).
+    (On the first envelope, whose limits Ruckig cannot synchronise in the phase's time.)"""
     from ruckig import RuckigError
 
     from planner.optimization.ruckig_guess import ruckig_initial_guess
     from planner.optimization.transcription import build, initial_guess
 
+    planner = StepPlanner(reconstruction_2026())
     model = planner.model
     start = nominal_stance(planner.kin)
     target = {"foot": 1, "pose": (start.foot1[0] + [100.0, 0.0, 0.0], np.zeros(3))}
@@ -593,7 +602,7 @@ def test_running_out_of_the_requests_time_limit_is_a_timeout_not_infeasible(plan
     from planner.optimization.planner import TimeLimitReached
 
     with pytest.raises(TimeLimitReached) as err:
-        StepPlanner(planner.model).plan("straight", length=0.3, duration=3.5, time_limit_s=0.05)
+        StepPlanner(planner.model).plan("straight", length=0.3, duration=4.0, time_limit_s=0.05)
     assert err.value.code == "timeout"
     assert err.value.details["time_limit_s"] == 0.05
     assert err.value.details["solver_status"] == "Maximum_WallTime_Exceeded"

@@ -53,8 +53,11 @@ def test_schema_fields(planned):
     stab = plan["stability"]
     assert _a(plan, "stability", "fri").shape == (m, 2) and _a(plan, "stability", "gcom").shape == (m, 2)
     assert len(stab["fri_local"]) == m and len(stab["support_polygon"]) == m
+    bounds_jerk = planner.model.actuator.jerk_max is not None or planner.model.limits.hip_jerk_max is not None
+    jerk = {"max_abs_jerk", "max_hip_jerk"} if bounds_jerk else set()
     assert set(plan["checks"]) == {"ok", "min_length_margin", "max_abs_velocity", "max_abs_force",
-                                   "min_singularity_indicator", "min_flare_angle", "min_fri_margin", "joint_ranges_ok"}
+                                   "min_singularity_indicator", "min_flare_angle", "min_fri_margin",
+                                   "joint_ranges_ok"} | jerk
     assert set(plan["solver"]) == {"name", "status", "iterations", "solve_time_s", "objective"}
     assert [p["name"] for p in plan["phases"]][:6] == ["step1.weight_shift", "step1.swing_foot1", "step1.hip_shift",
                                                      "step1.swing_foot2", "step1.centre", "step2.weight_shift"]
@@ -188,14 +191,16 @@ def test_stop_request_and_request_errors(planned):
     assert err.value.code == "invalid_request" and err.value.details["field"] == "duraton"
 
 
-def test_a_retimed_step_skips_the_optimizers_check_and_a_kept_timing_gets_it(planned, monkeypatch):
+def test_a_retimed_step_skips_the_optimizers_check_and_a_kept_timing_gets_it(retiming_model, monkeypatch):
     """``check=False`` returns the solution unchecked; the same call with ``check=True`` reuses
-    it and checks it. When the retiming fails, the plan keeps the optimizer's timing, checked."""
+    it and checks it. When the retiming fails, the plan keeps the optimizer's timing, checked.
+    (On the model without jerk bounds: with them no step is retimed, tests/test_jerk_bounded_ocp.py.)"""
     import planner.api as api
+    from planner.api import Planner
     from planner.optimization.planner import nominal_stance
     from planner.timing.toppra import RetimeFailed
 
-    planner = planned[0]
+    planner = Planner(retiming_model)
     start = nominal_stance(planner.kin)
     bare = planner.steps.plan("straight", start, length=0.5, check=False)
     assert bare.verification is None and bare.trajectory is None

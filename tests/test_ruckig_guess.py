@@ -38,7 +38,7 @@ def _problem(planner: StepPlanner, kind: str, **fields) -> StepProblem:
 
 @pytest.fixture(scope="module")
 def straight(planner) -> tuple[StepProblem, GuessResult]:
-    problem = _problem(planner, "straight", length=0.3, duration=3.5)
+    problem = _problem(planner, "straight", length=0.3, duration=4.0)
     return problem, ruckig_initial_guess(planner.model, planner.kin, problem)
 
 

@@ -35,7 +35,7 @@ def kinds(model) -> dict[str, dict]:
     """One inexpensive request of every kind (where the optimizer's own tests have one, the same
     step: those are the ones kept working)."""
     return {
-        "straight": {"kind": "straight", "length": 0.3, "duration": 3.5},
+        "straight": {"kind": "straight", "length": 0.3, "duration": 4.0},
         "side": {"kind": "side", "length": 0.2},
         "turn": {"kind": "turn", "angle": 0.4363},  # 25 deg, one segment
         "swing": {"kind": "swing", "target": {"foot": 2, "pose": {"p": [0.05, 0.211, 0.07], "q": [0, 0, 0, 1]}}},
@@ -122,7 +122,7 @@ def test_client_writes_the_offline_files(first_batch, real, tmp_path):
     _, results = first_batch
     assert results["straight"][0] == "ok"
     out = subprocess.run([sys.executable, "-m", "service", "request", "step", "--kind", "straight", "--length", "0.3",
-                          "--duration", "3.5", "--id", "files", "--connect", real.endpoint, "--prefix", real.prefix,
+                          "--duration", "4.0", "--id", "files", "--connect", real.endpoint, "--prefix", real.prefix,
                           "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "plan files: straight" in out.stdout
@@ -145,7 +145,7 @@ def test_a_step_cut_off_by_its_own_time_limit_is_a_timeout_and_planned_again(fir
     """The real planner through a worker: a feasible step given 50 ms has no plan yet, which is
     ``timeout`` naming the limit, not ``infeasible``; the same request again is planned again
     (``timeout`` is not cached)."""
-    request = {"kind": "straight", "length": 0.31, "duration": 3.5, "options": {"time_limit_s": 0.05}}
+    request = {"kind": "straight", "length": 0.31, "duration": 4.0, "options": {"time_limit_s": 0.05}}
     for rid in ("tl-1", "tl-2"):
         with pytest.raises(ServiceError) as err:
             client.step({**request, "id": rid}, timeout=120)

@@ -79,15 +79,16 @@ def test_turn_of_ninety_degrees(planner, turn):
           f"{res.solver.iterations} iterations, {res.solver.solve_time_s:.1f} s")
 
 
-def test_the_turn_is_retimed(planner, turn):
-    """TOPP-RA retimes the 90 deg turn's path, densely checked, some 30 % shorter than the
-    optimizer's timing (the ``s'^2 >= 0`` row TOPP-RA's LPs need is tested in
-    tests/test_timing.py)."""
+def test_a_turn_is_retimed(retiming_model):
+    """TOPP-RA retimes a 30 deg turn's path, densely checked, some 30 % shorter than the
+    optimizer's timing (on the model without jerk bounds, which TOPP-RA's laws do not keep;
+    the ``s'^2 >= 0`` row TOPP-RA's LPs need is tested in tests/test_timing.py)."""
     from planner.profiles.segments import OptimizedSegment
     from planner.timing import toppra
 
-    path = OptimizedSegment.from_result(turn)
-    rt = toppra.retime(planner.kin, planner.idm, path, finer_grid_step=None)
+    free = StepPlanner(retiming_model)
+    path = OptimizedSegment.from_result(free.plan("turn", angle=np.radians(30.0), check=False, jerk_limits=False))
+    rt = toppra.retime(free.kin, free.idm, path)
     assert rt.verification.ok and rt.duration < 0.8 * path.duration
-    print(f"\nturn 90 deg: optimizer {path.duration:.2f} s, retimed {rt.duration:.2f} s "
+    print(f"\nturn 30 deg: optimizer {path.duration:.2f} s, retimed {rt.duration:.2f} s "
           f"({rt.compute_time_s:.1f} s)")

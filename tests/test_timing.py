@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from planner import stability as st
-from planner.api import shared_planner
+from planner.api import Planner
 from planner.kinematics import limits
 from planner.optimization.verify import verify
 from planner.profiles.poses import State
@@ -24,8 +24,10 @@ RATE = 200.0
 
 
 @pytest.fixture(scope="module")
-def planner():
-    return shared_planner()
+def planner(retiming_model):
+    # TOPP-RA's laws are tested on the model without jerk bounds: with them the planner
+    # delivers the optimizer's own timing (tests/test_jerk_bounded_ocp.py)
+    return Planner(retiming_model)
 
 
 @pytest.fixture(scope="module")

@@ -35,7 +35,7 @@ from planner.viewer import write_view
 from planner.viewer.scene import ROOT, actuator_margins, actuator_shapes, build_scene, margin_color
 from planner.viewer.threejs import triangulate
 
-STEP = {"kind": "straight", "length": 0.25, "duration": 3.0, "id": "view-step"}
+STEP = {"kind": "straight", "length": 0.25, "duration": 4.0, "id": "view-step"}
 
 
 @pytest.fixture(scope="module")

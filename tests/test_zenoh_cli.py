@@ -57,11 +57,11 @@ def test_health(service):
 
 
 def test_step(service):
-    run = zenoh_get(service, "step", {"id": "cli-step", "kind": "straight", "length": 0.25, "duration": 3.0})
+    run = zenoh_get(service, "step", {"id": "cli-step", "kind": "straight", "length": 0.25, "duration": 4.0})
     assert run.returncode == 0, run.stderr
     plan = json.loads(run.stdout)
     assert plan["schema"] == "centaurob.plan/1" and plan["id"] == "cli-step" and plan["checks"]["ok"]
-    assert plan["t"][-1] == pytest.approx(3.0) and len(plan["actuators"]["length"][0]) == 12
+    assert plan["t"][-1] == pytest.approx(4.0) and len(plan["actuators"]["length"][0]) == 12
 
 
 def test_error_reply(service):

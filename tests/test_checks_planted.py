@@ -177,7 +177,9 @@ def test_friction_vertical_load_and_fri_in_single_support(planned, monkeypatch):
     k = int(np.argmax(ratio))
     window = _window(traj, rows[k], 2)
     assert set(window.support) == {"foot1"}
-    kin, idm = _with(planner, limits_={"friction_mu": ratio[k] * (1 - 1e-6)})
+    # (just past: beyond the check's slack of 1e-7 of the load, which a slow step's small
+    # tangential ratio would not clear at 1e-6 of it)
+    kin, idm = _with(planner, limits_={"friction_mu": ratio[k] * (1 - 1e-4)})
     got = verify(kin, idm, window)
     assert ("friction", "foot1", traj.t[rows[k]]) in {(r.limit, r.where, r.time) for r in got.records}
     assert {r.limit for r in got.records} <= {"friction", "yaw_torque"}  # (the yaw bound uses mu too)
@@ -485,7 +487,12 @@ def test_the_global_fri_in_double_support(planned):
     # (the split keeps the local FRIs in by the same margin: there it cannot either, so the
     # foot that carries the global FRI's load is named at the same time)
     assert ("fri_margin", "feet", traj.t[rows[k]]) in {(r.limit, r.where, r.time) for r in got.records}
-    assert {(r.limit, r.time) for r in got.records} == {("fri_margin", traj.t[rows[k]])}
+    # (a smooth motion's margin can be flat at its minimum: every sample within the planted
+    # 1.5e-9 of it is past the margin; the split, asked for the same margin on the local FRIs,
+    # may miss it at a neighbour too, but nothing else is reported)
+    at_minimum = {traj.t[r] for r in rows[max(0, k - 2) : k + 3] if ver.margin[r] < margin + 1.5e-9}
+    assert {r.time for r in got.records if r.where == "feet"} == at_minimum
+    assert {r.limit for r in got.records} == {"fri_margin"}
     # (just inside is the plan itself: with that margin the local FRIs cannot keep it too)
     assert verify(planner.kin, planner.idm, window).ok and margin > 0.0
 

@@ -113,3 +113,16 @@ def test_with_jerk_bounds_no_step_is_retimed(planner, monkeypatch):
     plan = planner.plan_step({"kind": "straight", "length": 0.25})
     assert calls == [(True, True)] and plan["checks"]["ok"]
     assert plan["solver"]["name"] == "ipopt"
+
+
+def test_the_three_step_gait_plans_at_100_hz(planner):
+    """Issue 18's gait (a 0.30 m side step, a 0.45 rad turn and a 0.40 m straight step at hip
+    height 1.03 m), which failed the dense check at 100 Hz under TOPP-RA's law (its FRI 36 mm
+    outside at t = 10.06 s): planned at 100 Hz, within every bound, jerk included."""
+    gait = {"rate_hz": 100, "steps": [{"kind": "side", "length": 0.30, "hip_height": 1.03},
+                                      {"kind": "turn", "angle": 0.45, "hip_height": 1.03},
+                                      {"kind": "straight", "length": 0.40, "hip_height": 1.03}]}
+    plan = planner.plan_gait(gait)
+    assert plan["status"] == "ok" and plan["checks"]["ok"]
+    assert plan["checks"]["max_abs_jerk"] <= JERK_MAX and plan["checks"]["max_hip_jerk"] <= HIP_JERK_MAX
+    assert plan["checks"]["min_fri_margin"] >= 0.0

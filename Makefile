@@ -30,6 +30,10 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_optimizer.py --write docs/benchmarks.md
 	$(BIN)/python benchmarks/bench_gait.py --write docs/benchmarks.md
 	$(BIN)/python benchmarks/bench_service.py --write docs/benchmarks.md
+	$(BIN)/python benchmarks/bench_midpoints.py --write docs/benchmarks.md
+	$(BIN)/python benchmarks/bench_geometry.py --write docs/benchmarks.md
+	$(BIN)/python benchmarks/bench_time_law.py --write docs/benchmarks.md
+	$(BIN)/python benchmarks/bench_walk.py --write docs/benchmarks.md
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info

@@ -9,7 +9,9 @@ A shipped problem can be named alone: ``centaurob gait straight_walk``.
 
 ``check`` re-verifies a plan file on every sample (:func:`planner.profiles.check.check_plan`)
 and exits 0 if every limit holds, 1 listing each violation otherwise (2: the file cannot be
-read or checked).
+read or checked). With ``--pinocchio`` the forces and the FRI are also recomputed by the
+independent Pinocchio model (:mod:`planner.profiles.pinocchio_check`), and a disagreement fails
+the check too.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["add_parser", "run_gait", "run_check", "ProgressBar"]
+__all__ = ["add_parser", "run_gait", "run_check", "run_pinocchio_check", "read_plan", "ProgressBar"]
 
 
 class ProgressBar:
@@ -122,6 +124,17 @@ def run_check(plan_path: str | Path, model_path: str | Path | None = None, coars
     from planner import model as model_mod
     from planner.profiles.check import check_plan
 
+    return check_plan(read_plan(plan_path), model_mod.load(model_path), coarse=coarse)
+
+
+def read_plan(plan_path: str | Path) -> dict:
+    """A plan file's JSON record.
+
+    Raises
+    ------
+    planner.profiles.readback.PlanFormatError
+        Not UTF-8, not JSON, or not accepted as JSON.
+    """
     from planner.profiles.readback import PlanFormatError
 
     with open(plan_path, "rb") as fh:
@@ -136,7 +149,16 @@ def run_check(plan_path: str | Path, model_path: str | Path | None = None, coars
         raise PlanFormatError("file", "nested too deeply") from None
     except ValueError as exc:  # e.g. an integer of more than 4300 digits
         raise PlanFormatError("file", f"not accepted as JSON: {str(exc).split(':')[0]}") from None
-    return check_plan(plan, model_mod.load(model_path), coarse=coarse)
+    return plan
+
+
+def run_pinocchio_check(plan_path: str | Path, model_path: str | Path | None = None):
+    """The plan file's forces and FRI recomputed by the independent Pinocchio model
+    (:func:`planner.profiles.pinocchio_check.pinocchio_check`)."""
+    from planner import model as model_mod
+    from planner.profiles.pinocchio_check import pinocchio_check
+
+    return pinocchio_check(read_plan(plan_path), model_mod.load(model_path))
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -147,13 +169,26 @@ def _cmd_check(args: argparse.Namespace) -> int:
         return 2
     for w in res.warnings:
         print(f"warning: {w}", file=sys.stderr)
+    ok = res.ok
     if res.ok:
         print(f"{args.plan}: every limit holds on all {res.samples} samples")
-        return 0
-    print(f"{args.plan}: {len(res.violations)} violation(s) on {res.samples} samples:")
-    for line in res.violations:
-        print(f"  {line}")
-    return 1
+    else:
+        print(f"{args.plan}: {len(res.violations)} violation(s) on {res.samples} samples:")
+        for line in res.violations:
+            print(f"  {line}")
+    if args.pinocchio:
+        try:
+            pin = run_pinocchio_check(args.plan, args.model)
+        except (OSError, ValueError) as exc:
+            print(f"error: {args.plan}: {exc}", file=sys.stderr)
+            return 2
+        print(f"{args.plan}: Pinocchio on {pin.samples} samples: forces within {pin.force:.1e} (relative), "
+              f"FRI within {pin.fri:.1e} m, accelerations within {pin.acceleration:.1e}, "
+              f"double-support residual {pin.residual:.1e}" + ("" if pin.ok else ":"))
+        for line in pin.violations:
+            print(f"  {line}")
+        ok = ok and pin.ok
+    return 0 if ok else 1
 
 
 def _shipped() -> list[str]:
@@ -178,4 +213,7 @@ def add_parser(subparsers) -> None:
     c.add_argument("--coarse", action="store_true",
                    help="check a plan sampled below 100 Hz on its samples alone (without it such a plan fails: "
                         "its samples do not show the motion between them)")
+    c.add_argument("--pinocchio", action="store_true",
+                   help="also recompute the forces and the FRI with the independent Pinocchio model "
+                        "(closed loops; shares no code with the planner's dynamics)")
     c.set_defaults(func=_cmd_check)

@@ -85,7 +85,7 @@ def main() -> None:
         f"| set-up (model, planner) | {setup:.1f} |",
     ]
     for i, wall, _, _, _ in rows:
-        text.append(f"| step {i}: optimizer + TOPP-RA retiming + its dense check | {wall:.1f} |")
+        text.append(f"| step {i}: optimizer, retiming (without jerk bounds in the model) and dense check | {wall:.1f} |")
     text += [
         f"| whole walk sampled, dense check, plan record | {record:.1f} |",
         f"| plan.json ({size / 1e6:.1f} MB) and actuators.csv | {files:.1f} |",
@@ -97,7 +97,7 @@ def main() -> None:
         f"Optimizer: {plan['solver']['iterations']} iterations, {plan['solver']['solve_time_s']:.1f} s in the solver "
         "over all steps. The first step carries the optimizer's one-time build for its grid size.",
         "",
-        "| step | optimizer's duration [s] | retimed (TOPP-RA) [s] | time law |",
+        "| step | optimizer's duration [s] | delivered [s] | time law |",
         "|---|---:|---:|---|",
     ]
     for i, _, original, retimed, law in rows:

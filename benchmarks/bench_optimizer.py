@@ -31,6 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_dynamics import machine, write_section  # noqa: E402
 
+from planner._data import data_dir  # noqa: E402
 from planner.casadi_tools import COMPILE_RECORDS  # noqa: E402
 from planner.model import load  # noqa: E402
 from planner.optimization.baselines import (  # noqa: E402
@@ -62,11 +63,11 @@ CUSTOM_TARGET = {"phases": [{"name": "sway", "support": "both", "duration": 1.0,
 #: "retimed" after the rows before it
 CASES = [
     ("shift 0.1 m, 1.5 s", "shift", dict(target=SHIFT_TARGET, duration=1.5), "cold"),
-    ("straight 0.3 m, 3.5 s", "straight", dict(length=0.3, duration=3.5), "cold"),
-    ("straight 0.3 m, 3.0 s (after 3.5 s)", "straight", dict(length=0.3, duration=3.0), "retimed"),
-    ("straight 0.35 m, 3.5 s", "straight", dict(length=0.35, duration=3.5), "changed"),
-    ("straight 0.35 m, 3.5 s", "straight", dict(length=0.35, duration=3.5), "unchanged"),
-    ("straight 0.35 m, 3.5 s, from where the last ended", "straight", dict(length=0.35, duration=3.5), "next"),
+    ("straight 0.3 m, 4.0 s", "straight", dict(length=0.3, duration=4.0), "cold"),
+    ("straight 0.3 m, 4.5 s (after 4.0 s)", "straight", dict(length=0.3, duration=4.5), "retimed"),
+    ("straight 0.35 m, 4.0 s", "straight", dict(length=0.35, duration=4.0), "changed"),
+    ("straight 0.35 m, 4.0 s", "straight", dict(length=0.35, duration=4.0), "unchanged"),
+    ("straight 0.35 m, 4.0 s, from where the last ended", "straight", dict(length=0.35, duration=4.0), "next"),
     ("straight 0.7 m (default timing, 7.5.1)", "straight", dict(length=0.7), "cold"),
     ("side 0.3 m (default timing)", "side", dict(length=0.3), "cold"),
     ("side 0.35 m (default timing)", "side", dict(length=0.35), "changed"),
@@ -259,7 +260,8 @@ def main() -> None:
     rows += step_rows(model, True, cases=CASES[:6], solver="fatrop")
     if args.vm:
         rows += step_rows(model, False, cases=CASES[:5])
-    base, scans, verdicts = baseline_rows(model, True)
+    # the source's searches bound no jerk: compared on the model they were tuned on
+    base, scans, verdicts = baseline_rows(load(data_dir("models") / "centaurob_reconstruction_2026.toml"), True)
     compile_notes = ", ".join(f"{name} {rec['compile_s']:.0f} s ({rec['c_bytes'] / 1e6:.1f} MB of C)"
                               for name, rec in sorted(COMPILE_RECORDS.items()) if "compile_s" in rec
                               and name.startswith("centaurob_point"))
@@ -289,7 +291,9 @@ def main() -> None:
         *rows,
         "",
         "Targets (issue 4) for a full straight step: <= 1 s cold, <= 0.5 s changed, <= 0.15 s "
-        "unchanged. Baselines on the same problems (compiled functions):",
+        "unchanged. Baselines on the same problems (compiled functions), on the frozen first reconstruction "
+        "`models/centaurob_reconstruction_2026.toml` (first envelope, no jerk bounds: the source's searches bound "
+        "no jerk, so the optimizer is compared under the same limits):",
         "",
         "| problem | no compensation | source's search | optimizer, default weights | optimizer, weighted for the metric | source |",
         "|---|---|---|---|---|---|",

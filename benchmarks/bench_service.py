@@ -52,18 +52,17 @@ def pct(values: list[float], q: float) -> float:
     return v[lo] + (v[hi] - v[lo]) * (k - lo)
 
 
-def run(svc: ServiceProcess, clients: int, per_client: int, make) -> tuple[list[float], float]:
-    """``clients`` threads, each with its own session, each sending ``per_client`` requests
-    ``make(client, i)``; the latencies [s] and the wall time [s]."""
+def _timed_clients(clients: int, connect, requests_of) -> tuple[list[float], float]:
+    """``clients`` threads, each with its own client ``connect()`` sending the requests
+    ``requests_of(k)`` one at a time; the latencies [s] and the wall time [s]."""
     lat: list[float] = []
     lock = threading.Lock()
     errors: list[Exception] = []
 
     def worker(k: int) -> None:
         try:
-            with svc.client() as c:
-                for i in range(per_client):
-                    req = make(k, i)
+            with connect() as c:
+                for req in requests_of(k):
                     t = time.perf_counter()
                     plan = c.step(req, timeout=900)
                     dt = time.perf_counter() - t
@@ -84,6 +83,12 @@ def run(svc: ServiceProcess, clients: int, per_client: int, make) -> tuple[list[
     return lat, time.perf_counter() - t0
 
 
+def run(svc: ServiceProcess, clients: int, per_client: int, make) -> tuple[list[float], float]:
+    """``clients`` threads, each with its own session, each sending ``per_client`` requests
+    ``make(client, i)``; the latencies [s] and the wall time [s]."""
+    return _timed_clients(clients, svc.client, lambda k: [make(k, i) for i in range(per_client)])
+
+
 def row(label: str, workers: int, clients: int, lat: list[float], wall: float) -> str:
     return (f"| {label} | {workers} | {clients} | {len(lat)} | {statistics.median(lat):.3f} | {pct(lat, 95):.3f} | "
             f"{pct(lat, 99):.3f} | {len(lat) / wall:.2f} |")
@@ -92,31 +97,8 @@ def row(label: str, workers: int, clients: int, lat: list[float], wall: float) -
 def _clients_run(endpoint: str, prefix: str, clients: int, requests: list[dict]) -> tuple[list[float], float]:
     """``requests`` dealt round robin to ``clients`` threads (own sessions, one at a time
     each) on the shared step key; latencies [s] and wall time [s]."""
-    lat: list[float] = []
-    lock = threading.Lock()
-    errors: list[Exception] = []
-
-    def worker(k: int) -> None:
-        try:
-            with PlannerClient(connect=[endpoint], prefix=prefix) as c:
-                for req in requests[k::clients]:
-                    t = time.perf_counter()
-                    plan = c.step(req, timeout=900)
-                    with lock:
-                        lat.append(time.perf_counter() - t)
-                    assert plan["id"] == req["id"]
-        except Exception as exc:
-            errors.append(exc)
-
-    threads = [threading.Thread(target=worker, args=(k,)) for k in range(clients)]
-    t0 = time.perf_counter()
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    if errors:
-        raise errors[0]
-    return lat, time.perf_counter() - t0
+    return _timed_clients(clients, lambda: PlannerClient(connect=[endpoint], prefix=prefix),
+                          lambda k: requests[k::clients])
 
 
 def _wait_cluster(endpoint: str, prefix: str, n: int, timeout: float = 900) -> str:

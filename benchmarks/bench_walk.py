@@ -160,13 +160,13 @@ def main() -> None:
                       f"`benchmarks/bench_walk.py` on {machine()}; load average at the start {load:.1f} (a shared VM: "
                       f"wall times vary with the other jobs). Planner on {'compiled functions' if planner.compiled else 'CasADi VM'}"
                       f", set-up {setup:.1f} s; the walks in this order in one process; default step length, timing "
-                      "left to the planner (TOPP-RA retiming of each part's stitched path). Speeds are of the hip, "
+                      f"left to the planner ({'the optimizer' + chr(39) + 's own jerk-bounded motion: the model bounds jerk' if planner.model.actuator.jerk_max is not None else 'TOPP-RA retiming of each part' + chr(39) + 's stitched path'}). Speeds are of the hip, "
                       "rest to rest (mean) and over whole strides between the lift-offs of the second swing and "
                       "the last one of the same foot before the final swing (steady); swing and hip-shift durations are means; actuator jerk: the plan's `checks.max_abs_jerk` "
                       "where it reports one (its 1 kHz check grid), else differences of the delivered accelerations "
-                      "at the plan's rate (200 Hz). Rows marked *revised envelope*: the "
+                      "at the plan's rate (200 Hz)." + ("" if args.no_revised else " Rows marked *revised envelope*: the "
                       "model with MODEL.md section 3's envelope (actuator 0.60 m/s, 4.0 m/s^2, 40 m/s^3, hip jerk "
-                      f"15 m/s^3) and the planner's {args.revised_law} time law.", ""] + lines
+                      f"15 m/s^3) and the planner's {args.revised_law} time law."), ""] + lines
                      + ["", "Planning time of straight walks by length (each by a planner of its own):", ""]
                      + per_metre)
     print(body)

@@ -230,14 +230,7 @@ class ServiceProcess:
 
     def stop(self, sig: int = signal.SIGTERM, timeout: float = 60.0) -> int:
         """Send ``sig`` and wait for the exit; the return code (killed after ``timeout``)."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10)
-        return int(self.proc.returncode)
+        return _stop(self.proc, sig, timeout)
 
 
 class RouterProcess:
@@ -274,14 +267,21 @@ class RouterProcess:
         raise TimeoutError(f"router not listening on {self.endpoint} within {timeout} s")
 
     def stop(self, timeout: float = 20.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10)
-        return int(self.proc.returncode)
+        """Stop the router; its return code (killed after ``timeout``)."""
+        return _stop(self.proc, signal.SIGTERM, timeout)
+
+
+def _stop(proc: subprocess.Popen, sig: int, timeout: float) -> int:
+    """Send ``sig`` to a running ``proc`` and wait for its exit; its return code (killed after
+    ``timeout`` seconds)."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(10)
+    return int(proc.returncode)
 
 
 def send_all(session: Any, key: str, payloads: list[bytes], timeout: float) -> list[tuple[str, dict[str, Any], float]]:

@@ -23,6 +23,7 @@ import pytest
 
 from planner.api import shared_planner
 from planner.optimization.verify import verify
+from planner.profiles.pinocchio_check import held_at_rest
 from planner.verification import PinocchioRobot
 
 REL = 1e-6
@@ -49,17 +50,6 @@ def planned(request, robot):
     return planner, traj, ver, robot
 
 
-def _held(traj, i):
-    """Twist and acceleration of sample ``i`` with the standing feet at rest (the verifier has
-    checked that they are)."""
-    twist, accel = traj.twist[i].copy(), traj.accel[i].copy()
-    for f in (1, 2):
-        if traj.support[i] in ("both", f"foot{f}"):
-            twist[6 * f : 6 * f + 6] = 0.0
-            accel[6 * f : 6 * f + 6] = 0.0
-    return twist, accel
-
-
 def _samples(traj, support: str, n: int = 8) -> np.ndarray:
     rows = np.flatnonzero(traj.support == support)
     return rows[np.linspace(0, len(rows) - 1, n).round().astype(int)]
@@ -70,7 +60,7 @@ def test_single_support_forces_fri_and_forward_dynamics(planned, stance):
     planner, traj, ver, robot = planned
     worst = {"force": 0.0, "fri": 0.0, "accel": 0.0}
     for i in _samples(traj, f"foot{stance}"):
-        twist, accel = _held(traj, i)
+        twist, accel = held_at_rest(traj, i)
         tau = robot.actuator_forces(traj.pose[i], twist, accel, stance=stance)
         scale = np.abs(tau).max()
         worst["force"] = max(worst["force"], np.abs(tau - ver.force[i]).max() / scale)
@@ -89,7 +79,7 @@ def test_double_support_split_and_global_fri(planned):
     weight = planner.kin.model.total_mass * planner.kin.model.gravity
     worst_res, worst_fri = 0.0, 0.0
     for i in _samples(traj, "both"):
-        twist, accel = _held(traj, i)
+        twist, accel = held_at_rest(traj, i)
         res = robot.double_support_residual(traj.pose[i], twist, accel, ver.force[i])
         worst_res = max(worst_res, np.abs(res).max() / max(weight, np.abs(ver.force[i]).max()))
         zmp = robot.zmp(traj.pose[i], twist, accel, stance=1)

@@ -30,7 +30,7 @@ from planner.model import RobotModel
 from planner.profiles.readback import finite_array, trajectory_of
 from planner.verification.pinocchio_model import PinocchioRobot
 
-__all__ = ["PinocchioReport", "pinocchio_check", "RELATIVE_TOLERANCE", "FRI_TOLERANCE_M"]
+__all__ = ["PinocchioReport", "pinocchio_check", "held_at_rest", "RELATIVE_TOLERANCE", "FRI_TOLERANCE_M"]
 
 #: relative agreement of forces (to the sample's largest), accelerations and residuals
 RELATIVE_TOLERANCE = 1e-5
@@ -65,7 +65,7 @@ class PinocchioReport:
         return not self.violations
 
 
-def _held(traj, i: int) -> tuple[np.ndarray, np.ndarray]:
+def held_at_rest(traj, i: int) -> tuple[np.ndarray, np.ndarray]:
     """Twist and acceleration (18,) of sample ``i`` with its standing feet at rest."""
     twist, accel = traj.twist[i].copy(), traj.accel[i].copy()
     for f in (1, 2):
@@ -116,7 +116,7 @@ def pinocchio_check(plan: dict, model: RobotModel, *, max_samples: int | None = 
             worst[key] = (float(value), float(t))
 
     for i in rows:
-        twist, accel = _held(traj, i)
+        twist, accel = held_at_rest(traj, i)
         support, t = str(traj.support[i]), float(traj.t[i])
         if support == "both":
             res = robot.double_support_residual(traj.pose[i], twist, accel, force[i])

@@ -23,7 +23,7 @@ def plan():
 
 
 @pytest.fixture(scope="module")
-def robot(plan):
+def robot():
     return PinocchioRobot(shared_planner().model)
 
 

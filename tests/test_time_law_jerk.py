@@ -16,6 +16,7 @@ import re
 import numpy as np
 import pytest
 
+from conftest import without_jerk_bounds
 from planner.dynamics import InverseDynamics
 from planner.kinematics.robot import RobotKinematics
 from planner.model import ModelError, loads
@@ -203,8 +204,7 @@ def test_planted_jerk_violation_is_named(revised, straight):
     ver = verify(kin, idm, traj)
     named = {v.split(" ")[0] for v in ver.violations}
     assert {"jerk", "hip_jerk"} <= named
-    unbounded = dataclasses.replace(model, actuator=dataclasses.replace(model.actuator, jerk_max=None),
-                                    limits=dataclasses.replace(model.limits, hip_jerk_max=None))
+    unbounded = without_jerk_bounds(model)
     kin0 = RobotKinematics(unbounded)
     ver0 = verify(kin0, InverseDynamics(kin0), traj)
     assert not any(v.startswith(("jerk", "hip_jerk")) for v in ver0.violations)

@@ -530,7 +530,7 @@ class StepPlanner:
                               duration=duration, hip_height=hip_height, lead_foot=lead_foot,
                               turn_segment_max=self.turn_segment_max)
         if phase_durations is None and duration is None and jerk_limits:
-            plan = _swings_within_jerk(plan, self.model, self.options)
+            plan = _swings_within_jerk(plan, self.model, options or self.options)
         if phase_durations is not None:
             if len(phase_durations) != len(plan.phases):
                 raise ValueError(f"{len(phase_durations)} phase durations for {len(plan.phases)} phases")

@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from planner.requests import STEP_KINDS
-from service.config import DEFAULT_PLANNER, DEFAULT_PREFIX, DEFAULT_TIME_LIMIT_S, ServiceConfig
+from service.config import (DEFAULT_PLANNER, DEFAULT_PREFIX, DEFAULT_TIME_LIMIT_S, DEFAULT_WORKER_MAX_REQUESTS,
+                            DEFAULT_WORKER_MAX_RSS_MB, ServiceConfig)
 
 __all__ = ["add_parser", "write_plan_files", "load_gait_problem"]
 
@@ -29,6 +30,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         model=args.model, zenoh_config=args.config, listen=args.listen, cache_entries=args.cache_entries,
         shutdown_grace_s=args.grace, log_file=args.log, planner_factory=args.planner,
         compile_in_background=not args.no_compile, connect=args.connect, instance=args.instance,
+        worker_max_rss_mb=args.worker_max_rss, worker_max_requests=args.worker_max_requests,
     )
     try:
         config.validate()
@@ -250,6 +252,12 @@ def add_parser(subparsers: Any) -> None:
                             "zenoh client of it and listens nowhere")
     serve.add_argument("--instance", metavar="NAME",
                        help="instance id: keys <prefix>/@NAME/..., token <prefix>/alive/NAME (default: a fresh one)")
+    serve.add_argument("--worker-max-rss", type=float, default=DEFAULT_WORKER_MAX_RSS_MB, metavar="MB",
+                       help="recycle a worker whose resident memory is above MB after an answer (0: never; "
+                            f"default {DEFAULT_WORKER_MAX_RSS_MB:g})")
+    serve.add_argument("--worker-max-requests", type=int, default=DEFAULT_WORKER_MAX_REQUESTS, metavar="N",
+                       help="recycle a worker after N requests (0: never; default "
+                            f"{DEFAULT_WORKER_MAX_REQUESTS})")
     serve.set_defaults(func=_cmd_serve)
 
     router = subparsers.add_parser("router", help="run a zenoh router for instances and clients on several hosts")

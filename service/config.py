@@ -21,6 +21,8 @@ __all__ = [
     "DEFAULT_ENDPOINT",
     "DEFAULT_PLANNER",
     "DEFAULT_TIME_LIMIT_S",
+    "DEFAULT_WORKER_MAX_RSS_MB",
+    "DEFAULT_WORKER_MAX_REQUESTS",
     "ServiceConfig",
     "server_session_config",
     "client_session_config",
@@ -41,6 +43,14 @@ DEFAULT_PLANNER = "planner.api:Planner"
 #: the pre-check (planner.optimization.reachability). A request still unanswered after 30 s
 #: is answered ``timeout`` rather than kept waiting for minutes (docs/service.md, *Time limit*)
 DEFAULT_TIME_LIMIT_S = 30.0
+#: a worker whose resident memory is above this after an answer is recycled [MB]: its
+#: successor starts at once and takes over between two requests (docs/service.md,
+#: *Memory*). A worker starts at about 200 MB on compiled functions and grows with every new
+#: grid size it solves (one NLP structure and its solver instances each, kept for warm
+#: starts); the issue's target is every worker under 600 MB
+DEFAULT_WORKER_MAX_RSS_MB = 450.0
+#: recycle a worker after this many requests (0: no request budget, only the memory one)
+DEFAULT_WORKER_MAX_REQUESTS = 0
 
 
 @dataclass
@@ -83,6 +93,11 @@ class ServiceConfig:
         ``module:callable`` that builds the planner in a worker from the RobotModel: the real
         :class:`planner.api.Planner` unless a test injects a fake
         (:mod:`service.testing`).
+    worker_max_rss_mb
+        A worker whose resident memory is above this after an answer is recycled [MB]
+        (0: never); default :data:`DEFAULT_WORKER_MAX_RSS_MB`.
+    worker_max_requests
+        A worker is recycled after this many requests (0: never, the default).
     compile_in_background
         With the real planner, when the compiled functions are missing from the disk cache
         (and ``$CENTAUROB_COMPILED`` is not ``0``): build them in a low-priority child process
@@ -104,6 +119,8 @@ class ServiceConfig:
     log_file: str | None = None
     planner_factory: str = DEFAULT_PLANNER
     compile_in_background: bool = True
+    worker_max_rss_mb: float = DEFAULT_WORKER_MAX_RSS_MB
+    worker_max_requests: int = DEFAULT_WORKER_MAX_REQUESTS
     extra: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
@@ -118,6 +135,10 @@ class ServiceConfig:
             raise ValueError(f"queue_size: expected 0..10000, got {self.queue_size}")
         if not self.time_limit_s > 0:
             raise ValueError(f"time_limit_s: must be > 0, got {self.time_limit_s}")
+        if not 0 <= self.worker_max_rss_mb < float("inf"):
+            raise ValueError(f"worker_max_rss_mb: expected >= 0 MB (0: no memory budget), got {self.worker_max_rss_mb}")
+        if self.worker_max_requests < 0:
+            raise ValueError(f"worker_max_requests: expected >= 0 (0: no request budget), got {self.worker_max_requests}")
         if self.cache_entries < 0 or self.cache_mb < 0:
             raise ValueError("cache_entries and cache_mb must be >= 0")
         if self.instance is not None:

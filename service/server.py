@@ -112,7 +112,8 @@ class PlannerService:
         self.own_keys = self.keys.instance(self.instance_id)
         self.cache = PlanCache(config.cache_entries, int(config.cache_mb * (1 << 20)))
         self.pool = WorkerPool(config.workers, config.queue_size, config.time_limit_s, config.model,
-                               config.planner_factory, self.log)
+                               config.planner_factory, self.log, max_requests=config.worker_max_requests,
+                               max_rss_mb=config.worker_max_rss_mb)
         self.state = "starting"
         self.served = 0
         self.errors = 0
@@ -154,6 +155,8 @@ class PlannerService:
                                  self.log)
         self.log.event("start", instance=self.instance_id, prefix=self.keys.prefix, workers=self.config.workers,
                        queue_size=self.config.queue_size, time_limit_s=self.config.time_limit_s,
+                       worker_max_rss_mb=self.config.worker_max_rss_mb,
+                       worker_max_requests=self.config.worker_max_requests,
                        model=self.model.name, planner=self.config.planner_factory)
         threading.Thread(target=self._become_ready, name="ready", daemon=True).start()
 
@@ -397,6 +400,8 @@ class PlannerService:
             fields["queue_s"] = round(queue_s, 4)
         if shared:
             fields["shared"] = True
+        if outcome.worker is not None and not cached:
+            fields["worker"] = outcome.worker  # (the pid of the worker that planned it)
         if not outcome.ok:
             fields["message"] = outcome.message
             if outcome.details.get("field"):
@@ -438,7 +443,8 @@ class PlannerService:
         planner; every request gets ``internal``), ``stopping``. ``leader``: whether this
         instance serves the shared step and gait keys; ``load``: what the leader balances on
         (``queued``, ``busy_workers``, ``workers``, ``compiled``: every ready worker plans on
-        compiled functions). ``compile`` (running,
+        compiled functions). ``memory``: the workers' pids and resident memory [MB], how many
+        were recycled past their budget, and the budgets. ``compile`` (running,
         finished, failed) while or after the compiled functions are built in the background.
         """
         from planner import __version__
@@ -462,6 +468,10 @@ class PlannerService:
             "load": {"queued": self.pool.queued, "busy_workers": self.pool.in_flight, "workers": self.pool.size,
                      "compiled": self.pool.compiled},
             "workers": {"total": self.pool.size, "ready": self.pool.ready, "replaced": self.pool.replaced},
+            # the workers' memory and its budgets (docs/service.md, *Memory*)
+            "memory": {"worker_pids": self.pool.worker_pids(), "worker_rss_mb": self.pool.worker_rss_mb(),
+                       "recycled": self.pool.recycled, "max_rss_mb": self.pool.max_rss_mb,
+                       "max_requests": self.pool.max_requests},
             "cache": {"entries": len(self.cache), "hits": self.cache.hits, "bytes": self.cache.nbytes},
         }
         if self.pool.failures:

@@ -9,6 +9,13 @@ is killed and replaced; a worker that dies gets ``internal`` for its request and
 
 Admission is bounded: at most ``workers + queue_size`` jobs are admitted (running or
 waiting); :meth:`WorkerPool.submit` refuses the rest at once and the caller answers ``busy``.
+
+Memory is bounded by recycling: a worker whose resident memory has passed
+``max_rss_mb``, or that has answered ``max_requests`` requests, is replaced between two
+requests. Its successor is started at once while the old worker goes on answering; once the
+successor is ready the old worker is asked to exit (it is idle then) and the successor takes
+the next job. Jobs never leave the shared queue on a recycle, so none is lost, and the
+slot never stands without a worker (docs/service.md, *Memory*).
 """
 
 from __future__ import annotations
@@ -27,7 +34,22 @@ from typing import Any
 
 from service.logs import JsonLog
 
-__all__ = ["Job", "Outcome", "WorkerPool", "worker_main", "load_factory"]
+__all__ = ["Job", "Outcome", "WorkerPool", "worker_main", "load_factory", "rss_mb"]
+
+
+def rss_mb(pid: int | None) -> float | None:
+    """Resident memory of process ``pid`` [MB] (``VmRSS`` of ``/proc/<pid>/status``), or None
+    when it cannot be read (no such process, not Linux)."""
+    if pid is None:
+        return None
+    try:
+        with open(f"/proc/{pid}/status", "rb") as f:
+            for line in f:
+                if line.startswith(b"VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
 
 
 @dataclass
@@ -157,6 +179,26 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
 _STOP = object()
 
 
+def _round(value: float | None) -> float | None:
+    return None if value is None else round(value, 1)
+
+
+def _retire(proc: Any, conn: Any) -> None:
+    """Ask an idle worker process to exit; kill it if it has not within 5 s."""
+    try:
+        conn.send(None)
+    except (OSError, ValueError):
+        pass
+    proc.join(5.0)
+    if proc.is_alive():
+        proc.kill()
+        proc.join(5.0)
+    try:
+        conn.close()
+    except OSError:
+        pass
+
+
 class _Slot:
     """One worker process and the runner thread that feeds it."""
 
@@ -171,33 +213,45 @@ class _Slot:
         self.info: dict[str, Any] = {}
         self.job: Job | None = None
         self.seq = 0
+        #: requests the current worker process has answered (its request budget)
+        self.answered = 0
         #: the worker was killed (time limit, crash): start another after the answer
         self.respawn_due = False
+        #: a successor being started because this worker is past its budget:
+        #: ``(process, pipe, reason, started)``; it takes over between two jobs once ready
+        self.successor: tuple[Any, Any, str, float] | None = None
         self.thread = threading.Thread(target=self._run, name=f"planner-runner-{index}", daemon=True)
 
     # ---- process life
-    def _spawn(self) -> None:
+    def _start_process(self) -> tuple[Any, Any]:
         ctx = self.pool.ctx
         parent, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=worker_main, args=(child, self.pool.model_path, self.pool.factory, self.index),
-                                name=f"planner-worker-{self.index}", daemon=True)
-        self.proc.start()
+        proc = ctx.Process(target=worker_main, args=(child, self.pool.model_path, self.pool.factory, self.index),
+                           name=f"planner-worker-{self.index}", daemon=True)
+        proc.start()
         child.close()
-        self.conn = parent
+        return proc, parent
+
+    def _spawn(self) -> None:
+        self.proc, self.conn = self._start_process()
         self.ready = False
+        self.answered = 0
+
+    def _accept_ready(self, msg: tuple) -> None:
+        """Take a worker's start-up message ``("ready", pid, setup_s, failure, info)``."""
+        pid, setup_s, failure = msg[1:4]
+        info = msg[4] if len(msg) > 4 else {}
+        self.ready, self.failure, self.info = True, failure, dict(info)
+        self.pool.log.event("worker", worker=self.index, pid=pid, state="ready",
+                            setup_s=round(setup_s, 3), **info,
+                            **({"failure": failure} if failure else {}))
 
     def _await_ready(self) -> bool:
         """Wait for the worker's start-up message; False if the pool is stopping."""
         while not self.pool.stopping:
             try:
                 if self.conn.poll(0.2):
-                    msg = self.conn.recv()
-                    pid, setup_s, failure = msg[1:4]
-                    info = msg[4] if len(msg) > 4 else {}
-                    self.ready, self.failure, self.info = True, failure, dict(info)
-                    self.pool.log.event("worker", worker=self.index, pid=pid, state="ready",
-                                        setup_s=round(setup_s, 3), **info,
-                                        **({"failure": failure} if failure else {}))
+                    self._accept_ready(self.conn.recv())
                     return True
             except (EOFError, OSError):
                 pass
@@ -229,16 +283,92 @@ class _Slot:
     def _respawn(self) -> None:
         """Start the successor of a replaced worker (not while the pool stops); should the
         start fail (e.g. no file descriptors left), try again every second rather than leave
-        the slot without a process."""
+        the slot without a process. A successor already starting (a recycle) is taken."""
         while self.respawn_due and not self.pool.stopping:
             try:
-                self._spawn()
+                if self.successor is not None:
+                    self.proc, self.conn = self.successor[:2]
+                    self.successor = None
+                    self.ready, self.answered = False, 0
+                else:
+                    self._spawn()
                 self._await_ready()
                 self.respawn_due = False
             except Exception as exc:
                 self.pool.log.event("worker", worker=self.index, state="start failed",
                                     error=f"{type(exc).__name__}: {exc}")
                 time.sleep(1.0)
+
+    # ---- recycling (bounded memory)
+    def over_budget(self) -> str | None:
+        """Why the current worker should be recycled (its request or memory budget is
+        spent), or None."""
+        pool = self.pool
+        if pool.max_requests and self.answered >= pool.max_requests:
+            return f"{self.answered} requests answered (budget {pool.max_requests})"
+        if pool.max_rss_mb:
+            rss = rss_mb(self.proc.pid if self.proc is not None else None)
+            if rss is not None and rss > pool.max_rss_mb:
+                return f"resident memory {rss:.0f} MB (budget {pool.max_rss_mb:g} MB)"
+        return None
+
+    def _check_budget(self) -> None:
+        """After an answer: start a successor if the worker is past its budget."""
+        if self.successor is not None or not self.ready or self.respawn_due or self.pool.stopping:
+            return
+        reason = self.over_budget()
+        if reason is None:
+            return
+        try:
+            proc, conn = self._start_process()
+        except Exception as exc:  # (no file descriptors, no memory): keep the old one, try later
+            self.pool.log.event("worker", worker=self.index, state="start failed", error=f"{type(exc).__name__}: {exc}")
+            return
+        self.successor = (proc, conn, reason, time.monotonic())
+        self.pool.log.event("worker", worker=self.index, pid=self.proc.pid, state="recycling", reason=reason,
+                            successor=proc.pid, rss_mb=_round(rss_mb(self.proc.pid)))
+
+    def _poll_successor(self) -> None:
+        """Between two jobs: hand over to the successor once it is ready; the old worker is
+        asked to exit (it is idle) and is killed should it not."""
+        if self.successor is None:
+            return
+        proc, conn, reason, started = self.successor
+        try:
+            ready = conn.poll(0)
+        except (EOFError, OSError):
+            ready = False
+        if not ready:
+            if not proc.is_alive():
+                self.pool.log.event("worker", worker=self.index, state="died at start-up", exitcode=proc.exitcode,
+                                    pid=proc.pid)
+                conn.close()
+                self.successor = None  # (another is started after the next answer)
+            return
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            self.successor = None
+            return
+        old_proc, old_conn, answered = self.proc, self.conn, self.answered
+        old_rss = rss_mb(old_proc.pid)
+        self.proc, self.conn, self.successor = proc, conn, None
+        self.answered = 0
+        self._accept_ready(msg)
+        self.pool.recycled += 1
+        self.pool.log.event("worker", worker=self.index, pid=old_proc.pid, state="recycled", reason=reason,
+                            answered=answered, rss_mb=_round(old_rss), successor=proc.pid,
+                            handover_s=round(time.monotonic() - started, 3))
+        threading.Thread(target=_retire, args=(old_proc, old_conn), name=f"retire-{old_proc.pid}", daemon=True).start()
+
+    def _next_job(self) -> Any:
+        """The next job of the shared queue (a successor that became ready meanwhile takes it)."""
+        while True:
+            self._poll_successor()
+            try:
+                return self.pool._queue.get(timeout=None if self.successor is None else 0.1)
+            except queue.Empty:
+                continue
 
     def stop(self) -> None:
         """Ask the worker process to exit, kill it if it does not."""
@@ -250,6 +380,10 @@ class _Slot:
             pass
         self.proc.join(2.0)
         self._kill()
+        if self.successor is not None:
+            proc, conn = self.successor[:2]
+            self.successor = None
+            _retire(proc, conn)
 
     # ---- runner thread
     def _run(self) -> None:
@@ -257,7 +391,7 @@ class _Slot:
         if not self._await_ready():
             return
         while True:
-            job = self.pool._queue.get()
+            job = self._next_job()
             if job is _STOP:
                 return
             self.job = job
@@ -266,8 +400,10 @@ class _Slot:
             except Exception as exc:  # a bug here must not lose the request
                 outcome = Outcome(False, code="internal", message=f"service error: {type(exc).__name__}: {exc}")
             self.job = None
+            self.answered += 1
             self.pool._finished(job, outcome)
             self._respawn()
+            self._check_budget()
             if self.pool.stopping and not self.ready:
                 return
 
@@ -332,11 +468,20 @@ class WorkerPool:
         ``module:callable`` building the planner from the model in each worker.
     log
         Where lifecycle events go.
+    max_requests
+        A worker that has answered this many requests is recycled (0: never).
+    max_rss_mb
+        A worker whose resident memory is above this after an answer is recycled [MB]
+        (0: never).
     """
 
     def __init__(self, size: int, queue_size: int, time_limit_s: float, model_path: str | None,
-                 factory: str, log: JsonLog) -> None:
+                 factory: str, log: JsonLog, max_requests: int = 0, max_rss_mb: float = 0.0) -> None:
         self.size = size
+        self.max_requests = int(max_requests)
+        self.max_rss_mb = float(max_rss_mb)
+        #: workers recycled past their budget (:attr:`replaced` counts those killed)
+        self.recycled = 0
         self.queue_size = queue_size
         self.time_limit_s = time_limit_s
         self.model_path = model_path
@@ -376,6 +521,14 @@ class WorkerPool:
     def failures(self) -> list[str]:
         """Why workers could not build their planner (empty when all could)."""
         return sorted({s.failure for s in self.slots if s.ready and s.failure})
+
+    def worker_pids(self) -> list[int]:
+        """Process ids of the current workers (successors being started not included)."""
+        return [s.proc.pid for s in self.slots if s.proc is not None]
+
+    def worker_rss_mb(self) -> list[float | None]:
+        """Resident memory of each current worker [MB]."""
+        return [_round(rss_mb(s.proc.pid if s.proc is not None else None)) for s in self.slots]
 
     @property
     def in_flight(self) -> int:

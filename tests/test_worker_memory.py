@@ -1,0 +1,89 @@
+"""Bounded memory (issue 19 part 6): a worker past its request or memory budget is recycled
+between two requests, and no request is lost or answered twice (the queued ones go to the
+successor). The fake planner (no physics) keeps it cheap."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+from service.config import ServiceConfig
+from service.testing import ServiceProcess, send_all
+
+FAKE = ("--planner", "service.testing:FakePlanner")
+
+
+def _zenoh_session(endpoint: str):
+    import zenoh
+
+    from service.config import client_session_config
+
+    return zenoh.open(client_session_config([endpoint]))
+
+
+def test_budgets_are_validated():
+    with pytest.raises(ValueError, match="worker_max_rss_mb"):
+        ServiceConfig(worker_max_rss_mb=-1).validate()
+    with pytest.raises(ValueError, match="worker_max_requests"):
+        ServiceConfig(worker_max_requests=-2).validate()
+    ServiceConfig(worker_max_rss_mb=0, worker_max_requests=0).validate()
+
+
+@pytest.mark.parametrize("budget", [("--worker-max-requests", "2"), ("--worker-max-rss", "1")],
+                         ids=["requests", "rss"])
+def test_a_recycled_worker_loses_no_request(tmp_path, budget):
+    """One worker, a budget of 2 requests (or 1 MB, spent by every answer), 6 distinct
+    requests sent at once: each is answered once, with its own id; the worker is recycled on
+    the way and its successors plan the requests still queued."""
+    log = tmp_path / "svc.log"
+    svc = ServiceProcess(*FAKE, "--workers", "1", "--queue", "8", *budget, log=log)
+    try:
+        health = svc.wait_until("ok", timeout=60)
+        assert health["memory"]["recycled"] == 0
+        session = _zenoh_session(svc.endpoint)
+        try:
+            # 'side' makes the fake planner sleep 'duration' s: the queue holds the rest meanwhile
+            payloads = [json.dumps({"kind": "side", "length": 0.1 + 0.01 * i, "duration": 0.8, "id": f"r{i}"}).encode()
+                        for i in range(6)]
+            results = send_all(session, f"{svc.prefix}/step", payloads, timeout=60)
+        finally:
+            session.close()
+        assert [r[0] for r in results] == ["ok"] * 6, results
+        assert [r[1]["id"] for r in results] == [f"r{i}" for i in range(6)]
+        with svc.client() as client:
+            health = client.health(timeout=5)
+        time.sleep(0.2)
+        lines = svc.log_lines()
+        requests = [ln for ln in lines if ln.get("event") == "request"]
+        assert sorted(ln["id"] for ln in requests) == [f"r{i}" for i in range(6)]  # each answered once
+        assert all(ln["status"] == "ok" for ln in requests)
+        recycled = [ln for ln in lines if ln.get("event") == "worker" and ln.get("state") == "recycled"]
+        assert len(recycled) >= 1 and health["memory"]["recycled"] == len(recycled)
+        assert len({ln["worker"] for ln in requests}) >= 2  # planned by the worker and a successor
+        assert not [ln for ln in lines if ln.get("event") == "worker" and ln.get("state") == "replaced"]
+        assert health["workers"]["ready"] == 1 and len(health["memory"]["worker_pids"]) == 1
+        # the retired workers exited: the service has one worker process left (and no zombies)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            pids = set(svc.worker_pids())
+            if set(health["memory"]["worker_pids"]) >= {p for p in pids if _is_worker(p)}:
+                break
+            time.sleep(0.2)
+        assert {p for p in svc.worker_pids() if _is_worker(p)} <= set(health["memory"]["worker_pids"])
+    finally:
+        svc.stop()
+
+
+def _is_worker(pid: int) -> bool:
+    """Whether ``pid`` is a planner worker (a multiprocessing spawn child, not its resource
+    tracker) still alive."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            cmd = f.read().replace(b"\0", b" ")
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            state = f.read().rsplit(b")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return b"spawn_main" in cmd and state != b"Z"

@@ -106,11 +106,31 @@ def _die_with_parent() -> None:
         pass
 
 
-def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int = 0) -> None:
+def _malloc_trim() -> Callable[[int], Any] | None:
+    """glibc's ``malloc_trim`` (None elsewhere)."""
+    try:
+        import ctypes
+
+        fn = ctypes.CDLL("libc.so.6").malloc_trim
+        fn.argtypes, fn.restype = [ctypes.c_size_t], ctypes.c_int
+        return fn
+    except (OSError, AttributeError):
+        return None
+
+
+def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int = 0,
+                trim_memory: bool = True) -> None:
     """Body of a worker process: build the planner, then answer ``(seq, op, request)``
     messages with ``(seq, "ok", template, solve_s)`` or ``(seq, "error", code, message,
     details, solve_s)`` until it receives None or the pipe closes. Worker ``index`` switches
-    to newly compiled functions ``10 * index`` s after they are built (one at a time)."""
+    to newly compiled functions ``10 * index`` s after they are built (one at a time).
+
+    With ``trim_memory`` the worker hands the heap memory its last request freed back to the
+    kernel before it answers (glibc's ``malloc_trim``): the planner's process settings
+    (:mod:`planner.optimization.runtime`) keep up to 1 GB of freed memory in the heap, so that
+    the solver's allocations in every iteration find their pages; between requests it is
+    returned, and the resident memory that the budget is held to is what the worker really
+    holds (its planner's NLP structures, solver instances and warm starts)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service process decides when to stop
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent()
@@ -133,6 +153,7 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
     # functions have been built meanwhile, and switches to them (seconds of loading: the
     # workers one after the other)
     refresh = getattr(planner, "refresh_compiled", None)
+    trim = _malloc_trim() if trim_memory else None
     while True:
         try:
             if refresh is not None and not conn.poll(1.0):
@@ -170,6 +191,8 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
             details = {"exception": type(exc).__name__, "where": where, **({"notes": notes} if notes else {})}
             reply = (seq, "error", "internal", "; ".join([f"{type(exc).__name__}: {exc}", *notes]),
                      details, time.perf_counter() - t)
+        if trim is not None:  # freed memory back to the kernel: the RSS is then what is live
+            trim(0)
         try:
             conn.send(reply)
         except (BrokenPipeError, OSError):
@@ -226,7 +249,8 @@ class _Slot:
     def _start_process(self) -> tuple[Any, Any]:
         ctx = self.pool.ctx
         parent, child = ctx.Pipe(duplex=True)
-        proc = ctx.Process(target=worker_main, args=(child, self.pool.model_path, self.pool.factory, self.index),
+        proc = ctx.Process(target=worker_main, args=(child, self.pool.model_path, self.pool.factory, self.index,
+                                                     self.pool.max_rss_mb > 0),
                            name=f"planner-worker-{self.index}", daemon=True)
         proc.start()
         child.close()

@@ -64,14 +64,12 @@ def test_a_recycled_worker_loses_no_request(tmp_path, budget):
         assert len({ln["worker"] for ln in requests}) >= 2  # planned by the worker and a successor
         assert not [ln for ln in lines if ln.get("event") == "worker" and ln.get("state") == "replaced"]
         assert health["workers"]["ready"] == 1 and len(health["memory"]["worker_pids"]) == 1
-        # the retired workers exited: the service has one worker process left (and no zombies)
+        # the retired workers exited (no zombies left behind)
+        retired = {ln["pid"] for ln in recycled}
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline:
-            pids = set(svc.worker_pids())
-            if set(health["memory"]["worker_pids"]) >= {p for p in pids if _is_worker(p)}:
-                break
+        while time.monotonic() < deadline and any(_is_worker(p) for p in retired):
             time.sleep(0.2)
-        assert {p for p in svc.worker_pids() if _is_worker(p)} <= set(health["memory"]["worker_pids"])
+        assert not any(_is_worker(p) for p in retired)
     finally:
         svc.stop()
 

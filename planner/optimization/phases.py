@@ -31,6 +31,7 @@ import numpy as np
 
 from planner.errors import PlannerError
 from planner.model import RobotModel
+from planner.terrain import Terrain
 
 __all__ = ["Phase", "StepPlan", "Stance", "phases_for", "walk_phases", "InvalidStep"]
 
@@ -114,6 +115,8 @@ class StepPlan:
     #: m/s^2, rad/s^2]; None: at rest. A window of a walk starts where the previous one was
     #: cut, with the hip moving (both feet stand there).
     start_rates: np.ndarray | None = None
+    #: the ground (:class:`planner.terrain.Terrain`); None: flat at z = 0
+    terrain: Terrain | None = None
 
     @property
     def duration(self) -> float:

@@ -25,6 +25,7 @@ from planner.dynamics import InverseDynamics
 from planner.errors import PlannerError
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.model import RobotModel
+from planner.optimization.footholds import on_terrain
 from planner.optimization.phases import Stance, StepPlan, phases_for
 from planner.optimization.ruckig_guess import NoRuckigMotion, ruckig_initial_guess
 from planner.optimization.solve import SolverResult, check_solver, solve
@@ -41,6 +42,7 @@ from planner.optimization.transcription import (
     pose_distance,
 )
 from planner.optimization.verify import DenseTrajectory, Verification, sample, verify
+from planner.terrain import Terrain
 
 __all__ = ["StepPlanner", "StepResult", "Infeasible", "TimeLimitReached", "nominal_stance", "release_shared"]
 
@@ -213,16 +215,38 @@ def _swings_within_jerk(plan: StepPlan, model: RobotModel, options: OcpOptions) 
     if not np.isfinite(bound):
         return plan
     feet = {1: np.asarray(plan.start.foot1[0], float), 2: np.asarray(plan.start.foot2[0], float)}
+    terrain = plan.terrain
     phases = []
     for ph in plan.phases:
         f = ph.swing_foot
         if f is not None and ph.foot_end is not None:
             end = np.asarray(ph.foot_end[0], float)
-            shortest = (32.0 * float(np.linalg.norm(end - feet[f])) / bound) ** (1.0 / 3.0)
+            travel = float(np.linalg.norm(end - feet[f]))
+            if terrain is not None and not terrain.is_flat:
+                # over a step the sole climbs to the highest ground between the footholds
+                # within the first part of the swing (terrain_bounds), and comes down late
+                top = terrain.highest_in(_swept(model, f, feet[f], end))
+                lift = max(top - (feet[f][2] - model.legs[f - 1].sole_offset),
+                           top - (end[2] - model.legs[f - 1].sole_offset), 0.0)
+                travel += TERRAIN_LIFT_FACTOR * lift
+            shortest = (32.0 * travel / bound) ** (1.0 / 3.0)
             feet[f] = end
             ph = replace(ph, duration=max(ph.duration, SWING_JERK_FACTOR * shortest))
         phases.append(ph)
     return replace(plan, phases=phases)
+
+
+#: how many metres of travel a swing's climb over a step counts for, in its shortest duration
+TERRAIN_LIFT_FACTOR = 4.0
+
+
+def _swept(model: RobotModel, foot: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(4, 2) rectangle holding a foot's sole at two origins ``a``, ``b`` (3,) [m], axis-aligned."""
+    sole = model.legs[foot - 1].sole
+    reach = float(np.linalg.norm(sole, axis=1).max())
+    lo = np.minimum(a[:2], b[:2]) - reach
+    hi = np.maximum(a[:2], b[:2]) + reach
+    return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
 
 
 def _feasible(result: SolverResult) -> bool:
@@ -492,6 +516,7 @@ class StepPlanner:
         options: OcpOptions | None = None,
         check: bool = True,
         step_plan: StepPlan | None = None,
+        terrain: Terrain | None = None,
     ) -> StepResult:
         """Plan one step (fields as in the step request).
 
@@ -503,6 +528,11 @@ class StepPlanner:
         ``step_plan`` gives the phases and boundary conditions themselves (``kind`` then only
         keys the warm starts; the request fields are unused): the windows of a walk
         (:mod:`planner.optimization.walk`).
+
+        ``terrain`` puts the kind's footholds on the ground under them and the hip at
+        ``hip_height`` above it (:func:`planner.optimization.footholds.on_terrain`); the
+        dense check judges the motion against it. None: flat ground at z = 0 (a
+        ``step_plan`` brings its own ``terrain``).
 
         With ``check`` False the solution is returned without its dense check (and so
         without the re-solves that check may ask for): for a caller that retimes the path and
@@ -529,6 +559,8 @@ class StepPlanner:
             plan = phases_for(self.model, kind, start, length=length, angle=angle, target=target,
                               duration=duration, hip_height=hip_height, lead_foot=lead_foot,
                               turn_segment_max=self.turn_segment_max)
+            if terrain is not None:
+                plan = on_terrain(self.model, plan, terrain)
         if phase_durations is None and duration is None and jerk_limits:
             plan = _swings_within_jerk(plan, self.model, options or self.options)
         if phase_durations is not None:
@@ -590,7 +622,7 @@ class StepPlanner:
                 traj, ver = checked[3:]  # the same samples of the same solution, checked before
             else:
                 traj = sample(problem, result.w, rate_hz)
-                ver = verify(self.kin, self.idm, traj, fri_margin=0.5 * fri_margin)
+                ver = verify(self.kin, self.idm, traj, fri_margin=0.5 * fri_margin, terrain=plan.terrain)
                 self._checked[key] = (result, rate_hz, fri_margin, traj, ver)
             if ver.ok or attempt == _REFINEMENTS or not _tighten(opt, ver, self.model):
                 break

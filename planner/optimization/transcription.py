@@ -57,6 +57,8 @@ import numpy as np
 from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
 from planner.optimization.stage import KnotFunctions
+from planner.optimization.terrain_bounds import ground_under_feet, swing_ground
+from planner.terrain import FLAT, contact_frame
 
 __all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "grid", "jerk_bounds", "pose_distance", "state_at"]
 
@@ -242,15 +244,20 @@ def _contact_function(n_edges: int, mu: float) -> tuple[ca.Function, list[str], 
     """Contact rows and FRI residuals of one knot as a function of the scaled ground wrenches.
 
     Inputs ``W`` (12: ``[f, n]`` of foot 1 and 2 about their origins, world, / weight), ``r``
-    (FRI range [m]) and the knot's parameters ``P``: per foot ``origin (3), rz (1)`` (origin
-    height above the sole plane), ``normals (2 n_edges), offsets (n_edges)``, ``target (2)``,
-    ``sqrt weight (1)``; then the global ``target (2), z_sole (1), sqrt weight (1), centre (2)``.
+    (FRI range [m]) and the knot's parameters ``P``: per foot ``origin (3), rz (1)`` (distance
+    of the origin from the sole plane along its normal), ``normals (2 n_edges), offsets
+    (n_edges)`` of the sole polygon in the contact frame's x-y, ``target (2)``, ``sqrt weight
+    (1)``, ``frame (9)`` (the contact frame ``R``, column-major; the identity on level
+    ground); then the global ``target (2), z_sole (1), sqrt weight (1), centre (2)``.
 
-    The FRI of a wrench ``(f, n)`` about the origin ``o`` on the sole plane (7.14) is
-    ``o_xy + (-n_y - rz f_x, n_x - rz f_y) / f_z``; ``m . fri >= m . v + margin`` times ``f_z``
-    is linear in the wrench.
+    Each foot's rows hold on its wrench in its contact frame about the sole point ``s = o -
+    rz n``: ``f_l = R^T f``, ``n_l = R^T (n + rz n x f)``: normal load, the friction pyramid
+    along the frame's axes, and the FRI (CoP) of the sole plane (7.14), ``(R^T o)_xy + (-n_l,y,
+    n_l,x) / f_l,z``, inside the polygon: ``m . fri >= m . v + margin`` times ``f_l,z`` is
+    linear in the wrench. On level ground (``R = I``) these are the world rows, FRI ``o_xy +
+    (-n_y - rz f_x, n_x - rz f_y) / f_z``, exactly.
     """
-    n_foot = 7 + 3 * n_edges
+    n_foot = 16 + 3 * n_edges
     n_p = 2 * n_foot + 6
     W, r, P = ca.SX.sym("W", 12), ca.SX.sym("r"), ca.SX.sym("P", n_p)
     rows, names, res = [], [], []
@@ -261,10 +268,14 @@ def _contact_function(n_edges: int, mu: float) -> tuple[ca.Function, list[str], 
         normals = ca.reshape(q[4 : 4 + 2 * n_edges], 2, n_edges)
         offsets = q[4 + 2 * n_edges : 4 + 3 * n_edges]
         target, sw = q[4 + 3 * n_edges : 6 + 3 * n_edges], q[6 + 3 * n_edges]
+        rot = ca.reshape(q[7 + 3 * n_edges : 16 + 3 * n_edges], 3, 3)
         fo, no = W[6 * f : 6 * f + 3], W[6 * f + 3 : 6 * f + 6]
-        px = origin[0] * fo[2] - (no[1] + rz * fo[0])  # f_z * FRI_x
-        py = origin[1] * fo[2] + (no[0] - rz * fo[1])
-        rows += [fo[2], mu * fo[2] - fo[0], mu * fo[2] + fo[0], mu * fo[2] - fo[1], mu * fo[2] + fo[1]]
+        fl = rot.T @ fo
+        nl = rot.T @ (no + rz * ca.cross(rot[:, 2], fo))
+        ot = rot.T @ origin
+        px = ot[0] * fl[2] - nl[1]  # f_z * FRI_x in the contact frame
+        py = ot[1] * fl[2] + nl[0]
+        rows += [fl[2], mu * fl[2] - fl[0], mu * fl[2] + fl[0], mu * fl[2] - fl[1], mu * fl[2] + fl[1]]
         rows += [normals[0, e] * px + normals[1, e] * py - offsets[e] * fo[2] for e in range(n_edges)]
         names += [f"foot{f + 1}_vertical_load"] + [f"foot{f + 1}_friction"] * 4 + [f"foot{f + 1}_fri_in_sole"] * n_edges
         arm = ca.vertcat(origin[0] - target[0], origin[1] - target[1], rz)
@@ -350,9 +361,11 @@ class OcpStructure:
         n = n_int
         self.n_edges = max(len(leg.sole) for leg in model.legs)
         mu = model.limits.friction_mu / np.sqrt(2.0)  # pyramid inside the friction cone
-        contact, contact_names, self.n_pc = _contact_function(self.n_edges, mu)
+        contact, contact_names, n_contact = _contact_function(self.n_edges, mu)
+        #: per-knot parameters: the contacts', then the hip's height target [m]
+        self.n_pc = n_contact + 1
         self.n_w = (n + 1) * NK + n * NJ + 1
-        self.n_p = n + (n + 1) * self.n_pc + 7
+        self.n_p = n + (n + 1) * self.n_pc + 6
         w = ca.MX.sym("w", self.n_w)
         p = ca.MX.sym("p", self.n_p)
         base = np.arange(n + 1) * STAGE
@@ -366,7 +379,8 @@ class OcpStructure:
         r = w[self.n_w - 1]
         h = ca.reshape(p[0:n], 1, n)
         PC = ca.reshape(p[n : n + (n + 1) * self.n_pc], self.n_pc, n + 1)
-        sw_h, sw_a, w_j, sw_e, sw_r, hip_h, sw_y = (p[self.n_p - 7 + i] for i in range(7))
+        sw_h, sw_a, w_j, sw_e, sw_r, sw_y = (p[self.n_p - 6 + i] for i in range(6))
+        hip_h = PC[n_contact, :]
         fmax = model.actuator.force_max
         weight = model.total_mass * model.gravity
         g, jac, groups, points, subs = [], [], [], [], []
@@ -411,7 +425,7 @@ class OcpStructure:
         add(pf["dynamics"].map(n + 1)(Z), ["dynamics"] * 18 + ["force"] * 12, knots_idx,
             chain(pf["dynamics_jac"], [], Z))
         # contacts (linear in W but for the FRI range row)
-        rows_c, res_c = contact.map(n + 1)(WR, ca.repmat(r, 1, n + 1), PC)
+        rows_c, res_c = contact.map(n + 1)(WR, ca.repmat(r, 1, n + 1), PC[:n_contact, :])
         add(rows_c, contact_names, knots_idx)
         # kinematic rows at knots and (all or some of them) at interval midpoints
         self.n_limits = knots.n_limits
@@ -439,7 +453,7 @@ class OcpStructure:
         add(ca.vertcat(*pyr), ["foot1_vertical_motion"] * 4 + ["foot2_vertical_motion"] * 4, knots_idx)
         # cost residuals (linear in w)
         res = [ca.vec(res_c),
-               sw_h * (X[2, :] - hip_h).T,
+               sw_h * (X[2, :] - hip_h).T,  # the hip's height above the standing feet
                sw_a * ca.vec(X[3:5, :]),
                sw_y * X[23, :].T,  # hip yaw rate: no needless turning of the passengers
                ca.vec(ca.repmat(ca.sqrt(w_j * h), NJ, 1) * JJ),
@@ -703,6 +717,40 @@ def _smoothstep(s):
     return s * s * s * (10 - 15 * s + 6 * s * s)
 
 
+#: how far above a step's edge a swinging sole passes it at least, besides ``sole_margin`` [m]
+TERRAIN_EDGE_MARGIN = 0.01
+
+
+def _contact_geometry(model: RobotModel, foot: int, coords: np.ndarray):
+    """Contact of a standing foot at ``coords`` ([p, rpy]) with the plane its sole lies in:
+    polygon (k, 2) and inward normals (k, 2) in the x-y of its contact frame, target (2,)
+    (world x-y of the sole's centroid), height of the sole point under the origin, contact
+    frame (3, 3) (:func:`planner.terrain.contact_frame`; the identity on level ground, where
+    the polygon is world x-y) and the origin's distance from the sole plane [m]."""
+    if coords[3] == 0.0 and coords[4] == 0.0:
+        poly, inward, target, z_s = _sole_geometry(model, foot, coords)
+        return poly, inward, target, z_s, np.eye(3), coords[2] - z_s
+    leg = model.legs[foot - 1]
+    rot = rotation_of(coords[3:6])
+    normal = rot[:, 2]
+    frame = contact_frame(normal)
+    world = coords[:3] + np.column_stack([leg.sole, np.full(len(leg.sole), -leg.sole_offset)]) @ rot.T
+    poly = (world @ frame)[:, :2]
+    edges = np.roll(poly, -1, axis=0) - poly
+    inward = np.stack([-edges[:, 1], edges[:, 0]], 1) / np.linalg.norm(edges, axis=1)[:, None]
+    target = (coords[:3] + rot @ np.append(leg.sole_centroid, -leg.sole_offset))[:2]
+    return poly, inward, target, coords[2] - leg.sole_offset * normal[2], frame, leg.sole_offset
+
+
+def rotation_of(rpy: np.ndarray) -> np.ndarray:
+    """``Rz(yaw) Ry(pitch) Rx(roll)`` (3, 3) of ``rpy`` [rad]."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
 def _sole_geometry(model: RobotModel, foot: int, coords: np.ndarray):
     """World polygon (k, 2), inward normals (k, 2), target (2,) and sole height of a flat,
     standing foot at ``coords`` ([p, rpy])."""
@@ -791,6 +839,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
         raise ValueError(f"unknown objective '{opt.objective}' (track, fri_range)")
     times, steps, phase_of = grid(plan, opt)
     n = len(steps)
+    terrain = FLAT if plan.terrain is None else plan.terrain
     turn = plan.kind == "turn" and opt.turn_limits == "limits_turn"
     key = (n, turn, opt.midpoints)
     structures = {} if structures is None else structures
@@ -865,20 +914,21 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     lbx, ubx = _join(x_lo, t_lo, w_lo, s_lo, j_lo, r_lo), _join(x_hi, t_hi, w_hi, s_hi, j_hi, r_hi)
     # ---------------------------------------------------------------- parameters
     n_e = s.n_edges
-    n_foot = 7 + 3 * n_e
+    n_foot = 16 + 3 * n_e
     pc = np.zeros((n + 1, s.n_pc))
     global_prev = None
     for k in range(n + 1):
         sup = support[k]
         for f in loaded[k]:
             c = fh[k][f]
-            poly, inward, target, z_s = _sole_geometry(model, f, c)
+            poly, inward, target, z_s, frame, rz = _contact_geometry(model, f, c)
             q = np.zeros(n_foot)
-            q[0:3], q[3] = c[0:3], c[2] - z_s
+            q[0:3], q[3] = c[0:3], rz
             q[4 : 4 + 2 * len(poly)] = inward.ravel()  # (n_x, n_y) per edge
             q[4 + 2 * n_e : 4 + 2 * n_e + len(poly)] = np.einsum("ij,ij->i", inward, poly) + fri_margin
             q[4 + 3 * n_e : 6 + 3 * n_e] = target
             q[6 + 3 * n_e] = np.sqrt(opt.w_fri if sup != "both" else 0.1 * opt.w_fri)
+            q[7 + 3 * n_e : 16 + 3 * n_e] = frame.ravel(order="F")
             pc[k, (f - 1) * n_foot : f * n_foot] = q
         if sup == "both":
             p_idx = phase_of[min(k, n - 1)]
@@ -891,10 +941,11 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             z_s = np.mean([_sole_geometry(model, f, fh[k][f])[3] for f in (1, 2)])
             ctr = 0.5 * sum(_sole_geometry(model, f, fh[k][f])[2] for f in (1, 2))
             sg = np.sqrt(opt.w_fri) if opt.objective == "track" else 0.0
-            pc[k, 2 * n_foot :] = [t_now[0], t_now[1], z_s, sg, ctr[0], ctr[1]]
+            pc[k, 2 * n_foot : 2 * n_foot + 6] = [t_now[0], t_now[1], z_s, sg, ctr[0], ctr[1]]
+    hip_target = plan.hip_height + ground_under_feet(model, plan, terrain, times, phase_of, phase_knots, fh)
+    pc[:, -1] = hip_target
     weights = [np.sqrt(opt.w_height), np.sqrt(opt.w_attitude), opt.w_jerk, np.sqrt(opt.w_effort),
-               np.sqrt(opt.w_range) if opt.objective == "fri_range" else 0.0, plan.hip_height,
-               np.sqrt(opt.w_yaw_rate)]
+               np.sqrt(opt.w_range) if opt.objective == "fri_range" else 0.0, np.sqrt(opt.w_yaw_rate)]
     p = np.concatenate([steps, pc.ravel(), weights])
     # ---------------------------------------------------------------- constraint bounds
     lbg, ubg = [], []
@@ -942,10 +993,16 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     k_hi = np.tile(row_hi, (len(point_swing), 1))
     corner0 = 36 + n_l
     half = n_c // 2
+    ground, ramps = swing_ground(model, plan, terrain, times, phase_of, phase_knots, fh, len(point_swing) > n + 1,
+                                 margin=opt.sole_margin + TERRAIN_EDGE_MARGIN,
+                                 lift_jerk=float(jerk_bounds(model, opt)[8]) if opt.jerk_limits else np.inf)
     for i, f in enumerate(point_swing):
         if f is not None:  # (at lift-off and touch-down the sole is on the ground)
             on_ground = i <= n and f in fh[i]
-            k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = 0.0 if on_ground else opt.sole_margin
+            if on_ground:  # (its pose is the foothold's; on a terrain its corners follow the patch)
+                k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = 0.0 if terrain.is_flat else -inf
+            else:
+                k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = ground[i] + opt.sole_margin
     # pyramid rows near lift-off and touch-down
     y_lo = np.full((n + 1, 8), -inf)
     for p_idx, ph in enumerate(plan.phases):
@@ -955,12 +1012,14 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
         k0, k1 = phase_knots[p_idx]
         ks = list(range(k0, k1 + 1))
         k_mid = ks[len(ks) // 2]
-        k_lo[k_mid, corner0 + (f - 1) * half : corner0 + f * half] = lim.swing_clearance
+        k_lo[k_mid, corner0 + (f - 1) * half : corner0 + f * half] = ground[k_mid] + lim.swing_clearance
         n_edge = max(1, len(ks) // 4)
         for kks, ref in ((ks[1 : 1 + n_edge], fh[k0][f]), (ks[-1 - n_edge : -1], fh[k1][f])):
             x, y, z = ref[0:3]
             for kk in kks:
                 y_lo[kk, 4 * (f - 1) : 4 * f] = [z - x, z + x, z - y, z + y]
+    for kk, f, bounds in ramps:  # (before a climb, after a descent: terrain_bounds.swing_ground)
+        y_lo[kk, 4 * (f - 1) : 4 * f] = np.maximum(y_lo[kk, 4 * (f - 1) : 4 * f], bounds)
     lbg += [k_lo[: n + 1].ravel(), k_lo[n + 1 :, s.mid_rows].ravel()]
     ubg += [k_hi[: n + 1].ravel(), k_hi[n + 1 :, s.mid_rows].ravel()]
     if opt.leg_separation is None:
@@ -973,7 +1032,8 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     problem = StepProblem(
         plan=plan, options=opt, structure=s, times=times, steps=steps, support=support,
         lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg), p=p, x0=np.zeros(s.n_w),
-        index={"phase_of": phase_of, "footholds": fh, "phase_knots": phase_knots, "loaded": loaded},
+        index={"phase_of": phase_of, "footholds": fh, "phase_knots": phase_knots, "loaded": loaded,
+               "hip_height": hip_target},
     )
     assert len(problem.lbg) == s.n_g, (len(problem.lbg), s.n_g)
     problem.x0 = initial_guess(model, problem)
@@ -1013,7 +1073,7 @@ def initial_guess(model: RobotModel, problem: StepProblem) -> np.ndarray:
         i = min(int(np.searchsorted(keys_t, times[k], side="right")) - 1, len(keys_t) - 2)
         s = _smoothstep(np.clip((times[k] - keys_t[i]) / (keys_t[i + 1] - keys_t[i]), 0.0, 1.0))
         coords[k, 0:6] = keys_c[i] + s * (keys_c[i + 1] - keys_c[i])
-        coords[k, 2] = plan.hip_height if 0 < k < n - 1 else coords[k, 2]
+        coords[k, 2] = problem.index["hip_height"][k] if 0 < k < n - 1 else coords[k, 2]
         for f in (1, 2):
             if f in fh[k]:
                 coords[k, 6 * f : 6 * f + 6] = fh[k][f]

@@ -56,6 +56,7 @@ from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.optimization.stage import platform_map
 from planner.optimization.transcription import StepProblem, state_at
 from planner.stability.load_split import LoadSplitInfeasible
+from planner.terrain import FLAT, Terrain
 
 __all__ = ["DenseTrajectory", "Verification", "CheckViolation", "sample", "verify", "sample_jerk", "check_rate",
            "standing_feet", "yaw_torque_bounds", "merge_checks", "JERK_CHECKS", "MIN_CHECK_HZ", "CONTACT_FZ_MIN", "STANDING_TOL",
@@ -296,7 +297,7 @@ class Verification:
 
 def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
            length_margin: float = 0.0, fri_margin: float = 0.0, load_split: str = "qp",
-           singularity_min: float | None = None, screen: int = 1) -> Verification:
+           singularity_min: float | None = None, screen: int = 1, terrain: Terrain | None = None) -> Verification:
     """Measure every limit on every sample (see the module docstring).
 
     Parameters
@@ -323,19 +324,24 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
         violations are those of the screening samples (``Verification.screened``). The
         clearance of a swing is left to the full check (its apex may fall between the
         screening samples).
+    terrain
+        The ground (flat at z = 0 when None): standing soles lie flat on it, swinging soles
+        and the limbs stay above it, and each standing foot's contact is judged in its own
+        sole plane (:func:`planner.stability.foot_contacts`).
     """
     if load_split not in ("qp", "source"):
         raise ValueError(f"load_split '{load_split}' (qp, source)")
     if screen > 1 and len(traj.t) > 2 * screen:
         rows = np.unique(np.r_[np.arange(0, len(traj.t), screen), len(traj.t) - 1])
         coarse = verify(kin, idm, _take(traj, rows), length_margin=length_margin, fri_margin=fri_margin,
-                        load_split=load_split, singularity_min=singularity_min)
+                        load_split=load_split, singularity_min=singularity_min, terrain=terrain)
         if any(r.limit != "swing_clearance" for r in coarse.records):
             coarse.screened = True
             return coarse
     model = kin.model
     act = model.actuator
     lim = model.limits
+    terrain = FLAT if terrain is None else terrain
     smin = lim.singularity_min if singularity_min is None else float(singularity_min)
     m = len(traj.t)
     pos = kin.positions(traj.pose)
@@ -379,8 +385,8 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
             report("hip_jerk", "hip", s_, hip_jerk[s_], hip_jerk_max)
     # the feet the support names must stand: still, flat, on the ground (what the forces
     # below assume when they hold them at rest)
-    _standing_violations(model, traj, pos, report)
-    collisions = _collision_violations(model, traj, pos, report)
+    _standing_violations(model, traj, pos, report, terrain)
+    collisions = _collision_violations(model, traj, pos, report, terrain)
     force = np.zeros((m, 12))
     fric = idm.friction(rate)
     fri = np.full((m, 2), np.nan)
@@ -394,9 +400,7 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
             continue
         if sup == "both":
             ds = _double_support(gen, rows)
-            sub = st.FootContacts(contacts.origin[rows], contacts.sole_height[rows],
-                                  (contacts.polygon[0][rows], contacts.polygon[1][rows]),
-                                  contacts.target[rows], contacts.foot_mass, contacts.foot_com[rows])
+            sub = contacts.take(rows)
             split_failed = False
             if load_split == "source":
                 tau = st.split_source(ds, sub, model.gravity)
@@ -414,34 +418,45 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
             w = ds.ground_wrenches(tau)
             zero = np.zeros((len(rows), 3))
             w_sum = sum(st.transport_wrench(w[:, i], sub.origin[:, i], zero) for i in range(2))
-            fri[rows] = st.fri_from_wrench(w_sum, zero, sub.sole_height.mean(axis=1))
+            # the global FRI (7.20) lives in the plane both soles stand on: level feet at one
+            # height; on other contacts each foot's own CoP in its sole is the criterion
+            # (the split keeps both inside, which is the Minkowski sum of their cones)
+            coplanar = sub.level & (np.ptp(sub.sole_height, axis=1) <= 1e-9)
+            fri[rows] = np.where(coplanar[:, None], st.fri_from_wrench(w_sum, zero, sub.sole_height.mean(axis=1)),
+                                 np.nan)
+            local_margins = np.full((len(rows), 2), np.inf)
             for i in range(2):
-                loc = st.fri_from_wrench(w[:, i], sub.origin[:, i], sub.sole_height[:, i])
+                loc, cop = _local_cop(w[:, i], sub, i)
                 for r_, p_ in zip(rows, loc):
                     fri_local[r_][i] = p_.tolist()
+                local_margins[:, i] = st.polygon_margin(cop, sub.polygon[i])
                 if not split_failed:
-                    _contact_violations(model, i + 1, rows, w[:, i], pos, contacts, loc, fri_margin, report,
+                    _contact_violations(model, i + 1, rows, w[:, i], pos, sub, cop, fri_margin, report,
                                         yaw=False)
-            # standing feet: one support polygon (the hull of both soles) per stance
-            hulls, which = st.support_hulls(np.concatenate([contacts.polygon[0][rows], contacts.polygon[1][rows]], 1))
-            for g, hull in enumerate(hulls):
-                members = rows[which == g]
-                margin[members] = st.polygon_margin(fri[members], hull)
-                for r_ in members:
-                    polygons[r_] = hull
+            # standing feet on one plane: one support polygon (the hull of both soles) per stance
+            level_rows = rows[coplanar]
+            if level_rows.size:
+                hulls, which = st.support_hulls(np.concatenate([contacts.polygon[0][level_rows],
+                                                                contacts.polygon[1][level_rows]], 1))
+                for g, hull in enumerate(hulls):
+                    members = level_rows[which == g]
+                    margin[members] = st.polygon_margin(fri[members], hull)
+                    for r_ in members:
+                        polygons[r_] = hull
+            margin[rows[~coplanar]] = local_margins[~coplanar].min(axis=1)
         else:
             stance = int(sup[-1])
             ss = _single_support(gen, rows, stance)
             force[rows] = ss.force
-            o = contacts.origin[rows, stance - 1]
-            fri[rows] = st.fri_from_wrench(ss.ground_wrench, o, contacts.sole_height[rows, stance - 1])
-            poly = contacts.polygon[stance - 1][rows]
-            margin[rows] = st.polygon_margin(fri[rows], poly)
+            sub = contacts.take(rows)
+            fri[rows], cop = _local_cop(ss.ground_wrench, sub, stance - 1)
+            poly = sub.polygon[stance - 1]
+            margin[rows] = st.polygon_margin(cop, poly)
             for j, (r_, p_) in enumerate(zip(rows, fri[rows])):
                 fri_local[r_][stance - 1] = p_.tolist()
                 polygons[r_] = poly[j]
             # (the FRI in the stance sole is the support polygon's margin below)
-            _contact_violations(model, stance, rows, ss.ground_wrench, pos, contacts, None, fri_margin, report,
+            _contact_violations(model, stance, rows, ss.ground_wrench, pos, sub, None, fri_margin, report,
                                 yaw=True)
     force_friction = force + fric
     for s_, c_ in np.argwhere(np.abs(force_friction) > act.force_max * (1 + 1e-6))[:50]:
@@ -535,6 +550,21 @@ def _double_support(gen: dict[str, np.ndarray], rows: np.ndarray) -> DoubleSuppo
     return DoubleSupportSystem(A=a, b=q[:, platform_columns(0)], B=b_mats, c=c, length_rate=gen["length_rate"][rows])
 
 
+def _local_cop(wrench: np.ndarray, contacts, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """The FRI of foot ``i`` (0 or 1) from its ground wrench (N, 6) about its origin: world
+    x-y (N, 2) [m], and the same point in the coordinates of its contact's polygon (world x-y
+    on a level sole, the contact frame's x-y on an inclined one)."""
+    if contacts.level:
+        loc = st.fri_from_wrench(wrench, contacts.origin[:, i], contacts.sole_height[:, i])
+        return loc, loc
+    frame, s_pt = contacts.frame[:, i], contacts.sole_point[:, i]
+    cop, _ = st.cop_in_contact_frame(wrench, contacts.origin[:, i], s_pt, frame)
+    # back to the world: the point of the sole plane with those in-frame coordinates
+    depth = np.einsum("nji,nj->ni", frame, s_pt)[:, 2]
+    world = np.einsum("nij,nj->ni", frame, np.column_stack([cop, depth]))
+    return world[:, :2], cop
+
+
 def _split_condition(condition: str) -> tuple[str, str]:
     """Limit and platform of the condition a load split could not meet (the labels of
     :func:`planner.stability.load_split.split_qp`)."""
@@ -550,7 +580,8 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
 
 
-def standing_feet(model, traj: DenseTrajectory, positions: dict[str, np.ndarray]) -> np.ndarray:
+def standing_feet(model, traj: DenseTrajectory, positions: dict[str, np.ndarray],
+                  terrain: Terrain | None = None) -> np.ndarray:
     """(M, 2) whether each foot stands at each sample, from the motion alone: its sole plane
     on the ground and flat, its twist and acceleration zero (:data:`STANDING_TOL`).
 
@@ -562,32 +593,43 @@ def standing_feet(model, traj: DenseTrajectory, positions: dict[str, np.ndarray]
         The sampled motion (its ``support`` labels are not read).
     positions
         :meth:`planner.kinematics.robot.RobotKinematics.positions` of ``traj.pose``.
+    terrain
+        The ground (flat at z = 0 when None).
     """
     out = np.zeros((len(traj.t), 2), bool)
     for f in (1, 2):
-        height, tilt = _sole_plane(model, positions, f)
+        height, tilt = _sole_plane(model, positions, f, terrain)
         still = (np.abs(traj.twist[:, 6 * f : 6 * f + 6]).max(axis=1) <= STANDING_TOL["velocity"]) & (
             np.abs(traj.accel[:, 6 * f : 6 * f + 6]).max(axis=1) <= STANDING_TOL["acceleration"])
         out[:, f - 1] = still & (np.abs(height) <= STANDING_TOL["height"]) & (tilt <= STANDING_TOL["tilt"])
     return out
 
 
-def _sole_plane(model, positions: dict[str, np.ndarray], foot: int) -> tuple[np.ndarray, np.ndarray]:
-    """(M,) height of the sole plane under the foot origin [m] and (M,) sine of the foot's
-    tilt (its z axis against the vertical)."""
+def _sole_plane(model, positions: dict[str, np.ndarray], foot: int,
+                terrain: Terrain | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) height of the sole plane above the ground, at the sole point under the foot origin
+    (along the foot's z axis) [m], and (M,) sine of the angle between the foot's z axis and
+    the ground's normal there."""
     rot = positions["body_rotation"][:, foot]
-    height = positions["body_origin"][:, foot, 2] - model.legs[foot - 1].sole_offset * rot[:, 2, 2]
-    return height, np.hypot(rot[:, 2, 0], rot[:, 2, 1])
+    z_axis = rot[:, :, 2]
+    point = positions["body_origin"][:, foot] - model.legs[foot - 1].sole_offset * z_axis
+    if terrain is None or terrain.is_flat:
+        return point[:, 2], np.hypot(rot[:, 2, 0], rot[:, 2, 1])
+    ground = terrain.height_at(point[:, :2])
+    normal = terrain.normal_at(point[:, :2])
+    height = np.where(np.isnan(ground), np.inf, point[:, 2] - ground)
+    return height, np.linalg.norm(np.cross(z_axis, normal), axis=1)
 
 
-def _standing_violations(model, traj: DenseTrajectory, pos: dict[str, np.ndarray], report) -> None:
-    """Every foot the support names standing: on the ground, flat, still, not slipping."""
+def _standing_violations(model, traj: DenseTrajectory, pos: dict[str, np.ndarray], report,
+                         terrain: Terrain | None = None) -> None:
+    """Every foot the support names standing: on the ground, flat on it, still, not slipping."""
     for f in (1, 2):
         name = f"foot{f}"
         on = (traj.support == "both") | (traj.support == name)
         if not on.any():
             continue
-        height, tilt = _sole_plane(model, pos, f)
+        height, tilt = _sole_plane(model, pos, f, terrain)
         speed = np.abs(traj.twist[:, 6 * f : 6 * f + 6]).max(axis=1)
         accel = np.abs(traj.accel[:, 6 * f : 6 * f + 6]).max(axis=1)
         tests = (("foot_height", height, STANDING_TOL["height"], True),
@@ -642,23 +684,27 @@ def yaw_torque_bounds(wrench: np.ndarray, half_x: float, half_y: float, mu: floa
 
 def _contact_violations(model, foot: int, rows: np.ndarray, wrench: np.ndarray, pos: dict[str, np.ndarray],
                         contacts, local_fri: np.ndarray | None, fri_margin: float, report, yaw: bool) -> None:
-    """The ground wrench (N, 6) ``[f, n about the foot origin]`` on a standing foot: vertical
-    load, friction cone, the local FRI in its sole (when given) and, with ``yaw``, the yaw
-    moment inside the contact-wrench cone of the sole (its corners in the pyramids inscribed in
-    the friction cone, :func:`yaw_torque_bounds`)."""
+    """The ground wrench (N, 6) ``[f, n about the foot origin]`` on a standing foot at the
+    samples ``rows`` (``contacts`` are theirs): normal load, friction cone in the sole plane,
+    the local FRI in its sole (when given, in the coordinates of ``contacts.polygon``) and,
+    with ``yaw``, the yaw moment inside the contact-wrench cone of the sole (its corners in
+    the pyramids inscribed in the friction cone, :func:`yaw_torque_bounds`)."""
     name = f"foot{foot}"
     mu = model.limits.friction_mu
-    fz = wrench[:, 2]
+    force = wrench[:, :3]
+    if not contacts.level:  # (the load and friction in the sole's own plane)
+        force = np.einsum("nji,nj->ni", contacts.frame[:, foot - 1], force)
+    fz = force[:, 2]
     for k in np.flatnonzero(~(fz >= CONTACT_FZ_MIN))[:20]:
         report("vertical_load", name, rows[k], fz[k], CONTACT_FZ_MIN)
     pressed = fz >= CONTACT_FZ_MIN
-    tangential = np.hypot(wrench[:, 0], wrench[:, 1])
+    tangential = np.hypot(force[:, 0], force[:, 1])
     # (the split's QP rows hold to its tolerance, about 1e-9 of the load)
     slack = 1e-7 * np.abs(fz) + 1e-9
     for k in np.flatnonzero(pressed & (tangential > mu * fz + slack))[:20]:
         report("friction", name, rows[k], tangential[k] / fz[k], mu)
     if local_fri is not None:
-        m_loc = st.polygon_margin(local_fri, contacts.polygon[foot - 1][rows])
+        m_loc = st.polygon_margin(local_fri, contacts.polygon[foot - 1])
         for k in np.flatnonzero(pressed & ~(m_loc >= fri_margin - 1e-6))[:20]:
             report("fri_margin", name, rows[k], m_loc[k], fri_margin)
     if not yaw:
@@ -677,7 +723,8 @@ def _contact_violations(model, foot: int, rows: np.ndarray, wrench: np.ndarray, 
         report("yaw_torque", name, rows[k], tz[k], hi[k] if tz[k] > hi[k] else lo[k])
 
 
-def _collision_violations(model, traj: DenseTrajectory, pos: dict[str, np.ndarray], report) -> dict[str, np.ndarray]:
+def _collision_violations(model, traj: DenseTrajectory, pos: dict[str, np.ndarray], report,
+                          terrain: Terrain | None = None) -> dict[str, np.ndarray]:
     """Limbs, feet and the ground apart; the swinging sole above the ground and high enough in
     mid swing. Returns the per-sample distances ``leg`` and ``foot`` [m]."""
     leg_gap, pair = clearance.leg_pair_distance(pos)
@@ -694,7 +741,7 @@ def _collision_violations(model, traj: DenseTrajectory, pos: dict[str, np.ndarra
         report("foot_collision", "feet", s_, foot_gap[s_], FOOT_CLEARANCE)
     for s_, c_ in np.argwhere(clearance.limb_foot_hits(model, pos))[:20]:
         report("limb_foot_collision", ACTUATOR_NAMES[c_], s_, 0.0, clearance.LIMB_RADIUS)
-    height = clearance.limb_heights(pos)
+    height = clearance.limb_heights(pos) if terrain is None or terrain.is_flat else _limb_clearance(pos, terrain)
     for s_, c_ in np.argwhere(height < LIMB_GROUND_CLEARANCE)[:20]:
         report("limb_ground", ACTUATOR_NAMES[c_], s_, height[s_, c_], LIMB_GROUND_CLEARANCE)
     clearance_z = model.limits.swing_clearance
@@ -702,7 +749,7 @@ def _collision_violations(model, traj: DenseTrajectory, pos: dict[str, np.ndarra
         swinging = traj.support == f"foot{3 - f}"
         if not swinging.any():
             continue
-        sole_z = _sole_lowest(model, pos, np.arange(len(traj.t)), f)
+        sole_z = _sole_lowest(model, pos, np.arange(len(traj.t)), f, terrain)
         for s_ in np.flatnonzero(swinging & (sole_z < -1e-6))[:20]:
             report("sole_above_ground", f"foot{f}", s_, sole_z[s_], 0.0)
         # each swing from the ground to the ground reaches the clearance in its middle half
@@ -734,10 +781,43 @@ def _phase_runs(phase: np.ndarray, a: int, b: int) -> list[tuple[int, int]]:
     return list(zip(bounds[:-1], bounds[1:]))
 
 
-def _sole_lowest(model, pos: dict, rows: np.ndarray, foot: int) -> np.ndarray:
-    """Height of the lowest sole corner of a foot [m], from the kinematics' body frames."""
+def _sole_lowest(model, pos: dict, rows: np.ndarray, foot: int, terrain: Terrain | None = None) -> np.ndarray:
+    """Height of the lowest point of a foot's sole above the ground under it [m], from the
+    kinematics' body frames: on flat ground its lowest corner; on a terrain the points of the
+    sole (corners, edges and inside, every :data:`SOLE_SPACING`) against the ground under each,
+    so that a sole over a step's edge is judged where the edge is."""
     leg = model.legs[foot - 1]
     origin = pos["body_origin"][rows, foot]
     rot = pos["body_rotation"][rows, foot]
-    local = np.column_stack([leg.sole, np.full(len(leg.sole), -leg.sole_offset)])
-    return (origin[:, 2][:, None] + np.einsum("nj,kj->nk", rot[:, 2, :], local)).min(axis=1)
+    if terrain is None or terrain.is_flat:
+        local = np.column_stack([leg.sole, np.full(len(leg.sole), -leg.sole_offset)])
+        return (origin[:, 2][:, None] + np.einsum("nj,kj->nk", rot[:, 2, :], local)).min(axis=1)
+    pts = _sole_samples(leg)
+    world = origin[:, None, :] + np.einsum("nij,kj->nki", rot, pts)
+    return terrain.clearance(world.reshape(-1, 3)).reshape(len(rows), -1).min(axis=1)
+
+
+#: spacing of the points of a sole checked against a terrain [m]
+SOLE_SPACING = 0.02
+
+
+def _sole_samples(leg) -> np.ndarray:
+    """(k, 3) points of a sole in its foot frame: its corners, along its edges and a grid."""
+    from planner.terrain import _grid_in
+
+    xy = _grid_in(np.asarray(leg.sole, float), spacing=SOLE_SPACING)
+    return np.column_stack([xy, np.full(len(xy), -leg.sole_offset)])
+
+
+#: points along each limb axis checked against a terrain
+LIMB_SAMPLES = 6
+
+
+def _limb_clearance(pos: dict, terrain: Terrain) -> np.ndarray:
+    """(N, 12) height of each limb axis above the ground under it, the least of
+    :data:`LIMB_SAMPLES` points along it [m]."""
+    origin = pos["body_origin"]
+    hip, foot = origin[:, 3:15], origin[:, 15:27]
+    s = np.linspace(0.0, 1.0, LIMB_SAMPLES)
+    pts = hip[:, :, None, :] + s[None, None, :, None] * (foot - hip)[:, :, None, :]
+    return terrain.clearance(pts.reshape(-1, 3)).reshape(len(origin), 12, LIMB_SAMPLES).min(axis=2)

@@ -3,6 +3,7 @@
 from planner.stability.contacts import foot_contacts, foot_targets
 from planner.stability.fri import (
     convex_hull,
+    cop_in_contact_frame,
     fri_from_wrench,
     gcom,
     polygon_margin,
@@ -14,6 +15,6 @@ from planner.stability.load_split import FootContacts, LoadSplitInfeasible, spli
 
 __all__ = [
     "FootContacts", "LoadSplitInfeasible", "split", "split_qp", "split_source", "foot_contacts",
-    "foot_targets", "convex_hull", "support_hulls", "fri_from_wrench", "gcom", "polygon_margin",
+    "foot_targets", "convex_hull", "cop_in_contact_frame", "support_hulls", "fri_from_wrench", "gcom", "polygon_margin",
     "sole_polygon_in_world", "transport_wrench",
 ]

@@ -22,6 +22,7 @@ import numpy as np
 
 __all__ = [
     "fri_from_wrench",
+    "cop_in_contact_frame",
     "transport_wrench",
     "gcom",
     "sole_polygon_in_world",
@@ -76,6 +77,41 @@ def fri_from_wrench(wrench: np.ndarray, origin: np.ndarray, sole_height: np.ndar
         px = origin[..., 0] - (n[..., 1] + rz * f[..., 0]) / fz
         py = origin[..., 1] + (n[..., 0] - rz * f[..., 1]) / fz
     return np.stack([px, py], axis=-1)
+
+
+def cop_in_contact_frame(wrench: np.ndarray, origin: np.ndarray, sole_point: np.ndarray,
+                         frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centre of pressure of a ground wrench on an inclined sole, in its contact frame.
+
+    The FRI of (7.8)-(7.9) on the sole's own plane: the wrench is moved to the sole point
+    ``s`` and expressed in the contact frame ``R`` (its z axis the sole normal); the CoP is
+    where its moment has no component along the plane, ``s_xy + (-n_y, n_x) / f_z`` in the
+    frame's coordinates. With ``R = I`` and ``s`` under the origin this is
+    :func:`fri_from_wrench`.
+
+    Parameters
+    ----------
+    wrench
+        (N, 6) force [N] and moment about ``origin`` [N m], world.
+    origin, sole_point
+        (N, 3) [m].
+    frame
+        (N, 3, 3) contact frames.
+
+    Returns
+    -------
+    cop, local
+        (N, 2) CoP in the frame's x-y coordinates [m] (NaN without a positive normal load);
+        (N, 6) the wrench about ``sole_point`` in the frame's axes [N, N m].
+    """
+    about = transport_wrench(wrench, origin, sole_point)
+    local = np.concatenate([np.einsum("nji,nj->ni", frame, about[:, :3]),
+                            np.einsum("nji,nj->ni", frame, about[:, 3:])], 1)
+    s_t = np.einsum("nji,nj->ni", frame, sole_point)[:, :2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fz = np.where(local[:, 2] > 0.0, local[:, 2], np.nan)
+        cop = s_t + np.stack([-local[:, 4], local[:, 3]], 1) / fz[:, None]
+    return cop, local
 
 
 def gcom(body_com: np.ndarray, masses: np.ndarray) -> np.ndarray:

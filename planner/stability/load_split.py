@@ -66,6 +66,25 @@ class FootContacts:
     target: np.ndarray
     foot_mass: np.ndarray
     foot_com: np.ndarray
+    #: (N, 2, 3, 3) contact frame of each sole (:func:`planner.terrain.contact_frame` of its
+    #: normal), None: level soles (the identity); ``polygon`` and ``target`` are then world
+    #: x-y, else their coordinates in the x-y axes of the contact frame
+    frame: np.ndarray | None = None
+    #: (N, 2, 3) point of each sole plane under the foot origin along the sole's normal [m]
+    #: (None: level soles, ``(origin_xy, sole_height)``)
+    sole_point: np.ndarray | None = None
+
+    @property
+    def level(self) -> bool:
+        """Whether every sole is level (its contact frame the identity)."""
+        return self.frame is None or bool(np.all(np.abs(self.frame - np.eye(3)) <= 1e-12))
+
+    def take(self, rows: np.ndarray) -> FootContacts:
+        """The contacts of the samples ``rows``."""
+        pick = lambda a: None if a is None else a[rows]
+        return FootContacts(self.origin[rows], self.sole_height[rows], (self.polygon[0][rows], self.polygon[1][rows]),
+                            self.target[rows], self.foot_mass, self.foot_com[rows], pick(self.frame),
+                            pick(self.sole_point))
 
 
 def _leg_solve(system: DoubleSupportSystem, wrench: np.ndarray) -> np.ndarray:
@@ -130,25 +149,47 @@ def split_source(system: DoubleSupportSystem, contacts: FootContacts, gravity: f
 def _contact_rows(system: DoubleSupportSystem, contacts: FootContacts, mu: float,
                   fri_margin: float, fz_min: float) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Rows ``r`` with ``r . W_i >= lo`` for both feet at every sample, mapped onto tau:
-    returns (C (N, m, 12), l (N, m), labels (m)) with ``C[k] tau >= l[k]``."""
+    returns (C (N, m, 12), l (N, m), labels (m)) with ``C[k] tau >= l[k]``.
+
+    Each foot's rows hold in its contact frame (world axes on level soles): the normal load,
+    the friction pyramid along the frame's x and y axes, the local FRI (CoP) inside the sole
+    by ``fri_margin`` in the frame's x-y coordinates."""
     n = len(system.b)
     mu_p = mu / np.sqrt(2.0)
     mats, lows, labels = [], [], []
     for i in range(2):
         o = contacts.origin[:, i]
-        rz = o[:, 2] - contacts.sole_height[:, i]
-        # vertical load, then the friction pyramid (x, y) for each sign
+        # normal load, then the friction pyramid (x, y) for each sign, on the local wrench
         fixed = np.array([[0, 0, 1.0, 0, 0, 0], [-1.0, 0, mu_p, 0, 0, 0], [0, -1.0, mu_p, 0, 0, 0],
                           [1.0, 0, mu_p, 0, 0, 0], [0, 1.0, mu_p, 0, 0, 0]])
         poly = contacts.polygon[i]
         edges = np.roll(poly, -1, axis=1) - poly
         inward = np.stack([-edges[..., 1], edges[..., 0]], -1) / np.linalg.norm(edges, axis=-1)[..., None]
         mx, my = inward[..., 0], inward[..., 1]
-        # the local FRI (moment over vertical force about the sole point under o) inside each
-        # edge by fri_margin, multiplied through by the vertical force
-        offset = mx * o[:, None, 0] + my * o[:, None, 1] - (np.einsum("nkj,nkj->nk", inward, poly) + fri_margin)
-        edge_rows = np.stack([-mx * rz[:, None], -my * rz[:, None], offset, my, -mx, np.zeros_like(mx)], -1)
-        r = np.concatenate([np.broadcast_to(fixed, (n, 5, 6)), edge_rows], axis=1)
+        if contacts.level:
+            rz = o[:, 2] - contacts.sole_height[:, i]
+            # the local FRI (moment over vertical force about the sole point under o) inside
+            # each edge by fri_margin, multiplied through by the vertical force
+            offset = mx * o[:, None, 0] + my * o[:, None, 1] - (np.einsum("nkj,nkj->nk", inward, poly) + fri_margin)
+            edge_rows = np.stack([-mx * rz[:, None], -my * rz[:, None], offset, my, -mx, np.zeros_like(mx)], -1)
+            r = np.concatenate([np.broadcast_to(fixed, (n, 5, 6)), edge_rows], axis=1)
+        else:
+            # the same rows on the wrench in the contact frame about the sole point s:
+            # W_local = M W, M = [[R^T, 0], [R^T [o - s]x, R^T]]
+            rot, s_pt = contacts.frame[:, i], contacts.sole_point[:, i]
+            s_t = np.einsum("nji,nj->ni", rot, s_pt)[:, :2]
+            offset = mx * s_t[:, None, 0] + my * s_t[:, None, 1] - (np.einsum("nkj,nkj->nk", inward, poly) + fri_margin)
+            zero = np.zeros_like(mx)
+            local = np.stack([zero, zero, offset, my, -mx, zero], -1)
+            r_loc = np.concatenate([np.broadcast_to(fixed, (n, 5, 6)), local], axis=1)
+            d = o - s_pt
+            dx = np.zeros((n, 3, 3))
+            dx[:, 0, 1], dx[:, 0, 2], dx[:, 1, 2] = -d[:, 2], d[:, 1], -d[:, 0]
+            dx[:, 1, 0], dx[:, 2, 0], dx[:, 2, 1] = d[:, 2], -d[:, 1], d[:, 0]
+            rt = np.swapaxes(rot, 1, 2)
+            m6 = np.zeros((n, 6, 6))
+            m6[:, :3, :3], m6[:, 3:, 3:], m6[:, 3:, :3] = rt, rt, rt @ dx
+            r = np.einsum("nmj,nja->nma", r_loc, m6)
         lo = np.concatenate([np.tile([fz_min, 0.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, poly.shape[1]))], 1)
         # r . (c - B tau) >= lo  <=>  (-r B) tau >= lo - r . c
         mats.append(-np.einsum("nmj,nja->nma", r, system.B[:, i]))

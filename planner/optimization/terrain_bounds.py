@@ -1,0 +1,173 @@
+"""The terrain in the transcription's bounds: the hip's height target and the swinging sole's
+least height, knot by knot.
+
+Both are bounds or parameters of the OCP (:mod:`planner.optimization.transcription`), so a
+terrain changes numbers, not the NLP's structure. On flat ground at z = 0 both are zero: the
+flat-ground problem exactly.
+
+- The hip's height target is ``hip_height`` above the mean ground height of the two feet's
+  footholds; while a foot swings its ground height moves linearly in time from its lift-off
+  foothold's to its touch-down foothold's, so that the target is continuous.
+- The swinging sole's corners keep above the highest ground under the region the sole may
+  occupy at each point of the grid: its footprint at the interpolated pose of the initial
+  guess (a smoothstep between lift-off and touch-down), grown by up to :data:`SWING_CORRIDOR`
+  in mid swing (less towards its ends, where the swing pyramids hold the foot). The
+  dense check judges the actual motion against the terrain on every sample.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.model import RobotModel
+from planner.optimization.phases import StepPlan
+from planner.terrain import Terrain
+
+__all__ = ["ground_under_feet", "swing_ground", "SWING_CORRIDOR"]
+
+#: how far around the guessed footprint of a swinging sole the ground is cleared [m]
+SWING_CORRIDOR = 0.06
+
+
+def _smoothstep(s: np.ndarray) -> np.ndarray:
+    return s * s * s * (10 - 15 * s + 6 * s * s)
+
+
+def _sole_centre(model: RobotModel, foot: int, coords: np.ndarray) -> np.ndarray:
+    leg = model.legs[foot - 1]
+    yaw = coords[5]
+    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    return coords[:2] + rot @ leg.sole_centroid
+
+
+def _footprint(model: RobotModel, foot: int, xy: np.ndarray, yaw: float, grow: float) -> np.ndarray:
+    """(4, 2) world rectangle around a sole at ``xy``, ``yaw``, grown by ``grow`` [m]."""
+    sole = model.legs[foot - 1].sole
+    lo, hi = sole.min(axis=0) - grow, sole.max(axis=0) + grow
+    box = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    return box @ rot.T + xy
+
+
+def _swings(plan: StepPlan, phase_knots, fh):
+    """(phase index, foot, k0, k1, lift-off coords, touch-down coords) of every swing."""
+    for p_idx, ph in enumerate(plan.phases):
+        f = ph.swing_foot
+        if f is not None:
+            k0, k1 = phase_knots[p_idx]
+            yield p_idx, f, k0, k1, fh[k0][f], fh[k1][f]
+
+
+def ground_under_feet(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.ndarray,
+                      phase_of: list[int], phase_knots: list[tuple[int, int]], fh: list[dict]) -> np.ndarray:
+    """(N+1,) mean ground height under the two feet at each knot [m] (see the module docstring)."""
+    n1 = len(times)
+    if terrain.is_flat:
+        return np.zeros(n1)
+    height = np.full((n1, 2), np.nan)
+    for k in range(n1):
+        for f, c in fh[k].items():
+            height[k, f - 1] = terrain.height_at(_sole_centre(model, f, c)[None])[0]
+    for _, f, k0, k1, _, _ in _swings(plan, phase_knots, fh):
+        a, b = height[k0, f - 1], height[k1, f - 1]
+        s = (times[k0 : k1 + 1] - times[k0]) / max(times[k1] - times[k0], 1e-12)
+        height[k0 : k1 + 1, f - 1] = a + s * (b - a)
+    height = np.where(np.isnan(height), 0.0, height)
+    return height.mean(axis=1)
+
+
+def _free_run(model: RobotModel, terrain: Terrain, foot: int, coords: np.ndarray, level: float,
+              direction: np.ndarray, reach: float = 0.8, step: float = 0.01) -> float:
+    """How far a foot's sole can move from ``coords`` along ``direction`` (2,) before ground
+    higher than ``level`` + 1 mm lies under it [m] (inf within ``reach``)."""
+    for d in np.arange(step, reach + step, step):
+        box = _footprint(model, foot, coords[:2] + d * direction, coords[5], 0.0)
+        if terrain.highest_in(box) > level + 1e-3:
+            return float(d - step)
+    return np.inf
+
+
+def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.ndarray,
+                 phase_of: list[int], phase_knots: list[tuple[int, int]], fh: list[dict],
+                 midpoints: bool, margin: float = 0.0,
+                 lift_jerk: float = np.inf) -> tuple[np.ndarray, list[tuple[int, int, np.ndarray]]]:
+    """Where a swinging sole must be above the ground.
+
+    Returns
+    -------
+    ground
+        Highest ground under the region of the swinging sole at each knot (N+1) and, with
+        ``midpoints``, each interval midpoint (N) after them [m]: from where the guessed
+        footprint (grown by up to :data:`SWING_CORRIDOR`) first meets ground higher than the
+        lift-off's to where it last meets ground higher than the touch-down's, the highest
+        ground between the two footholds; elsewhere the ground under the grown footprint. 0
+        where no foot swings and on flat ground.
+    ramps
+        ``(knot, foot, bounds (4,))`` of the swing-pyramid rows ``pz - px, pz + px, pz - py,
+        pz + py`` of a swinging foot's origin before it climbs and after it descends: the foot
+        reaches the higher ground in a direction only as high as it must be there (the
+        ground's height plus ``margin`` above its foothold), rising one metre per metre it
+        moves on (the free run to that ground is allowed on the level). Where the free run is
+        shorter than the height needed, the foot must rise first: as fast as half the
+        vertical jerk bound ``lift_jerk`` [m/s^3] allows from rest, ``lift_jerk t^3 / 12``.
+    """
+    n1 = len(times)
+    out = np.zeros(n1 + (n1 - 1 if midpoints else 0))
+    ramps: list[tuple[int, int, np.ndarray]] = []
+    if terrain.is_flat:
+        return out, ramps
+    dirs = (np.array([1.0, 0.0]), np.array([-1.0, 0.0]), np.array([0.0, 1.0]), np.array([0.0, -1.0]))
+    for _, f, k0, k1, a, b in _swings(plan, phase_knots, fh):
+        span = max(times[k1] - times[k0], 1e-12)
+        points = [(k, times[k]) for k in range(k0, k1 + 1)]
+        if midpoints:
+            points += [(n1 + k, 0.5 * (times[k] + times[k + 1])) for k in range(k0, k1)]
+        leg = model.legs[f - 1]
+        g_a = terrain.highest_in(_footprint(model, f, a[:2], a[5], 0.0))
+        g_b = terrain.highest_in(_footprint(model, f, b[:2], b[5], 0.0))
+        top = max(g_a, g_b, terrain.highest_in(_between(model, f, a, b)))
+        s_of, under = {}, {}
+        for i, t in points:
+            s = _smoothstep((t - times[k0]) / span)
+            xy = a[:2] + s * (b[:2] - a[:2])
+            yaw = a[5] + s * (b[5] - a[5])
+            grow = SWING_CORRIDOR * min(1.0, 4.0 * s * (1.0 - s))
+            s_of[i] = s
+            under[i] = terrain.highest_in(_footprint(model, f, xy, yaw, grow))
+        climbs = [s_of[i] for i in under if under[i] > g_a + 1e-3]
+        drops = [s_of[i] for i in under if under[i] > g_b + 1e-3]
+        s_rise = min(climbs) if climbs else np.inf
+        s_fall = max(drops) if drops else -np.inf
+        for i in under:
+            out[i] = top if s_rise <= s_of[i] <= s_fall else under[i]
+        # the pyramid rows before the climb (from the lift-off foothold) and after the descent
+        # (to the touch-down foothold): no edge met lower than the ground beyond it
+        for ref, level, before in ((a, g_a, True), (b, g_b, False)):
+            need = top - level + margin
+            if need <= 1e-3:
+                continue
+            runs = [_free_run(model, terrain, f, ref, level, d) for d in dirs]
+            z0 = ref[2]
+            for k in range(k0 + 1, k1):
+                s = s_of[k]
+                if not ((before and s < s_rise) or (not before and s > s_fall)):
+                    continue
+                dt = times[k] - times[k0] if before else times[k1] - times[k]
+                rise = lift_jerk * dt**3 / 12.0 if np.isfinite(lift_jerk) else np.inf
+                bounds = np.full(4, -np.inf)
+                for j, (run, sign) in enumerate(zip(runs, (1.0, -1.0, 1.0, -1.0))):
+                    if np.isfinite(run):
+                        x0 = ref[0] if j < 2 else ref[1]
+                        # pz -/+ p >= z0 + need - (x0 +/- run): at the edge, need above z0
+                        b_ramp = z0 + need - sign * x0 - run
+                        bounds[j] = min(b_ramp, z0 - sign * x0 + rise)
+                ramps.append((k, f, bounds))
+        del leg
+    return out, ramps
+
+
+def _between(model: RobotModel, foot: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(4, 2) axis-aligned rectangle holding a foot's sole at both footholds [m]."""
+    reach = float(np.linalg.norm(model.legs[foot - 1].sole, axis=1).max())
+    lo, hi = np.minimum(a[:2], b[:2]) - reach, np.maximum(a[:2], b[:2]) + reach
+    return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])

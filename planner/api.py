@@ -47,6 +47,8 @@ from planner.compile_mode import compile_mode, compiler_path
 from planner.errors import PlannerError
 from planner.model import RobotModel, load
 from planner.optimization.compiled import built_step_planner, cached_step_planner, stamp_time
+from planner.optimization.footholds import on_terrain
+from planner.optimization.phases import phases_for
 from planner.optimization.planner import Infeasible, StepPlanner, release_shared
 from planner.optimization.reachability import precheck
 from planner.optimization.solve import SolverResult
@@ -56,6 +58,7 @@ from planner.profiles.poses import State, pose_to_coords, state_from_request
 from planner.profiles.schema import build_plan, combine_solvers
 from planner.profiles.segments import OptimizedSegment, Segment, Timeline
 from planner.requests import InvalidRequest, normalize_gait, normalize_step
+from planner.terrain import Terrain
 from planner.timing import ruckig
 from planner.timing.toppra import TIME_LAWS, RetimeFailed, retime
 from planner.timing.toppra import preload as preload_toppra
@@ -249,19 +252,24 @@ class Planner:
         # the forces of double support as the request asks (the QP split unless "source")
         split = (request.get("options") or {}).get("load_split", "qp")
         ver = _earlier_check(timeline, traj) if split == "qp" else None
+        terrain = _terrain_of(request)
         if ver is None:
-            ver = verify(self.kin, self.idm, traj, load_split=split)
+            ver = verify(self.kin, self.idm, traj, load_split=split, terrain=terrain)
         # whatever rate_hz asks (1 Hz included), the plan is judged on a grid of at least 1 kHz
-        ver = self._fine_check(timeline, ver, rate_hz, split)
+        ver = self._fine_check(timeline, ver, rate_hz, split, terrain)
         for seg in timeline.segments:  # (a check of its own is of no further use: memory)
             seg.checked = None
         if not ver.ok:
             raise Infeasible(f"the plan fails the dense check: {ver.violations[0]}", **ver.first.details())
         solver = combine_solvers([s.solver for s in timeline.segments])
-        return build_plan(self.model, traj, ver, timeline.phases(rate_hz), request=request, rate_hz=rate_hz,
+        plan = build_plan(self.model, traj, ver, timeline.phases(rate_hz), request=request, rate_hz=rate_hz,
                           solver=solver, plan_id=request.get("id"))
+        if request.get("terrain") is not None:
+            plan["terrain"] = request["terrain"]  # (the plan echoes the ground it was planned on)
+        return plan
 
-    def _fine_check(self, timeline: Timeline, ver: Verification, rate_hz: float, split: str) -> Verification:
+    def _fine_check(self, timeline: Timeline, ver: Verification, rate_hz: float, split: str,
+                    terrain: Terrain | None = None) -> Verification:
         """``ver`` (the check of the output samples) with the verdict and the ``checks``
         extrema of the whole timeline on the internal grid of
         :func:`planner.optimization.verify.check_rate` (at least 1 kHz; every output sample
@@ -276,7 +284,7 @@ class Planner:
         samples = timeline.sample(fine_hz)
         fine = _earlier_check(timeline, samples) if split == "qp" else None
         if fine is None:
-            fine = verify(self.kin, self.idm, samples, load_split=split)
+            fine = verify(self.kin, self.idm, samples, load_split=split, terrain=terrain)
         ver.checks = merge_checks(ver.checks, {k: fine.checks[k] for k in JERK_CHECKS}, ok=fine.ok)
         if not fine.ok:
             records = sorted(fine.records + ver.records, key=lambda r: r.time)
@@ -307,16 +315,20 @@ class Planner:
         if feet != [1, 2]:
             raise InvalidRequest("start", f"a '{kind}' step starts with both feet on the ground at "
                                           f"rest; foot {({1, 2} - set(feet)).pop()} is not")
+        terrain = _terrain_of(req)
         if kind == "walk":
-            return out + self._walk_segments(req, state, rate_hz)
+            return out + self._walk_segments(req, state, rate_hz, terrain)
         opts = req.get("options") or {}
         # what no motion can meet (a step beyond the legs' reach, a swing target out of it, a
         # fixed hip pose beyond the actuators' lengths, a turn too fast for its duration) is
         # answered 'infeasible' in milliseconds, before the optimizer is asked
-        precheck(self.kin, kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
-                 target=_target(kind, req.get("target")), duration=req.get("duration"),
-                 hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
-                 turn_segment_max=self.steps.turn_segment_max, rate_hz=rate_hz)
+        phases = phases_for(self.model, kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
+                            target=_target(kind, req.get("target")), duration=req.get("duration"),
+                            hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
+                            turn_segment_max=self.steps.turn_segment_max)
+        if terrain is not None:  # (footholds off every patch or across an edge: invalid_request here)
+            phases = on_terrain(self.model, phases, terrain)
+        precheck(self.kin, kind, state.stance(), rate_hz=rate_hz, step_plan=phases)
         # custom phases carry their own durations: retimed only on request
         retiming = (kind != "custom" and req.get("duration") is None) or bool(opts.get("retime"))
         if retiming and self.time_law == "smoothed" and _bounds_jerk(self.model):
@@ -324,6 +336,8 @@ class Planner:
             # allow: the delivered motion is the optimizer's own, whose jerk controls are
             # bounded (planner.optimization.transcription.jerk_bounds)
             retiming = False
+        if terrain is not None and not terrain.is_flat:
+            retiming = False  # (the retiming's contact rows are the flat ground's)
 
         def optimized(check: bool) -> tuple[OptimizedSegment, SolverResult]:
             result = self.steps.plan(
@@ -331,7 +345,8 @@ class Planner:
                 target=_target(kind, req.get("target")), duration=req.get("duration"),
                 hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                 solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=check_hz,
-                check=check, jerk_limits=check)  # (a path to be retimed: its jerk is the law's)
+                check=check, jerk_limits=check,  # (a path to be retimed: its jerk is the law's)
+                terrain=terrain)
             return OptimizedSegment.from_result(result), result.solver
 
         def retimed(path: OptimizedSegment) -> Segment | None:
@@ -361,7 +376,7 @@ class Planner:
         out.append(min(candidates, key=lambda seg: seg.duration))  # (the optimizer's on a tie)
         return out
 
-    def _walk_segments(self, req: dict, state: State, rate_hz: float) -> list[Segment]:
+    def _walk_segments(self, req: dict, state: State, rate_hz: float, terrain: Terrain | None = None) -> list[Segment]:
         """The segments of a normalised ``walk`` from ``state`` (at rest, both feet down): one
         path per part of the walk (:func:`planner.optimization.walk.plan_walk`: windows
         stitched while moving), each retimed like a step's path when ``duration`` is omitted
@@ -374,8 +389,10 @@ class Planner:
         precheck(self.kin, "walk", state.stance(), angle=req.get("angle"), duration=req.get("duration"),
                  hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                  turn_segment_max=self.steps.turn_segment_max, rate_hz=rate_hz, distance=req.get("distance"),
-                 lateral=req.get("lateral"), step_length=req.get("step_length"))
+                 lateral=req.get("lateral"), step_length=req.get("step_length"), terrain=terrain)
         retiming = req.get("duration") is None or bool(opts.get("retime"))
+        if terrain is not None and not terrain.is_flat:
+            retiming = False  # (the retiming's contact rows are the flat ground's)
         if retiming and self.time_law == "smoothed" and _bounds_jerk(self.model):
             retiming = False  # (TOPP-RA's laws change the path speed faster than jerk bounds allow)
         paths = plan_walk(self.steps, state.stance(), distance=req.get("distance", 0.0),
@@ -383,7 +400,7 @@ class Planner:
                           step_length=req.get("step_length"), hip_height=req.get("hip_height"),
                           lead_foot=req.get("lead_foot"), duration=req.get("duration"),
                           solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"),
-                          rate_hz=rate_hz, jerk_limits=not retiming)
+                          rate_hz=rate_hz, jerk_limits=not retiming, terrain=terrain)
         if not retiming:
             return list(paths)
         out: list[Segment] = []
@@ -397,6 +414,15 @@ class Planner:
                 seg = path
             out.append(seg if seg.duration < path.duration else path)
         return out
+
+
+def _terrain_of(request: dict) -> Terrain | None:
+    """The terrain of a normalised request or gait, None for flat ground."""
+    raw = request.get("terrain")
+    if raw is None:
+        steps = request.get("steps") or [{}]
+        raw = steps[0].get("terrain")
+    return None if raw is None else Terrain.from_dict(raw)
 
 
 def _bounds_jerk(model: RobotModel) -> bool:

@@ -38,6 +38,7 @@ import numpy as np
 
 from planner.errors import PlannerError
 from planner.model import RobotModel
+from planner.terrain import Terrain, TerrainError
 
 __all__ = [
     "InvalidRequest",
@@ -80,7 +81,7 @@ _SUPPORTS = ("both", "foot1", "foot2")
 _PLATFORMS = ("hip", "foot1", "foot2")
 
 #: fields that apply to each kind, besides the common ones
-_COMMON = ("id", "kind", "start", "rate_hz", "options")
+_COMMON = ("id", "kind", "start", "rate_hz", "options", "terrain")
 _KIND_FIELDS: dict[str, tuple[str, ...]] = {
     "walk": ("distance", "lateral", "angle", "step_length", "duration", "hip_height", "lead_foot"),
     "straight": ("length", "duration", "hip_height", "lead_foot"),
@@ -519,8 +520,10 @@ def _walk_fields(given: dict[str, Any], f: Callable[[str], str], model: RobotMod
 
 def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float | None,
           options: Mapping[str, Any], start: dict[str, Any] | None, start_allowed: bool,
-          hip_height_default: float | None) -> dict[str, Any]:
-    """Normalise one step object (already parsed). ``prefix`` is prepended to field names."""
+          hip_height_default: float | None, terrain: dict[str, Any] | None = None,
+          terrain_allowed: bool = True) -> dict[str, Any]:
+    """Normalise one step object (already parsed). ``prefix`` is prepended to field names;
+    ``terrain`` is the gait's (normalised), where a step of a gait may give none of its own."""
     f: Callable[[str], str] = lambda name: f"{prefix}{name}"
     for key in obj:
         if key not in _ALL_FIELDS:
@@ -557,6 +560,13 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
         d = given.get("duration")
         out["duration"] = None if d is None else _number(d, f("duration"), MIN_DURATION, MAX_DURATION, unit="s")
 
+    if "terrain" in given:
+        if not terrain_allowed:
+            raise InvalidRequest(f("terrain"), "a gait gives its terrain once, at the gait's level "
+                                               "(all its steps walk on it)")
+        terrain = _terrain(given["terrain"], f("terrain"))
+    if terrain is not None:
+        out["terrain"] = terrain
     if "start" in given:
         if not start_allowed:
             raise InvalidRequest(f("start"), "only the first step of a gait may give a start "
@@ -577,6 +587,8 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
         out["hip_height"] = _hip_height(given["hip_height"], f("hip_height"), model)
     elif start is not None:
         z = start["hip"]["p"][2]
+        if terrain is not None:  # (the hip's height is measured above the feet's ground)
+            z -= _ground_under_start(model, start, terrain)
         lo, hi = hip_height_range(model)
         if not lo <= z <= hi:
             raise InvalidRequest(f("start.hip.p"), f"hip height {z:g} m outside [{lo:g}, {hi:g}] m, the heights "
@@ -604,6 +616,27 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
         out["rate_hz"] = 200.0 if rate_hz is None else rate_hz
     out["options"] = _options(given.get("options"), f("options"), options)
     return out
+
+
+def _terrain(value: Any, field: str) -> dict[str, Any]:
+    """The normalised terrain (:meth:`planner.terrain.Terrain.to_dict`), its errors as
+    :class:`InvalidRequest` naming the field."""
+    try:
+        return Terrain.from_dict(value, field=field).to_dict()
+    except TerrainError as exc:
+        raise InvalidRequest(exc.field, exc.message.split("': ", 1)[-1], **{k: v for k, v in exc.details.items()
+                                                                           if k != "field"}) from None
+
+
+def _ground_under_start(model: RobotModel, start: dict[str, Any], terrain: dict[str, Any]) -> float:
+    """Mean ground height under the start's feet [m] (their sole points)."""
+    ground = Terrain.from_dict(terrain)
+    heights = []
+    for name, leg in zip(("foot1", "foot2"), model.legs):
+        p = np.asarray(start[name]["p"], float)
+        h = ground.height_at(p[None, :2])[0]
+        heights.append(0.0 if np.isnan(h) else float(h))
+    return float(np.mean(heights))
 
 
 def normalize_step(payload: Mapping[str, Any] | str | bytes, model: RobotModel) -> dict[str, Any]:
@@ -659,13 +692,14 @@ def normalize_gait(payload: Mapping[str, Any] | str | bytes, model: RobotModel) 
         ``details["field"]`` names the offending field, e.g. ``steps[2].length``.
     """
     obj = parse_payload(payload)
-    _object(obj, "", ("id", "steps", "rate_hz", "options", "start"))
+    _object(obj, "", ("id", "steps", "rate_hz", "options", "start", "terrain"))
     out: dict[str, Any] = {}
     if obj.get("id") is not None:
         out["id"] = _string(obj["id"], "id", MAX_ID_LENGTH)
     rate = 200.0 if obj.get("rate_hz") is None else _number(obj["rate_hz"], "rate_hz", *RATE_RANGE, unit="Hz")
     options = _options(obj.get("options"), "options", _OPTION_DEFAULTS)
     start = None if obj.get("start") is None else _start(obj["start"], "start", model)
+    terrain = None if obj.get("terrain") is None else _terrain(obj["terrain"], "terrain")
     steps = obj.get("steps")
     if steps is None:
         raise InvalidRequest("steps", "missing (a gait lists its steps)")
@@ -684,7 +718,10 @@ def normalize_gait(payload: Mapping[str, Any] | str | bytes, model: RobotModel) 
         if i == 0 and start is not None and step.get("start") is not None:
             raise InvalidRequest(f"{name}.start", "the gait already gives a start")
         s = _step(step, model, f"{name}.", rate_hz=rate, options=options, start=start if i == 0 else None,
-                  start_allowed=i == 0, hip_height_default=height)
+                  start_allowed=i == 0, hip_height_default=height, terrain=terrain,
+                  terrain_allowed=terrain is None and i == 0)
+        if i == 0 and terrain is None:
+            terrain = s.get("terrain")
         if s["rate_hz"] != rate:
             raise InvalidRequest(f"{name}.rate_hz", f"{s['rate_hz']:g} Hz differs from the gait's {rate:g} Hz "
                                                     "(one plan covers the whole gait)")
@@ -692,5 +729,7 @@ def normalize_gait(payload: Mapping[str, Any] | str | bytes, model: RobotModel) 
         normalised.append(s)
     out["rate_hz"] = rate
     out["options"] = options
+    if terrain is not None:
+        out["terrain"] = terrain
     out["steps"] = normalised
     return out

@@ -78,7 +78,8 @@ def on_terrain(model: RobotModel, plan: StepPlan, terrain: Terrain) -> StepPlan:
                     target = terrain.foothold(target[0][:2], float(target[1][2]), leg.sole, leg.sole_offset,
                                               field=field)
                 except TerrainError as exc:
-                    raise InvalidStep(f"foot {f} ({ph.name}): {exc.message}", field=field, foot=f,
+                    problem = exc.message.split("': ", 1)[-1]
+                    raise InvalidStep(f"foot {f} ({ph.name}): {problem}", field=field, foot=f,
                                       phase=ph.name) from None
                 ground[f] = _ground(model, terrain, f, target)
             foot_end = (target[0].copy(), target[1].copy())

@@ -85,7 +85,7 @@ def precheck(kin: RobotKinematics, kind: str, start: Stance, *, length: float | 
              hip_height: float | None = None, lead_foot: int | None = None,
              turn_segment_max: float | None = None, rate_hz: float = 200.0,
              distance: float | None = None, lateral: float | None = None, step_length: float | None = None,
-             step_plan: StepPlan | None = None) -> StepPlan:
+             step_plan: StepPlan | None = None, terrain=None) -> StepPlan:
     """Raise :class:`PrecheckFailed` (``infeasible``) for a step that no motion can meet.
 
     Parameters are those of :meth:`planner.optimization.planner.StepPlanner.plan` (pass the
@@ -101,7 +101,7 @@ def precheck(kin: RobotKinematics, kind: str, start: Stance, *, length: float | 
 
         parts = walk_parts(model, start, distance=distance or 0.0, lateral=lateral or 0.0, angle=angle or 0.0,
                            step_length=step_length, hip_height=hip_height, lead_foot=lead_foot, duration=duration,
-                           turn_segment_max=turn_segment_max)
+                           turn_segment_max=turn_segment_max, terrain=terrain)
         for part in parts:
             precheck(kin, part.kind, part.start, rate_hz=rate_hz, step_plan=part)
         return StepPlan("walk", [ph for part in parts for ph in part.phases], parts[0].start, parts[-1].goal,

@@ -38,9 +38,11 @@ from dataclasses import replace
 import numpy as np
 
 from planner.model import RobotModel
+from planner.optimization.footholds import on_terrain
 from planner.optimization.phases import InvalidStep, Phase, Stance, StepPlan, phases_for, walk_phases
 from planner.optimization.planner import StepPlanner
 from planner.profiles.segments import OptimizedSegment, PhaseSpan, moving_list
+from planner.terrain import Terrain
 
 __all__ = ["WINDOW_SWINGS", "COMMIT_SWINGS", "FIRST_WINDOW", "HOLD_TIME", "walk_reach", "default_step_length",
            "walk_parts", "windows", "plan_walk_part", "plan_walk"]
@@ -120,7 +122,7 @@ def default_step_length(model: RobotModel, hip_height: float | None = None) -> d
 def walk_parts(model: RobotModel, start: Stance, *, distance: float = 0.0, lateral: float = 0.0,
                angle: float = 0.0, step_length: float | None = None, hip_height: float | None = None,
                lead_foot: int | None = None, duration: float | None = None,
-               turn_segment_max: float | None = None) -> list[StepPlan]:
+               turn_segment_max: float | None = None, terrain: Terrain | None = None) -> list[StepPlan]:
     """The parts of a walk, each from rest to rest: straight (``distance``), sideways
     (``lateral``), turn (``angle``), in this order, those that are non-zero.
 
@@ -154,10 +156,14 @@ def walk_parts(model: RobotModel, start: Stance, *, distance: float = 0.0, later
         # foot on its moving side (the other one would swing into it)
         lead = lead_foot if not parts else None
         part = walk_phases(model, stance, step_length=d, hip_height=hip_h, lead_foot=lead, **kw)
+        if terrain is not None:
+            part = on_terrain(model, part, terrain)
         parts.append(part)
         stance = part.goal.copy()
     if angle != 0.0:
         part = phases_for(model, "turn", stance, angle=angle, hip_height=hip_h, turn_segment_max=turn_segment_max)
+        if terrain is not None:
+            part = on_terrain(model, part, terrain)
         parts.append(part)
     if duration is not None:
         total = sum(p.duration for p in parts)
@@ -209,7 +215,8 @@ def _window_plan(part: StepPlan, first: int, last: int, start: Stance, rates: np
         mid = 0.5 * (np.asarray(feet[1][0]) + np.asarray(feet[2][0]))
         goal.hip = (np.array([mid[0], mid[1], part.hip_height]), np.array([0.0, 0.0, float(part.start.hip[1][2])]))
         phases.append(Phase("hold", "both", HOLD_TIME, fri_target="centre"))
-    return StepPlan("walk", phases, start, goal, part.hip_height, list(part.notes), start_rates=rates)
+    return StepPlan("walk", phases, start, goal, part.hip_height, list(part.notes), start_rates=rates,
+                    terrain=part.terrain)
 
 
 def _stance_of(row: np.ndarray) -> Stance:
@@ -307,12 +314,12 @@ def plan_walk(steps: StepPlanner, start: Stance, *, distance: float = 0.0, later
               angle: float = 0.0, step_length: float | None = None, hip_height: float | None = None,
               lead_foot: int | None = None, duration: float | None = None, solver: str = "ipopt",
               time_limit_s: float | None = None, rate_hz: float = 200.0,
-              jerk_limits: bool = True) -> list[OptimizedSegment]:
+              jerk_limits: bool = True, terrain: Terrain | None = None) -> list[OptimizedSegment]:
     """The paths of a walk's parts (:func:`walk_parts`), each from rest to rest; each part
-    starts where the previous one ends."""
+    starts where the previous one ends (on ``terrain``, its footholds on the ground)."""
     parts = walk_parts(steps.model, start, distance=distance, lateral=lateral, angle=angle, step_length=step_length,
                        hip_height=hip_height, lead_foot=lead_foot, duration=duration,
-                       turn_segment_max=steps.turn_segment_max)
+                       turn_segment_max=steps.turn_segment_max, terrain=terrain)
     # each part ends exactly at its goal (footholds and the final hip pose are fixed in the
     # optimizer), where the next part starts; the time limit covers the parts together
     end = None if time_limit_s is None else time.perf_counter() + time_limit_s

@@ -31,6 +31,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         shutdown_grace_s=args.grace, log_file=args.log, planner_factory=args.planner,
         compile_in_background=not args.no_compile, connect=args.connect, instance=args.instance,
         worker_max_rss_mb=args.worker_max_rss, worker_max_requests=args.worker_max_requests,
+        gait_fanout=not args.no_fanout,
     )
     try:
         config.validate()
@@ -258,6 +259,9 @@ def add_parser(subparsers: Any) -> None:
     serve.add_argument("--worker-max-requests", type=int, default=DEFAULT_WORKER_MAX_REQUESTS, metavar="N",
                        help="recycle a worker after N requests (0: never; default "
                             f"{DEFAULT_WORKER_MAX_REQUESTS})")
+    serve.add_argument("--no-fanout", action="store_true",
+                       help="plan each gait as one job (default: a gait's steps that meet at rest on fixed "
+                            "footholds are planned on several workers at once, then joined and checked whole)")
     serve.set_defaults(func=_cmd_serve)
 
     router = subparsers.add_parser("router", help="run a zenoh router for instances and clients on several hosts")

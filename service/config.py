@@ -98,6 +98,9 @@ class ServiceConfig:
         (0: never); default :data:`DEFAULT_WORKER_MAX_RSS_MB`.
     worker_max_requests
         A worker is recycled after this many requests (0: never, the default).
+    gait_fanout
+        With two workers or more, plan a gait's steps that meet at states the request fixes
+        on several workers at once, then join and check the whole (:mod:`service.fanout`).
     compile_in_background
         With the real planner, when the compiled functions are missing from the disk cache
         (and ``$CENTAUROB_COMPILED`` is not ``0``): build them in a low-priority child process
@@ -119,6 +122,7 @@ class ServiceConfig:
     log_file: str | None = None
     planner_factory: str = DEFAULT_PLANNER
     compile_in_background: bool = True
+    gait_fanout: bool = True
     worker_max_rss_mb: float = DEFAULT_WORKER_MAX_RSS_MB
     worker_max_requests: int = DEFAULT_WORKER_MAX_REQUESTS
     extra: dict[str, Any] = field(default_factory=dict)

@@ -35,6 +35,8 @@ from service.cache import CachedAnswer, PlanCache, cache_key
 from service.compiling import BackgroundCompile
 from service.config import DEFAULT_PLANNER, ServiceConfig, server_session_config
 from service.election import Election
+from service.fanout import GaitFanout
+from service.fanout import windows as fanout_windows
 from service.forwarder import Forwarder
 from service.logs import JsonLog
 from service.protocol import Keys, dumps, error_payload, render_plan
@@ -348,6 +350,7 @@ class PlannerService:
         if cached is not None:
             self._answer_cached(waiter, kind, cached)
             return
+        parts = self._fanout_windows(op, request)
         with self._lock:
             pending = self._pending.get(key)
             if pending is not None:  # the same request is being planned: wait for it
@@ -355,15 +358,42 @@ class PlannerService:
                 return
             pending = _Pending(key, kind, [waiter])
             job = Job(op, request, self._job_done, context=pending)
-            if not self.pool.submit(job):
+            fan: GaitFanout | None = None
+            if parts is not None:  # a gait planned as windows on several workers, then joined
+                admitted = self.pool.reserve()
+                if admitted:
+                    fan = GaitFanout(self.pool, request, parts, lambda o: self._fanout_done(job, fan, o), self.log)
+            else:
+                admitted = self.pool.submit(job)
+            if admitted:
+                self._pending[key] = pending
+            else:
                 outcome = Outcome(False, code="busy", details={"queue_size": self.config.queue_size,
                                                                "in_flight": self.pool.in_flight},
                                   message=f"all {self.config.workers} workers are busy and the queue "
                                           f"({self.config.queue_size}) is full; try again later")
-            else:
-                self._pending[key] = pending
-                return
+        if admitted:
+            if fan is not None:
+                fan.start()
+            return
         self._finish(query, rid, kind, arrived, None, outcome)
+
+    def _fanout_windows(self, op: str, request: dict[str, Any]) -> list | None:
+        """The windows of a gait to plan on several workers (:mod:`service.fanout`), or None
+        to plan it as one job: fan-out off, one worker, or a gait that is one window."""
+        if op != "gait" or not self.config.gait_fanout or self.pool.size < 2 or len(request["steps"]) < 2:
+            return None
+        try:
+            parts = fanout_windows(request, self.model)
+        except Exception as exc:  # (a bug here: plan it the sequential way)
+            self.log.event("error", where="fanout windows", error=f"{type(exc).__name__}: {exc}")
+            return None
+        return parts if len(parts) >= 2 else None
+
+    def _fanout_done(self, job: Job, fan: GaitFanout, outcome: Outcome) -> None:
+        self.pool.release()
+        job.started = fan.started
+        self._job_done(job, outcome)
 
     def _job_done(self, job: Job, outcome: Outcome) -> None:
         pending: _Pending = job.context

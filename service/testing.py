@@ -98,6 +98,31 @@ class FakePlanner:
         return self._plan({**gait}, float(len(gait["steps"])))
 
 
+    def plan_window(self, request: dict[str, Any]) -> list[tuple[int, list[Any]]]:
+        """A window of a gait fanned out (:mod:`service.fanout`): per step a stand-in segment
+        naming the step and this process; a ``side`` step sleeps ``duration`` s first, a
+        ``straight`` one with ``|length| >= 3`` raises infeasible naming its step."""
+        self.calls += 1
+        out = []
+        for j, step in enumerate(request["steps"]):
+            i = int(request["first"]) + j
+            if step["kind"] == "side":
+                time.sleep(float(step.get("duration") or 0.0))
+            elif step["kind"] == "straight" and abs(step["length"]) >= 3.0:
+                raise FakeInfeasible("step out of reach: actuator length limit", limit="length", limb="1A", step=i)
+            out.append((i, [{"step": i, "kind": step["kind"], "pid": os.getpid(), "start": request.get("start")}]))
+        return out
+
+    def join_windows(self, gait: dict[str, Any], windows: list[list[tuple[int, list[Any]]]]) -> dict[str, Any]:
+        """The fake plan of a joined gait: one second a step; ``solver.windows`` lists what each
+        window's worker sent (step, kind, pid)."""
+        self.calls += 1
+        plan = self._plan({**gait}, float(len(gait["steps"])))
+        plan["solver"]["windows"] = [[seg for _, segs in w for seg in segs] for w in windows]
+        plan["solver"]["join_pid"] = os.getpid()
+        return plan
+
+
 class EchoPlanner(FakePlanner):
     """Answers every request with a fake plan at once."""
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import importlib
 import multiprocessing as mp
 import os
+import pickle
 import queue
 import signal
 import threading
@@ -85,6 +86,9 @@ class Job:
     submitted: float = field(default_factory=time.monotonic)
     started: float | None = None
     context: Any = None  #: the caller's (the service keeps the waiting queries here)
+    #: whether the job holds an admission of the pool (a gait's windows and join do not: the
+    #: gait holds one, :meth:`WorkerPool.reserve`)
+    counted: bool = True
 
 
 def load_factory(spec: str) -> Callable[[Any], Any]:
@@ -104,6 +108,14 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
+
+
+class _Answered(Exception):
+    """Carries a worker's reply out of its planning block (a window's segments)."""
+
+    def __init__(self, reply: tuple) -> None:
+        super().__init__()
+        self.reply = reply
 
 
 def _malloc_trim() -> Callable[[int], Any] | None:
@@ -172,7 +184,25 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
         try:
             if planner is None:
                 raise RuntimeError(failure)
-            plan = planner.plan_step(request) if op == "step" else planner.plan_gait(request)
+            if op == "window":  # a part of a gait fanned out (service.fanout): its segments
+                from service.fanout import FANOUT_UNSUPPORTED, plan_window
+
+                segments = plan_window(planner, request)
+                try:
+                    blob = pickle.dumps(segments, protocol=pickle.HIGHEST_PROTOCOL)
+                except Exception as exc:  # (a segment of a kind that cannot be sent)
+                    reply = (seq, "error", FANOUT_UNSUPPORTED, f"the segments cannot be sent back: {exc}", {},
+                             time.perf_counter() - t)
+                else:
+                    reply = (seq, "ok", blob, time.perf_counter() - t)
+                del segments
+                raise _Answered(reply)
+            if op == "join":
+                from service.fanout import join_windows
+
+                plan = join_windows(planner, request)
+            else:
+                plan = planner.plan_step(request) if op == "step" else planner.plan_gait(request)
             checks = plan.get("checks") if isinstance(plan, dict) else None
             if not isinstance(plan, dict) or plan.get("status", "ok") != "ok":
                 raise RuntimeError(f"the planner returned no plan with status 'ok' ({type(plan).__name__})")
@@ -181,6 +211,8 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
                                 {"limit": "checks", "checks": _jsonable(checks)}, time.perf_counter() - t)
             else:
                 reply = (seq, "ok", make_template(plan), time.perf_counter() - t)
+        except _Answered as answered:
+            reply = answered.reply
         except PlannerError as exc:
             code = exc.code if exc.code in ERROR_CODES else "internal"
             reply = (seq, "error", code, exc.message, _jsonable(exc.details), time.perf_counter() - t)
@@ -584,9 +616,42 @@ class WorkerPool:
         self._queue.put(job)
         return True
 
-    def _finished(self, job: Job, outcome: Outcome) -> None:
+    def reserve(self) -> bool:
+        """Admit a piece of work that will run as internal jobs (a gait fanned out); False
+        when full or stopping. :meth:`release` gives the admission back."""
+        with self._lock:
+            if self.stopping or self.full:
+                return False
+            self._admitted += 1
+        return True
+
+    def release(self) -> None:
         with self._lock:
             self._admitted -= 1
+
+    def submit_internal(self, job: Job, front: bool = False) -> None:
+        """Queue a job that an admitted piece of work needs (not counted again); at the front
+        of the queue with ``front`` (a gait's join: its windows are done). While the pool
+        stops, the job is answered ``busy`` at once."""
+        job.counted = False
+        with self._lock:
+            stopping = self.stopping
+        if stopping:
+            self._finished(job, Outcome(False, code="busy", message="the service is shutting down",
+                                        details={"reason": "shutdown"}))
+            return
+        if front:
+            with self._queue.mutex:
+                self._queue.queue.appendleft(job)
+                self._queue.unfinished_tasks += 1
+                self._queue.not_empty.notify()
+        else:
+            self._queue.put(job)
+
+    def _finished(self, job: Job, outcome: Outcome) -> None:
+        with self._lock:
+            if job.counted:
+                self._admitted -= 1
         try:
             job.on_done(job, outcome)
         except Exception as exc:  # the caller's bug must not stop the runner

@@ -298,6 +298,7 @@ class Planner:
         """The segments of one normalised step from ``state``."""
         out: list[Segment] = []
         kind = req["kind"]
+        terrain = _terrain_of(req)
         # every segment is checked on the plan's internal grid (at least 1 kHz), where the
         # plan's final check judges it: a motion that passes on the output samples alone may
         # break a limit between them (the plan's check then reuses the segment's)
@@ -311,11 +312,10 @@ class Planner:
             state.cd[:], state.cdd[:] = 0.0, 0.0
             if kind == "stop":
                 return out
-        feet = ruckig.standing_feet(self.kin, state)
+        feet = ruckig.standing_feet(self.kin, state, terrain=terrain)
         if feet != [1, 2]:
             raise InvalidRequest("start", f"a '{kind}' step starts with both feet on the ground at "
                                           f"rest; foot {({1, 2} - set(feet)).pop()} is not")
-        terrain = _terrain_of(req)
         if kind == "walk":
             return out + self._walk_segments(req, state, rate_hz, terrain)
         opts = req.get("options") or {}

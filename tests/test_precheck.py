@@ -13,10 +13,13 @@ import pytest
 
 from planner.api import _target, shared_planner
 from planner.errors import PlannerError
+from planner.optimization.footholds import on_terrain
+from planner.optimization.phases import phases_for
 from planner.optimization.reachability import PrecheckFailed, precheck
 from planner.profiles.poses import state_from_request
 from planner.profiles.problem import load_problem, shipped_problems
 from planner.requests import hip_height_range, normalize_gait, normalize_step
+from planner.terrain import Terrain
 from service.config import ServiceConfig
 
 Q0 = [0.0, 0.0, 0.0, 1.0]
@@ -30,11 +33,20 @@ def planner(model):
 def _check(planner, req: dict, stance=None):
     """The pre-check of one normalised step as Planner.plan_step runs it; returns its phases."""
     stance = stance if stance is not None else state_from_request(req["start"]).stance()
+    terrain = Terrain.from_dict(req["terrain"]) if req.get("terrain") else None
+    step_plan = None
+    if terrain is not None and req["kind"] != "walk":  # (footholds on the ground, as plan_step puts them)
+        step_plan = on_terrain(planner.model, phases_for(
+            planner.model, req["kind"], stance, length=req.get("length"), angle=req.get("angle"),
+            target=_target(req["kind"], req.get("target")), duration=req.get("duration"),
+            hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
+            turn_segment_max=planner.steps.turn_segment_max), terrain)
     return precheck(planner.kin, req["kind"], stance, length=req.get("length"), angle=req.get("angle"),
                     target=_target(req["kind"], req.get("target")), duration=req.get("duration"),
                     hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                     turn_segment_max=planner.steps.turn_segment_max, rate_hz=req["rate_hz"],
-                    distance=req.get("distance"), lateral=req.get("lateral"), step_length=req.get("step_length"))
+                    distance=req.get("distance"), lateral=req.get("lateral"), step_length=req.get("step_length"),
+                    step_plan=step_plan, terrain=terrain)
 
 
 def _usual(model) -> list[dict]:

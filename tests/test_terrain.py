@@ -9,6 +9,7 @@ import pytest
 
 from planner.dynamics.inverse import DoubleSupportSystem
 from planner.model import load
+from planner.rotations import matrix_from_rpy
 from planner.stability import cop_in_contact_frame, fri_from_wrench
 from planner.stability.load_split import FootContacts, _contact_rows
 from planner.terrain import Terrain, TerrainError, contact_frame, rpy_of_frame
@@ -73,9 +74,7 @@ def test_foothold_lies_flat_on_its_patch_with_its_heading(angle, about, yaw):
     p, rpy = t.foothold(np.array([0.1, -0.2]), yaw, leg.sole, leg.sole_offset)
     assert p[:2] == pytest.approx([0.1, -0.2], abs=1e-12)
     assert rpy[2] == pytest.approx(yaw, abs=1e-12)
-    from planner.optimization.transcription import rotation_of
-
-    rot = rotation_of(rpy)
+    rot = matrix_from_rpy(rpy)
     assert rot[:, 2] == pytest.approx(t.patches[0].normal, abs=1e-12)
     corners = p + np.column_stack([leg.sole, np.full(4, -leg.sole_offset)]) @ rot.T
     assert t.clearance(corners) == pytest.approx(np.zeros(4), abs=1e-12)

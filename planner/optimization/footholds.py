@@ -21,6 +21,7 @@ import numpy as np
 
 from planner.model import RobotModel
 from planner.optimization.phases import InvalidStep, Phase, StepPlan
+from planner.rotations import matrix_from_rpy
 from planner.terrain import Terrain, TerrainError
 
 __all__ = ["on_terrain", "FOOTHOLD_FIELDS"]
@@ -40,11 +41,7 @@ def _sole_gap(model: RobotModel, terrain: Terrain, foot: int, pose) -> float:
     """Height of a foot pose's lowest sole corner above the ground under it [m]."""
     leg = model.legs[foot - 1]
     p, rpy = _pose(pose)
-    r, pi, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(pi), np.sin(pi), np.cos(y), np.sin(y)
-    rot = np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                    [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                    [-sp, cp * sr, cp * cr]])
+    rot = matrix_from_rpy(rpy)
     corners = p + np.column_stack([leg.sole, np.full(len(leg.sole), -leg.sole_offset)]) @ rot.T
     gap = terrain.clearance(corners)
     return float(np.min(gap))

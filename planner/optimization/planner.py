@@ -236,6 +236,8 @@ def _swings_within_jerk(plan: StepPlan, model: RobotModel, options: OcpOptions) 
     return replace(plan, phases=phases)
 
 
+#: the OCP's grid density on a terrain [1/s] (OcpOptions.knots_per_second is 8 by default)
+TERRAIN_KNOTS_PER_SECOND = 14.0
 #: how many metres of travel a swing's climb over a step counts for, in its shortest duration
 TERRAIN_LIFT_FACTOR = 4.0
 
@@ -571,6 +573,11 @@ class StepPlanner:
         base = options or self.options
         if not jerk_limits:
             base = replace(base, jerk_limits=False)
+        if plan.terrain is not None and not plan.terrain.is_flat:
+            # over steps the swinging sole's height bounds change from knot to knot: a finer
+            # grid, with the kinematic rows at the midpoints too, leaves the cubics between
+            # the knots less room to cut an edge
+            base = replace(base, midpoints="all", knots_per_second=max(base.knots_per_second, TERRAIN_KNOTS_PER_SECOND))
         # margins tightened by earlier plans of this kind and size are kept
         opt = replace(self._refined.get((kind, astuple(base), self._size(plan, base)), base))
         warm = None

@@ -156,6 +156,8 @@ def precheck(kin: RobotKinematics, kind: str, start: Stance, *, length: float | 
             p = pos["body_origin"][n, swing]
             corners = np.column_stack([leg.sole, np.full(len(leg.sole), -leg.sole_offset)])
             z = p[2] + corners @ r[2]
+            if plan.terrain is not None:  # (the ground under each corner)
+                z = plan.terrain.clearance(p + corners @ r.T)
             if z.min() < -SOLE_TOLERANCE:
                 raise fail(f": the target of foot {swing} puts its sole {-z.min():.3f} m below the ground "
                            f"(sole_above_ground, end of phase '{name}')", limit="sole_above_ground",

@@ -21,6 +21,8 @@ import numpy as np
 
 from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
+from planner.rotations import matrix_from_rpy
+from planner.stability.fri import convex_hull
 from planner.terrain import Terrain
 
 __all__ = ["ground_under_feet", "swing_ground", "SWING_CORRIDOR"]
@@ -96,12 +98,13 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
     Returns
     -------
     ground
-        Highest ground under the region of the swinging sole at each knot (N+1) and, with
-        ``midpoints``, each interval midpoint (N) after them [m]: from where the guessed
+        (P, k) least height of each of the swinging sole's k corners at each knot (N+1) and,
+        with ``midpoints``, each interval midpoint (N) after them [m]: from where the guessed
         footprint (grown by up to :data:`SWING_CORRIDOR`) first meets ground higher than the
         lift-off's to where it last meets ground higher than the touch-down's, the highest
-        ground between the two footholds; elsewhere the ground under the grown footprint. 0
-        where no foot swings and on flat ground.
+        ground between the two footholds; elsewhere the highest ground around the corner's
+        guessed position (so that a sole tilted onto an inclined patch may come down onto it).
+        0 where no foot swings and on flat ground.
     ramps
         ``(knot, foot, bounds (4,))`` of the swing-pyramid rows ``pz - px, pz + px, pz - py,
         pz + py`` of a swinging foot's origin before it climbs and after it descends: the foot
@@ -112,7 +115,8 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         vertical jerk bound ``lift_jerk`` [m/s^3] allows from rest, ``lift_jerk t^3 / 12``.
     """
     n1 = len(times)
-    out = np.zeros(n1 + (n1 - 1 if midpoints else 0))
+    n_corner = max(len(leg.sole) for leg in model.legs)
+    out = np.zeros((n1 + (n1 - 1 if midpoints else 0), n_corner))
     ramps: list[tuple[int, int, np.ndarray]] = []
     if terrain.is_flat:
         return out, ramps
@@ -122,24 +126,26 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         points = [(k, times[k]) for k in range(k0, k1 + 1)]
         if midpoints:
             points += [(n1 + k, 0.5 * (times[k] + times[k + 1])) for k in range(k0, k1)]
-        leg = model.legs[f - 1]
         g_a = terrain.highest_in(_footprint(model, f, a[:2], a[5], 0.0))
         g_b = terrain.highest_in(_footprint(model, f, b[:2], b[5], 0.0))
         top = max(g_a, g_b, terrain.highest_in(_between(model, f, a, b)))
-        s_of, under = {}, {}
+        s_of, under, corner = {}, {}, {}
+        sole = model.legs[f - 1].sole
         for i, t in points:
             s = _smoothstep((t - times[k0]) / span)
-            xy = a[:2] + s * (b[:2] - a[:2])
-            yaw = a[5] + s * (b[5] - a[5])
+            c = a + s * (b - a)
             grow = SWING_CORRIDOR * min(1.0, 4.0 * s * (1.0 - s))
             s_of[i] = s
-            under[i] = terrain.highest_in(_footprint(model, f, xy, yaw, grow))
+            under[i] = terrain.highest_in(_footprint(model, f, c[:2], c[5], grow))
+            rot = matrix_from_rpy(c[3:6])
+            at = c[:3] + np.column_stack([sole, np.full(len(sole), -model.legs[f - 1].sole_offset)]) @ rot.T
+            corner[i] = [terrain.highest_in(_square(q[:2], grow + 0.01)) for q in at]
         climbs = [s_of[i] for i in under if under[i] > g_a + 1e-3]
         drops = [s_of[i] for i in under if under[i] > g_b + 1e-3]
         s_rise = min(climbs) if climbs else np.inf
         s_fall = max(drops) if drops else -np.inf
         for i in under:
-            out[i] = top if s_rise <= s_of[i] <= s_fall else under[i]
+            out[i, : len(sole)] = top if s_rise <= s_of[i] <= s_fall else corner[i]
         # the pyramid rows before the climb (from the lift-off foothold) and after the descent
         # (to the touch-down foothold): no edge met lower than the ground beyond it
         for ref, level, before in ((a, g_a, True), (b, g_b, False)):
@@ -162,12 +168,15 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
                         b_ramp = z0 + need - sign * x0 - run
                         bounds[j] = min(b_ramp, z0 - sign * x0 + rise)
                 ramps.append((k, f, bounds))
-        del leg
     return out, ramps
 
 
+def _square(xy: np.ndarray, half: float) -> np.ndarray:
+    return xy + half * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+
+
 def _between(model: RobotModel, foot: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(4, 2) axis-aligned rectangle holding a foot's sole at both footholds [m]."""
-    reach = float(np.linalg.norm(model.legs[foot - 1].sole, axis=1).max())
-    lo, hi = np.minimum(a[:2], b[:2]) - reach, np.maximum(a[:2], b[:2]) + reach
-    return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+    """(k, 2) convex hull of a foot's footprints at two footholds, grown by half of
+    :data:`SWING_CORRIDOR` [m]: where its sole passes between them."""
+    boxes = np.concatenate([_footprint(model, foot, c[:2], c[5], 0.5 * SWING_CORRIDOR) for c in (a, b)])
+    return convex_hull(boxes)

@@ -58,6 +58,7 @@ from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
 from planner.optimization.stage import KnotFunctions
 from planner.optimization.terrain_bounds import ground_under_feet, swing_ground
+from planner.rotations import matrix_from_rpy
 from planner.terrain import FLAT, contact_frame
 
 __all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "grid", "jerk_bounds", "pose_distance", "state_at"]
@@ -731,7 +732,7 @@ def _contact_geometry(model: RobotModel, foot: int, coords: np.ndarray):
         poly, inward, target, z_s = _sole_geometry(model, foot, coords)
         return poly, inward, target, z_s, np.eye(3), coords[2] - z_s
     leg = model.legs[foot - 1]
-    rot = rotation_of(coords[3:6])
+    rot = matrix_from_rpy(coords[3:6])
     normal = rot[:, 2]
     frame = contact_frame(normal)
     world = coords[:3] + np.column_stack([leg.sole, np.full(len(leg.sole), -leg.sole_offset)]) @ rot.T
@@ -740,15 +741,6 @@ def _contact_geometry(model: RobotModel, foot: int, coords: np.ndarray):
     inward = np.stack([-edges[:, 1], edges[:, 0]], 1) / np.linalg.norm(edges, axis=1)[:, None]
     target = (coords[:3] + rot @ np.append(leg.sole_centroid, -leg.sole_offset))[:2]
     return poly, inward, target, coords[2] - leg.sole_offset * normal[2], frame, leg.sole_offset
-
-
-def rotation_of(rpy: np.ndarray) -> np.ndarray:
-    """``Rz(yaw) Ry(pitch) Rx(roll)`` (3, 3) of ``rpy`` [rad]."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
 
 
 def _sole_geometry(model: RobotModel, foot: int, coords: np.ndarray):
@@ -1002,7 +994,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             if on_ground:  # (its pose is the foothold's; on a terrain its corners follow the patch)
                 k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = 0.0 if terrain.is_flat else -inf
             else:
-                k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = ground[i] + opt.sole_margin
+                k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = ground[i, :half] + opt.sole_margin
     # pyramid rows near lift-off and touch-down
     y_lo = np.full((n + 1, 8), -inf)
     for p_idx, ph in enumerate(plan.phases):
@@ -1012,7 +1004,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
         k0, k1 = phase_knots[p_idx]
         ks = list(range(k0, k1 + 1))
         k_mid = ks[len(ks) // 2]
-        k_lo[k_mid, corner0 + (f - 1) * half : corner0 + f * half] = ground[k_mid] + lim.swing_clearance
+        k_lo[k_mid, corner0 + (f - 1) * half : corner0 + f * half] = ground[k_mid, :half] + lim.swing_clearance
         n_edge = max(1, len(ks) // 4)
         for kks, ref in ((ks[1 : 1 + n_edge], fh[k0][f]), (ks[-1 - n_edge : -1], fh[k1][f])):
             x, y, z = ref[0:3]

@@ -52,6 +52,7 @@ from planner.optimization.verify import DenseTrajectory, verify
 from planner.profiles.poses import PLATFORMS, rotations_from_quats
 from planner.profiles.readback import PlanFormatError, array, support_of, trajectory_of
 from planner.profiles.schema import SCHEMA, unwrapped_passive
+from planner.terrain import Terrain, TerrainError
 
 __all__ = ["CheckResult", "check_plan", "FINE_RATE_MIN_HZ"]
 
@@ -160,6 +161,8 @@ def _agreement(prefix: str, recorded: np.ndarray, computed: np.ndarray, tol: flo
     ``alternative`` is finite, agreeing with it is as good (the other support of a sample on
     a phase boundary)."""
     diff = np.abs(recorded - computed).reshape(len(t), -1)
+    # (no value on either side agrees: a global FRI where the feet stand on two planes)
+    diff = np.where(np.isnan(recorded).reshape(diff.shape) & np.isnan(computed).reshape(diff.shape), 0.0, diff)
     if alternative is not None:
         other = np.abs(recorded - alternative).reshape(len(t), -1)
         diff = np.where(other < diff, other, diff)
@@ -173,7 +176,7 @@ def _agreement(prefix: str, recorded: np.ndarray, computed: np.ndarray, tol: flo
 
 
 def _other_support(plan: dict, traj: DenseTrajectory, kin: RobotKinematics, idm: InverseDynamics,
-                   split: str) -> dict[str, np.ndarray]:
+                   split: str, terrain: Terrain | None = None) -> dict[str, np.ndarray]:
     """Forces, FRI and margin (M, ...) at the samples where the support changes, computed with
     the support of the phase that ends there (NaN elsewhere; empty without such samples)."""
     phases = plan["phases"]
@@ -191,7 +194,7 @@ def _other_support(plan: dict, traj: DenseTrajectory, kin: RobotKinematics, idm:
     idx = np.array(rows)
     sub = DenseTrajectory(t=traj.t[idx], coords=traj.coords[idx], pose=traj.pose[idx], twist=traj.twist[idx],
                           accel=traj.accel[idx], support=labels[np.array(before)], phase=np.array(before))
-    other = verify(kin, idm, sub, load_split=split)
+    other = verify(kin, idm, sub, load_split=split, terrain=terrain)
     out = {}
     for name in ("force", "force_friction", "fri", "margin"):
         ours = np.asarray(getattr(other, name), float)
@@ -199,6 +202,16 @@ def _other_support(plan: dict, traj: DenseTrajectory, kin: RobotKinematics, idm:
         full[idx] = ours
         out[name] = full
     return out
+
+
+def _terrain(plan: dict) -> Terrain | None:
+    """The terrain a plan echoes (None: flat ground), checked as a request's is."""
+    if plan.get("terrain") is None:
+        return None
+    try:
+        return Terrain.from_dict(plan["terrain"])
+    except TerrainError as exc:
+        raise PlanFormatError(exc.field, exc.message.split("': ", 1)[-1]) from None
 
 
 def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None,
@@ -282,7 +295,8 @@ def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None
     options = request.get("options") if isinstance(request, dict) else None
     split = options.get("load_split") if isinstance(options, dict) else None
     split = split if split in ("qp", "source") else "qp"
-    ver = verify(kin, idm, traj, load_split=split)
+    terrain = _terrain(plan)
+    ver = verify(kin, idm, traj, load_split=split, terrain=terrain)
     # (the dense check has evaluated the kinematics of the motion: its lengths and rates)
     passive, length_cmd = unwrapped_passive(model, ver.positions)
     computed = {"length": ver.positions["length"], "length_cmd": length_cmd, "velocity": ver.length_rate,
@@ -291,7 +305,7 @@ def check_plan(plan: dict, model: RobotModel, kin: RobotKinematics | None = None
     # a sample at the instant the support changes (a lift-off, a touch-down) belongs to both
     # phases: its forces and FRI depend on the support it is given. The motion's limits are
     # checked with the phase that starts there, and the recorded values may agree with either
-    alternative = _other_support(plan, traj, kin, idm, split)
+    alternative = _other_support(plan, traj, kin, idm, split, terrain)
     support_dependent = ("force", "force_friction", "fri", "margin")
     for name, tol in _AGREE.items():
         v += _agreement(f"actuators.{name}", rec[name], computed[name], tol, t, list(ACTUATOR_NAMES),

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.model import RobotModel
-from planner.profiles.readback import finite_array, trajectory_of
+from planner.profiles.readback import array, finite_array, trajectory_of
 from planner.verification.pinocchio_model import PinocchioRobot
 
 __all__ = ["PinocchioReport", "pinocchio_check", "held_at_rest", "RELATIVE_TOLERANCE", "FRI_TOLERANCE_M"]
@@ -99,7 +99,7 @@ def pinocchio_check(plan: dict, model: RobotModel, *, max_samples: int | None = 
     traj = trajectory_of(plan)
     m = len(traj.t)
     force = finite_array(plan, "actuators.force", (m, 12))
-    fri = finite_array(plan, "stability.fri", (m, 2))
+    fri = array(plan, "stability.fri", (m, 2))  # (NaN where double support is not on one plane)
     robot = robot if robot is not None else PinocchioRobot(model)
     weight = model.total_mass * model.gravity
     # (at a support change the load is being handed over: both feet are on the ground at rest,
@@ -121,6 +121,8 @@ def pinocchio_check(plan: dict, model: RobotModel, *, max_samples: int | None = 
         if support == "both":
             res = robot.double_support_residual(traj.pose[i], twist, accel, force[i])
             note("residual", np.abs(res).max() / max(weight, np.abs(force[i]).max()), t)
+            if not np.all(np.isfinite(fri[i])):
+                continue  # (feet on two planes: no global FRI; the residual is the check)
             zmp = robot.zmp(traj.pose[i], twist, accel, stance=1)
         else:
             stance = int(support[-1])

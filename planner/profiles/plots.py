@@ -18,6 +18,7 @@ from planner.model import RobotModel
 from planner.profiles.extras import MissingExtra
 from planner.profiles.readback import array
 from planner.profiles.writers import replacing_file
+from planner.terrain import Terrain
 
 __all__ = ["write_plots", "PLOT_FILES"]
 
@@ -110,20 +111,38 @@ def _fri_plot(plt, plan: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def _terrain_top_view(ax, terrain: Terrain) -> None:
+    """The patches, shaded by height, each labelled with its height (and tilt)."""
+    heights = [p.z for p in terrain.patches] or [0.0]
+    lo, hi = min(heights + [0.0]), max(heights + [0.0])
+    for i, patch in enumerate(terrain.patches):
+        shade = 0.85 - 0.5 * ((patch.z - lo) / (hi - lo) if hi > lo else 0.0)
+        ax.fill(patch.polygon[:, 0], patch.polygon[:, 1], color=str(shade), alpha=0.6, lw=0.8, ec="0.3")
+        tilt = np.degrees(np.arccos(min(1.0, patch.normal[2])))
+        label = f"{patch.z:+.2f} m" + (f", {tilt:.0f} deg" if tilt > 0.05 else "")
+        cx, cy = patch.polygon.mean(axis=0)
+        ax.annotate(label, (cx, cy), fontsize=7, ha="center", color="0.2")
+
+
 def _paths_plot(plt, plan: dict, path: Path) -> None:
     t = array(plan, "t", (None,))
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 5))
+    terrain = Terrain.from_dict(plan["terrain"]) if plan.get("terrain") else None
+    if terrain is not None:
+        _terrain_top_view(ax1, terrain)
     for name, color in (("hip", "k"), ("foot1", "tab:red"), ("foot2", "tab:blue")):
         p = array(plan, f"platforms.{name}.p", (len(t), 3))
         ax1.plot(p[:, 0], p[:, 1], color=color, label=name)
         ax2.plot(t, p[:, 2], color=color, label=name)
+        if terrain is not None and name != "hip":  # the ground's profile under the foot
+            ax2.plot(t, terrain.height_at(p[:, :2]), color=color, ls=":", lw=1.0, label=f"ground under {name}")
     ax1.set_aspect("equal")
     ax1.set_xlabel("x [m]")
     ax1.set_ylabel("y [m]")
     ax1.set_title("platform paths (top view)")
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel("z [m]")
-    ax2.set_title("platform heights")
+    ax2.set_title("platform heights" + (" and the ground under the feet" if terrain is not None else ""))
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)

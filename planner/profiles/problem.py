@@ -35,7 +35,7 @@ from planner.errors import PlannerError
 __all__ = ["ProblemError", "load_problem", "resolve_problem", "shipped_problems", "TOP_LEVEL_KEYS"]
 
 #: keys a problem file may have at its top level
-TOP_LEVEL_KEYS = ("model", "rate_hz", "id", "start", "options", "steps")
+TOP_LEVEL_KEYS = ("model", "rate_hz", "id", "start", "options", "steps", "terrain")
 
 
 class ProblemError(PlannerError, ValueError):
@@ -143,12 +143,15 @@ def load_problem(path: str | Path) -> tuple[Path | None, dict[str, Any]]:
     for i, step in enumerate(steps):
         if "id" in step:
             raise ProblemError(path, f"steps[{i}].id", "steps of a problem carry no id (the problem's 'id' names it)")
-    for key in ("start", "options"):
+    for key in ("start", "options", "terrain"):
         if key in data and not isinstance(data[key], dict):
             raise ProblemError(path, key, "expected a table")
     model = _resolve_model(path, data.get("model"))
     gait: dict[str, Any] = {"steps": [dict(s) for s in steps]}
-    for key in ("rate_hz", "options", "start", "id"):
+    for key in ("rate_hz", "options", "start", "id", "terrain"):
         if key in data:
             gait[key] = data[key]
+    if "terrain" in gait and gait["terrain"].get("default") == "none":
+        # (TOML has no null: 'default = "none"' says there is no ground off the patches)
+        gait["terrain"] = {**gait["terrain"], "default": None}
     return model, gait

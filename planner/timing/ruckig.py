@@ -79,16 +79,17 @@ class Transition:
     compute_time_s: float
 
 
-def standing_feet(kin: RobotKinematics, state: State, tol: float = 1e-3) -> list[int]:
+def standing_feet(kin: RobotKinematics, state: State, tol: float = 1e-3, terrain=None) -> list[int]:
     """Feet on the ground and at rest: lowest sole corner within ``tol`` of the ground [m]
-    and no rate."""
+    (flat at z = 0, or ``terrain``, a :class:`planner.terrain.Terrain`) and no rate."""
     pos = kin.positions(_pose(state))
     out = []
     for f, leg in ((1, kin.model.legs[0]), (2, kin.model.legs[1])):
         origin = pos["body_origin"][0, f]
         rot = pos["body_rotation"][0, f]
         local = np.column_stack([leg.sole, np.full(len(leg.sole), -leg.sole_offset)])
-        z = (origin[2] + local @ rot[2]).min()
+        corners = origin + local @ rot.T
+        z = corners[:, 2].min() if terrain is None else terrain.clearance(corners).min()
         still = np.abs(state.cd[6 * f : 6 * f + 6]).max() < 1e-9 and np.abs(state.cdd[6 * f : 6 * f + 6]).max() < 1e-9
         if abs(z) <= tol and still:
             out.append(f)

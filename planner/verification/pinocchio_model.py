@@ -766,17 +766,41 @@ class PinocchioRobot:
         """The whole robot's ZMP [m] (2,) on the stance foot's sole plane, world x-y.
 
         From the total momentum rate of all 27 bodies (``computeCentroidalMomentumTimeVariation``
-        with the consistent (q, v, a)): the point of the horizontal plane
-        z = foot z - sole_offset (feet flat) about which the gravity-plus-inertia wrench has no
-        horizontal moment.
+        with the consistent (q, v, a)): the point of the stance sole's plane (through the point
+        ``sole_offset`` below the foot origin along the foot's z axis, normal to that axis)
+        about which the gravity-plus-inertia wrench has no moment along the plane; on a level
+        foot the plane z = foot z - sole_offset and no horizontal moment.
         """
         if stance not in (1, 2):
             raise VerificationError(f"stance must be 1 or 2, got {stance!r}", field="stance")
         poses, twists, accels = self._split(pose, twist, accel)
         self._require_rest(f"foot{stance}", twists, accels)
         st = self._full.state(poses, twists, accels)
-        z0 = poses[f"foot{stance}"][0][2] - self.model.leg(stance).sole_offset
-        return self.zmp_of_state(st, z0)
+        p_f, r_f = poses[f"foot{stance}"]
+        normal = r_f[:, 2]
+        if abs(normal[0]) <= 1e-12 and abs(normal[1]) <= 1e-12:
+            return self.zmp_of_state(st, p_f[2] - self.model.leg(stance).sole_offset)
+        return self.zmp_on_plane(st, p_f - self.model.leg(stance).sole_offset * normal, normal)
+
+    def zmp_on_plane(self, state: TreeState, point: np.ndarray, normal: np.ndarray) -> np.ndarray:
+        """World x-y (2,) of the point of the plane through ``point`` with unit ``normal``
+        about which the ground reaction of a consistent state has no moment along the plane."""
+        m, d = self._full.model, self._full.data
+        dhg = pin.computeCentroidalMomentumTimeVariation(m, d, state.q, state.v, state.a)
+        com = d.com[0].copy()
+        f = dhg.linear - pin.computeTotalMass(m) * m.gravity.linear  # total ground reaction
+        m0 = dhg.angular + np.cross(com - point, f)  # its moment about ``point``
+        fn = float(f @ normal)
+        if fn <= 0:
+            raise SingularConfigurationError("normal ground reaction is not positive: no ZMP")
+        # two axes of the plane (any pair spanning it gives the same point)
+        t1 = np.cross([0.0, 1.0, 0.0], normal) if abs(normal[1]) < 0.9 else np.cross(normal, [1.0, 0.0, 0.0])
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(normal, t1)
+        # about point + a t1 + b t2 the moment is m0 - (a t1 + b t2) x f, whose t1 and t2
+        # parts are t1 . m0 - b f.n and t2 . m0 + a f.n: both vanish for
+        a, b = -(t2 @ m0) / fn, (t1 @ m0) / fn
+        return (point + a * t1 + b * t2)[:2]
 
     def zmp_of_state(self, state: TreeState, z0: float) -> np.ndarray:
         """ZMP (2,) on the plane z = ``z0`` of a consistent state of the two-leg model."""

@@ -1,0 +1,142 @@
+"""Planning on terrain (issue 21): the flat-ground reduction, a curb step through the planner,
+the independent checks on it, planted violations, and bad terrain input."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from planner.api import shared_planner
+from planner.model import load
+from planner.optimization.footholds import on_terrain
+from planner.optimization.phases import phases_for
+from planner.optimization.planner import nominal_stance
+from planner.optimization.transcription import build
+from planner.optimization.verify import verify
+from planner.profiles.check import check_plan
+from planner.profiles.pinocchio_check import pinocchio_check
+from planner.profiles.readback import trajectory_of
+from planner.requests import InvalidRequest
+from planner.terrain import Terrain
+
+CURB_Z = 0.10
+CURB = {"patches": [{"polygon": [[0.22, -1.5], [0.85, -1.5], [0.85, 1.5], [0.22, 1.5]], "z": CURB_Z}]}
+LEVEL = {"patches": [{"polygon": [[-1, -1], [1, -1], [1, 1], [-1, 1]], "z": 0.0},
+                     {"polygon": [[1, -1], [3, -1], [3, 1], [1, 1]], "z": 0.0}]}
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return shared_planner()
+
+
+@pytest.fixture(scope="module")
+def curb_plan(planner):
+    return planner.plan_step({"kind": "straight", "length": 0.5, "terrain": CURB, "rate_hz": 100})
+
+
+@pytest.mark.parametrize("kind, fields", [("straight", {"length": 0.3}), ("side", {"length": 0.25}),
+                                          ("turn", {"angle": 0.4})])
+def test_level_patches_give_the_flat_ground_problem_exactly(planner, kind, fields):
+    """Level patches at z = 0 reduce every terrain row to the flat ground's: the same NLP, number
+    for number (so the same plan, whatever the solver)."""
+    steps = planner.steps
+    start = nominal_stance(steps.kin)
+    flat = phases_for(steps.model, kind, start, **fields)
+    level = on_terrain(steps.model, flat, Terrain.from_dict(LEVEL))
+    assert level.terrain is not None and level.terrain.is_flat
+    a = build(steps.model, steps.knots, flat, steps.options, steps.structures)
+    b = build(steps.model, steps.knots, level, steps.options, steps.structures)
+    for name in ("p", "lbx", "ubx", "lbg", "ubg", "x0"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_a_curb_step_plans_and_puts_the_feet_and_the_hip_on_it(planner, curb_plan):
+    model = planner.model
+    assert curb_plan["status"] == "ok"
+    assert curb_plan["terrain"]["patches"][0]["z"] == CURB_Z  # echoed
+    for foot, leg in zip(("foot1", "foot2"), model.legs):
+        end = np.asarray(curb_plan["platforms"][foot]["p"][-1])
+        assert end[0] == pytest.approx(0.5, abs=1e-6)
+        assert end[2] == pytest.approx(CURB_Z + leg.sole_offset, abs=1e-6)
+    hip = np.asarray(curb_plan["platforms"]["hip"]["p"])
+    assert hip[-1, 2] - hip[0, 2] == pytest.approx(CURB_Z, abs=1e-6)  # hip_height above the feet's ground
+    # the swinging soles cleared the curb: both feet rose above it while crossing its edge
+    for foot in ("foot1", "foot2"):
+        p = np.asarray(curb_plan["platforms"][foot]["p"])
+        crossing = (p[:, 0] > 0.05) & (p[:, 0] < 0.45)
+        assert p[crossing, 2].min() > CURB_Z
+
+
+def test_the_curb_plan_passes_the_independent_checks_on_its_terrain_only(planner, curb_plan):
+    model = planner.model
+    res = check_plan(curb_plan, model, planner.kin, planner.idm)
+    assert res.ok, res.violations[:3]
+    report = pinocchio_check(curb_plan, model, max_samples=60)
+    assert report.ok, report.violations
+    # on the flat ground it was not planned for, the same motion stands in the air
+    flat = copy.deepcopy(curb_plan)
+    del flat["terrain"]
+    res = check_plan(flat, model, planner.kin, planner.idm)
+    assert not res.ok and any("foot_height" in v for v in res.violations)
+
+
+def _limits(ver) -> set[tuple[str, str]]:
+    return {(r.limit, r.where) for r in ver.records}
+
+
+def test_planted_terrain_violations_are_found(planner, curb_plan):
+    terrain = Terrain.from_dict(CURB)
+    traj = trajectory_of(curb_plan)
+    ver = verify(planner.kin, planner.idm, traj, terrain=terrain)
+    assert ver.ok, ver.violations[:3]
+    # a standing foot 5 mm into the curb (the last 0.3 s, both feet standing on it)
+    sunk = copy.deepcopy(traj)
+    rows = traj.t > traj.t[-1] - 0.3
+    sunk.pose[rows, 7 + 2] -= 0.005
+    assert ("foot_height", "foot1") in _limits(verify(planner.kin, planner.idm, sunk, terrain=terrain))
+    # a swing that clips the curb's edge: foot 1 lowered 6 cm while it swings
+    low = copy.deepcopy(traj)
+    swing = traj.support == "foot2"
+    low.pose[swing, 7 + 2] -= 0.06
+    assert ("sole_above_ground", "foot1") in _limits(verify(planner.kin, planner.idm, low, terrain=terrain))
+
+
+@pytest.mark.parametrize("terrain, field", [
+    ({"patches": [{"polygon": [[0, 0], [1, 1], [1, 0], [0, 1]], "z": 0.1}]}, "terrain.patches[0].polygon"),
+    ({"patches": [{"polygon": [[0, 0], [1, 0], [1, 1]], "z": 0, "normal": [0, 0.2, 0.9]}]}, "terrain.patches[0].normal"),
+    ({"patches": [{"polygon": [[0, -1], [1, -1], [1, 1], [0, 1]], "z": 0.0},
+                  {"polygon": [[0.5, -1], [2, -1], [2, 1]], "z": 0.2}]}, "terrain.patches[1]"),
+    ({"patches": [], "default": "low"}, "terrain.default"),
+])
+def test_bad_terrain_in_a_request_is_invalid_naming_the_field(planner, terrain, field):
+    with pytest.raises(InvalidRequest) as err:
+        planner.plan_step({"kind": "straight", "length": 0.3, "terrain": terrain})
+    assert err.value.details["field"] == field
+
+
+def test_a_foothold_across_an_edge_is_invalid_naming_the_step_field(planner):
+    with pytest.raises(Exception) as err:
+        planner.plan_step({"kind": "straight", "length": 0.3, "terrain": CURB})
+    assert err.value.code == "invalid_request" and err.value.details["field"] == "length"
+    assert "across an edge" in str(err.value)
+
+
+def test_a_gait_gives_its_terrain_once(planner):
+    with pytest.raises(InvalidRequest) as err:
+        planner.plan_gait({"terrain": CURB, "steps": [{"kind": "straight", "length": 0.5},
+                                                       {"kind": "straight", "length": 0.5, "terrain": CURB}]})
+    assert err.value.details["field"] == "steps[1].terrain"
+
+
+def test_the_hip_height_is_measured_above_the_start_feet_ground():
+    from planner.requests import normalize_step
+
+    model = load()
+    start = {"hip": {"p": [0.0, 0.0, 1.17], "q": [0, 0, 0, 1]},
+             "foot1": {"p": [0.5, -0.211, CURB_Z + 0.07], "q": [0, 0, 0, 1]},
+             "foot2": {"p": [0.5, 0.211, CURB_Z + 0.07], "q": [0, 0, 0, 1]}}
+    req = normalize_step({"kind": "straight", "length": 0.2, "terrain": CURB, "start": start}, model)
+    assert req["hip_height"] == pytest.approx(1.07)

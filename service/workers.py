@@ -233,6 +233,11 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
 
 _STOP = object()
 
+#: while its successor starts, a worker past its memory budget goes on answering as long as
+#: its resident memory stays below this many times the budget; past it the slot waits for the
+#: successor (seconds, tens of seconds on a loaded machine)
+HARD_RSS_FACTOR = 1.25
+
 
 def _round(value: float | None) -> float | None:
     return None if value is None else round(value, 1)
@@ -418,13 +423,24 @@ class _Slot:
         threading.Thread(target=_retire, args=(old_proc, old_conn), name=f"retire-{old_proc.pid}", daemon=True).start()
 
     def _next_job(self) -> Any:
-        """The next job of the shared queue (a successor that became ready meanwhile takes it)."""
+        """The next job of the shared queue (a successor that became ready meanwhile takes it).
+        A worker past :data:`HARD_RSS_FACTOR` times its memory budget takes no more jobs: the
+        slot waits for its successor (the other slots go on)."""
         while True:
             self._poll_successor()
+            if self.successor is not None and self._past_hard_limit():
+                time.sleep(0.1)
+                continue
             try:
                 return self.pool._queue.get(timeout=None if self.successor is None else 0.1)
             except queue.Empty:
                 continue
+
+    def _past_hard_limit(self) -> bool:
+        if not self.pool.max_rss_mb:
+            return False
+        rss = rss_mb(self.proc.pid if self.proc is not None else None)
+        return rss is not None and rss > HARD_RSS_FACTOR * self.pool.max_rss_mb
 
     def stop(self) -> None:
         """Ask the worker process to exit, kill it if it does not."""

@@ -52,12 +52,17 @@ def test_a_recycled_worker_loses_no_request(tmp_path, budget):
             session.close()
         assert [r[0] for r in results] == ["ok"] * 6, results
         assert [r[1]["id"] for r in results] == [f"r{i}" for i in range(6)]
+        # (on a loaded machine a successor may take longer to start than the 6 requests take)
+        deadline = time.monotonic() + 30
         with svc.client() as client:
+            while client.health(timeout=5)["memory"]["recycled"] == 0 and time.monotonic() < deadline:
+                time.sleep(0.2)
+            client.step({"kind": "side", "length": 0.3, "duration": 0.1, "id": "after"}, timeout=30)
             health = client.health(timeout=5)
         time.sleep(0.2)
         lines = svc.log_lines()
         requests = [ln for ln in lines if ln.get("event") == "request"]
-        assert sorted(ln["id"] for ln in requests) == [f"r{i}" for i in range(6)]  # each answered once
+        assert sorted(ln["id"] for ln in requests) == sorted([f"r{i}" for i in range(6)] + ["after"])  # once each
         assert all(ln["status"] == "ok" for ln in requests)
         recycled = [ln for ln in lines if ln.get("event") == "worker" and ln.get("state") == "recycled"]
         assert len(recycled) >= 1 and health["memory"]["recycled"] == len(recycled)

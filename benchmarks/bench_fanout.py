@@ -1,0 +1,120 @@
+"""Benchmark: a 6-step gait planned with fan-out on 2 workers against the same gait planned
+sequentially (issue 23, gait fan-out).
+
+Run ``python benchmarks/bench_fanout.py [--workers 2] [--write docs/benchmarks.md]``.
+
+Two services (real planner, compiled functions when cached) are started one after the other
+in the same run, each with ``--workers`` workers: one plans gaits as windows on its workers
+(the default), the other with ``--no-fanout`` (one job, :meth:`planner.api.Planner.plan_gait`).
+Each is sent the same 6-step gait of stop-and-go steps (straight, side, turn, straight, shift,
+side) at 100 Hz, fresh workers (*cold*: every grid size is new), then a gait of the same
+kinds with lengths 1 cm longer (*warm*: the grids exist, warm starts apply). The wall time is
+the client's, from sending to having the plan; the plans of the two services are compared
+sample by sample.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_dynamics import machine, write_section  # noqa: E402
+
+from service.testing import ServiceProcess  # noqa: E402
+
+
+def gait(extra: float = 0.0) -> dict:
+    return {"rate_hz": 100, "steps": [
+        {"kind": "straight", "length": round(0.30 + extra, 3)},
+        {"kind": "side", "length": round(0.20 + extra, 3)},
+        {"kind": "turn", "angle": round(0.40 + extra, 3)},
+        {"kind": "straight", "length": round(0.25 + extra, 3)},
+        {"kind": "shift", "target": {"hip": {"p": [round(0.55 + extra, 3), 0.25, 1.06], "q": [0, 0, 0.19867, 0.98007]}}},
+        {"kind": "side", "length": round(-0.15 - extra, 3)},
+    ]}
+
+
+def run_service(fanout: bool, workers: int, tmp: Path) -> dict:
+    args = ["--workers", str(workers), "--time-limit", "120"] + ([] if fanout else ["--no-fanout"])
+    log = tmp / f"{'fanout' if fanout else 'sequential'}.log"
+    svc = ServiceProcess(*args, log=log)
+    out: dict = {"plans": [], "wall_s": [], "fanout": []}
+    try:
+        svc.wait_until("ok", timeout=900)
+        with svc.client() as client:
+            for k, extra in enumerate((0.0, 0.01)):
+                t = time.monotonic()
+                plan = client.gait({**gait(extra), "id": f"g{k}"}, timeout=900)
+                out["wall_s"].append(time.monotonic() - t)
+                out["plans"].append(plan)
+        out["fanout"] = [ln for ln in svc.log_lines() if ln.get("event") == "fanout"]
+        out["load"] = os.getloadavg()[0]
+    finally:
+        svc.stop()
+    return out
+
+
+def difference(a: dict, b: dict) -> float:
+    """Largest difference of the actuator lengths [m] and the platforms' positions [m]."""
+    worst = 0.0
+    worst = max(worst, float(np.max(np.abs(np.asarray(a["actuators"]["length"]) - np.asarray(b["actuators"]["length"])))))
+    for name in a["platforms"]:
+        worst = max(worst, float(np.max(np.abs(np.asarray(a["platforms"][name]["p"]) - np.asarray(b["platforms"][name]["p"])))))
+    return worst
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--write", type=Path, default=None)
+    args = parser.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="fanout-"))
+    load0 = os.getloadavg()[0]
+    seq = run_service(False, args.workers, tmp)
+    fan = run_service(True, args.workers, tmp)
+    rows = []
+    for k, label in enumerate(("cold (fresh workers)", "warm (lengths +1 cm)")):
+        s, f = seq["wall_s"][k], fan["wall_s"][k]
+        diff = difference(seq["plans"][k], fan["plans"][k])
+        motion = seq["plans"][k]["t"][-1]
+        rows.append(f"| {label} | {motion:.1f} | {s:.1f} | {f:.1f} | {s / f:.2f}x | {diff:.1e} |")
+    events = [e for e in fan["fanout"] if e.get("state") == "joined"]
+    detail = ""
+    if events:
+        e = events[-1]
+        detail = (f" In the warm fan-out the six windows took {', '.join(f'{v:.1f}' for v in e['window_solve_s'])} s "
+                  f"on workers {sorted(set(e['window_workers']))}, the join (sampling and the whole gait's check at "
+                  f"1 kHz) {e['join_s']:.1f} s, {e['wall_s']:.1f} s in all at the service.")
+    date = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    text = "\n".join([
+        "## Gait fan-out",
+        "",
+        f"`python benchmarks/bench_fanout.py --write docs/benchmarks.md` ({date}, {machine()}; load average "
+        f"{load0:.1f} at the start, {fan['load']:.1f} at the end: other jobs shared the cores). A 6-step gait of "
+        f"stop-and-go steps (straight 0.30 m, side 0.20 m, turn 0.40 rad, straight 0.25 m, shift, side -0.15 m; "
+        f"100 Hz), {args.workers} workers, planned by a service that fans it out (6 windows, docs/service.md, "
+        "*Gait fan-out*) and by one with `--no-fanout` (one job), in the same run; wall time at the client.",
+        "",
+        "| gait | motion [s] | sequential [s] | fan-out [s] | speed-up | largest difference [m] |",
+        "|---|---:|---:|---:|---:|---:|",
+        *rows,
+        "",
+        "The difference is the largest over the actuator lengths and the platforms' positions at every sample."
+        + detail + f" On {args.workers} workers the speed-up cannot pass {args.workers}x, less the join, which "
+        "the sequential gait pays too (its plan record), and the slowest window (the turn) bounds it.",
+    ])
+    print(text)
+    if args.write:
+        write_section(args.write, "## Gait fan-out", text)
+
+
+if __name__ == "__main__":
+    main()

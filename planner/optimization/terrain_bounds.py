@@ -100,10 +100,12 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
     ground
         (P, k) least height of each of the swinging sole's k corners at each knot (N+1) and,
         with ``midpoints``, each interval midpoint (N) after them [m]: from where the guessed
-        footprint (grown by up to :data:`SWING_CORRIDOR`) first meets ground higher than the
-        lift-off's to where it last meets ground higher than the touch-down's, the highest
-        ground between the two footholds; elsewhere the highest ground around the corner's
-        guessed position (so that a sole tilted onto an inclined patch may come down onto it).
+        footprint first meets ground higher than the lift-off's to where it last meets ground
+        higher than the touch-down's, the highest ground between the two footholds; elsewhere
+        the highest ground around the corner's guessed position, within up to
+        :data:`SWING_CORRIDOR` (so that a sole tilted onto an inclined patch may come down
+        onto it), but no higher than the lift-off's (before the climb) or the touch-down's
+        (after the descent) ground: higher ground there is the ramps' to keep away from.
         0 where no foot swings and on flat ground.
     ramps
         ``(knot, foot, bounds (4,))`` of the swing-pyramid rows ``pz - px, pz + px, pz - py,
@@ -136,16 +138,24 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
             c = a + s * (b - a)
             grow = SWING_CORRIDOR * min(1.0, 4.0 * s * (1.0 - s))
             s_of[i] = s
-            under[i] = terrain.highest_in(_footprint(model, f, c[:2], c[5], grow))
+            # (the climb and the descent are judged on the guessed footprint itself: ground
+            # rising on beyond a foothold, as on a slope, is not a step to clear)
+            under[i] = terrain.highest_in(_footprint(model, f, c[:2], c[5], 0.0))
             rot = matrix_from_rpy(c[3:6])
             at = c[:3] + np.column_stack([sole, np.full(len(sole), -model.legs[f - 1].sole_offset)]) @ rot.T
-            corner[i] = [terrain.highest_in(_square(q[:2], grow + 0.01)) for q in at]
+            # (around the corner by the corridor, which closes at the footholds: there a corner
+            # arrives at rest exactly on its ground, and a bound above it would be out of reach)
+            corner[i] = [terrain.highest_in(_square(q[:2], grow)) if grow > 0.0
+                         else float(terrain.height_at(q[None, :2])[0]) for q in at]
         climbs = [s_of[i] for i in under if under[i] > g_a + 1e-3]
         drops = [s_of[i] for i in under if under[i] > g_b + 1e-3]
         s_rise = min(climbs) if climbs else np.inf
         s_fall = max(drops) if drops else -np.inf
         for i in under:
-            out[i, : len(sole)] = top if s_rise <= s_of[i] <= s_fall else corner[i]
+            if s_rise <= s_of[i] <= s_fall:
+                out[i, : len(sole)] = top
+            else:  # (over the lift-off's or the touch-down's level: the ramps guard the edges)
+                out[i, : len(sole)] = np.minimum(corner[i], g_a if s_of[i] < s_rise else g_b)
         # the pyramid rows before the climb (from the lift-off foothold) and after the descent
         # (to the touch-down foothold): no edge met lower than the ground beyond it
         for ref, level, before in ((a, g_a, True), (b, g_b, False)):

@@ -131,14 +131,15 @@ def _malloc_trim() -> Callable[[int], Any] | None:
 
 
 def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int = 0,
-                trim_memory: bool = True) -> None:
+                trim_above_mb: float = 0.0) -> None:
     """Body of a worker process: build the planner, then answer ``(seq, op, request)``
     messages with ``(seq, "ok", template, solve_s)`` or ``(seq, "error", code, message,
     details, solve_s)`` until it receives None or the pipe closes. Worker ``index`` switches
     to newly compiled functions ``10 * index`` s after they are built (one at a time).
 
-    With ``trim_memory`` the worker hands the heap memory its last request freed back to the
-    kernel before it answers (glibc's ``malloc_trim``): the planner's process settings
+    A worker above ``trim_above_mb`` of resident memory after a request (its memory budget;
+    0: never) hands the heap memory the request freed back to the kernel before it answers
+    (glibc's ``malloc_trim``, milliseconds to tens of them): the planner's process settings
     (:mod:`planner.optimization.runtime`) keep up to 1 GB of freed memory in the heap, so that
     the solver's allocations in every iteration find their pages; between requests it is
     returned, and the resident memory that the budget is held to is what the worker really
@@ -165,7 +166,7 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
     # functions have been built meanwhile, and switches to them (seconds of loading: the
     # workers one after the other)
     refresh = getattr(planner, "refresh_compiled", None)
-    trim = _malloc_trim() if trim_memory else None
+    trim = _malloc_trim() if trim_above_mb > 0 else None
     while True:
         try:
             if refresh is not None and not conn.poll(1.0):
@@ -223,8 +224,8 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
             details = {"exception": type(exc).__name__, "where": where, **({"notes": notes} if notes else {})}
             reply = (seq, "error", "internal", "; ".join([f"{type(exc).__name__}: {exc}", *notes]),
                      details, time.perf_counter() - t)
-        if trim is not None:  # freed memory back to the kernel: the RSS is then what is live
-            trim(0)
+        if trim is not None and (rss_mb(os.getpid()) or 0.0) > trim_above_mb:
+            trim(0)  # freed memory back to the kernel: the RSS the budget is held to is what is live
         try:
             conn.send(reply)
         except (BrokenPipeError, OSError):
@@ -287,7 +288,7 @@ class _Slot:
         ctx = self.pool.ctx
         parent, child = ctx.Pipe(duplex=True)
         proc = ctx.Process(target=worker_main, args=(child, self.pool.model_path, self.pool.factory, self.index,
-                                                     self.pool.max_rss_mb > 0),
+                                                     self.pool.max_rss_mb),
                            name=f"planner-worker-{self.index}", daemon=True)
         proc.start()
         child.close()

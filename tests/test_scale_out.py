@@ -157,7 +157,9 @@ def test_distinct_requests_from_four_clients_are_planned_once(cluster):
     assert all(plans.get(r["id"]) is not None and len(plans[r["id"]]) == 1 for r in requests), plans
     per_instance = {name: sum(1 for r in requests if plans[r["id"]] == [name]) for name in cluster.instances}
     assert all(n >= 8 for n in per_instance.values()), per_instance  # spread over all three
-    assert wall < 60 * 0.1 / 2  # (three workers in parallel: well under the sequential 6 s)
+    # three workers in parallel: well under the sequential 6 s (2 s of sleeping each, 2.9-3.2 s
+    # measured at load average 10 with the cores taken by other jobs: a bound of 3 s was flaky)
+    assert wall < 60 * 0.1 * 0.6
     with cluster.client() as c:  # a gait goes the same way
         assert c.gait({"id": "g1", "steps": [{"kind": "stop"}, {"kind": "stop"}]}, timeout=10)["id"] == "g1"
     assert len(cluster.plans()["g1"]) == 1

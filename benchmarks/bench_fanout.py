@@ -10,7 +10,8 @@ Each is sent the same 6-step gait of stop-and-go steps (straight, side, turn, st
 side) at 100 Hz, fresh workers (*cold*: every grid size is new), then a gait of the same
 kinds with lengths 1 cm longer (*warm*: the grids exist, warm starts apply). The wall time is
 the client's, from sending to having the plan; the plans of the two services are compared
-sample by sample.
+sample by sample. The services run without a memory budget (``--worker-max-rss 0``), so that
+no worker is recycled between the two gaits.
 """
 
 from __future__ import annotations
@@ -43,7 +44,8 @@ def gait(extra: float = 0.0) -> dict:
 
 
 def run_service(fanout: bool, workers: int, tmp: Path) -> dict:
-    args = ["--workers", str(workers), "--time-limit", "120"] + ([] if fanout else ["--no-fanout"])
+    # (no memory budget: a recycled worker would plan the warm gait cold)
+    args = ["--workers", str(workers), "--time-limit", "120", "--worker-max-rss", "0"] + ([] if fanout else ["--no-fanout"])
     log = tmp / f"{'fanout' if fanout else 'sequential'}.log"
     svc = ServiceProcess(*args, log=log)
     out: dict = {"plans": [], "wall_s": [], "fanout": []}
@@ -101,7 +103,8 @@ def main() -> None:
         f"{load0:.1f} at the start, {fan['load']:.1f} at the end: other jobs shared the cores). A 6-step gait of "
         f"stop-and-go steps (straight 0.30 m, side 0.20 m, turn 0.40 rad, straight 0.25 m, shift, side -0.15 m; "
         f"100 Hz), {args.workers} workers, planned by a service that fans it out (6 windows, docs/service.md, "
-        "*Gait fan-out*) and by one with `--no-fanout` (one job), in the same run; wall time at the client.",
+        "*Gait fan-out*) and by one with `--no-fanout` (one job), in the same run, both without a memory "
+        "budget; wall time at the client.",
         "",
         "| gait | motion [s] | sequential [s] | fan-out [s] | speed-up | largest difference [m] |",
         "|---|---:|---:|---:|---:|---:|",

@@ -227,7 +227,8 @@ def soak(args: argparse.Namespace) -> dict:
         log = svc.log_lines()
     finally:
         svc.stop()
-    return {"requests": reqs, "results": results, "samples": sampler.samples, "first": first, "wall_s": wall,
+    return {"date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "machine": machine(),
+            "requests": reqs, "results": results, "samples": sampler.samples, "first": first, "wall_s": wall,
             "load": [load0, load1], "health": [start_health, end_health], "log": log, "args": vars(args)}
 
 
@@ -268,7 +269,7 @@ def summarise(run: dict) -> str:
         kinds[r["kind"]] = kinds.get(r["kind"], 0) + 1
     budget_rss = run["health"][0]["memory"]["max_rss_mb"]
     budget_req = run["health"][0]["memory"]["max_requests"]
-    date = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    date = run.get("date") or datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     lines = [
         f"N = {n} distinct step requests ({', '.join(f'{v} {k}' for k, v in kinds.items())}; seed {args['seed']}), "
         f"{args['clients']} clients, {workers} workers, worker memory budget "
@@ -305,13 +306,25 @@ def main() -> None:
     parser.add_argument("--append", action="store_true", help="add the run to the Soak section instead of replacing it")
     parser.add_argument("--json", type=Path, default=None, help="write the samples and results as JSON")
     parser.add_argument("--progress", action="store_true")
+    parser.add_argument("--from-json", type=Path, default=None, metavar="F",
+                        help="summarise (and --write) a run saved with --json instead of running one")
+    parser.add_argument("--service-log", type=Path, default=None, metavar="F",
+                        help="with --from-json: the service's log, when the JSON has none")
     args = parser.parse_args()
-    run = soak(args)
-    if args.json:
-        args.json.write_text(json.dumps({k: v for k, v in run.items() if k != "log"}, default=str))
+    if args.from_json:
+        run = json.loads(args.from_json.read_text())
+        if args.service_log is not None:
+            run["log"] = [json.loads(ln) for ln in args.service_log.read_text().splitlines() if ln.strip()]
+        for s in run["samples"]:
+            s["children"] = {int(k): v for k, v in s["children"].items()}
+        run["args"] = {**run["args"], "label": args.label or run["args"].get("label", "")}
+    else:
+        run = soak(args)
+    if args.json and not args.from_json:
+        args.json.write_text(json.dumps(run, default=str))
     date, table = summarise(run)
     label = f"**{args.label}** " if args.label else ""
-    body = f"{label}({date}, {machine()})\n\n{table}\n"
+    body = f"{label}({date}, {run.get('machine') or machine()})\n\n{table}\n"
     print(body)
     if args.write:
         heading = "## Soak"

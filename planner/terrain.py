@@ -27,7 +27,7 @@ import numpy as np
 
 from planner.errors import PlannerError
 
-__all__ = ["Patch", "Terrain", "TerrainError", "FLAT", "contact_frame", "rpy_of_frame"]
+__all__ = ["Patch", "Terrain", "TerrainError", "FLAT", "contact_frame", "rpy_of_frame", "sample_points"]
 
 #: a patch normal must be a unit vector to this tolerance
 NORMAL_TOLERANCE = 1e-6
@@ -106,8 +106,9 @@ def _signed_area(polygon: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
-def _grid_in(polygon: np.ndarray, spacing: float = SAMPLE_SPACING) -> np.ndarray:
-    """Points of a polygon: its vertices, points along its edges and a grid inside [m]."""
+def sample_points(polygon: np.ndarray, spacing: float = SAMPLE_SPACING) -> np.ndarray:
+    """Points of a polygon (k, 2): its vertices, points along its edges every ``spacing`` and a
+    grid inside [m]."""
     lo, hi = polygon.min(axis=0), polygon.max(axis=0)
     nx, ny = (max(2, int(math.ceil((hi[i] - lo[i]) / spacing)) + 1) for i in (0, 1))
     gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny))
@@ -260,7 +261,7 @@ class Terrain:
     def highest_in(self, polygon: np.ndarray) -> float:
         """Highest ground over a region (k, 2) of the x-y plane [m] (its outline and a grid
         inside, every :data:`SAMPLE_SPACING`, plus the patches' vertices inside it)."""
-        pts = [_grid_in(np.asarray(polygon, float))]
+        pts = [sample_points(np.asarray(polygon, float))]
         for p in self.patches:
             inner = p.polygon[_inside(p.polygon, np.asarray(polygon, float))]
             if len(inner):
@@ -319,7 +320,7 @@ class Terrain:
         base_xy = xy - shift[:2]
         base_z = self.patches[below].plane_height(base_xy[None])[0] if below >= 0 else plane_z
         origin = np.array([xy[0], xy[1], base_z + shift[2]])
-        pts = _grid_in(np.asarray(sole, float), spacing=2 * SAMPLE_SPACING)
+        pts = sample_points(np.asarray(sole, float), spacing=2 * SAMPLE_SPACING)
         world = origin + np.column_stack([pts, np.full(len(pts), -sole_offset)]) @ frame.T
         # every point of the sole on the ground (patches of one plane may meet under it)
         gap = np.abs(self.height_at(world[:, :2]) - world[:, 2])

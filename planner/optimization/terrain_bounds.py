@@ -22,8 +22,7 @@ import numpy as np
 from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
 from planner.rotations import matrix_from_rpy
-from planner.stability.fri import convex_hull
-from planner.terrain import Terrain
+from planner.terrain import Terrain, sample_points
 
 __all__ = ["ground_under_feet", "swing_ground", "SWING_CORRIDOR"]
 
@@ -101,7 +100,9 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         (P, k) least height of each of the swinging sole's k corners at each knot (N+1) and,
         with ``midpoints``, each interval midpoint (N) after them [m]: from where the guessed
         footprint first meets ground higher than the lift-off's to where it last meets ground
-        higher than the touch-down's, the highest ground between the two footholds; elsewhere
+        higher than the touch-down's (on a step up: until it lies wholly over the landing's
+        level; on a step down: from where it last lay wholly over the take-off's), the highest
+        ground the guessed footprint passes over; elsewhere
         the highest ground around the corner's guessed position, within up to
         :data:`SWING_CORRIDOR` (so that a sole tilted onto an inclined patch may come down
         onto it), but no higher than the lift-off's (before the climb) or the touch-down's
@@ -130,8 +131,9 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
             points += [(n1 + k, 0.5 * (times[k] + times[k + 1])) for k in range(k0, k1)]
         g_a = terrain.highest_in(_footprint(model, f, a[:2], a[5], 0.0))
         g_b = terrain.highest_in(_footprint(model, f, b[:2], b[5], 0.0))
-        top = max(g_a, g_b, terrain.highest_in(_between(model, f, a, b)))
-        s_of, under, corner = {}, {}, {}
+        low_a = _lowest_in(terrain, _footprint(model, f, a[:2], a[5], 0.0))
+        low_b = _lowest_in(terrain, _footprint(model, f, b[:2], b[5], 0.0))
+        s_of, under, lowest, corner = {}, {}, {}, {}
         sole = model.legs[f - 1].sole
         for i, t in points:
             s = _smoothstep((t - times[k0]) / span)
@@ -140,17 +142,34 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
             s_of[i] = s
             # (the climb and the descent are judged on the guessed footprint itself: ground
             # rising on beyond a foothold, as on a slope, is not a step to clear)
-            under[i] = terrain.highest_in(_footprint(model, f, c[:2], c[5], 0.0))
+            box = _footprint(model, f, c[:2], c[5], 0.0)
+            under[i], lowest[i] = terrain.highest_in(box), _lowest_in(terrain, box)
             rot = matrix_from_rpy(c[3:6])
             at = c[:3] + np.column_stack([sole, np.full(len(sole), -model.legs[f - 1].sole_offset)]) @ rot.T
             # (around the corner by the corridor, which closes at the footholds: there a corner
             # arrives at rest exactly on its ground, and a bound above it would be out of reach)
             corner[i] = [terrain.highest_in(_square(q[:2], grow)) if grow > 0.0
                          else float(terrain.height_at(q[None, :2])[0]) for q in at]
+        # the highest ground the guessed footprint passes over
+        top = max([g_a, g_b] + list(under.values()))
         climbs = [s_of[i] for i in under if under[i] > g_a + 1e-3]
         drops = [s_of[i] for i in under if under[i] > g_b + 1e-3]
         s_rise = min(climbs) if climbs else np.inf
         s_fall = max(drops) if drops else -np.inf
+        if climbs and not drops:  # a step up: over the top until the sole is all over its landing
+            over = [s_of[i] for i in under if s_of[i] >= s_rise and lowest[i] >= low_b - 1e-3]
+            s_fall = (min(over) if over else 1.0) - 1e-12
+        elif drops and not climbs:  # a step down: over the top until the sole is all off its take-off
+            off = [s_of[i] for i in under if s_of[i] <= s_fall and lowest[i] >= low_a - 1e-3]
+            s_rise = (max(off) if off else 0.0) + 1e-12
+        # the top holds no earlier than the foot can have risen to it (and no later than it
+        # can come down from it), as fast as half the vertical jerk bound allows; before, the
+        # ramps below keep the sole off the higher ground
+        if np.isfinite(lift_jerk):
+            t_up = (12.0 * max(top - g_a, 0.0) / lift_jerk) ** (1.0 / 3.0)
+            t_down = (12.0 * max(top - g_b, 0.0) / lift_jerk) ** (1.0 / 3.0)
+            s_rise = max(s_rise, float(_smoothstep(min(1.0, t_up / span))))
+            s_fall = min(s_fall, float(_smoothstep(max(0.0, 1.0 - t_down / span))))
         for i in under:
             if s_rise <= s_of[i] <= s_fall:
                 out[i, : len(sole)] = top
@@ -181,12 +200,11 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
     return out, ramps
 
 
+def _lowest_in(terrain: Terrain, polygon: np.ndarray) -> float:
+    """Lowest ground over a region (k, 2) [m] (-inf where part of it has no ground)."""
+    h = terrain.height_at(sample_points(np.asarray(polygon, float)))
+    return float(np.min(h)) if np.all(np.isfinite(h)) else -np.inf
+
+
 def _square(xy: np.ndarray, half: float) -> np.ndarray:
     return xy + half * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
-
-
-def _between(model: RobotModel, foot: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(k, 2) convex hull of a foot's footprints at two footholds, grown by half of
-    :data:`SWING_CORRIDOR` [m]: where its sole passes between them."""
-    boxes = np.concatenate([_footprint(model, foot, c[:2], c[5], 0.5 * SWING_CORRIDOR) for c in (a, b)])
-    return convex_hull(boxes)

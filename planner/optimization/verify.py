@@ -56,7 +56,7 @@ from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.optimization.stage import platform_map
 from planner.optimization.transcription import StepProblem, state_at
 from planner.stability.load_split import LoadSplitInfeasible
-from planner.terrain import FLAT, Terrain
+from planner.terrain import FLAT, Terrain, sample_points
 
 __all__ = ["DenseTrajectory", "Verification", "CheckViolation", "sample", "verify", "sample_jerk", "check_rate",
            "standing_feet", "yaw_torque_bounds", "merge_checks", "JERK_CHECKS", "MIN_CHECK_HZ", "CONTACT_FZ_MIN", "STANDING_TOL",
@@ -803,9 +803,7 @@ SOLE_SPACING = 0.02
 
 def _sole_samples(leg) -> np.ndarray:
     """(k, 3) points of a sole in its foot frame: its corners, along its edges and a grid."""
-    from planner.terrain import _grid_in
-
-    xy = _grid_in(np.asarray(leg.sole, float), spacing=SOLE_SPACING)
+    xy = sample_points(np.asarray(leg.sole, float), spacing=SOLE_SPACING)
     return np.column_stack([xy, np.full(len(xy), -leg.sole_offset)])
 
 

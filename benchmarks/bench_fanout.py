@@ -8,7 +8,7 @@ in the same run, each with ``--workers`` workers: one plans gaits as windows on 
 (the default), the other with ``--no-fanout`` (one job, :meth:`planner.api.Planner.plan_gait`).
 Each is sent the same 6-step gait of stop-and-go steps (straight, side, turn, straight, shift,
 side) at 100 Hz, fresh workers (*cold*: every grid size is new), then a gait of the same
-kinds with lengths 1 cm longer (*warm*: the grids exist, warm starts apply). The wall time is
+kinds with lengths 1 cm longer (*second*: the grids mostly exist, on whichever worker took the step). The wall time is
 the client's, from sending to having the plan; the plans of the two services are compared
 sample by sample. The services run without a memory budget (``--worker-max-rss 0``), so that
 no worker is recycled between the two gaits.
@@ -83,7 +83,7 @@ def main() -> None:
     seq = run_service(False, args.workers, tmp)
     fan = run_service(True, args.workers, tmp)
     rows = []
-    for k, label in enumerate(("cold (fresh workers)", "warm (lengths +1 cm)")):
+    for k, label in enumerate(("cold (fresh workers)", "second (lengths +1 cm)")):
         s, f = seq["wall_s"][k], fan["wall_s"][k]
         diff = difference(seq["plans"][k], fan["plans"][k])
         motion = seq["plans"][k]["t"][-1]
@@ -92,7 +92,7 @@ def main() -> None:
     detail = ""
     if events:
         e = events[-1]
-        detail = (f" In the warm fan-out the six windows took {', '.join(f'{v:.1f}' for v in e['window_solve_s'])} s "
+        detail = (f" In the second fan-out the six windows took {', '.join(f'{v:.1f}' for v in e['window_solve_s'])} s "
                   f"on workers {sorted(set(e['window_workers']))}, the join (sampling and the whole gait's check at "
                   f"1 kHz) {e['join_s']:.1f} s, {e['wall_s']:.1f} s in all at the service.")
     date = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")

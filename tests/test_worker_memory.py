@@ -31,12 +31,13 @@ def test_budgets_are_validated():
     ServiceConfig(worker_max_rss_mb=0, worker_max_requests=0).validate()
 
 
-@pytest.mark.parametrize("budget", [("--worker-max-requests", "2"), ("--worker-max-rss", "1")],
+@pytest.mark.parametrize("budget, n", [(("--worker-max-requests", "2"), 6), (("--worker-max-rss", "1"), 4)],
                          ids=["requests", "rss"])
-def test_a_recycled_worker_loses_no_request(tmp_path, budget):
-    """One worker, a budget of 2 requests (or 1 MB, spent by every answer), 6 distinct
-    requests sent at once: each is answered once, with its own id; the worker is recycled on
-    the way and its successors plan the requests still queued."""
+def test_a_recycled_worker_loses_no_request(tmp_path, budget, n):
+    """One worker, a budget of 2 requests, 6 distinct requests sent at once (or 1 MB, spent by
+    every answer and past the hard limit at once, so that each request waits for a successor:
+    4 requests): each is answered once, with its own id; the worker is recycled on the way and
+    its successors plan the requests still queued."""
     log = tmp_path / "svc.log"
     svc = ServiceProcess(*FAKE, "--workers", "1", "--queue", "8", *budget, log=log)
     try:
@@ -45,13 +46,13 @@ def test_a_recycled_worker_loses_no_request(tmp_path, budget):
         session = _zenoh_session(svc.endpoint)
         try:
             # 'side' makes the fake planner sleep 'duration' s: the queue holds the rest meanwhile
-            payloads = [json.dumps({"kind": "side", "length": 0.1 + 0.01 * i, "duration": 0.8, "id": f"r{i}"}).encode()
-                        for i in range(6)]
+            payloads = [json.dumps({"kind": "side", "length": 0.1 + 0.01 * i, "duration": 0.4, "id": f"r{i}"}).encode()
+                        for i in range(n)]
             results = send_all(session, f"{svc.prefix}/step", payloads, timeout=60)
         finally:
             session.close()
-        assert [r[0] for r in results] == ["ok"] * 6, results
-        assert [r[1]["id"] for r in results] == [f"r{i}" for i in range(6)]
+        assert [r[0] for r in results] == ["ok"] * n, results
+        assert [r[1]["id"] for r in results] == [f"r{i}" for i in range(n)]
         # (on a loaded machine a successor may take longer to start than the 6 requests take)
         deadline = time.monotonic() + 30
         with svc.client() as client:
@@ -62,7 +63,7 @@ def test_a_recycled_worker_loses_no_request(tmp_path, budget):
         time.sleep(0.2)
         lines = svc.log_lines()
         requests = [ln for ln in lines if ln.get("event") == "request"]
-        assert sorted(ln["id"] for ln in requests) == sorted([f"r{i}" for i in range(6)] + ["after"])  # once each
+        assert sorted(ln["id"] for ln in requests) == sorted([f"r{i}" for i in range(n)] + ["after"])  # once each
         assert all(ln["status"] == "ok" for ln in requests)
         recycled = [ln for ln in lines if ln.get("event") == "worker" and ln.get("state") == "recycled"]
         assert len(recycled) >= 1 and health["memory"]["recycled"] == len(recycled)

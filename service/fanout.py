@@ -244,6 +244,8 @@ class GaitFanout:
 
     def _joined(self, job: Any, outcome: Any, results: list[Any]) -> None:
         self._event("joined" if outcome.ok else "join failed", results, outcome)
+        if outcome.solve_s is not None:  # the workers' time on the gait: its windows and the join
+            outcome.solve_s += sum(o.solve_s or 0.0 for o in results)
         self.on_done(outcome)
 
     def _event(self, state: str, results: list[Any], join: Any = None) -> None:

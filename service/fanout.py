@@ -47,7 +47,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Window", "end_state", "windows", "plan_window", "join_windows", "GaitFanout", "FANOUT_UNSUPPORTED"]
+__all__ = ["Window", "end_state", "windows", "plan_window", "join_windows", "GaitFanout", "FANOUT_UNSUPPORTED",
+           "preload"]
 
 #: the error code a worker answers a window with when its segments cannot be sent back
 FANOUT_UNSUPPORTED = "fanout_unsupported"
@@ -102,6 +103,15 @@ def end_state(step: dict[str, Any], start: np.ndarray, model: Any) -> np.ndarray
     if last.support != "both" or last.hip_end is None:
         return None
     return _stance_coords(plan.goal)
+
+
+def preload() -> None:
+    """Import what :func:`end_state` needs (the planner's phases and walks, CasADi under
+    them: about 2 s and 25 MB in the service process), so that the first gait does not wait
+    for it on a receiving thread."""
+    import planner.api  # noqa: F401
+    import planner.optimization.phases  # noqa: F401
+    import planner.optimization.walk  # noqa: F401
 
 
 def windows(gait: dict[str, Any], model: Any) -> list[Window]:

@@ -36,6 +36,7 @@ from service.compiling import BackgroundCompile
 from service.config import DEFAULT_PLANNER, ServiceConfig, server_session_config
 from service.election import Election
 from service.fanout import GaitFanout
+from service.fanout import preload as fanout_preload
 from service.fanout import windows as fanout_windows
 from service.forwarder import Forwarder
 from service.logs import JsonLog
@@ -232,6 +233,11 @@ class PlannerService:
         self.log.event("ready", instance=self.instance_id, setup_s=round(time.monotonic() - self.started_at, 3),
                        **({"failures": self.pool.failures} if self.pool.failures else {}))
         self._start_compile()
+        if self.config.gait_fanout and self.pool.size >= 2:
+            try:  # (what cutting a gait into windows needs, before the first gait asks for it)
+                fanout_preload()
+            except Exception as exc:
+                self.log.event("error", where="fanout preload", error=f"{type(exc).__name__}: {exc}")
 
     def stop(self) -> None:
         """Graceful stop: withdraw the liveliness token, answer waiting requests ``busy``, let

@@ -140,3 +140,51 @@ def test_the_hip_height_is_measured_above_the_start_feet_ground():
              "foot2": {"p": [0.5, 0.211, CURB_Z + 0.07], "q": [0, 0, 0, 1]}}
     req = normalize_step({"kind": "straight", "length": 0.2, "terrain": CURB, "start": start}, model)
     assert req["hip_height"] == pytest.approx(1.07)
+
+
+TILTED = {"patches": [{"polygon": [[-1.0, 0.32], [1.0, 0.32], [1.0, 1.5], [-1.0, 1.5]], "z": 0.0,
+                       "normal": [0.0, -float(np.sin(np.radians(10.0))), float(np.cos(np.radians(10.0)))]}]}
+
+
+@pytest.fixture(scope="module")
+def tilted_plan(planner):
+    """A side step of foot 2 onto a patch tilted 10 deg about x, then foot 1 beside it: foot 2
+    stands on the inclined patch while foot 1 swings."""
+    return planner.plan_step({"kind": "side", "length": 0.3, "terrain": TILTED, "rate_hz": 100})
+
+
+def test_a_side_step_onto_a_tilted_patch_adapts_the_foot(planner, tilted_plan):
+    from planner.rotations import quat_from_rpy
+
+    assert tilted_plan["status"] == "ok"
+    q = np.asarray(tilted_plan["platforms"]["foot2"]["q"][-1])
+    roll = np.degrees(2.0 * np.arctan2(q[0], q[3]))  # (a rotation about x only)
+    assert roll == pytest.approx(10.0, abs=1e-6)
+    assert np.abs(q[1:3]).max() < 1e-9 and quat_from_rpy(np.radians(10.0), 0.0, 0.0) == pytest.approx(q, abs=1e-9)
+    # the stance on the inclined patch: the CoP in its sole (margin >= 0), no global FRI while
+    # the feet stand on two planes
+    stance2 = np.array([ph["support"] == ["foot2"] for ph in tilted_plan["phases"]])
+    assert stance2.any()
+    margin = np.asarray(tilted_plan["stability"]["margin"], float)
+    assert np.nanmin(margin) >= 0.0
+    fri = tilted_plan["stability"]["fri"]
+    assert fri[-1] is None or fri[-1][0] is None  # both feet down at the end, on two planes
+    res = check_plan(tilted_plan, planner.model, planner.kin, planner.idm)
+    assert res.ok, res.violations[:3]
+
+
+def test_pinocchio_agrees_on_an_inclined_contact(planner, tilted_plan):
+    report = pinocchio_check(tilted_plan, planner.model, max_samples=80)
+    assert report.ok, report.violations
+    assert report.samples > 0 and report.fri < 1e-5
+
+
+def test_a_cop_pushed_out_of_an_inclined_sole_is_found(planner, tilted_plan):
+    terrain = Terrain.from_dict(TILTED)
+    traj = trajectory_of(tilted_plan)
+    on_tilt = traj.support == "foot2"
+    assert on_tilt.any()
+    pushed = copy.deepcopy(traj)
+    pushed.accel[on_tilt, 1] += 3.0  # the hip thrown sideways: the CoP leaves the sole
+    found = _limits(verify(planner.kin, planner.idm, pushed, terrain=terrain))
+    assert ("fri_margin", "foot2") in found

@@ -91,7 +91,7 @@ def _free_run(model: RobotModel, terrain: Terrain, foot: int, coords: np.ndarray
 def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.ndarray,
                  phase_of: list[int], phase_knots: list[tuple[int, int]], fh: list[dict],
                  midpoints: bool, margin: float = 0.0,
-                 lift_jerk: float = np.inf) -> tuple[np.ndarray, list[tuple[int, int, np.ndarray]]]:
+                 lift_jerk: float = np.inf) -> tuple[np.ndarray, list[tuple[int, int, np.ndarray]], np.ndarray]:
     """Where a swinging sole must be above the ground.
 
     Returns
@@ -101,7 +101,7 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         with ``midpoints``, each interval midpoint (N) after them [m]: from where the guessed
         footprint first meets ground higher than the lift-off's to where it last meets ground
         higher than the touch-down's (on a step up: until it lies wholly over the landing's
-        level; on a step down: from where it last lay wholly over the take-off's), the highest
+        patch; on a step down: from where it last lay wholly over the take-off's), the highest
         ground the guessed footprint passes over; elsewhere
         the highest ground around the corner's guessed position, within up to
         :data:`SWING_CORRIDOR` (so that a sole tilted onto an inclined patch may come down
@@ -116,13 +116,17 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         moves on (the free run to that ground is allowed on the level). Where the free run is
         shorter than the height needed, the foot must rise first: as fast as half the
         vertical jerk bound ``lift_jerk`` [m/s^3] allows from rest, ``lift_jerk t^3 / 12``.
+    near
+        (P,) time from each point to the nearer foothold of its swing [s] (inf where no foot
+        swings): a foot arrives there at rest, so a margin above the ground must close there.
     """
     n1 = len(times)
     n_corner = max(len(leg.sole) for leg in model.legs)
     out = np.zeros((n1 + (n1 - 1 if midpoints else 0), n_corner))
     ramps: list[tuple[int, int, np.ndarray]] = []
+    near = np.full(len(out), np.inf)
     if terrain.is_flat:
-        return out, ramps
+        return out, ramps, near
     dirs = (np.array([1.0, 0.0]), np.array([-1.0, 0.0]), np.array([0.0, 1.0]), np.array([0.0, -1.0]))
     for _, f, k0, k1, a, b in _swings(plan, phase_knots, fh):
         span = max(times[k1] - times[k0], 1e-12)
@@ -131,11 +135,12 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
             points += [(n1 + k, 0.5 * (times[k] + times[k + 1])) for k in range(k0, k1)]
         g_a = terrain.highest_in(_footprint(model, f, a[:2], a[5], 0.0))
         g_b = terrain.highest_in(_footprint(model, f, b[:2], b[5], 0.0))
-        low_a = _lowest_in(terrain, _footprint(model, f, a[:2], a[5], 0.0))
-        low_b = _lowest_in(terrain, _footprint(model, f, b[:2], b[5], 0.0))
-        s_of, under, lowest, corner = {}, {}, {}, {}
+        on_a = _patches_under(terrain, _footprint(model, f, a[:2], a[5], 0.0))
+        on_b = _patches_under(terrain, _footprint(model, f, b[:2], b[5], 0.0))
+        s_of, under, on, corner = {}, {}, {}, {}
         sole = model.legs[f - 1].sole
         for i, t in points:
+            near[i] = min(t - times[k0], times[k1] - t)
             s = _smoothstep((t - times[k0]) / span)
             c = a + s * (b - a)
             grow = SWING_CORRIDOR * min(1.0, 4.0 * s * (1.0 - s))
@@ -143,7 +148,7 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
             # (the climb and the descent are judged on the guessed footprint itself: ground
             # rising on beyond a foothold, as on a slope, is not a step to clear)
             box = _footprint(model, f, c[:2], c[5], 0.0)
-            under[i], lowest[i] = terrain.highest_in(box), _lowest_in(terrain, box)
+            under[i], on[i] = terrain.highest_in(box), _patches_under(terrain, box)
             rot = matrix_from_rpy(c[3:6])
             at = c[:3] + np.column_stack([sole, np.full(len(sole), -model.legs[f - 1].sole_offset)]) @ rot.T
             # (around the corner by the corridor, which closes at the footholds: there a corner
@@ -157,10 +162,10 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         s_rise = min(climbs) if climbs else np.inf
         s_fall = max(drops) if drops else -np.inf
         if climbs and not drops:  # a step up: over the top until the sole is all over its landing
-            over = [s_of[i] for i in under if s_of[i] >= s_rise and lowest[i] >= low_b - 1e-3]
+            over = [s_of[i] for i in under if s_of[i] >= s_rise and on[i] <= on_b]
             s_fall = (min(over) if over else 1.0) - 1e-12
         elif drops and not climbs:  # a step down: over the top until the sole is all off its take-off
-            off = [s_of[i] for i in under if s_of[i] <= s_fall and lowest[i] >= low_a - 1e-3]
+            off = [s_of[i] for i in under if s_of[i] <= s_fall and on[i] <= on_a]
             s_rise = (max(off) if off else 0.0) + 1e-12
         # the top holds no earlier than the foot can have risen to it (and no later than it
         # can come down from it), as fast as half the vertical jerk bound allows; before, the
@@ -197,13 +202,13 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
                         b_ramp = z0 + need - sign * x0 - run
                         bounds[j] = min(b_ramp, z0 - sign * x0 + rise)
                 ramps.append((k, f, bounds))
-    return out, ramps
+    return out, ramps, near
 
 
-def _lowest_in(terrain: Terrain, polygon: np.ndarray) -> float:
-    """Lowest ground over a region (k, 2) [m] (-inf where part of it has no ground)."""
-    h = terrain.height_at(sample_points(np.asarray(polygon, float)))
-    return float(np.min(h)) if np.all(np.isfinite(h)) else -np.inf
+def _patches_under(terrain: Terrain, polygon: np.ndarray) -> frozenset[int]:
+    """Indices of the patches (-1: the default ground) under a region (k, 2)."""
+    return frozenset(int(i) for i in np.unique(terrain.patch_index(sample_points(np.asarray(polygon, float),
+                                                                                spacing=0.02))))
 
 
 def _square(xy: np.ndarray, half: float) -> np.ndarray:

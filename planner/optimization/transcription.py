@@ -719,7 +719,9 @@ def _smoothstep(s):
 
 
 #: how far above a step's edge a swinging sole passes it at least, besides ``sole_margin`` [m]
-TERRAIN_EDGE_MARGIN = 0.01
+TERRAIN_EDGE_MARGIN = 0.025
+#: on a terrain, how long before touch-down (and after lift-off) ``sole_margin`` closes [s]
+SOLE_MARGIN_TAPER = 0.25
 
 
 def _contact_geometry(model: RobotModel, foot: int, coords: np.ndarray):
@@ -985,7 +987,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     k_hi = np.tile(row_hi, (len(point_swing), 1))
     corner0 = 36 + n_l
     half = n_c // 2
-    ground, ramps = swing_ground(model, plan, terrain, times, phase_of, phase_knots, fh, len(point_swing) > n + 1,
+    ground, ramps, near = swing_ground(model, plan, terrain, times, phase_of, phase_knots, fh, len(point_swing) > n + 1,
                                  margin=opt.sole_margin + TERRAIN_EDGE_MARGIN,
                                  lift_jerk=float(jerk_bounds(model, opt)[8]) if opt.jerk_limits else np.inf)
     for i, f in enumerate(point_swing):
@@ -994,7 +996,11 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             if on_ground:  # (its pose is the foothold's; on a terrain its corners follow the patch)
                 k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = 0.0 if terrain.is_flat else -inf
             else:
-                k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = ground[i, :half] + opt.sole_margin
+                # (on a terrain the margin closes towards the footholds, where the foot arrives
+                # at rest on the ground: within a few tens of ms no jerk-bounded motion is more
+                # than a fraction of a millimetre above it)
+                margin = opt.sole_margin if terrain.is_flat else opt.sole_margin * min(1.0, near[i] / SOLE_MARGIN_TAPER) ** 3
+                k_lo[i, corner0 + (f - 1) * half : corner0 + f * half] = ground[i, :half] + margin
     # pyramid rows near lift-off and touch-down
     y_lo = np.full((n + 1, 8), -inf)
     for p_idx, ph in enumerate(plan.phases):

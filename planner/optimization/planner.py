@@ -236,6 +236,8 @@ def _swings_within_jerk(plan: StepPlan, model: RobotModel, options: OcpOptions) 
     return replace(plan, phases=phases)
 
 
+#: re-solves after a failed dense check on a terrain, besides :data:`_REFINEMENTS`
+TERRAIN_EXTRA_REFINEMENTS = 2
 #: the OCP's grid density on a terrain [1/s] (OcpOptions.knots_per_second is 8 by default)
 TERRAIN_KNOTS_PER_SECOND = 14.0
 #: how many metres of travel a swing's climb over a step counts for, in its shortest duration
@@ -588,7 +590,10 @@ class StepPlanner:
         share = None  # the re-solves' own limit (REFINE_TIME), set by the first solve
         limit: float | None = None  # the last solve's wall-time limit
         out_of_time = False  # whether no time was left for a re-solve
-        for attempt in range(1 + _REFINEMENTS):
+        # (over steps a re-solve often meets the next limit the first one's margins uncovered)
+        refinements = _REFINEMENTS + (TERRAIN_EXTRA_REFINEMENTS if plan.terrain is not None
+                                      and not plan.terrain.is_flat else 0)
+        for attempt in range(1 + refinements):
             problem = build(self.model, self.knots, plan, opt, self.structures)
             key = (kind, len(problem.x0), len(problem.lbg))
             if attempt == 0:
@@ -631,7 +636,7 @@ class StepPlanner:
                 traj = sample(problem, result.w, rate_hz)
                 ver = verify(self.kin, self.idm, traj, fri_margin=0.5 * fri_margin, terrain=plan.terrain)
                 self._checked[key] = (result, rate_hz, fri_margin, traj, ver)
-            if ver.ok or attempt == _REFINEMENTS or not _tighten(opt, ver, self.model):
+            if ver.ok or attempt == refinements or not _tighten(opt, ver, self.model):
                 break
             if deadline is not None and time.perf_counter() >= deadline:
                 out_of_time = True

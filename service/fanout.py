@@ -79,22 +79,28 @@ def end_state(step: dict[str, Any], start: np.ndarray, model: Any) -> np.ndarray
     when the request fixes them (at rest, both feet on the ground, the hip at its last
     phase's pose); None when only planning the step tells (module docstring)."""
     from planner.api import _target
+    from planner.optimization.footholds import on_terrain
     from planner.optimization.phases import InvalidStep, Stance, phases_for
     from planner.optimization.walk import walk_parts
+    from planner.terrain import Terrain
 
     kind = step["kind"]
     c = np.asarray(start, float)
     stance = Stance((c[0:3].copy(), c[3:6].copy()), (c[6:9].copy(), c[9:12].copy()), (c[12:15].copy(), c[15:18].copy()))
     try:
+        # (on a terrain the footholds are put on the ground as the planner puts them)
+        terrain = Terrain.from_dict(step["terrain"]) if step.get("terrain") is not None else None
         if kind == "walk":
             plan = walk_parts(model, stance, distance=step.get("distance", 0.0), lateral=step.get("lateral", 0.0),
                               angle=step.get("angle", 0.0), step_length=step.get("step_length"),
                               hip_height=step.get("hip_height"), lead_foot=step.get("lead_foot"),
-                              duration=step.get("duration"))[-1]
+                              duration=step.get("duration"), terrain=terrain)[-1]
         elif kind in ("straight", "side", "turn", "shift", "stand", "custom"):
             plan = phases_for(model, kind, stance, length=step.get("length"), angle=step.get("angle"),
                               target=_target(kind, step.get("target")), duration=step.get("duration"),
                               hip_height=step.get("hip_height"), lead_foot=step.get("lead_foot"))
+            if terrain is not None:
+                plan = on_terrain(model, plan, terrain)
         else:  # swing (the hip ends where the optimizer leaves it), stop (where the stop ends)
             return None
     except (InvalidStep, KeyError, TypeError, ValueError):

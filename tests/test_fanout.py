@@ -148,8 +148,11 @@ def _close(seq: dict, joined: dict) -> None:
         elif isinstance(x, list) and x and isinstance(x[0], (list, float, int)) and not isinstance(x[0], bool):
             a, b = np.asarray(x, float), np.asarray(y, float)
             assert a.shape == b.shape, path
-            scale = max(1.0, float(np.ptp(a))) if a.size else 1.0
-            worst.append((float(np.max(np.abs(a - b))) / scale if a.size else 0.0, path))
+            # (null entries, e.g. the margins of a foot in the air, must be null in both)
+            assert np.array_equal(np.isnan(a), np.isnan(b)), path
+            diff = np.where(np.isnan(a), 0.0, np.abs(a - b))
+            scale = max(1.0, float(np.nanmax(a) - np.nanmin(a))) if np.isfinite(a).any() else 1.0
+            worst.append((float(np.max(diff)) / scale if a.size else 0.0, path))
     walk(seq, joined, "plan")
     worst.sort(reverse=True)
     print("largest differences (relative to the range):", worst[:3])

@@ -273,6 +273,10 @@ class Verification:
     screened
         The answer of a screening check (``verify(..., screen=k)``): only every k-th sample
         was checked, and one of them failed.
+    cop_margin, friction_margin
+        (M, 2) per foot, where it stands: its CoP's distance inside its sole [m] (in its sole
+        plane), and ``mu - |f_t| / f_n`` of its ground force in its contact frame; NaN where
+        the foot does not stand.
     """
 
     ok: bool
@@ -293,6 +297,8 @@ class Verification:
     hip_jerk: np.ndarray | None = None
     records: list[CheckViolation] = field(default_factory=list)
     screened: bool = False
+    cop_margin: np.ndarray | None = None
+    friction_margin: np.ndarray | None = None
 
 
 def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
@@ -392,6 +398,7 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
     fri = np.full((m, 2), np.nan)
     fri_local: list = [[None, None] for _ in range(m)]
     margin = np.full(m, np.nan)
+    cop_margin, friction_margin = np.full((m, 2), np.nan), np.full((m, 2), np.nan)
     polygons: list = [None] * m
     contacts = st.foot_contacts(model, pos)
     for sup in ("foot1", "foot2", "both"):
@@ -430,6 +437,8 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
                 for r_, p_ in zip(rows, loc):
                     fri_local[r_][i] = p_.tolist()
                 local_margins[:, i] = st.polygon_margin(cop, sub.polygon[i])
+                cop_margin[rows, i] = local_margins[:, i]
+                friction_margin[rows, i] = _friction_margin(w[:, i], sub, i, model.limits.friction_mu)
                 if not split_failed:
                     _contact_violations(model, i + 1, rows, w[:, i], pos, sub, cop, fri_margin, report,
                                         yaw=False)
@@ -452,6 +461,9 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
             fri[rows], cop = _local_cop(ss.ground_wrench, sub, stance - 1)
             poly = sub.polygon[stance - 1]
             margin[rows] = st.polygon_margin(cop, poly)
+            cop_margin[rows, stance - 1] = margin[rows]
+            friction_margin[rows, stance - 1] = _friction_margin(ss.ground_wrench, sub, stance - 1,
+                                                                 model.limits.friction_mu)
             for j, (r_, p_) in enumerate(zip(rows, fri[rows])):
                 fri_local[r_][stance - 1] = p_.tolist()
                 polygons[r_] = poly[j]
@@ -490,7 +502,7 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
                         checks=checks, force=force, force_friction=force_friction, fri=fri,
                         fri_local=fri_local, gcom=gc, margin=margin, polygons=polygons,
                         positions=pos, length_rate=rate, length_accel=lacc, length_jerk=ljerk,
-                        hip_jerk=hip_jerk, records=found)
+                        hip_jerk=hip_jerk, records=found, cop_margin=cop_margin, friction_margin=friction_margin)
 
 
 def _take(traj: DenseTrajectory, rows: np.ndarray) -> DenseTrajectory:
@@ -548,6 +560,16 @@ def _double_support(gen: dict[str, np.ndarray], rows: np.ndarray) -> DoubleSuppo
     b_mats = np.stack([np.swapaxes(jac[:, :, platform_columns(p)], 1, 2) for p in (1, 2)], 1)
     c = np.stack([q[:, platform_columns(p)] for p in (1, 2)], 1)
     return DoubleSupportSystem(A=a, b=q[:, platform_columns(0)], B=b_mats, c=c, length_rate=gen["length_rate"][rows])
+
+
+def _friction_margin(wrench: np.ndarray, contacts, i: int, mu: float) -> np.ndarray:
+    """(N,) ``mu - |f_t| / f_n`` of foot ``i``'s ground force (N, 6 wrench) in its contact
+    frame (NaN without a positive normal load)."""
+    force = wrench[:, :3]
+    if not contacts.level:
+        force = np.einsum("nji,nj->ni", contacts.frame[:, i], force)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(force[:, 2] > 0.0, mu - np.hypot(force[:, 0], force[:, 1]) / force[:, 2], np.nan)
 
 
 def _local_cop(wrench: np.ndarray, contacts, i: int) -> tuple[np.ndarray, np.ndarray]:

@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(lines)
     print(text)
     if args.write:
-        write_section(args.write, "Terrain", text)
+        write_section(args.write, "## Terrain", "## Terrain\n\n" + text)
     return 0
 
 

@@ -561,10 +561,11 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
         out["duration"] = None if d is None else _number(d, f("duration"), MIN_DURATION, MAX_DURATION, unit="s")
 
     if "terrain" in given:
-        if not terrain_allowed:
-            raise InvalidRequest(f("terrain"), "a gait gives its terrain once, at the gait's level "
-                                               "(all its steps walk on it)")
-        terrain = _terrain(given["terrain"], f("terrain"))
+        own = _terrain(given["terrain"], f("terrain"))
+        if not terrain_allowed and own != terrain:
+            raise InvalidRequest(f("terrain"), "differs from the gait's terrain (a gait gives its terrain once, "
+                                               "at the gait's level or on its first step: all its steps walk on it)")
+        terrain = own
     if terrain is not None:
         out["terrain"] = terrain
     if "start" in given:

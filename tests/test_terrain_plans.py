@@ -124,11 +124,19 @@ def test_a_foothold_across_an_edge_is_invalid_naming_the_step_field(planner):
     assert "across an edge" in str(err.value)
 
 
-def test_a_gait_gives_its_terrain_once(planner):
+def test_a_gait_gives_its_terrain_once():
+    from planner.requests import normalize_gait
+
+    model = load()
+    other = {"patches": [{"polygon": [[0.3, -1.5], [0.85, -1.5], [0.85, 1.5], [0.3, 1.5]], "z": CURB_Z}]}
     with pytest.raises(InvalidRequest) as err:
-        planner.plan_gait({"terrain": CURB, "steps": [{"kind": "straight", "length": 0.5},
-                                                       {"kind": "straight", "length": 0.5, "terrain": CURB}]})
+        normalize_gait({"terrain": CURB, "steps": [{"kind": "straight", "length": 0.5},
+                                                    {"kind": "straight", "length": 0.5, "terrain": other}]}, model)
     assert err.value.details["field"] == "steps[1].terrain"
+    # a normalised gait (every step carrying the gait's terrain) normalises to itself
+    once = normalize_gait({"terrain": CURB, "steps": [{"kind": "straight", "length": 0.5}] * 2}, model)
+    assert all(step["terrain"] == once["terrain"] for step in once["steps"])
+    assert normalize_gait(once, model) == once
 
 
 def test_the_hip_height_is_measured_above_the_start_feet_ground():

@@ -40,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_dynamics import machine, write_section  # noqa: E402
 
 from service.client import PlannerClient, ServiceError  # noqa: E402
-from service.testing import ServiceProcess  # noqa: E402
+from service.testing import ServiceProcess, child_pids  # noqa: E402
 
 #: the kinds sent, with their weights
 KINDS = {"straight": 3, "side": 2, "turn": 2, "shift": 1, "swing": 1}
@@ -114,13 +114,7 @@ def _children(pid: int) -> list[int]:
 
         return [c.pid for c in psutil.Process(pid).children()]
     except ImportError:
-        out: list[int] = []
-        for task in Path(f"/proc/{pid}/task").glob("*"):
-            try:
-                out += [int(c) for c in (task / "children").read_text().split()]
-            except OSError:
-                pass
-        return out
+        return child_pids(pid)
     except Exception:
         return []
 

@@ -170,7 +170,8 @@ def _rss_kb(pid: int) -> int:
     return 0
 
 
-def _children(pid: int) -> list[int]:
+def child_pids(pid: int) -> list[int]:
+    """The pids of a process's children (from /proc; empty when it has none or is gone)."""
     out: list[int] = []
     for task in Path(f"/proc/{pid}/task").glob("*"):
         try:
@@ -241,11 +242,11 @@ class ServiceProcess:
 
     def rss_mb(self, children: bool = True) -> float:
         """Resident memory of the service process (and its workers) [MB]."""
-        pids = [self.proc.pid] + (_children(self.proc.pid) if children else [])
+        pids = [self.proc.pid] + (child_pids(self.proc.pid) if children else [])
         return sum(_rss_kb(p) for p in pids) / 1024.0
 
     def worker_pids(self) -> list[int]:
-        return _children(self.proc.pid)
+        return child_pids(self.proc.pid)
 
     def log_lines(self) -> list[dict[str, Any]]:
         """The JSON log lines written so far."""

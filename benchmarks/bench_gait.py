@@ -36,8 +36,8 @@ def main() -> None:
     from planner.api import Planner
     from planner.profiles.plots import write_plots
     from planner.profiles.problem import load_problem
-    from planner.profiles.segments import RetimedSegment
     from planner.timing.timelaw import EndRampedLaw
+    from planner.trajectory.segments import RetimedSegment
     from planner.profiles.writers import summary, write_actuators_csv, write_plan
 
     model_path, gait = load_problem(args.problem)

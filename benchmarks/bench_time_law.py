@@ -27,9 +27,10 @@ from planner.dynamics import InverseDynamics  # noqa: E402
 from planner.kinematics.robot import RobotKinematics  # noqa: E402
 from planner.model import load  # noqa: E402
 from planner.optimization.planner import StepPlanner  # noqa: E402
+from planner.optimization.segment import OptimizedSegment  # noqa: E402
 from planner.optimization.verify import verify  # noqa: E402
-from planner.profiles.segments import OptimizedSegment, RetimedSegment, Timeline  # noqa: E402
 from planner.timing.toppra import RetimeFailed, retime  # noqa: E402
+from planner.trajectory.segments import RetimedSegment, Timeline  # noqa: E402
 
 STEPS = (("straight", 0.3, 15.0), ("straight", 0.2, 15.0), ("side", 0.10, 15.0), ("side", 0.10, 25.0))
 

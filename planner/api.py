@@ -49,16 +49,18 @@ from planner.model import RobotModel, load
 from planner.optimization.compiled import built_step_planner, cached_step_planner, stamp_time
 from planner.optimization.planner import Infeasible, StepPlanner, release_shared
 from planner.optimization.reachability import precheck
+from planner.optimization.segment import OptimizedSegment
 from planner.optimization.solve import SolverResult
 from planner.optimization.verify import JERK_CHECKS, Verification, check_rate, merge_checks, verify
+from planner.optimization.stances import stance_of
 from planner.optimization.walk import plan_walk
-from planner.profiles.poses import State, pose_to_coords, state_from_request
 from planner.profiles.schema import build_plan, combine_solvers
-from planner.profiles.segments import OptimizedSegment, Segment, Timeline
 from planner.requests import InvalidRequest, normalize_gait, normalize_step
 from planner.timing import ruckig
 from planner.timing.toppra import TIME_LAWS, RetimeFailed, retime
 from planner.timing.toppra import preload as preload_toppra
+from planner.trajectory.poses import State, pose_to_coords, state_from_request
+from planner.trajectory.segments import Segment, Timeline
 
 __all__ = ["Planner", "Progress", "shared_planner"]
 
@@ -313,7 +315,7 @@ class Planner:
         # what no motion can meet (a step beyond the legs' reach, a swing target out of it, a
         # fixed hip pose beyond the actuators' lengths, a turn too fast for its duration) is
         # answered 'infeasible' in milliseconds, before the optimizer is asked
-        precheck(self.kin, kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
+        precheck(self.kin, kind, stance_of(state.c), length=req.get("length"), angle=req.get("angle"),
                  target=_target(kind, req.get("target")), duration=req.get("duration"),
                  hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                  turn_segment_max=self.steps.turn_segment_max, rate_hz=rate_hz)
@@ -327,7 +329,7 @@ class Planner:
 
         def optimized(check: bool) -> tuple[OptimizedSegment, SolverResult]:
             result = self.steps.plan(
-                kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
+                kind, stance_of(state.c), length=req.get("length"), angle=req.get("angle"),
                 target=_target(kind, req.get("target")), duration=req.get("duration"),
                 hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                 solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=check_hz,
@@ -371,14 +373,14 @@ class Planner:
         motion, not retimed."""
         opts = req.get("options") or {}
         # (the pre-check of every part's phase ends, as for the other kinds)
-        precheck(self.kin, "walk", state.stance(), angle=req.get("angle"), duration=req.get("duration"),
+        precheck(self.kin, "walk", stance_of(state.c), angle=req.get("angle"), duration=req.get("duration"),
                  hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                  turn_segment_max=self.steps.turn_segment_max, rate_hz=rate_hz, distance=req.get("distance"),
                  lateral=req.get("lateral"), step_length=req.get("step_length"))
         retiming = req.get("duration") is None or bool(opts.get("retime"))
         if retiming and self.time_law == "smoothed" and _bounds_jerk(self.model):
             retiming = False  # (TOPP-RA's laws change the path speed faster than jerk bounds allow)
-        paths = plan_walk(self.steps, state.stance(), distance=req.get("distance", 0.0),
+        paths = plan_walk(self.steps, stance_of(state.c), distance=req.get("distance", 0.0),
                           lateral=req.get("lateral", 0.0), angle=req.get("angle", 0.0),
                           step_length=req.get("step_length"), hip_height=req.get("hip_height"),
                           lead_foot=req.get("lead_foot"), duration=req.get("duration"),
@@ -407,7 +409,7 @@ def _bounds_jerk(model: RobotModel) -> bool:
 def _earlier_check(timeline: Timeline, traj) -> Verification | None:
     """The dense check a one-segment timeline's segment already passed on exactly the
     samples ``traj`` (same times, coordinates, supports and phases; physical limits, ``qp``
-    split: :attr:`planner.profiles.segments.Segment.checked`), else None."""
+    split: :attr:`planner.trajectory.segments.Segment.checked`), else None."""
     if len(timeline.segments) != 1 or timeline.segments[0].checked is None:
         return None
     samples, ver = timeline.segments[0].checked

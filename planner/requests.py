@@ -38,6 +38,7 @@ import numpy as np
 
 from planner.errors import PlannerError
 from planner.model import RobotModel
+from planner.trajectory.platforms import PLATFORMS as _PLATFORMS
 
 __all__ = [
     "InvalidRequest",
@@ -77,7 +78,6 @@ _SOLVERS = ("ipopt", "fatrop")
 _LOAD_SPLITS = ("qp", "source")
 _FRI_TARGETS = ("centre", "foot1", "foot2")
 _SUPPORTS = ("both", "foot1", "foot2")
-_PLATFORMS = ("hip", "foot1", "foot2")
 
 #: fields that apply to each kind, besides the common ones
 _COMMON = ("id", "kind", "start", "rate_hz", "options")

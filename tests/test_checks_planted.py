@@ -21,7 +21,8 @@ from scipy.spatial.transform import Rotation
 from planner.api import shared_planner
 from planner.kinematics import clearance, limits
 from planner.optimization import verify as vmod
-from planner.optimization.verify import DenseTrajectory, verify
+from planner.optimization.verify import verify
+from planner.trajectory.dense import DenseTrajectory
 
 RATE = 1000.0
 STEP = {"kind": "straight", "length": 0.3}

@@ -17,7 +17,7 @@ import pytest
 
 from planner.api import shared_planner
 from planner.optimization.verify import verify
-from planner.profiles.segments import to_dense
+from planner.trajectory.dense import to_dense
 
 RATE_HZ = 100.0
 TOLERANCE_M = 0.005

@@ -14,9 +14,10 @@ import pytest
 from planner.api import _target, shared_planner
 from planner.errors import PlannerError
 from planner.optimization.reachability import PrecheckFailed, precheck
-from planner.profiles.poses import state_from_request
+from planner.optimization.stances import stance_of
 from planner.profiles.problem import load_problem, shipped_problems
 from planner.requests import hip_height_range, normalize_gait, normalize_step
+from planner.trajectory.poses import state_from_request
 from service.config import ServiceConfig
 
 Q0 = [0.0, 0.0, 0.0, 1.0]
@@ -29,7 +30,7 @@ def planner(model):
 
 def _check(planner, req: dict, stance=None):
     """The pre-check of one normalised step as Planner.plan_step runs it; returns its phases."""
-    stance = stance if stance is not None else state_from_request(req["start"]).stance()
+    stance = stance if stance is not None else stance_of(state_from_request(req["start"]).c)
     return precheck(planner.kin, req["kind"], stance, length=req.get("length"), angle=req.get("angle"),
                     target=_target(req["kind"], req.get("target")), duration=req.get("duration"),
                     hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),

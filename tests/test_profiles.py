@@ -15,7 +15,7 @@ import pytest
 from planner import stability as st
 from planner.api import shared_planner
 from planner.profiles.readback import trajectory_of
-from planner.profiles.segments import Timeline
+from planner.trajectory.segments import Timeline
 
 GAIT = {"id": "two-steps", "steps": [{"kind": "straight", "length": 0.5}, {"kind": "straight", "length": 0.5}]}
 

@@ -83,7 +83,7 @@ def test_a_turn_is_retimed(retiming_model):
     """TOPP-RA retimes a 30 deg turn's path, densely checked, some 30 % shorter than the
     optimizer's timing (on the model without jerk bounds, which TOPP-RA's laws do not keep;
     the ``s'^2 >= 0`` row TOPP-RA's LPs need is tested in tests/test_timing.py)."""
-    from planner.profiles.segments import OptimizedSegment
+    from planner.optimization.segment import OptimizedSegment
     from planner.timing import toppra
 
     free = StepPlanner(retiming_model)

@@ -21,10 +21,11 @@ from planner.dynamics import InverseDynamics
 from planner.kinematics.robot import RobotKinematics
 from planner.model import ModelError, loads
 from planner.optimization.planner import StepPlanner
+from planner.optimization.segment import OptimizedSegment
 from planner.optimization.verify import MIN_CHECK_HZ, check_rate, sample_jerk, verify
-from planner.profiles.segments import OptimizedSegment, RetimedSegment, Timeline
 from planner.timing.jerk_law import CubicLaw
 from planner.timing.toppra import retime
+from planner.trajectory.segments import RetimedSegment, Timeline
 
 RATES = (50.0, 100.0, 200.0, 1000.0)
 

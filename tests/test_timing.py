@@ -12,13 +12,15 @@ import pytest
 from planner import stability as st
 from planner.api import Planner
 from planner.kinematics import limits
+from planner.optimization.segment import OptimizedSegment
 from planner.optimization.verify import verify
-from planner.profiles.poses import State
-from planner.profiles.segments import OptimizedSegment, Timeline, to_dense
 from planner.timing import ruckig
 from planner.timing.constraints import _cop_matrix, path_rows
 from planner.timing.timelaw import from_grid, smooth_profile
 from planner.timing.toppra import path_grid, retime
+from planner.trajectory.dense import to_dense
+from planner.trajectory.poses import State
+from planner.trajectory.segments import Timeline
 
 RATE = 200.0
 

@@ -40,7 +40,8 @@ from planner.optimization.transcription import (
     midpoint_imposes,
     pose_distance,
 )
-from planner.optimization.verify import DenseTrajectory, Verification, sample, verify
+from planner.optimization.verify import Verification, sample, verify
+from planner.trajectory.dense import DenseTrajectory
 
 __all__ = ["StepPlanner", "StepResult", "Infeasible", "TimeLimitReached", "nominal_stance", "release_shared"]
 

@@ -76,9 +76,9 @@ from planner.kinematics import limits as leg_limits
 from planner.kinematics.robot import RobotKinematics
 from planner.model import RobotModel
 from planner.optimization.stage import KnotFunctions
-from planner.optimization.transcription import (NT, StepProblem, _coords, _smoothstep, _sole_geometry,
-                                                initial_guess, state_at)
-from planner.profiles.poses import PLATFORMS
+from planner.optimization.stances import pose_coords, smoothstep, sole_geometry
+from planner.optimization.transcription import NT, StepProblem, initial_guess, state_at
+from planner.trajectory.platforms import PLATFORMS
 
 __all__ = ["CoordinateLimits", "Motion", "GuessResult", "NoRuckigMotion", "coordinate_limits", "ruckig_initial_guess",
            "JERK_RAMP_TIME_S", "SWING_LIFT_EXTRA_M", "HIP_LEAN", "APEX_DECELERATION",
@@ -354,12 +354,12 @@ def _fixed_hip_keys(problem: StepProblem) -> list[tuple[float, np.ndarray]]:
     """(time [s], hip coordinates) of the start, of every phase that fixes the hip's end and of
     the goal: the default guess's hip keyframes."""
     plan = problem.plan
-    keys = [(0.0, _coords(plan.start.hip))]
+    keys = [(0.0, pose_coords(plan.start.hip))]
     for (_, k1), ph in zip(problem.index["phase_knots"], plan.phases):
         if ph.hip_end is not None:
-            keys.append((float(problem.times[k1]), _coords(ph.hip_end)))
+            keys.append((float(problem.times[k1]), pose_coords(ph.hip_end)))
     if keys[-1][0] < problem.times[-1] - 1e-9:
-        keys.append((float(problem.times[-1]), _coords(plan.goal.hip)))
+        keys.append((float(problem.times[-1]), pose_coords(plan.goal.hip)))
     return keys
 
 
@@ -370,7 +370,7 @@ def _hip_between(keys: list[tuple[float, np.ndarray]], t: float, hip_height: flo
     times = [k[0] for k in keys]
     i = min(int(np.searchsorted(times, t, side="right")) - 1, len(keys) - 2)
     (ta, a), (tb, b) = keys[i], keys[i + 1]
-    s = _smoothstep(np.clip((t - ta) / (tb - ta), 0.0, 1.0))
+    s = smoothstep(np.clip((t - ta) / (tb - ta), 0.0, 1.0))
     c = a.copy()
     c[0:3] = a[0:3] + s * (b[0:3] - a[0:3])
     c[2] = hip_height
@@ -389,7 +389,7 @@ def hip_keyframes(model: RobotModel, problem: StepProblem, lean: float = HIP_LEA
         t_mid = 0.5 * float(problem.times[k0] + problem.times[k1])
         c = _hip_between(fixed, t_mid, problem.plan.hip_height)
         stance = 3 - ph.swing_foot
-        target = _sole_geometry(model, stance, fh[k0][stance])[2]
+        target = sole_geometry(model, stance, fh[k0][stance])[2]
         c[0:2] += lean * (target - c[0:2])
         keys.append((t_mid, c))
     return sorted(keys, key=lambda k: k[0])
@@ -512,7 +512,7 @@ def ruckig_initial_guess(
     t_start = time.perf_counter()
     knots = problem.structure.knots
     plan = problem.plan
-    start = np.concatenate([_coords(plan.start.hip), _coords(plan.start.foot1), _coords(plan.start.foot2)])
+    start = np.concatenate([pose_coords(plan.start.hip), pose_coords(plan.start.foot1), pose_coords(plan.start.foot2)])
     limits = coordinate_limits(model, kin, knots, start, problem.options.rate_safety, jerk_ramp_time_s)
     notes: list[str] = []
     motions = _hip_motions(hip_keyframes(model, problem, lean), limits, fit, notes)

@@ -57,6 +57,7 @@ import numpy as np
 from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
 from planner.optimization.stage import KnotFunctions
+from planner.optimization.stances import pose_coords, smoothstep, sole_geometry
 
 __all__ = ["OcpOptions", "OcpStructure", "StepProblem", "build", "grid", "jerk_bounds", "pose_distance", "state_at"]
 
@@ -695,27 +696,6 @@ def _wrapped(angle: np.ndarray) -> np.ndarray:
     return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
-def _coords(pose) -> np.ndarray:
-    return np.concatenate([np.asarray(pose[0], float), np.asarray(pose[1], float)])
-
-
-def _smoothstep(s):
-    return s * s * s * (10 - 15 * s + 6 * s * s)
-
-
-def _sole_geometry(model: RobotModel, foot: int, coords: np.ndarray):
-    """World polygon (k, 2), inward normals (k, 2), target (2,) and sole height of a flat,
-    standing foot at ``coords`` ([p, rpy])."""
-    leg = model.legs[foot - 1]
-    yaw = coords[5]
-    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
-    poly = leg.sole @ rot.T + coords[:2]
-    edges = np.roll(poly, -1, axis=0) - poly
-    inward = np.stack([-edges[:, 1], edges[:, 0]], 1) / np.linalg.norm(edges, axis=1)[:, None]
-    target = rot @ leg.sole_centroid + coords[:2]
-    return poly, inward, target, coords[2] - leg.sole_offset
-
-
 def grid(plan: StepPlan, opt: OcpOptions) -> tuple[np.ndarray, np.ndarray, list[int]]:
     """Knot times (N+1,) [s], interval lengths (N,) [s] and the phase of each interval: at
     least 3 intervals per phase, ``knots_per_second`` otherwise."""
@@ -804,7 +784,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
                  plan.phases[phase_of[k]].support if k < n else None]
         single = [c for c in cands if c not in (None, "both")]
         support.append(single[0] if single else "both")
-    foothold = {1: _coords(plan.start.foot1), 2: _coords(plan.start.foot2)}
+    foothold = {1: pose_coords(plan.start.foot1), 2: pose_coords(plan.start.foot2)}
     fh = [dict() for _ in range(n + 1)]  # per knot: foot -> coords if standing
     phase_knots = []
     for p_idx, ph in enumerate(plan.phases):
@@ -817,7 +797,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
                     fh[k][f] = foothold[f].copy()
         if ph.swing_foot is not None:
             fh[k0][ph.swing_foot] = foothold[ph.swing_foot].copy()
-            foothold[ph.swing_foot] = _coords(ph.foot_end)
+            foothold[ph.swing_foot] = pose_coords(ph.foot_end)
             fh[k1][ph.swing_foot] = foothold[ph.swing_foot].copy()
     # ---------------------------------------------------------------- variable bounds
     inf = np.inf
@@ -838,7 +818,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             w_lo[k, 6 * (f - 1) : 6 * f], w_hi[k, 6 * (f - 1) : 6 * f] = -inf, inf
     # the hip starts at rest, or moving (a window of a walk: StepPlan.start_rates), and ends at rest
     start_rates = np.zeros(12) if plan.start_rates is None else np.asarray(plan.start_rates, float)
-    for k, c, rates in ((0, _coords(plan.start.hip), start_rates), (n, _coords(plan.goal.hip), np.zeros(12))):
+    for k, c, rates in ((0, pose_coords(plan.start.hip), start_rates), (n, pose_coords(plan.goal.hip), np.zeros(12))):
         if k == 0 or plan.phases[-1].hip_end is not None:
             x_lo[k, 0:6] = x_hi[k, 0:6] = c
         x_lo[k, 18:24] = x_hi[k, 18:24] = rates[:6]
@@ -846,7 +826,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     for p_idx, ph in enumerate(plan.phases):
         if ph.hip_end is not None:
             k1 = phase_knots[p_idx][1]
-            x_lo[k1, 0:6] = x_hi[k1, 0:6] = _coords(ph.hip_end)
+            x_lo[k1, 0:6] = x_hi[k1, 0:6] = pose_coords(ph.hip_end)
     j_lo, j_hi = np.full((n, NJ), -inf), np.full((n, NJ), inf)
     j_lo[:], j_hi[:] = -jerk_bounds(model, opt), jerk_bounds(model, opt)
     moving = np.ones((n, 3), bool)
@@ -872,7 +852,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
         sup = support[k]
         for f in loaded[k]:
             c = fh[k][f]
-            poly, inward, target, z_s = _sole_geometry(model, f, c)
+            poly, inward, target, z_s = sole_geometry(model, f, c)
             q = np.zeros(n_foot)
             q[0:3], q[3] = c[0:3], c[2] - z_s
             q[4 : 4 + 2 * len(poly)] = inward.ravel()  # (n_x, n_y) per edge
@@ -885,11 +865,11 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             k0, k1 = phase_knots[p_idx]
             tg = _phase_target(model, plan.phases[p_idx], fh[k])
             start_t = global_prev if global_prev is not None else tg
-            t_now = start_t + _smoothstep(min(1.0, (k - k0) / max(1, k1 - k0))) * (tg - start_t)
+            t_now = start_t + smoothstep(min(1.0, (k - k0) / max(1, k1 - k0))) * (tg - start_t)
             if k == k1 or k == n:
                 global_prev = tg
-            z_s = np.mean([_sole_geometry(model, f, fh[k][f])[3] for f in (1, 2)])
-            ctr = 0.5 * sum(_sole_geometry(model, f, fh[k][f])[2] for f in (1, 2))
+            z_s = np.mean([sole_geometry(model, f, fh[k][f])[3] for f in (1, 2)])
+            ctr = 0.5 * sum(sole_geometry(model, f, fh[k][f])[2] for f in (1, 2))
             sg = np.sqrt(opt.w_fri) if opt.objective == "track" else 0.0
             pc[k, 2 * n_foot :] = [t_now[0], t_now[1], z_s, sg, ctr[0], ctr[1]]
     weights = [np.sqrt(opt.w_height), np.sqrt(opt.w_attitude), opt.w_jerk, np.sqrt(opt.w_effort),
@@ -982,7 +962,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
 
 def _phase_target(model: RobotModel, phase, footholds) -> np.ndarray:
     """Global FRI target at the end of a double-support phase, world x-y."""
-    targets = {f: _sole_geometry(model, f, footholds[f])[2] for f in (1, 2)}
+    targets = {f: sole_geometry(model, f, footholds[f])[2] for f in (1, 2)}
     if phase.fri_target in ("foot1", "foot2"):
         return targets[int(phase.fri_target[-1])]
     return 0.5 * (targets[1] + targets[2])
@@ -999,19 +979,19 @@ def initial_guess(model: RobotModel, problem: StepProblem) -> np.ndarray:
     fh = problem.index["footholds"]
     phase_of = problem.index["phase_of"]
     # hip keyframes: the start, every phase end that fixes the hip, the goal
-    keys_t, keys_c = [0.0], [_coords(plan.start.hip)]
+    keys_t, keys_c = [0.0], [pose_coords(plan.start.hip)]
     t_end = 0.0
     for ph in plan.phases:
         t_end += ph.duration
         if ph.hip_end is not None:
             keys_t.append(t_end)
-            keys_c.append(_coords(ph.hip_end))
+            keys_c.append(pose_coords(ph.hip_end))
     if keys_t[-1] < times[-1] - 1e-9:
         keys_t.append(times[-1])
-        keys_c.append(_coords(plan.goal.hip))
+        keys_c.append(pose_coords(plan.goal.hip))
     for k in range(n):
         i = min(int(np.searchsorted(keys_t, times[k], side="right")) - 1, len(keys_t) - 2)
-        s = _smoothstep(np.clip((times[k] - keys_t[i]) / (keys_t[i + 1] - keys_t[i]), 0.0, 1.0))
+        s = smoothstep(np.clip((times[k] - keys_t[i]) / (keys_t[i + 1] - keys_t[i]), 0.0, 1.0))
         coords[k, 0:6] = keys_c[i] + s * (keys_c[i + 1] - keys_c[i])
         coords[k, 2] = plan.hip_height if 0 < k < n - 1 else coords[k, 2]
         for f in (1, 2):
@@ -1026,7 +1006,7 @@ def initial_guess(model: RobotModel, problem: StepProblem) -> np.ndarray:
             a, b = fh[k0][f], fh[k1][f]
             for k in range(k0, k1 + 1):
                 s = (times[k] - times[k0]) / (times[k1] - times[k0])
-                coords[k, 6 * f : 6 * f + 6] = a + _smoothstep(s) * (b - a)
+                coords[k, 6 * f : 6 * f + 6] = a + smoothstep(s) * (b - a)
                 coords[k, 6 * f + 2] += 4 * (model.limits.swing_clearance + 0.03) * s * (1 - s)
             stance = 3 - f
             for k in range(k0, k1 + 1):

@@ -53,9 +53,10 @@ from planner.kinematics import limits
 from planner.kinematics import clearance
 from planner.kinematics.clearance import LIMB_CLEARANCE
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
-from planner.optimization.stage import platform_map
 from planner.optimization.transcription import StepProblem, state_at
 from planner.stability.load_split import LoadSplitInfeasible
+from planner.trajectory.coordinates import platform_map
+from planner.trajectory.dense import DenseTrajectory
 
 __all__ = ["DenseTrajectory", "Verification", "CheckViolation", "sample", "verify", "sample_jerk", "check_rate",
            "standing_feet", "yaw_torque_bounds", "merge_checks", "JERK_CHECKS", "MIN_CHECK_HZ", "CONTACT_FZ_MIN", "STANDING_TOL",
@@ -151,33 +152,6 @@ def sample_jerk(t: np.ndarray, accel: np.ndarray) -> np.ndarray:
     dt = np.diff(t).reshape((-1,) + (1,) * (accel.ndim - 1))
     j = np.diff(accel, axis=0) / np.maximum(dt, 1e-12)
     return np.concatenate([j, j[-1:]], axis=0)
-
-
-@dataclass
-class DenseTrajectory:
-    """Platform trajectories sampled on a uniform grid.
-
-    Attributes
-    ----------
-    t
-        (M,) times [s].
-    coords
-        (M, 54) optimizer coordinates (``[p, rpy]`` per platform and derivatives).
-    pose, twist, accel
-        (M, 21), (M, 18), (M, 18) in the layout of :mod:`planner.kinematics.robot`.
-    support
-        (M,) ``both``, ``foot1`` or ``foot2``.
-    phase
-        (M,) phase index.
-    """
-
-    t: np.ndarray
-    coords: np.ndarray
-    pose: np.ndarray
-    twist: np.ndarray
-    accel: np.ndarray
-    support: np.ndarray
-    phase: np.ndarray
 
 
 def sample(problem: StepProblem, w: np.ndarray, rate_hz: float) -> DenseTrajectory:

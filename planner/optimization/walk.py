@@ -25,7 +25,7 @@ starts from the previous window's solution moved there, with its multipliers
 (:meth:`planner.optimization.planner.StepPlanner.plan`), which takes a few iterations.
 
 The kept pieces are one continuous path from rest to rest (an
-:class:`planner.profiles.segments.OptimizedSegment`), which the planner retimes and checks
+:class:`planner.optimization.segment.OptimizedSegment`), which the planner retimes and checks
 densely like any other step's path (:class:`planner.api.Planner`).
 """
 
@@ -40,7 +40,9 @@ import numpy as np
 from planner.model import RobotModel
 from planner.optimization.phases import InvalidStep, Phase, Stance, StepPlan, phases_for, walk_phases
 from planner.optimization.planner import StepPlanner
-from planner.profiles.segments import OptimizedSegment, PhaseSpan, moving_list
+from planner.optimization.segment import OptimizedSegment
+from planner.optimization.stances import stance_of
+from planner.trajectory.segments import PhaseSpan, moving_list
 
 __all__ = ["WINDOW_SWINGS", "COMMIT_SWINGS", "FIRST_WINDOW", "HOLD_TIME", "walk_reach", "default_step_length",
            "walk_parts", "windows", "plan_walk_part", "plan_walk"]
@@ -212,11 +214,6 @@ def _window_plan(part: StepPlan, first: int, last: int, start: Stance, rates: np
     return StepPlan("walk", phases, start, goal, part.hip_height, list(part.notes), start_rates=rates)
 
 
-def _stance_of(row: np.ndarray) -> Stance:
-    c = np.asarray(row[:18], float)
-    return Stance((c[0:3].copy(), c[3:6].copy()), (c[6:9].copy(), c[9:12].copy()), (c[12:15].copy(), c[15:18].copy()))
-
-
 def _solver_record(results: list) -> dict:
     """The schema's ``solver`` record of a part's windows together."""
     names = {r.name for r in results}
@@ -291,7 +288,7 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
             spans.append(PhaseSpan(ph.name, ph.support, moving_list(ph.support), t0 + problem.times[k0],
                                    t0 + problem.times[k1]))
         solved.append(result.solver)
-        start = _stance_of(x_start)
+        start = stance_of(x_start)
         rates = np.concatenate([x_start[18:24], x_start[36:42]])
     # a double-support phase cut between two windows is one phase of the part
     merged: list[PhaseSpan] = []

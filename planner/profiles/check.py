@@ -48,10 +48,12 @@ from scipy.spatial.transform import Rotation
 from planner.dynamics import InverseDynamics
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.model import RobotModel
-from planner.optimization.verify import DenseTrajectory, verify
-from planner.profiles.poses import PLATFORMS, rotations_from_quats
+from planner.optimization.verify import verify
 from planner.profiles.readback import PlanFormatError, array, support_of, trajectory_of
 from planner.profiles.schema import SCHEMA, unwrapped_passive
+from planner.trajectory.dense import DenseTrajectory
+from planner.trajectory.platforms import PLATFORMS
+from planner.trajectory.poses import rotations_from_quats
 
 __all__ = ["CheckResult", "check_plan", "FINE_RATE_MIN_HZ"]
 

@@ -12,8 +12,9 @@ import math
 
 import numpy as np
 
-from planner.optimization.verify import DenseTrajectory
-from planner.profiles.poses import PLATFORMS, rpy_from_quat, rpy_rate_matrix
+from planner.trajectory.dense import DenseTrajectory
+from planner.trajectory.platforms import PLATFORMS
+from planner.trajectory.poses import rpy_from_quat, rpy_rate_matrix
 
 __all__ = ["PlanFormatError", "trajectory_of", "support_of", "array", "finite_array", "QUATERNION_NORM_TOL", "MOTION_BOUNDS"]
 

@@ -2,7 +2,7 @@
 
 Every array of the schema comes from the numeric model at the plan's samples: platform
 poses, twists and accelerations from the optimizer-coordinate trajectory
-(:func:`planner.optimization.stage.platform_map`); actuator lengths, commanded lengths,
+(:func:`planner.trajectory.coordinates.platform_map`); actuator lengths, commanded lengths,
 rates, accelerations, forces (with and without friction), passive rotations, FRIs, GCoM,
 support polygons, margins and the ``checks`` from the dense verification
 (:func:`planner.optimization.verify.verify`), which evaluates the kinematics, the inverse
@@ -27,9 +27,10 @@ import numpy as np
 
 from planner.kinematics.robot import ACTUATOR_NAMES
 from planner.model import RobotModel
-from planner.optimization.verify import DenseTrajectory, Verification
-from planner.profiles.poses import PLATFORMS
-from planner.profiles.segments import PhaseSpan, support_list
+from planner.optimization.verify import Verification
+from planner.trajectory.dense import DenseTrajectory
+from planner.trajectory.platforms import PLATFORMS
+from planner.trajectory.segments import PhaseSpan, support_list
 
 __all__ = ["SCHEMA", "CHECK_KEYS", "JERK_CHECK_KEYS", "build_plan", "to_json_array", "unwrapped_passive", "combine_solvers"]
 

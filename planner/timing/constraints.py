@@ -38,7 +38,7 @@ from planner.casadi_tools import BatchFunction
 from planner.dynamics import InverseDynamics
 from planner.dynamics.friction import friction_force
 from planner.kinematics.robot import RobotKinematics
-from planner.optimization.stage import platform_map
+from planner.trajectory.coordinates import platform_map
 
 __all__ = ["PathRows", "PathTerms", "path_rows", "path_terms", "static_friction_bound"]
 

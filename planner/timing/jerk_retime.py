@@ -28,9 +28,9 @@ import numpy as np
 from planner.dynamics import InverseDynamics
 from planner.kinematics.robot import RobotKinematics
 from planner.optimization.verify import check_rate, verify
-from planner.profiles.segments import RetimedSegment, Segment, Timeline
 from planner.timing.constraints import path_terms
 from planner.timing.jerk_law import JerkLawFailed, jerk_limited_law
+from planner.trajectory.segments import RetimedSegment, Segment, Timeline
 
 __all__ = ["retime_jerk_limited_on_grid", "JERK_LIMITS", "at_rest_ends"]
 

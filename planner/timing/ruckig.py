@@ -32,8 +32,10 @@ from planner.dynamics import InverseDynamics
 from planner.errors import PlannerError
 from planner.kinematics.robot import RobotKinematics
 from planner.optimization.verify import Verification, verify
-from planner.profiles.poses import PLATFORMS, State
-from planner.profiles.segments import PhaseSpan, SampledSegment, Timeline, to_dense
+from planner.trajectory.dense import to_dense
+from planner.trajectory.platforms import PLATFORMS
+from planner.trajectory.poses import State
+from planner.trajectory.segments import PhaseSpan, SampledSegment, Timeline
 
 __all__ = ["TransitionFailed", "Transition", "stop", "jog", "join", "standing_feet", "BASE_LIMITS"]
 

@@ -48,9 +48,9 @@ from planner.dynamics import InverseDynamics
 from planner.errors import PlannerError
 from planner.kinematics.robot import RobotKinematics
 from planner.optimization.verify import Verification, verify
-from planner.profiles.segments import RetimedSegment, Segment, Timeline
 from planner.timing.constraints import PathRows, PathTerms, path_rows, path_terms
 from planner.timing.timelaw import EndRampedLaw, PiecewiseLaw, from_grid, smooth_profile
+from planner.trajectory.segments import RetimedSegment, Segment, Timeline
 
 __all__ = ["RetimeFailed", "Retiming", "Parametrization", "retime", "parametrize", "path_grid", "TIME_LAWS"]
 
@@ -319,7 +319,7 @@ def retime(
         The numeric model.
     path
         A segment at rest at both ends whose own time is the path parameter (an
-        :class:`planner.profiles.segments.OptimizedSegment`).
+        :class:`planner.optimization.segment.OptimizedSegment`).
     rate_hz
         Rate of the dense check [Hz].
     safety

@@ -7,7 +7,6 @@
 """
 
 from planner.verification.pinocchio_model import (
-    PLATFORMS,
     PinocchioRobot,
     SupportSolution,
     TreeState,
@@ -18,7 +17,6 @@ from planner.verification.pinocchio_model import (
 )
 
 __all__ = [
-    "PLATFORMS",
     "PinocchioRobot",
     "SupportSolution",
     "TreeState",

@@ -52,20 +52,18 @@ import pinocchio as pin
 
 from planner.errors import PlannerError, SingularConfigurationError
 from planner.model import DCJ_LIMBS, DCJ_NAMES, LIMB_DCJ, LIMB_NAMES, RobotModel
+# the platform order of the pose / twist / accel blocks (names only: no planner code shared)
+from planner.trajectory.platforms import PLATFORMS
 
 __all__ = [
     "PinocchioRobot",
     "TreeState",
     "SupportSolution",
     "VerificationError",
-    "PLATFORMS",
     "nominal_pose",
     "quat_to_matrix",
     "matrix_to_quat",
 ]
-
-#: Platform names in the order of the pose / twist / accel blocks.
-PLATFORMS: tuple[str, str, str] = ("hip", "foot1", "foot2")
 
 _EZ = np.array([0.0, 0.0, 1.0])
 

@@ -1,15 +1,16 @@
 """Continuous-time pieces of a plan and their chaining into one timeline.
 
 A plan is a sequence of :class:`Segment` objects, each a continuous trajectory of the 54
-optimizer coordinates ``[c, cd, cdd]`` (:mod:`planner.profiles.poses`) over its own time
+optimizer coordinates ``[c, cd, cdd]`` (:mod:`planner.trajectory.poses`) over its own time
 ``[0, duration]`` with a list of phases. :class:`Timeline` puts them end to end (each starts
 where the previous ends, in pose, rate and acceleration) and samples the whole on a uniform
-grid ``t_k = k / rate_hz`` into a :class:`planner.optimization.verify.DenseTrajectory`.
+grid ``t_k = k / rate_hz`` into a :class:`planner.trajectory.dense.DenseTrajectory`.
 
 Segments:
 
-- :class:`OptimizedSegment`: the optimizer's piecewise-cubic solution (constant jerk per
-  interval, exact).
+- :class:`planner.optimization.segment.OptimizedSegment`: the optimizer's piecewise-cubic
+  solution (constant jerk per interval, exact); it lives with the optimizer, whose
+  constant-jerk cubic it evaluates.
 - :class:`RetimedSegment`: the same geometric path under a new time law ``s(t)``
   (:mod:`planner.timing.timelaw`), with the chain rule ``cd = c' s'``,
   ``cdd = c' s'' + c'' s'^2``.
@@ -26,22 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.casadi_tools import BatchFunction
-from planner.optimization.stage import platform_map
-from planner.optimization.transcription import state_at
-from planner.optimization.verify import DenseTrajectory
+from planner.trajectory.dense import DenseTrajectory, to_dense
 
-__all__ = ["PhaseSpan", "Segment", "OptimizedSegment", "RetimedSegment", "SampledSegment",
-           "Timeline", "to_dense", "support_list", "moving_list"]
-
-_PLATFORM_MAP: BatchFunction | None = None
-
-
-def _platform_map() -> BatchFunction:
-    global _PLATFORM_MAP
-    if _PLATFORM_MAP is None:
-        _PLATFORM_MAP = BatchFunction(platform_map())
-    return _PLATFORM_MAP
+__all__ = ["PhaseSpan", "Segment", "RetimedSegment", "SampledSegment", "Timeline", "support_list", "moving_list"]
 
 
 def support_list(support: str) -> list[str]:
@@ -118,58 +106,6 @@ class Segment:
         return self.coords(np.array([0.0]))[0]
 
 
-class OptimizedSegment(Segment):
-    """The optimizer's solution of one step: exact cubics between knots (constant jerk).
-
-    Parameters
-    ----------
-    times
-        (N+1,) knot times [s].
-    x
-        (N+1, 54) knot states ``[c, cd, cdd]``.
-    jerk
-        (N, 18) jerk on each interval.
-    phases
-        The step's phases.
-    solver
-        The schema's ``solver`` record.
-    """
-
-    def __init__(self, times: np.ndarray, x: np.ndarray, jerk: np.ndarray, phases: list[PhaseSpan],
-                 solver: dict) -> None:
-        self._times, self._x, self._j = (np.asarray(a, float) for a in (times, x, jerk))
-        self.duration = float(self._times[-1])
-        self.phases = phases
-        self.phases[-1].t1 = self.duration
-        self.solver = solver
-
-    @classmethod
-    def from_result(cls, result) -> OptimizedSegment:
-        """From a :class:`planner.optimization.planner.StepResult`."""
-        problem = result.problem
-        x, _, j = problem.unpack(result.solver.w)
-        t = 0.0
-        phases = []
-        for ph in result.plan.phases:
-            phases.append(PhaseSpan(ph.name, ph.support, moving_list(ph.support), t, t + ph.duration))
-            t += ph.duration
-        s = result.solver
-        solver = {"name": s.name, "status": s.status, "iterations": int(s.iterations),
-                  "solve_time_s": float(s.solve_time_s), "objective": float(s.objective)}
-        return cls(problem.times, x, j, phases, solver)
-
-    @property
-    def knot_times(self) -> np.ndarray:
-        """(N+1,) knot times [s]: the platforms' jerk is constant between them (a time law
-        that bounds jerk along the path puts grid points there)."""
-        return self._times.copy()
-
-    def coords(self, t: np.ndarray) -> np.ndarray:
-        t = np.clip(np.asarray(t, float), 0.0, self.duration)
-        k = np.clip(np.searchsorted(self._times, t, side="right") - 1, 0, len(self._times) - 2)
-        return state_at(self._x[k], self._j[k], t - self._times[k])
-
-
 class RetimedSegment(Segment):
     """A segment's geometric path under a new time law.
 
@@ -227,13 +163,6 @@ class SampledSegment(Segment):
 
     def coords(self, t: np.ndarray) -> np.ndarray:
         return self._fn(np.clip(np.asarray(t, float), 0.0, self.duration))
-
-
-def to_dense(t: np.ndarray, coords: np.ndarray, support: np.ndarray, phase: np.ndarray) -> DenseTrajectory:
-    """A :class:`DenseTrajectory` of coordinates (M, 54) with the model's platform map."""
-    out = _platform_map()(coords[:, :18], coords[:, 18:36], coords[:, 36:54])
-    return DenseTrajectory(t=np.asarray(t, float), coords=coords, pose=out["pose"], twist=out["twist"],
-                           accel=out["accel"], support=np.asarray(support), phase=np.asarray(phase))
 
 
 @dataclass

@@ -3,7 +3,7 @@
 Requests and plans carry a pose as ``{"p": [x, y, z], "q": [qx, qy, qz, qw]}`` (world frame,
 scalar-last quaternion) and a twist as ``[v, omega]`` (6, world frame, velocity of the frame
 origin then angular velocity). The optimizer's platform coordinates are ``c = [p, rpy]`` with
-``R = Rz(yaw) Ry(pitch) Rx(roll)`` (:mod:`planner.optimization.stage`). This module converts
+``R = Rz(yaw) Ry(pitch) Rx(roll)`` (:mod:`planner.trajectory.coordinates`). This module converts
 between them; the physics never goes through here.
 
 A :class:`State` is the full robot state in optimizer coordinates: ``c``, ``cd``, ``cdd``
@@ -18,17 +18,14 @@ import casadi as ca
 import numpy as np
 
 from planner.kinematics.symbolic import quat_to_rotation
-from planner.optimization.phases import Stance
-from planner.optimization.stage import rpy_rate_matrix as stage_rpy_rate_matrix
 from planner.rotations import quat_from_rpy
+from planner.trajectory import coordinates
+from planner.trajectory.platforms import PLATFORMS
 
 __all__ = [
-    "PLATFORMS", "State", "rpy_from_quat", "rotations_from_quats", "pose_to_coords", "coords_to_pose", "rpy_rate_matrix",
-    "state_from_request", "state_to_request", "stance_of",
+    "State", "rpy_from_quat", "rotations_from_quats", "pose_to_coords", "coords_to_pose", "rpy_rate_matrix",
+    "state_from_request", "state_to_request",
 ]
-
-#: Platform names in the order of every 18- and 21-vector.
-PLATFORMS: tuple[str, str, str] = ("hip", "foot1", "foot2")
 
 
 _QUAT = ca.SX.sym("q", 4)
@@ -36,7 +33,7 @@ _RPY = ca.SX.sym("rpy", 3)
 #: the kinematics' quaternion-to-rotation map and the optimizer's rpy-rate matrix, evaluated
 #: numerically (one definition of each, in the CasADi model)
 _ROTATION = ca.Function("rotation_from_quat", [_QUAT], [quat_to_rotation(_QUAT)])
-_RATE_MATRIX = ca.Function("rpy_rate_matrix", [_RPY], [stage_rpy_rate_matrix(_RPY)])
+_RATE_MATRIX = ca.Function("rpy_rate_matrix", [_RPY], [coordinates.rpy_rate_matrix(_RPY)])
 
 
 def _rotation_from_quat(q: np.ndarray) -> np.ndarray:
@@ -106,12 +103,6 @@ class State:
         """All platform rates and accelerations below ``tol``."""
         return bool(np.abs(self.cd).max() <= tol and np.abs(self.cdd).max() <= tol)
 
-    def stance(self) -> Stance:
-        """The poses as the optimizer's :class:`Stance` (rates ignored)."""
-        c = self.c
-        return Stance((c[0:3].copy(), c[3:6].copy()), (c[6:9].copy(), c[9:12].copy()),
-                      (c[12:15].copy(), c[15:18].copy()))
-
 
 def state_from_request(start: dict) -> State:
     """State of a request's ``start`` ``{"hip", "foot1", "foot2"}`` poses with optional
@@ -140,8 +131,3 @@ def state_to_request(state: State) -> dict:
             w = rpy_rate_matrix(c[3:6]) @ state.cd[6 * b + 3 : 6 * b + 6]
             out[f"{name}_v"] = [float(v) for v in np.concatenate([state.cd[6 * b : 6 * b + 3], w])]
     return out
-
-
-def stance_of(state: State) -> Stance:
-    """Shorthand for :meth:`State.stance`."""
-    return state.stance()

@@ -1,0 +1,67 @@
+"""The optimizer's solution of one step as a :class:`planner.trajectory.segments.Segment`.
+
+The platforms' jerk is constant between knots, so the solution is exact cubics between them
+(:func:`planner.optimization.transcription.state_at`); it sits here, not in the trajectory
+layer, because it evaluates the optimizer's own interpolation and reads its results.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.optimization.transcription import state_at
+from planner.trajectory.segments import PhaseSpan, Segment, moving_list
+
+__all__ = ["OptimizedSegment"]
+
+
+class OptimizedSegment(Segment):
+    """The optimizer's solution of one step: exact cubics between knots (constant jerk).
+
+    Parameters
+    ----------
+    times
+        (N+1,) knot times [s].
+    x
+        (N+1, 54) knot states ``[c, cd, cdd]``.
+    jerk
+        (N, 18) jerk on each interval.
+    phases
+        The step's phases.
+    solver
+        The schema's ``solver`` record.
+    """
+
+    def __init__(self, times: np.ndarray, x: np.ndarray, jerk: np.ndarray, phases: list[PhaseSpan],
+                 solver: dict) -> None:
+        self._times, self._x, self._j = (np.asarray(a, float) for a in (times, x, jerk))
+        self.duration = float(self._times[-1])
+        self.phases = phases
+        self.phases[-1].t1 = self.duration
+        self.solver = solver
+
+    @classmethod
+    def from_result(cls, result) -> OptimizedSegment:
+        """From a :class:`planner.optimization.planner.StepResult`."""
+        problem = result.problem
+        x, _, j = problem.unpack(result.solver.w)
+        t = 0.0
+        phases = []
+        for ph in result.plan.phases:
+            phases.append(PhaseSpan(ph.name, ph.support, moving_list(ph.support), t, t + ph.duration))
+            t += ph.duration
+        s = result.solver
+        solver = {"name": s.name, "status": s.status, "iterations": int(s.iterations),
+                  "solve_time_s": float(s.solve_time_s), "objective": float(s.objective)}
+        return cls(problem.times, x, j, phases, solver)
+
+    @property
+    def knot_times(self) -> np.ndarray:
+        """(N+1,) knot times [s]: the platforms' jerk is constant between them (a time law
+        that bounds jerk along the path puts grid points there)."""
+        return self._times.copy()
+
+    def coords(self, t: np.ndarray) -> np.ndarray:
+        t = np.clip(np.asarray(t, float), 0.0, self.duration)
+        k = np.clip(np.searchsorted(self._times, t, side="right") - 1, 0, len(self._times) - 2)
+        return state_at(self._x[k], self._j[k], t - self._times[k])

@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from planner.compile_mode import compiler_path
+from planner.errors import PlannerError
 
 __all__ = ["BatchFunction", "compile_function", "cached_only", "NotCompiled", "cache_dir",
            "COMPILE_RECORDS"]
@@ -76,11 +77,15 @@ def _file_lock(path: Path):
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
-class NotCompiled(RuntimeError):
-    """Raised inside :func:`cached_only` for a function whose library is not in the cache."""
+class NotCompiled(PlannerError, RuntimeError):
+    """Raised inside :func:`cached_only` for a function whose library is not in the cache.
+
+    Its code is ``internal``: the callers that use :func:`cached_only` catch it and compile
+    (or report the service as compiling); one that escapes is a bug.
+    """
 
     def __init__(self, name: str) -> None:
-        super().__init__(f"{name} is not compiled yet (run `centaurob compile`)")
+        super().__init__(f"{name} is not compiled yet (run `centaurob compile`)", name=name)
         self.name = name
 
 

@@ -24,6 +24,7 @@ import json
 import time
 from typing import Any
 
+from planner.errors import ErrorCode
 from service.config import DEFAULT_PREFIX, client_session_config
 from service.protocol import RETRY_ATTACHMENT, Keys
 
@@ -33,7 +34,7 @@ __all__ = ["PlannerClient", "ServiceError", "NoReply"]
 class ServiceError(Exception):
     """An error reply (``centaurob.error/1``): ``code``, ``message``, ``details``, ``id``."""
 
-    def __init__(self, code: str, message: str, details: dict[str, Any] | None = None,
+    def __init__(self, code: ErrorCode | str, message: str, details: dict[str, Any] | None = None,
                  request_id: str | None = None) -> None:
         super().__init__(f"{code}: {message}")
         self.code = code
@@ -51,7 +52,7 @@ class ServiceError(Exception):
             text = payload.decode("utf-8", "replace")[:200]
             if text.strip().lower() == "timeout":
                 return NoReply("no reply within the timeout")
-            return cls("internal", f"unreadable error reply: {text!r}")
+            return cls(ErrorCode.INTERNAL, f"unreadable error reply: {text!r}")
         return cls(str(err["code"]), str(err.get("message", "")), err.get("details") or {}, err.get("id"))
 
 
@@ -59,7 +60,7 @@ class NoReply(ServiceError):
     """No reply: nobody serves the key, the service is unreachable, or it did not answer in time."""
 
     def __init__(self, message: str) -> None:
-        super().__init__("no_reply", message)
+        super().__init__(ErrorCode.NO_REPLY, message)
 
 
 class ClientConfigError(ValueError):

@@ -30,6 +30,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
+from planner.errors import ErrorCode
 from service.logs import JsonLog
 from service.protocol import RETRY_ATTACHMENT, Keys, error_payload
 from service.routing import Answer, InstanceDirectory, ask_instance
@@ -266,7 +267,7 @@ class Forwarder:
                 tried.add(target)
                 if isinstance(result, Answer):
                     code = None if result.ok else _error_code(result.payload)
-                    if code == "busy":
+                    if code == ErrorCode.BUSY:
                         busy = result
                         reason = _error_reason(result.payload)
                         if reason == "shutdown":
@@ -284,7 +285,7 @@ class Forwarder:
                     return
                 if result is None:
                     self._relay(op, query, Answer(False, error_payload(
-                        "timeout", f"instance {target} did not answer within {self.timeout_s:g} s", None,
+                        ErrorCode.TIMEOUT, f"instance {target} did not answer within {self.timeout_s:g} s", None,
                         {"instance": target})))
                     return
                 self._note_reroute(target, "lost", attempt)  # LOST: its token vanished
@@ -299,11 +300,12 @@ class Forwarder:
                 self._relay(op, query, busy)
             else:
                 self._relay(op, query, Answer(False, error_payload(
-                    "busy", "every planner instance that was given the request went away; try again", None,
+                    ErrorCode.BUSY, "every planner instance that was given the request went away; try again", None,
                     {"reason": "no instance", "tried": sorted(tried)})))
         except Exception as exc:  # a bug here must not leave the caller without an answer
             self.log.event("error", where="forward", error=f"{type(exc).__name__}: {exc}")
-            self._relay(op, query, Answer(False, error_payload("internal", f"forwarding failed: {type(exc).__name__}: {exc}")))
+            self._relay(op, query, Answer(False, error_payload(
+                ErrorCode.INTERNAL, f"forwarding failed: {type(exc).__name__}: {exc}")))
 
     def _note_reroute(self, target: str, why: str, attempt: int) -> None:
         with self._lock:

@@ -13,6 +13,8 @@ import math
 import re
 from typing import Any
 
+from planner.errors import REPLY_CODES, ErrorCode
+
 __all__ = [
     "ERROR_SCHEMA",
     "ERROR_CODES",
@@ -28,7 +30,9 @@ __all__ = [
 ]
 
 ERROR_SCHEMA = "centaurob.error/1"
-ERROR_CODES = ("invalid_request", "infeasible", "timeout", "busy", "internal")
+#: the codes of an error reply (:data:`planner.errors.REPLY_CODES`; the vocabulary is
+#: :class:`planner.errors.ErrorCode`)
+ERROR_CODES = REPLY_CODES
 
 #: placeholder for the request id inside a plan template (never a valid request id: the
 #: validation rejects control characters)
@@ -122,12 +126,12 @@ def dumps(obj: Any) -> bytes:
         return json.dumps(_jsonable(obj), separators=(",", ":"), allow_nan=False).encode()
 
 
-def error_payload(code: str, message: str, request_id: str | None = None,
+def error_payload(code: ErrorCode | str, message: str, request_id: str | None = None,
                   details: dict[str, Any] | None = None) -> bytes:
     """A ``centaurob.error/1`` object as JSON bytes; an unknown code becomes ``internal``."""
     if code not in ERROR_CODES:
         details = {**(details or {}), "original_code": code}
-        code = "internal"
+        code = ErrorCode.INTERNAL
     return dumps({"schema": ERROR_SCHEMA, "id": request_id, "code": code, "message": message,
                   "details": details or {}})
 

@@ -29,6 +29,7 @@ import uuid
 from dataclasses import dataclass, field
 from typing import Any
 
+from planner.errors import ErrorCode
 from planner.model import RobotModel, load
 from planner.requests import MAX_ID_LENGTH, MAX_PAYLOAD_BYTES, InvalidRequest, clean_text, normalize_gait, normalize_step
 from service.cache import CachedAnswer, PlanCache, cache_key
@@ -313,12 +314,13 @@ class PlannerService:
             try:
                 raw = query.payload.to_bytes() if query.payload is not None else b""
                 rid, kind = _id_and_kind(raw)
-                outcome = Outcome(False, code="internal", message=message, details={"exception": type(exc).__name__})
+                outcome = Outcome(False, code=ErrorCode.INTERNAL, message=message,
+                                  details={"exception": type(exc).__name__})
                 self._finish(query, rid, kind if name == "step" else "gait", time.monotonic(), None, outcome)
                 return
             except Exception:
                 pass
-        self._reply_error(query, "internal", message, None)
+        self._reply_error(query, ErrorCode.INTERNAL, message, None)
 
     def _handle(self, op: str, query: Any) -> None:
         arrived = time.monotonic()
@@ -337,7 +339,8 @@ class PlannerService:
         kind = request["kind"] if op == "step" else "gait"
         waiter = _Waiter(query, rid, arrived)
         if self.state == "stopping":
-            self._finish(query, rid, kind, arrived, None, Outcome(False, code="busy", message="the service is shutting down",
+            self._finish(query, rid, kind, arrived, None, Outcome(False, code=ErrorCode.BUSY,
+                                                                  message="the service is shutting down",
                                                                   details={"reason": "shutdown"}))
             return
         key = cache_key(op, request)
@@ -353,7 +356,7 @@ class PlannerService:
             pending = _Pending(key, kind, [waiter])
             job = Job(op, request, self._job_done, context=pending)
             if not self.pool.submit(job):
-                outcome = Outcome(False, code="busy", details={"queue_size": self.config.queue_size,
+                outcome = Outcome(False, code=ErrorCode.BUSY, details={"queue_size": self.config.queue_size,
                                                                "in_flight": self.pool.in_flight},
                                   message=f"all {self.config.workers} workers are busy and the queue "
                                           f"({self.config.queue_size}) is full; try again later")

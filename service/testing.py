@@ -34,18 +34,18 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 from planner.model import RobotModel
 
 __all__ = ["FakePlanner", "FakeInfeasible", "FakeTimeLimit", "EchoPlanner", "CompilingPlanner", "ServiceProcess", "RouterProcess", "free_port", "send_all"]
 
 
 class FakeInfeasible(PlannerError):
-    code = "infeasible"
+    code = ErrorCode.INFEASIBLE
 
 
 class FakeTimeLimit(PlannerError):
-    code = "timeout"
+    code = ErrorCode.TIMEOUT
 
 
 class FakePlanner:

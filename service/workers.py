@@ -25,6 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from planner.errors import ErrorCode
 from service.logs import JsonLog
 
 __all__ = ["Job", "Outcome", "WorkerPool", "worker_main", "load_factory"]
@@ -42,7 +43,7 @@ class Outcome:
 
     ok: bool
     template: bytes = b""
-    code: str = ""
+    code: ErrorCode | str = ""
     message: str = ""
     details: dict[str, Any] = field(default_factory=dict)
     solve_s: float | None = None
@@ -50,7 +51,7 @@ class Outcome:
 
     @property
     def cacheable(self) -> bool:
-        return self.ok or self.code in ("infeasible", "invalid_request")
+        return self.ok or self.code in (ErrorCode.INFEASIBLE, ErrorCode.INVALID_REQUEST)
 
 
 @dataclass
@@ -146,7 +147,7 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
             where = f"{tb[-1].filename}:{tb[-1].lineno}" if tb else ""
             notes = [str(n) for n in getattr(exc, "__notes__", [])]  # e.g. the gait's step
             details = {"exception": type(exc).__name__, "where": where, **({"notes": notes} if notes else {})}
-            reply = (seq, "error", "internal", "; ".join([f"{type(exc).__name__}: {exc}", *notes]),
+            reply = (seq, "error", ErrorCode.INTERNAL, "; ".join([f"{type(exc).__name__}: {exc}", *notes]),
                      details, time.perf_counter() - t)
         try:
             conn.send(reply)
@@ -264,7 +265,7 @@ class _Slot:
             try:
                 outcome = self._execute(job)
             except Exception as exc:  # a bug here must not lose the request
-                outcome = Outcome(False, code="internal", message=f"service error: {type(exc).__name__}: {exc}")
+                outcome = Outcome(False, code=ErrorCode.INTERNAL, message=f"service error: {type(exc).__name__}: {exc}")
             self.job = None
             self.pool._finished(job, outcome)
             self._respawn()
@@ -279,18 +280,19 @@ class _Slot:
             self.conn.send((self.seq, job.op, job.request))
         except (OSError, ValueError):
             self._replace("pipe broken")
-            return Outcome(False, code="internal", message="the worker process was gone; try again", worker=pid)
+            return Outcome(False, code=ErrorCode.INTERNAL, message="the worker process was gone; try again", worker=pid)
         deadline = job.started + self.pool.time_limit_s
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 self._replace("time limit")
-                return Outcome(False, code="timeout", worker=pid, solve_s=time.monotonic() - job.started,
+                return Outcome(False, code=ErrorCode.TIMEOUT, worker=pid, solve_s=time.monotonic() - job.started,
                                message=f"no plan within the service's time limit of {self.pool.time_limit_s:g} s",
                                details={"time_limit_s": self.pool.time_limit_s})
             if self.pool.abandon.is_set():
                 self._replace("shutdown")
-                return Outcome(False, code="busy", worker=pid, message="the service is shutting down; the solve was abandoned",
+                return Outcome(False, code=ErrorCode.BUSY, worker=pid,
+                               message="the service is shutting down; the solve was abandoned",
                                details={"reason": "shutdown"})
             try:
                 if self.conn.poll(min(remaining, 0.25)):
@@ -306,7 +308,7 @@ class _Slot:
             self.proc.join(1.0)
             code = self.proc.exitcode
             self._replace(f"died (exit code {code})")
-            return Outcome(False, code="internal", worker=pid, solve_s=time.monotonic() - job.started,
+            return Outcome(False, code=ErrorCode.INTERNAL, worker=pid, solve_s=time.monotonic() - job.started,
                            message=f"the planner process died while planning (exit code {code}); it was replaced",
                            details={"exitcode": code})
         if msg[1] == "ok":
@@ -426,7 +428,7 @@ class WorkerPool:
             except queue.Empty:
                 break
             if job is not _STOP:
-                self._finished(job, Outcome(False, code="busy", message="the service is shutting down",
+                self._finished(job, Outcome(False, code=ErrorCode.BUSY, message="the service is shutting down",
                                             details={"reason": "shutdown"}))
         for _ in self.slots:
             self._queue.put(_STOP)

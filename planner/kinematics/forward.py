@@ -56,7 +56,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from planner.errors import PlannerError, SingularConfigurationError
+from planner.errors import ErrorCode, PlannerError, SingularConfigurationError
 from planner.model import DCJ_LIMBS, LIMB_DCJ, LIMB_NAMES, RobotModel
 
 __all__ = [
@@ -125,7 +125,7 @@ class TrackingError(PlannerError):
     ``details`` holds ``iterations`` and ``residual`` (largest length error [m]).
     """
 
-    code = "infeasible"
+    code = ErrorCode.INFEASIBLE
 
 
 # --------------------------------------------------------------------------------------

@@ -22,7 +22,7 @@ import numpy as np
 from ruckig import RuckigError
 
 from planner.dynamics import InverseDynamics
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.model import RobotModel
 from planner.optimization.phases import Stance, StepPlan, phases_for
@@ -49,7 +49,7 @@ __all__ = ["StepPlanner", "StepResult", "Infeasible", "TimeLimitReached", "nomin
 class Infeasible(PlannerError):
     """The step cannot be planned within the limits; details name ``limit``, ``where`` and ``time``."""
 
-    code = "infeasible"
+    code = ErrorCode.INFEASIBLE
 
 
 class TimeLimitReached(PlannerError):
@@ -57,7 +57,7 @@ class TimeLimitReached(PlannerError):
     (which says nothing about whether one exists); details give ``time_limit_s`` and what the
     last iterate still violated (``limit``, ``where``, ``time``)."""
 
-    code = "timeout"
+    code = ErrorCode.TIMEOUT
 
 
 @dataclass

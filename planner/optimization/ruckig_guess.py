@@ -72,6 +72,7 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from planner.casadi_tools import BatchFunction
+from planner.errors import ErrorCode, PlannerError
 from planner.kinematics import limits as leg_limits
 from planner.kinematics.robot import RobotKinematics
 from planner.model import RobotModel
@@ -101,9 +102,17 @@ HIP_LEAN = 0.8
 _RUCKIG_OK = (Result.Working, Result.Finished)
 
 
-class NoRuckigMotion(RuntimeError):
+class NoRuckigMotion(PlannerError, RuntimeError):
     """Ruckig found no motion between two keyframes within the coordinate limits and the
-    phase's time (e.g. a phase far too short, or a target far out of reach)."""
+    phase's time (e.g. a phase far too short, or a target far out of reach).
+
+    The planner catches it and starts from the default guess; a caller of the guess alone
+    sees an infeasible step.
+    """
+
+    code = ErrorCode.INFEASIBLE
+
+
 _HORIZONTAL = np.array([0, 1, 3, 4, 5])  # a swing foot's coordinates but its height
 
 

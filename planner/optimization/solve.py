@@ -15,7 +15,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 from planner.optimization.fatrop_form import fatrop_form
 from planner.optimization.runtime import tune_process
 from planner.optimization.transcription import StepProblem
@@ -37,7 +37,7 @@ class SolverUnavailable(PlannerError):
     """A solver the request names cannot solve the step OCP; ``details['field']`` is
     ``options.solver``."""
 
-    code = "invalid_request"
+    code = ErrorCode.INVALID_REQUEST
 
 
 def check_solver(name: str, objective: str = "track") -> None:

@@ -7,7 +7,7 @@ command line writes everything else and says which extra to install.
 
 from __future__ import annotations
 
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 
 __all__ = ["MissingExtra", "DISTRIBUTION"]
 
@@ -28,7 +28,7 @@ class MissingExtra(PlannerError):
         The extra of this distribution that installs it (e.g. ``"plots"``).
     """
 
-    code = "invalid_request"
+    code = ErrorCode.INVALID_REQUEST
 
     def __init__(self, feature: str, package: str, extra: str) -> None:
         super().__init__(f"{feature}: {package} is not installed (pip install '{DISTRIBUTION}[{extra}]')",

@@ -30,7 +30,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 
 __all__ = ["ProblemError", "load_problem", "resolve_problem", "shipped_problems", "TOP_LEVEL_KEYS"]
 
@@ -41,7 +41,7 @@ TOP_LEVEL_KEYS = ("model", "rate_hz", "id", "start", "options", "steps")
 class ProblemError(PlannerError, ValueError):
     """A bad problem file; ``details['key']`` (and :attr:`key`) name the offending key."""
 
-    code = "invalid_request"
+    code = ErrorCode.INVALID_REQUEST
 
     def __init__(self, path: str | Path, key: str, problem: str) -> None:
         super().__init__(f"{path}: key '{key}': {problem}", key=key, file=str(path))

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from planner.errors import ErrorCode, PlannerError
 from planner.trajectory.dense import DenseTrajectory
 from planner.trajectory.platforms import PLATFORMS
 from planner.trajectory.poses import rpy_from_quat, rpy_rate_matrix
@@ -19,11 +20,16 @@ from planner.trajectory.poses import rpy_from_quat, rpy_rate_matrix
 __all__ = ["PlanFormatError", "trajectory_of", "support_of", "array", "finite_array", "QUATERNION_NORM_TOL", "MOTION_BOUNDS"]
 
 
-class PlanFormatError(ValueError):
-    """A plan file that lacks a field or whose arrays have the wrong shape; names the field."""
+class PlanFormatError(PlannerError, ValueError):
+    """A plan file that lacks a field or whose arrays have the wrong shape; names the field.
+
+    A :class:`ValueError` too (the readers' contract since before the error family).
+    """
+
+    code = ErrorCode.INVALID_REQUEST
 
     def __init__(self, field: str, problem: str) -> None:
-        super().__init__(f"plan field '{field}': {problem}")
+        super().__init__(f"plan field '{field}': {problem}", field=field)
         self.field = field
 
 

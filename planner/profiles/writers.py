@@ -23,7 +23,7 @@ from typing import IO
 
 import numpy as np
 
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 from planner.kinematics import limits
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.model import DCJ_NAMES, RobotModel
@@ -36,7 +36,7 @@ __all__ = ["write_plan", "write_actuators_csv", "write_report", "summary", "limi
 class OutputError(PlannerError):
     """An output folder that cannot be written; names it."""
 
-    code = "invalid_request"
+    code = ErrorCode.INVALID_REQUEST
 
 
 def output_folder(out: str | Path) -> Path:

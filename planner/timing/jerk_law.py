@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 from planner.model import RobotModel
 from planner.timing.constraints import PathRows, PathTerms
 from planner.timing.timelaw import PiecewiseLaw, time_of
@@ -57,7 +57,7 @@ _DT_MIN, _DT_MAX = 1e-4, 2.0
 class JerkLawFailed(PlannerError):
     """The time-scaling NLP found no jerk-limited law within TOPP-RA's rows."""
 
-    code = "infeasible"
+    code = ErrorCode.INFEASIBLE
 
 
 class CubicLaw:

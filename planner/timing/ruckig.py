@@ -29,7 +29,7 @@ import numpy as np
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from planner.dynamics import InverseDynamics
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 from planner.kinematics.robot import RobotKinematics
 from planner.optimization.verify import Verification, verify
 from planner.trajectory.dense import to_dense
@@ -53,7 +53,7 @@ class TransitionFailed(PlannerError):
     """No scale of the coordinate limits gave a transition within the robot's limits;
     ``details`` name the limit, where and when (of the slowest try)."""
 
-    code = "infeasible"
+    code = ErrorCode.INFEASIBLE
 
 
 @dataclass

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.dynamics import InverseDynamics
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 from planner.kinematics.robot import RobotKinematics
 from planner.optimization.verify import Verification, verify
 from planner.timing.constraints import PathRows, PathTerms, path_rows, path_terms
@@ -59,7 +59,7 @@ class RetimeFailed(PlannerError):
     """No retiming of the path passed the dense check (or TOPP-RA found none);
     ``details`` name the limit, where and when."""
 
-    code = "infeasible"
+    code = ErrorCode.INFEASIBLE
 
 
 @dataclass

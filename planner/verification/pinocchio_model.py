@@ -50,7 +50,7 @@ from typing import Iterable, Sequence
 import numpy as np
 import pinocchio as pin
 
-from planner.errors import PlannerError, SingularConfigurationError
+from planner.errors import ErrorCode, PlannerError, SingularConfigurationError
 from planner.model import DCJ_LIMBS, DCJ_NAMES, LIMB_DCJ, LIMB_NAMES, RobotModel
 # the platform order of the pose / twist / accel blocks (names only: no planner code shared)
 from planner.trajectory.platforms import PLATFORMS
@@ -231,7 +231,7 @@ class SupportSolution:
 class VerificationError(PlannerError, ValueError):
     """Bad input to the verification model (shape, non-rest support, inconsistency)."""
 
-    code = "invalid_request"
+    code = ErrorCode.INVALID_REQUEST
 
 
 # --------------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ __all__ = [
     "ERROR_CODES",
     "Keys",
     "error_payload",
+    "jsonable",
     "dumps",
     "make_template",
     "render_plan",
@@ -103,16 +104,16 @@ class Keys:
         return str(alive_key).rsplit("/", 1)[-1]
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
     """Numpy scalars and arrays to Python, NaN/inf to None, recursively."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if hasattr(value, "tolist"):  # numpy array or scalar
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, (str, int, bool)) or value is None:
         return value
     return str(value)
@@ -123,7 +124,7 @@ def dumps(obj: Any) -> bytes:
     try:
         return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
     except (TypeError, ValueError):
-        return json.dumps(_jsonable(obj), separators=(",", ":"), allow_nan=False).encode()
+        return json.dumps(jsonable(obj), separators=(",", ":"), allow_nan=False).encode()
 
 
 def error_payload(code: ErrorCode | str, message: str, request_id: str | None = None,

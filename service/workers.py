@@ -96,7 +96,7 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from planner.errors import PlannerError
     from planner.model import load
-    from service.protocol import ERROR_CODES, _jsonable, make_template
+    from service.protocol import ERROR_CODES, jsonable, make_template
 
     t0 = time.perf_counter()
     planner: Any = None
@@ -135,13 +135,13 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
             if not isinstance(plan, dict) or plan.get("status", "ok") != "ok":
                 raise RuntimeError(f"the planner returned no plan with status 'ok' ({type(plan).__name__})")
             if isinstance(checks, dict) and checks.get("ok") is False:
-                reply: tuple = (seq, "error", "infeasible", "the plan fails its own checks",
-                                {"limit": "checks", "checks": _jsonable(checks)}, time.perf_counter() - t)
+                reply: tuple = (seq, "error", ErrorCode.INFEASIBLE, "the plan fails its own checks",
+                                {"limit": "checks", "checks": jsonable(checks)}, time.perf_counter() - t)
             else:
                 reply = (seq, "ok", make_template(plan), time.perf_counter() - t)
         except PlannerError as exc:
-            code = exc.code if exc.code in ERROR_CODES else "internal"
-            reply = (seq, "error", code, exc.message, _jsonable(exc.details), time.perf_counter() - t)
+            code = exc.code if exc.code in ERROR_CODES else ErrorCode.INTERNAL
+            reply = (seq, "error", code, exc.message, jsonable(exc.details), time.perf_counter() - t)
         except Exception as exc:
             tb = traceback.extract_tb(exc.__traceback__)
             where = f"{tb[-1].filename}:{tb[-1].lineno}" if tb else ""

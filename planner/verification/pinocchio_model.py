@@ -238,7 +238,7 @@ class VerificationError(PlannerError, ValueError):
 # the tree
 
 
-class _Tree:
+class LoopTree:
     """One Pinocchio model: the hip, the chosen legs and their loop closures."""
 
     def __init__(self, robot: RobotModel, legs: Sequence[int], dcj_frames: dict[int, list[np.ndarray]],
@@ -592,8 +592,8 @@ class PinocchioRobot:
         self.model = model
         self.rest_tol = float(rest_tol)
         self.dcj_frames = _dcj_base_frames(model)
-        self._full = _Tree(model, (1, 2), self.dcj_frames)
-        self._single: dict[int, _Tree] = {}
+        self._full = LoopTree(model, (1, 2), self.dcj_frames)
+        self._single: dict[int, LoopTree] = {}
         self.pin_model = self._full.model
         self.constraint_models = self._full.constraint_models
         self.limb_names = [li.name for li in self._full.limbs]
@@ -624,11 +624,11 @@ class PinocchioRobot:
             raise VerificationError(
                 f"{name} must be at rest (fixed), but |twist|, |accel| reach {worst:.3g}", field=name)
 
-    def _tree(self, legs: tuple[int, ...]) -> _Tree:
+    def _tree(self, legs: tuple[int, ...]) -> LoopTree:
         if legs == (1, 2):
             return self._full
         if legs[0] not in self._single:
-            self._single[legs[0]] = _Tree(self.model, legs, self.dcj_frames)
+            self._single[legs[0]] = LoopTree(self.model, legs, self.dcj_frames)
         return self._single[legs[0]]
 
     def state(self, pose: np.ndarray, twist: np.ndarray, accel: np.ndarray) -> TreeState:

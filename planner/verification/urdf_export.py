@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 if TYPE_CHECKING:  # pragma: no cover
-    from planner.verification.pinocchio_model import _Tree
+    from planner.verification.pinocchio_model import LoopTree
 
 __all__ = ["export_urdf", "urdf_coordinate_map"]
 
@@ -48,7 +48,7 @@ def _link(name: str, inertia: pin.Inertia | None) -> str:
     )
 
 
-def export_urdf(tree: "_Tree", path: str | Path) -> tuple[str, str]:
+def export_urdf(tree: "LoopTree", path: str | Path) -> tuple[str, str]:
     """Write ``path`` (URDF) and ``path`` with suffix ``.loops.json`` (closures).
 
     Parameters
@@ -109,7 +109,7 @@ def export_urdf(tree: "_Tree", path: str | Path) -> tuple[str, str]:
     return str(path), str(side)
 
 
-def urdf_coordinate_map(tree: "_Tree") -> dict[str, tuple[int, int]]:
+def urdf_coordinate_map(tree: "LoopTree") -> dict[str, tuple[int, int]]:
     """For each URDF joint name, (index in q, index in v) of its coordinate in the tree.
 
     Floating joints map to the first of their 7 (q) / 6 (v) coordinates; the layout of the

@@ -102,26 +102,20 @@ def release_shared(model: RobotModel, compiled: bool) -> None:
     _SHARED.pop((id(model), compiled), None)
 
 
+# The three tolerances below decide when a step starts from an earlier solution; the
+# measurements they were chosen from are in docs/benchmarks.md, "Tuning".
+
 #: a step on another grid than the last of its kind starts from that solution when the two
-#: differ in their durations and by at most this in their poses [m, rad] (measured
-#: 2026-12-17: of 9 pairs of steps within 5 cm, 8 gained, e.g. straight 0.3 -> 0.32 m
-#: 29 -> 12 iterations, 0.4 -> 0.45 m 77 -> 12, side 0.3 -> 0.35 m 30 -> 18, one lost,
-#: 0.45 -> 0.5 m 27 -> 30; at 10 cm some doubled, straight 0.6 -> 0.7 m 40 -> 91)
+#: differ in their durations and by at most this in their poses [m, rad]: nearby steps need
+#: far fewer iterations from it, while twice this distance some needed twice as many
 RETIME_POSE_TOLERANCE = 0.05
 #: a step starts from the previous solution of its kind and grid only when their goals and
 #: phase-end poses differ by at most this [m, rad] (after moving it to where this step starts):
-#: from a far step the solver takes longer than from the guess, or fails (measured
-#: 2026-12-17, iterations from the previous solution against the guess: turn -90 -> +90 deg
-#: failed twice at 120 and then took 34 from the guess, 51 s against 6.7 s; turn 45 -> -45 deg
-#: 116 against 34; side 0.3 -> -0.3 m 35 against 26; straight 0.5 -> -0.5 m 60 against 44;
-#: closer steps gain: turn 10 -> -10 deg 8 against 30, straight 0.3 -> 0.5 m 18 against 28)
+#: from a far step the solver takes longer than from the guess, or fails; closer steps gain
 PREVIOUS_POSE_TOLERANCE = (0.25, 0.4)
 #: the previous solution's multipliers go with it when no knot or midpoint time of the two
-#: steps differs by more than this [s] (else the solution alone): at the default timing a
-#: straight step's duration grows by 8.8 ms per mm of length, and 0.3 -> 0.301 -> 0.303 ->
-#: 0.308 m took 7, 11, 8 iterations from the solution alone and 3, 4, 4 with its multipliers
-#: (plan 0.91-1.07 -> 0.65-0.80 s, 2026-12-18); a 1.5 s shift of 0.1 m shortened to 1.49,
-#: 1.48, 1.46, 1.44 s and a 3.5 s straight step to 3.48-3.44 s took 2-3 iterations with them
+#: steps differs by more than this [s] (else the solution alone): steps a few millimetres or
+#: milliseconds apart (whose grids shift a little) then take about half the iterations
 MULTIPLIER_TIME_TOLERANCE = 0.05
 #: a previous solution is moved to where a step starts when the two start hips' yaws differ
 #: by at most this [rad]: the windows of a walk start with the hip's free yaw, some mrad off 0

@@ -107,11 +107,11 @@ def bounded_rows(problem: StepProblem) -> np.ndarray:
 
 
 #: row groups a solve may leave out where its start is far inside their bounds: limits that
-#: are rarely near their bounds in a step (in a straight step 0.3 m, no joint-angle row that
-#: starts more than 0.3 rad inside its bound comes within 0.2 rad of it, and the forces stay
-#: below half of ``force_max``), a third of the rows. (The actuator accelerations too: a
-#: straight step 0.3 m 25 -> 23 iterations with 3.5k instead of 4.2k rows, but a side step
-#: 0.5 m 35 -> 67 and straight 0.7 m 46 -> 94: their first solutions crossed many of them)
+#: are rarely near their bounds in a step (a joint-angle row that starts well inside its
+#: bound stays there, and the forces stay below half of ``force_max``), a third of the rows.
+#: Not the actuator accelerations: the first solutions of longer steps cross many of them,
+#: and bringing them back costs more iterations than leaving them out saves
+#: (docs/benchmarks.md, "Tuning")
 SCREENED_GROUPS = ("joint_limits", "force")
 #: rounds that bring back only the crossed left-out rows and those near their bounds; the
 #: round after them brings back every row
@@ -202,9 +202,8 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
             "mu_strategy": "adaptive", "constr_viol_tol": 1e-6,
             # stop at the first iterate that holds every row to 1e-6 with an optimality error
             # below 1e-2 and a cost that changed by less than 1e-4 (relative to max(1, |cost|)):
-            # the last iterations to tol moved the cost by 0.1 % at most (turn 45 deg) and
-            # took 10-25 % of the iterations (cold: straight 0.7 m 46 -> 40, side 0.5 m 35 ->
-            # 26, turn 45 deg 39 -> 30; changed straight 11 -> 9, side 15 -> 12)
+            # the last iterations to tol barely move the cost and take a tenth to a quarter
+            # of the iterations (docs/benchmarks.md, "Tuning")
             "acceptable_tol": 1e-2, "acceptable_iter": 1, "acceptable_constr_viol_tol": 1e-6,
             "acceptable_obj_change_tol": 1e-4,
         }
@@ -214,10 +213,9 @@ def _solver(problem: StepProblem, name: str, time_limit_s: float | None, max_ite
             ipopt["max_wall_time"] = float(time_limit_s)
         if from_oracle:
             # from an initial guess, the quality-function barrier rule: fewer iterations than
-            # LOQO's on every step kind measured (straight 0.3 m 27 -> 25, side 0.5 m 44 -> 35,
-            # straight 0.7 m 59 -> 47, shift 0.1 m 25 -> 15, turn 90 deg 42 -> 40), about 15 %
-            # less time over them; LOQO's had been 10-30 % faster than the default rule. From
-            # a previous solution the default rule (with multipliers) is as good as either
+            # LOQO's (itself faster than the default rule) on every step kind measured
+            # (docs/benchmarks.md, "Tuning"). From a previous solution the default rule (with
+            # multipliers) is as good as either
             ipopt["mu_oracle"] = "quality-function"
         if warm:
             ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-4,

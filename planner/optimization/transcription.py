@@ -449,8 +449,8 @@ class OcpStructure:
         self.residuals = ca.vertcat(*res)
         self.nlp = {"x": w, "p": p, "f": ca.sumsqr(self.residuals), "g": ca.vertcat(*g)}
         #: the constraint Jacobian, assembled from the per-point Jacobians (CasADi's AD through
-        #: the mapped calls is several times slower); placing their nonzeros instead of
-        #: multiplying by selections and stacking: 10.7 -> 9.1 ms per evaluation (straight step)
+        #: the mapped calls is several times slower), by placing their nonzeros rather than
+        #: multiplying by selections and stacking, which is faster (docs/benchmarks.md, "Tuning")
         self.jacobian = _stacked(jac)
         self.row_group = np.concatenate(groups)
         self.row_point = np.concatenate(points)

@@ -34,25 +34,14 @@ from typing import NamedTuple
 import numpy as np
 
 from planner import stability as st
-from planner.casadi_tools import BatchFunction
 from planner.dynamics import InverseDynamics
 from planner.dynamics.friction import friction_force
 from planner.kinematics.robot import RobotKinematics
-from planner.trajectory.coordinates import platform_map
+from planner.trajectory.coordinates import batch_platform_map
 
 __all__ = ["PathRows", "PathTerms", "path_rows", "path_terms", "static_friction_bound"]
 
 _HIP_SIDES = 16
-
-_PM: BatchFunction | None = None
-
-
-def _pm() -> BatchFunction:
-    global _PM
-    if _PM is None:
-        _PM = BatchFunction(platform_map())
-    return _PM
-
 
 @dataclass
 class PathRows:
@@ -230,7 +219,7 @@ def path_terms(kin: RobotKinematics, idm: InverseDynamics, path, s: np.ndarray, 
     row = path.coords(s)
     c, c1, c2 = row[:, :18], row[:, 18:36], row[:, 36:54]
     z = np.zeros((n, 18))
-    pm = _pm()
+    pm = batch_platform_map()
     pose = pm(c, z, z)["pose"]
     tw1 = pm(c, c1, z)["twist"]  # twist per unit s'
     acc_u = pm(c, z, c1)["accel"]  # acceleration per unit s''

@@ -11,9 +11,13 @@ are CasADi expressions: the optimizer differentiates them, the numeric code eval
 
 from __future__ import annotations
 
+import functools
+
 import casadi as ca
 
-__all__ = ["platform_map", "rpy_rotation", "rpy_rate_matrix"]
+from planner.casadi_tools import BatchFunction
+
+__all__ = ["platform_map", "batch_platform_map", "rpy_rotation", "rpy_rate_matrix"]
 
 
 def rpy_rotation(rpy: ca.SX) -> ca.SX:
@@ -65,3 +69,10 @@ def platform_map() -> ca.Function:
     return ca.Function("platform_map", [c, cd, cdd],
                        [ca.vertcat(*pose), ca.vertcat(*twist), ca.vertcat(*accel)],
                        ["c", "cd", "cdd"], ["pose", "twist", "accel"])
+
+
+@functools.cache
+def batch_platform_map() -> BatchFunction:
+    """:func:`platform_map` on batches of rows ``(M, 18)`` each, built on first use (importing a
+    module that samples trajectories builds no CasADi function)."""
+    return BatchFunction(platform_map())

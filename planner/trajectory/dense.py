@@ -12,20 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.casadi_tools import BatchFunction
-from planner.trajectory.coordinates import platform_map
+from planner.trajectory.coordinates import batch_platform_map
 
 __all__ = ["DenseTrajectory", "to_dense"]
-
-_PLATFORM_MAP: BatchFunction | None = None
-
-
-def _platform_map() -> BatchFunction:
-    # built on first use: importing the record must not build CasADi functions
-    global _PLATFORM_MAP
-    if _PLATFORM_MAP is None:
-        _PLATFORM_MAP = BatchFunction(platform_map())
-    return _PLATFORM_MAP
 
 
 @dataclass
@@ -57,6 +46,6 @@ class DenseTrajectory:
 
 def to_dense(t: np.ndarray, coords: np.ndarray, support: np.ndarray, phase: np.ndarray) -> DenseTrajectory:
     """A :class:`DenseTrajectory` of coordinates (M, 54) with the model's platform map."""
-    out = _platform_map()(coords[:, :18], coords[:, 18:36], coords[:, 36:54])
+    out = batch_platform_map()(coords[:, :18], coords[:, 18:36], coords[:, 36:54])
     return DenseTrajectory(t=np.asarray(t, float), coords=coords, pose=out["pose"], twist=out["twist"],
                            accel=out["accel"], support=np.asarray(support), phase=np.asarray(phase))

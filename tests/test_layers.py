@@ -65,11 +65,16 @@ MODULES = _modules()
 
 
 def layer_of(module: str) -> int | None:
-    """Index into :data:`LAYERS` of a module (its longest prefix), or None outside the map."""
+    """Index into :data:`LAYERS` of a module (its longest prefix), or None outside the map.
+
+    ``planner`` itself (its ``__init__``) is a prefix of nothing: a new subpackage is outside
+    the map until it is placed.
+    """
     best, length = None, -1
     for rank, (_, prefixes) in enumerate(LAYERS):
         for prefix in prefixes:
-            if (module == prefix or module.startswith(prefix + ".")) and len(prefix) > length:
+            below = prefix != "planner" and module.startswith(prefix + ".")
+            if (module == prefix or below) and len(prefix) > length:
                 best, length = rank, len(prefix)
     return best
 

@@ -51,17 +51,19 @@ from planner.optimization.footholds import on_terrain
 from planner.optimization.phases import phases_for
 from planner.optimization.planner import Infeasible, StepPlanner, release_shared
 from planner.optimization.reachability import precheck
+from planner.optimization.segment import OptimizedSegment
 from planner.optimization.solve import SolverResult
 from planner.optimization.verify import JERK_CHECKS, Verification, check_rate, merge_checks, verify
+from planner.optimization.stances import stance_of
 from planner.optimization.walk import plan_walk
-from planner.profiles.poses import State, pose_to_coords, state_from_request
 from planner.profiles.schema import build_plan, combine_solvers
-from planner.profiles.segments import OptimizedSegment, Segment, Timeline
 from planner.requests import InvalidRequest, normalize_gait, normalize_step
 from planner.terrain import Terrain
 from planner.timing import ruckig
 from planner.timing.toppra import TIME_LAWS, RetimeFailed, retime
 from planner.timing.toppra import preload as preload_toppra
+from planner.trajectory.poses import State, pose_to_coords, state_from_request
+from planner.trajectory.segments import Segment, Timeline
 
 __all__ = ["Planner", "Progress", "shared_planner"]
 
@@ -74,7 +76,7 @@ def _pose_tuple(pose: dict) -> tuple[np.ndarray, np.ndarray]:
     return c[:3], c[3:]
 
 
-def _target(kind: str, target: dict | None) -> dict | None:
+def request_target(kind: str, target: dict | None) -> dict | None:
     """A normalised request's ``target`` in the optimizer's ``(p, rpy)`` poses."""
     if target is None:
         return None
@@ -225,14 +227,7 @@ class Planner:
         state = state_from_request(steps[0]["start"])
         timeline = Timeline()
         for i, step in enumerate(steps):
-            try:
-                segments = self._step_segments(step, state, rate)
-            except PlannerError as exc:
-                exc.details.setdefault("step", i)
-                raise
-            except Exception as exc:  # a bug: say where in the gait it struck
-                exc.add_note(f"in steps[{i}] of the gait")
-                raise
+            segments = self.gait_step(step, state, rate, i)
             for seg in segments:
                 timeline.append(seg, prefix=f"step{i + 1}." if len(steps) > 1 else "")
             if timeline.segments:
@@ -243,6 +238,18 @@ class Planner:
         while len(self._recent) > self.MEMORY:
             self._recent.popitem(last=False)
         return timeline, g
+
+    def gait_step(self, step: dict[str, Any], state: State, rate_hz: float, index: int) -> list[Segment]:
+        """The segments of step ``index`` of a normalised gait from ``state`` (errors name
+        the step: ``details['step']``, or a note on a bug's exception)."""
+        try:
+            return self._step_segments(step, state, rate_hz)
+        except PlannerError as exc:
+            exc.details.setdefault("step", index)
+            raise
+        except Exception as exc:  # a bug: say where in the gait it struck
+            exc.add_note(f"in steps[{index}] of the gait")
+            raise
 
     def record(self, timeline: Timeline, request: dict[str, Any]) -> dict[str, Any]:
         """The plan record of a timeline: sampled at the request's ``rate_hz``, checked on
@@ -322,13 +329,13 @@ class Planner:
         # what no motion can meet (a step beyond the legs' reach, a swing target out of it, a
         # fixed hip pose beyond the actuators' lengths, a turn too fast for its duration) is
         # answered 'infeasible' in milliseconds, before the optimizer is asked
-        phases = phases_for(self.model, kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
-                            target=_target(kind, req.get("target")), duration=req.get("duration"),
+        phases = phases_for(self.model, kind, stance_of(state.c), length=req.get("length"), angle=req.get("angle"),
+                            target=request_target(kind, req.get("target")), duration=req.get("duration"),
                             hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                             turn_segment_max=self.steps.turn_segment_max)
         if terrain is not None:  # (footholds off every patch or across an edge: invalid_request here)
             phases = on_terrain(self.model, phases, terrain)
-        precheck(self.kin, kind, state.stance(), rate_hz=rate_hz, step_plan=phases)
+        precheck(self.kin, kind, stance_of(state.c), rate_hz=rate_hz, step_plan=phases)
         # custom phases carry their own durations: retimed only on request
         retiming = (kind != "custom" and req.get("duration") is None) or bool(opts.get("retime"))
         if retiming and self.time_law == "smoothed" and _bounds_jerk(self.model):
@@ -341,8 +348,8 @@ class Planner:
 
         def optimized(check: bool) -> tuple[OptimizedSegment, SolverResult]:
             result = self.steps.plan(
-                kind, state.stance(), length=req.get("length"), angle=req.get("angle"),
-                target=_target(kind, req.get("target")), duration=req.get("duration"),
+                kind, stance_of(state.c), length=req.get("length"), angle=req.get("angle"),
+                target=request_target(kind, req.get("target")), duration=req.get("duration"),
                 hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                 solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=check_hz,
                 check=check, jerk_limits=check,  # (a path to be retimed: its jerk is the law's)
@@ -386,7 +393,7 @@ class Planner:
         motion, not retimed."""
         opts = req.get("options") or {}
         # (the pre-check of every part's phase ends, as for the other kinds)
-        precheck(self.kin, "walk", state.stance(), angle=req.get("angle"), duration=req.get("duration"),
+        precheck(self.kin, "walk", stance_of(state.c), angle=req.get("angle"), duration=req.get("duration"),
                  hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                  turn_segment_max=self.steps.turn_segment_max, rate_hz=rate_hz, distance=req.get("distance"),
                  lateral=req.get("lateral"), step_length=req.get("step_length"), terrain=terrain)
@@ -395,7 +402,7 @@ class Planner:
             retiming = False  # (the retiming's contact rows are the flat ground's)
         if retiming and self.time_law == "smoothed" and _bounds_jerk(self.model):
             retiming = False  # (TOPP-RA's laws change the path speed faster than jerk bounds allow)
-        paths = plan_walk(self.steps, state.stance(), distance=req.get("distance", 0.0),
+        paths = plan_walk(self.steps, stance_of(state.c), distance=req.get("distance", 0.0),
                           lateral=req.get("lateral", 0.0), angle=req.get("angle", 0.0),
                           step_length=req.get("step_length"), hip_height=req.get("hip_height"),
                           lead_foot=req.get("lead_foot"), duration=req.get("duration"),
@@ -433,7 +440,7 @@ def _bounds_jerk(model: RobotModel) -> bool:
 def _earlier_check(timeline: Timeline, traj) -> Verification | None:
     """The dense check a one-segment timeline's segment already passed on exactly the
     samples ``traj`` (same times, coordinates, supports and phases; physical limits, ``qp``
-    split: :attr:`planner.profiles.segments.Segment.checked`), else None."""
+    split: :attr:`planner.trajectory.segments.Segment.checked`), else None."""
     if len(timeline.segments) != 1 or timeline.segments[0].checked is None:
         return None
     samples, ver = timeline.segments[0].checked

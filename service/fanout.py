@@ -26,7 +26,7 @@ one or more steps planned in order in one worker, from the known state of its st
   as one path.
 
 Each window is a job of the :class:`service.workers.WorkerPool` (``op`` ``window``): the worker
-plans its steps (:meth:`planner.api.Planner._step_segments`, as ``plan_gait`` does) and returns
+plans its steps (:meth:`planner.api.Planner.gait_step`, as ``plan_gait`` does) and returns
 their continuous segments, pickled. Once every window is in, a ``join`` job (put at the front of
 the queue) puts the segments end to end on one clock and builds the plan with
 :meth:`planner.api.Planner.record`: sampled at the request's rate and checked on every sample
@@ -78,7 +78,7 @@ def end_state(step: dict[str, Any], start: np.ndarray, model: Any) -> np.ndarray
     """The 18 coordinates a normalised step from ``start`` (at rest, both feet down) ends in,
     when the request fixes them (at rest, both feet on the ground, the hip at its last
     phase's pose); None when only planning the step tells (module docstring)."""
-    from planner.api import _target
+    from planner.api import request_target
     from planner.optimization.footholds import on_terrain
     from planner.optimization.phases import InvalidStep, Stance, phases_for
     from planner.optimization.walk import walk_parts
@@ -97,7 +97,7 @@ def end_state(step: dict[str, Any], start: np.ndarray, model: Any) -> np.ndarray
                               duration=step.get("duration"), terrain=terrain)[-1]
         elif kind in ("straight", "side", "turn", "shift", "stand", "custom"):
             plan = phases_for(model, kind, stance, length=step.get("length"), angle=step.get("angle"),
-                              target=_target(kind, step.get("target")), duration=step.get("duration"),
+                              target=request_target(kind, step.get("target")), duration=step.get("duration"),
                               hip_height=step.get("hip_height"), lead_foot=step.get("lead_foot"))
             if terrain is not None:
                 plan = on_terrain(model, plan, terrain)
@@ -123,7 +123,7 @@ def preload() -> None:
 def windows(gait: dict[str, Any], model: Any) -> list[Window]:
     """The windows of a normalised gait: cut after every step whose end state is fixed
     (:func:`end_state`), from a start at rest."""
-    from planner.profiles.poses import state_from_request
+    from planner.trajectory.poses import state_from_request
 
     steps = gait["steps"]
     state = state_from_request(steps[0]["start"])
@@ -147,8 +147,7 @@ def plan_window(planner: Any, request: dict[str, Any]) -> list[tuple[int, list[A
     own = getattr(planner, "plan_window", None)  # (a stand-in planner's own: service.testing)
     if own is not None:
         return own(request)
-    from planner.errors import PlannerError
-    from planner.profiles.poses import State, state_from_request
+    from planner.trajectory.poses import State, state_from_request
 
     steps, first, rate = request["steps"], int(request["first"]), float(request["rate_hz"])
     if request.get("start") is None:
@@ -159,14 +158,7 @@ def plan_window(planner: Any, request: dict[str, Any]) -> list[tuple[int, list[A
     out = []
     for j, step in enumerate(steps):
         i = first + j
-        try:
-            segments = planner._step_segments(step, state, rate)
-        except PlannerError as exc:
-            exc.details.setdefault("step", i)
-            raise
-        except Exception as exc:  # a bug: say where in the gait it struck
-            exc.add_note(f"in steps[{i}] of the gait")
-            raise
+        segments = planner.gait_step(step, state, rate, i)
         for seg in segments:
             seg.checked = None  # (its own check: not sent back; the join checks the whole)
         out.append((i, segments))
@@ -182,7 +174,7 @@ def join_windows(planner: Any, request: dict[str, Any]) -> dict[str, Any]:
     own = getattr(planner, "join_windows", None)
     if own is not None:
         return own(request["gait"], [pickle.loads(b) for b in request["windows"]])
-    from planner.profiles.segments import Timeline
+    from planner.trajectory.segments import Timeline
     from planner.requests import normalize_gait
 
     g = normalize_gait(request["gait"], planner.model)

@@ -13,11 +13,14 @@ import math
 import re
 from typing import Any
 
+from planner.errors import REPLY_CODES, ErrorCode
+
 __all__ = [
     "ERROR_SCHEMA",
     "ERROR_CODES",
     "Keys",
     "error_payload",
+    "jsonable",
     "dumps",
     "make_template",
     "render_plan",
@@ -28,7 +31,9 @@ __all__ = [
 ]
 
 ERROR_SCHEMA = "centaurob.error/1"
-ERROR_CODES = ("invalid_request", "infeasible", "timeout", "busy", "internal")
+#: the codes of an error reply (:data:`planner.errors.REPLY_CODES`; the vocabulary is
+#: :class:`planner.errors.ErrorCode`)
+ERROR_CODES = REPLY_CODES
 
 #: placeholder for the request id inside a plan template (never a valid request id: the
 #: validation rejects control characters)
@@ -99,16 +104,16 @@ class Keys:
         return str(alive_key).rsplit("/", 1)[-1]
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
     """Numpy scalars and arrays to Python, NaN/inf to None, recursively."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if hasattr(value, "tolist"):  # numpy array or scalar
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, (str, int, bool)) or value is None:
         return value
     return str(value)
@@ -119,15 +124,15 @@ def dumps(obj: Any) -> bytes:
     try:
         return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
     except (TypeError, ValueError):
-        return json.dumps(_jsonable(obj), separators=(",", ":"), allow_nan=False).encode()
+        return json.dumps(jsonable(obj), separators=(",", ":"), allow_nan=False).encode()
 
 
-def error_payload(code: str, message: str, request_id: str | None = None,
+def error_payload(code: ErrorCode | str, message: str, request_id: str | None = None,
                   details: dict[str, Any] | None = None) -> bytes:
     """A ``centaurob.error/1`` object as JSON bytes; an unknown code becomes ``internal``."""
     if code not in ERROR_CODES:
         details = {**(details or {}), "original_code": code}
-        code = "internal"
+        code = ErrorCode.INTERNAL
     return dumps({"schema": ERROR_SCHEMA, "id": request_id, "code": code, "message": message,
                   "details": details or {}})
 

@@ -33,6 +33,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from planner.errors import ErrorCode
 from service.logs import JsonLog
 
 __all__ = ["Job", "Outcome", "WorkerPool", "worker_main", "load_factory", "rss_mb"]
@@ -65,7 +66,7 @@ class Outcome:
 
     ok: bool
     template: bytes = b""
-    code: str = ""
+    code: ErrorCode | str = ""
     message: str = ""
     details: dict[str, Any] = field(default_factory=dict)
     solve_s: float | None = None
@@ -73,7 +74,7 @@ class Outcome:
 
     @property
     def cacheable(self) -> bool:
-        return self.ok or self.code in ("infeasible", "invalid_request")
+        return self.ok or self.code in (ErrorCode.INFEASIBLE, ErrorCode.INVALID_REQUEST)
 
 
 @dataclass
@@ -150,7 +151,7 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from planner.errors import PlannerError
     from planner.model import load
-    from service.protocol import ERROR_CODES, _jsonable, make_template
+    from service.protocol import ERROR_CODES, jsonable, make_template
 
     t0 = time.perf_counter()
     planner: Any = None
@@ -208,21 +209,21 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
             if not isinstance(plan, dict) or plan.get("status", "ok") != "ok":
                 raise RuntimeError(f"the planner returned no plan with status 'ok' ({type(plan).__name__})")
             if isinstance(checks, dict) and checks.get("ok") is False:
-                reply: tuple = (seq, "error", "infeasible", "the plan fails its own checks",
-                                {"limit": "checks", "checks": _jsonable(checks)}, time.perf_counter() - t)
+                reply: tuple = (seq, "error", ErrorCode.INFEASIBLE, "the plan fails its own checks",
+                                {"limit": "checks", "checks": jsonable(checks)}, time.perf_counter() - t)
             else:
                 reply = (seq, "ok", make_template(plan), time.perf_counter() - t)
         except _Answered as answered:
             reply = answered.reply
         except PlannerError as exc:
-            code = exc.code if exc.code in ERROR_CODES else "internal"
-            reply = (seq, "error", code, exc.message, _jsonable(exc.details), time.perf_counter() - t)
+            code = exc.code if exc.code in ERROR_CODES else ErrorCode.INTERNAL
+            reply = (seq, "error", code, exc.message, jsonable(exc.details), time.perf_counter() - t)
         except Exception as exc:
             tb = traceback.extract_tb(exc.__traceback__)
             where = f"{tb[-1].filename}:{tb[-1].lineno}" if tb else ""
             notes = [str(n) for n in getattr(exc, "__notes__", [])]  # e.g. the gait's step
             details = {"exception": type(exc).__name__, "where": where, **({"notes": notes} if notes else {})}
-            reply = (seq, "error", "internal", "; ".join([f"{type(exc).__name__}: {exc}", *notes]),
+            reply = (seq, "error", ErrorCode.INTERNAL, "; ".join([f"{type(exc).__name__}: {exc}", *notes]),
                      details, time.perf_counter() - t)
         if trim is not None and (rss_mb(os.getpid()) or 0.0) > trim_above_mb:
             trim(0)  # freed memory back to the kernel: the RSS the budget is held to is what is live
@@ -471,7 +472,7 @@ class _Slot:
             try:
                 outcome = self._execute(job)
             except Exception as exc:  # a bug here must not lose the request
-                outcome = Outcome(False, code="internal", message=f"service error: {type(exc).__name__}: {exc}")
+                outcome = Outcome(False, code=ErrorCode.INTERNAL, message=f"service error: {type(exc).__name__}: {exc}")
             self.job = None
             self.answered += 1
             self.pool._finished(job, outcome)
@@ -488,18 +489,19 @@ class _Slot:
             self.conn.send((self.seq, job.op, job.request))
         except (OSError, ValueError):
             self._replace("pipe broken")
-            return Outcome(False, code="internal", message="the worker process was gone; try again", worker=pid)
+            return Outcome(False, code=ErrorCode.INTERNAL, message="the worker process was gone; try again", worker=pid)
         deadline = job.started + self.pool.time_limit_s
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 self._replace("time limit")
-                return Outcome(False, code="timeout", worker=pid, solve_s=time.monotonic() - job.started,
+                return Outcome(False, code=ErrorCode.TIMEOUT, worker=pid, solve_s=time.monotonic() - job.started,
                                message=f"no plan within the service's time limit of {self.pool.time_limit_s:g} s",
                                details={"time_limit_s": self.pool.time_limit_s})
             if self.pool.abandon.is_set():
                 self._replace("shutdown")
-                return Outcome(False, code="busy", worker=pid, message="the service is shutting down; the solve was abandoned",
+                return Outcome(False, code=ErrorCode.BUSY, worker=pid,
+                               message="the service is shutting down; the solve was abandoned",
                                details={"reason": "shutdown"})
             try:
                 if self.conn.poll(min(remaining, 0.25)):
@@ -515,7 +517,7 @@ class _Slot:
             self.proc.join(1.0)
             code = self.proc.exitcode
             self._replace(f"died (exit code {code})")
-            return Outcome(False, code="internal", worker=pid, solve_s=time.monotonic() - job.started,
+            return Outcome(False, code=ErrorCode.INTERNAL, worker=pid, solve_s=time.monotonic() - job.started,
                            message=f"the planner process died while planning (exit code {code}); it was replaced",
                            details={"exitcode": code})
         if msg[1] == "ok":
@@ -685,7 +687,7 @@ class WorkerPool:
             except queue.Empty:
                 break
             if job is not _STOP:
-                self._finished(job, Outcome(False, code="busy", message="the service is shutting down",
+                self._finished(job, Outcome(False, code=ErrorCode.BUSY, message="the service is shutting down",
                                             details={"reason": "shutdown"}))
         for _ in self.slots:
             self._queue.put(_STOP)

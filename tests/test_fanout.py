@@ -24,7 +24,7 @@ def model():
 
 
 def _start(model, gait):
-    from planner.profiles.poses import state_from_request
+    from planner.trajectory.poses import state_from_request
 
     return state_from_request(normalize_gait(gait, model)["steps"][0]["start"]).c
 

@@ -11,15 +11,16 @@ import time
 import numpy as np
 import pytest
 
-from planner.api import _target, shared_planner
+from planner.api import request_target, shared_planner
 from planner.errors import PlannerError
 from planner.optimization.footholds import on_terrain
 from planner.optimization.phases import phases_for
 from planner.optimization.reachability import PrecheckFailed, precheck
-from planner.profiles.poses import state_from_request
+from planner.optimization.stances import stance_of
 from planner.profiles.problem import load_problem, shipped_problems
 from planner.requests import hip_height_range, normalize_gait, normalize_step
 from planner.terrain import Terrain
+from planner.trajectory.poses import state_from_request
 from service.config import ServiceConfig
 
 Q0 = [0.0, 0.0, 0.0, 1.0]
@@ -32,17 +33,17 @@ def planner(model):
 
 def _check(planner, req: dict, stance=None):
     """The pre-check of one normalised step as Planner.plan_step runs it; returns its phases."""
-    stance = stance if stance is not None else state_from_request(req["start"]).stance()
+    stance = stance if stance is not None else stance_of(state_from_request(req["start"]).c)
     terrain = Terrain.from_dict(req["terrain"]) if req.get("terrain") else None
     step_plan = None
     if terrain is not None and req["kind"] != "walk":  # (footholds on the ground, as plan_step puts them)
         step_plan = on_terrain(planner.model, phases_for(
             planner.model, req["kind"], stance, length=req.get("length"), angle=req.get("angle"),
-            target=_target(req["kind"], req.get("target")), duration=req.get("duration"),
+            target=request_target(req["kind"], req.get("target")), duration=req.get("duration"),
             hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
             turn_segment_max=planner.steps.turn_segment_max), terrain)
     return precheck(planner.kin, req["kind"], stance, length=req.get("length"), angle=req.get("angle"),
-                    target=_target(req["kind"], req.get("target")), duration=req.get("duration"),
+                    target=request_target(req["kind"], req.get("target")), duration=req.get("duration"),
                     hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
                     turn_segment_max=planner.steps.turn_segment_max, rate_hz=req["rate_hz"],
                     distance=req.get("distance"), lateral=req.get("lateral"), step_length=req.get("step_length"),

@@ -21,6 +21,7 @@ import numpy as np
 
 from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
+from planner.optimization.stances import smoothstep
 from planner.rotations import matrix_from_rpy
 from planner.terrain import Terrain, sample_points
 
@@ -28,10 +29,6 @@ __all__ = ["ground_under_feet", "swing_ground", "SWING_CORRIDOR"]
 
 #: how far around the guessed footprint of a swinging sole the ground is cleared [m]
 SWING_CORRIDOR = 0.06
-
-
-def _smoothstep(s: np.ndarray) -> np.ndarray:
-    return s * s * s * (10 - 15 * s + 6 * s * s)
 
 
 def _sole_centre(model: RobotModel, foot: int, coords: np.ndarray) -> np.ndarray:
@@ -141,7 +138,7 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         sole = model.legs[f - 1].sole
         for i, t in points:
             near[i] = min(t - times[k0], times[k1] - t)
-            s = _smoothstep((t - times[k0]) / span)
+            s = smoothstep((t - times[k0]) / span)
             c = a + s * (b - a)
             grow = SWING_CORRIDOR * min(1.0, 4.0 * s * (1.0 - s))
             s_of[i] = s
@@ -173,8 +170,8 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         if np.isfinite(lift_jerk):
             t_up = (12.0 * max(top - g_a, 0.0) / lift_jerk) ** (1.0 / 3.0)
             t_down = (12.0 * max(top - g_b, 0.0) / lift_jerk) ** (1.0 / 3.0)
-            s_rise = max(s_rise, float(_smoothstep(min(1.0, t_up / span))))
-            s_fall = min(s_fall, float(_smoothstep(max(0.0, 1.0 - t_down / span))))
+            s_rise = max(s_rise, float(smoothstep(min(1.0, t_up / span))))
+            s_fall = min(s_fall, float(smoothstep(max(0.0, 1.0 - t_down / span))))
         for i in under:
             if s_rise <= s_of[i] <= s_fall:
                 out[i, : len(sole)] = top

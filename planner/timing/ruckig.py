@@ -29,11 +29,13 @@ import numpy as np
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from planner.dynamics import InverseDynamics
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 from planner.kinematics.robot import RobotKinematics
 from planner.optimization.verify import Verification, verify
-from planner.profiles.poses import PLATFORMS, State
-from planner.profiles.segments import PhaseSpan, SampledSegment, Timeline, to_dense
+from planner.trajectory.dense import to_dense
+from planner.trajectory.platforms import PLATFORMS
+from planner.trajectory.poses import State
+from planner.trajectory.segments import PhaseSpan, SampledSegment, Timeline
 
 __all__ = ["TransitionFailed", "Transition", "stop", "jog", "join", "standing_feet", "BASE_LIMITS"]
 
@@ -51,7 +53,7 @@ class TransitionFailed(PlannerError):
     """No scale of the coordinate limits gave a transition within the robot's limits;
     ``details`` name the limit, where and when (of the slowest try)."""
 
-    code = "infeasible"
+    code = ErrorCode.INFEASIBLE
 
 
 @dataclass

@@ -50,22 +50,20 @@ from typing import Iterable, Sequence
 import numpy as np
 import pinocchio as pin
 
-from planner.errors import PlannerError, SingularConfigurationError
+from planner.errors import ErrorCode, PlannerError, SingularConfigurationError
 from planner.model import DCJ_LIMBS, DCJ_NAMES, LIMB_DCJ, LIMB_NAMES, RobotModel
+# the platform order of the pose / twist / accel blocks (names only: no planner code shared)
+from planner.trajectory.platforms import PLATFORMS
 
 __all__ = [
     "PinocchioRobot",
     "TreeState",
     "SupportSolution",
     "VerificationError",
-    "PLATFORMS",
     "nominal_pose",
     "quat_to_matrix",
     "matrix_to_quat",
 ]
-
-#: Platform names in the order of the pose / twist / accel blocks.
-PLATFORMS: tuple[str, str, str] = ("hip", "foot1", "foot2")
 
 _EZ = np.array([0.0, 0.0, 1.0])
 
@@ -233,14 +231,14 @@ class SupportSolution:
 class VerificationError(PlannerError, ValueError):
     """Bad input to the verification model (shape, non-rest support, inconsistency)."""
 
-    code = "invalid_request"
+    code = ErrorCode.INVALID_REQUEST
 
 
 # --------------------------------------------------------------------------------------
 # the tree
 
 
-class _Tree:
+class LoopTree:
     """One Pinocchio model: the hip, the chosen legs and their loop closures."""
 
     def __init__(self, robot: RobotModel, legs: Sequence[int], dcj_frames: dict[int, list[np.ndarray]],
@@ -594,8 +592,8 @@ class PinocchioRobot:
         self.model = model
         self.rest_tol = float(rest_tol)
         self.dcj_frames = _dcj_base_frames(model)
-        self._full = _Tree(model, (1, 2), self.dcj_frames)
-        self._single: dict[int, _Tree] = {}
+        self._full = LoopTree(model, (1, 2), self.dcj_frames)
+        self._single: dict[int, LoopTree] = {}
         self.pin_model = self._full.model
         self.constraint_models = self._full.constraint_models
         self.limb_names = [li.name for li in self._full.limbs]
@@ -626,11 +624,11 @@ class PinocchioRobot:
             raise VerificationError(
                 f"{name} must be at rest (fixed), but |twist|, |accel| reach {worst:.3g}", field=name)
 
-    def _tree(self, legs: tuple[int, ...]) -> _Tree:
+    def _tree(self, legs: tuple[int, ...]) -> LoopTree:
         if legs == (1, 2):
             return self._full
         if legs[0] not in self._single:
-            self._single[legs[0]] = _Tree(self.model, legs, self.dcj_frames)
+            self._single[legs[0]] = LoopTree(self.model, legs, self.dcj_frames)
         return self._single[legs[0]]
 
     def state(self, pose: np.ndarray, twist: np.ndarray, accel: np.ndarray) -> TreeState:

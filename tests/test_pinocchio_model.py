@@ -287,12 +287,20 @@ def test_zmp_is_cop_of_ground_wrench(model, robot, stance):
     sol = robot.single_support(pose, twist, accel, stance)
     f, n = sol.wrenches[f"foot{stance}"][:3], sol.wrenches[f"foot{stance}"][3:]
     p_f = pose[7 * stance:7 * stance + 3]
-    z0 = p_f[2] - model.leg(stance).sole_offset
-    # moment about p = (px, py, z0): n + (p_f - p) x f, horizontal part zero
-    dz = p_f[2] - z0
-    px = p_f[0] - (dz * f[0] + n[1]) / f[2]
-    py = p_f[1] - (dz * f[1] - n[0]) / f[2]
-    np.testing.assert_allclose(zmp, [px, py], atol=1e-9)
+    rot = quat_to_matrix(pose[7 * stance + 3:7 * stance + 7])
+    normal = rot[:, 2]
+    sole = p_f - model.leg(stance).sole_offset * normal  # the sole plane's point under the origin
+    # the CoP p = sole + u of the sole plane (u . normal = 0): the moment n + (p_f - p) x f has
+    # no component along the plane; three equations in u, solved by least squares
+    def moment(u):
+        return n + np.cross(p_f - sole - u, f)
+    basis = np.linalg.svd(normal[None])[2][1:]  # two axes of the plane
+    m0 = moment(np.zeros(3))
+    a = np.array([[-(np.cross(e, f) @ t) for e in basis] for t in basis])
+    coef = np.linalg.solve(a, -np.array([m0 @ t for t in basis]))
+    cop = sole + coef @ basis
+    assert np.abs([moment(cop - sole) @ t for t in basis]).max() < 1e-9
+    np.testing.assert_allclose(zmp, cop[:2], atol=1e-9)
     assert np.linalg.norm(zmp - robot.center_of_mass(pose)[:2]) > 1e-3  # dynamics matter here
 
 

@@ -66,7 +66,8 @@ def test_a_recycled_worker_loses_no_request(tmp_path, budget, n):
         assert sorted(ln["id"] for ln in requests) == sorted([f"r{i}" for i in range(n)] + ["after"])  # once each
         assert all(ln["status"] == "ok" for ln in requests)
         recycled = [ln for ln in lines if ln.get("event") == "worker" and ln.get("state") == "recycled"]
-        assert len(recycled) >= 1 and health["memory"]["recycled"] == len(recycled)
+        # (the health was read before these lines: a recycle may have been logged since)
+        assert len(recycled) >= 1 and 1 <= health["memory"]["recycled"] <= len(recycled)
         assert len({ln["worker"] for ln in requests}) >= 2  # planned by the worker and a successor
         assert not [ln for ln in lines if ln.get("event") == "worker" and ln.get("state") == "replaced"]
         assert health["workers"]["ready"] == 1 and len(health["memory"]["worker_pids"]) == 1

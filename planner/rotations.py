@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["quat_from_rpy", "quat_from_axis_angle", "quat_multiply", "quat_from_matrix", "matrix_from_rpy"]
+__all__ = ["quat_from_rpy", "quat_from_axis_angle", "quat_multiply", "quat_from_matrix"]
 
 
 def quat_from_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -55,13 +55,3 @@ def quat_from_matrix(r: np.ndarray) -> np.ndarray:
         q[k] = (r[k, i] + r[i, k]) / s
     q = np.array(q)
     return q if q[3] >= 0 else -q
-
-
-def matrix_from_rpy(rpy: np.ndarray) -> np.ndarray:
-    """``Rz(yaw) Ry(pitch) Rx(roll)`` (3, 3) of ``rpy`` = roll, pitch, yaw [rad] (the
-    platforms' coordinates of the optimizer)."""
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])

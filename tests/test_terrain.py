@@ -9,7 +9,7 @@ import pytest
 
 from planner.dynamics.inverse import DoubleSupportSystem
 from planner.model import load
-from planner.rotations import matrix_from_rpy
+from planner.trajectory.coordinates import matrix_from_rpy
 from planner.stability import cop_in_contact_frame, fri_from_wrench
 from planner.stability.load_split import FootContacts, _contact_rows
 from planner.terrain import Terrain, TerrainError, contact_frame, rpy_of_frame

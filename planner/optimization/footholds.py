@@ -21,7 +21,7 @@ import numpy as np
 
 from planner.model import RobotModel
 from planner.optimization.phases import InvalidStep, Phase, StepPlan
-from planner.rotations import matrix_from_rpy
+from planner.trajectory.coordinates import matrix_from_rpy
 from planner.terrain import Terrain, TerrainError
 
 __all__ = ["on_terrain", "FOOTHOLD_FIELDS"]

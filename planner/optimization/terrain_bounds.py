@@ -22,7 +22,7 @@ import numpy as np
 from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
 from planner.optimization.stances import smoothstep
-from planner.rotations import matrix_from_rpy
+from planner.trajectory.coordinates import matrix_from_rpy
 from planner.terrain import Terrain, sample_points
 
 __all__ = ["ground_under_feet", "swing_ground", "SWING_CORRIDOR"]

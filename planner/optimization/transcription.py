@@ -58,7 +58,7 @@ from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
 from planner.optimization.stage import KnotFunctions
 from planner.optimization.terrain_bounds import ground_under_feet, swing_ground
-from planner.rotations import matrix_from_rpy
+from planner.trajectory.coordinates import matrix_from_rpy
 from planner.terrain import FLAT, contact_frame
 from planner.optimization.stances import pose_coords, smoothstep, sole_geometry
 

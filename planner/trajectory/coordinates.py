@@ -14,10 +14,11 @@ from __future__ import annotations
 import functools
 
 import casadi as ca
+import numpy as np
 
 from planner.casadi_tools import BatchFunction
 
-__all__ = ["platform_map", "batch_platform_map", "rpy_rotation", "rpy_rate_matrix"]
+__all__ = ["platform_map", "batch_platform_map", "rpy_rotation", "rpy_rate_matrix", "matrix_from_rpy"]
 
 
 def rpy_rotation(rpy: ca.SX) -> ca.SX:
@@ -29,6 +30,17 @@ def rpy_rotation(rpy: ca.SX) -> ca.SX:
         ca.horzcat(sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
         ca.horzcat(-sp, cp * sr, cp * cr),
     )
+
+
+@functools.cache
+def _rpy_matrix_function() -> ca.Function:
+    x = ca.SX.sym("rpy", 3)
+    return ca.Function("rpy_matrix", [x], [rpy_rotation(x)])
+
+
+def matrix_from_rpy(rpy) -> np.ndarray:
+    """:func:`rpy_rotation` evaluated: the (3, 3) rotation of ``rpy`` = roll, pitch, yaw [rad]."""
+    return np.asarray(_rpy_matrix_function()(np.asarray(rpy, float)))
 
 
 def _rpy_quaternion(rpy: ca.SX) -> ca.SX:

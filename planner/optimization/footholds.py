@@ -21,6 +21,7 @@ import numpy as np
 
 from planner.model import RobotModel
 from planner.optimization.phases import InvalidStep, Phase, StepPlan
+from planner.optimization.stances import sole_geometry
 from planner.trajectory.coordinates import matrix_from_rpy
 from planner.terrain import Terrain, TerrainError
 
@@ -95,9 +96,6 @@ def on_terrain(model: RobotModel, plan: StepPlan, terrain: Terrain) -> StepPlan:
 
 def _ground(model: RobotModel, terrain: Terrain, foot: int, pose) -> float:
     """Ground height under a foot's sole centroid [m] (0 where there is no ground)."""
-    leg = model.legs[foot - 1]
-    p, rpy = _pose(pose)
-    yaw = rpy[2]
-    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
-    h = terrain.height_at((p[:2] + rot @ leg.sole_centroid)[None])[0]
+    centre = sole_geometry(model, foot, np.concatenate([np.asarray(pose[0], float), np.asarray(pose[1], float)]))[2]
+    h = terrain.height_at(centre[None])[0]
     return 0.0 if np.isnan(h) else float(h)

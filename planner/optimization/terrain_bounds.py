@@ -21,7 +21,7 @@ import numpy as np
 
 from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
-from planner.optimization.stances import smoothstep
+from planner.optimization.stances import smoothstep, sole_geometry
 from planner.trajectory.coordinates import matrix_from_rpy
 from planner.terrain import Terrain, sample_points
 
@@ -29,13 +29,6 @@ __all__ = ["ground_under_feet", "swing_ground", "SWING_CORRIDOR"]
 
 #: how far around the guessed footprint of a swinging sole the ground is cleared [m]
 SWING_CORRIDOR = 0.06
-
-
-def _sole_centre(model: RobotModel, foot: int, coords: np.ndarray) -> np.ndarray:
-    leg = model.legs[foot - 1]
-    yaw = coords[5]
-    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
-    return coords[:2] + rot @ leg.sole_centroid
 
 
 def _footprint(model: RobotModel, foot: int, xy: np.ndarray, yaw: float, grow: float) -> np.ndarray:
@@ -57,7 +50,7 @@ def _swings(plan: StepPlan, phase_knots, fh):
 
 
 def ground_under_feet(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.ndarray,
-                      phase_of: list[int], phase_knots: list[tuple[int, int]], fh: list[dict]) -> np.ndarray:
+                      phase_knots: list[tuple[int, int]], fh: list[dict]) -> np.ndarray:
     """(N+1,) mean ground height under the two feet at each knot [m] (see the module docstring)."""
     n1 = len(times)
     if terrain.is_flat:
@@ -65,7 +58,7 @@ def ground_under_feet(model: RobotModel, plan: StepPlan, terrain: Terrain, times
     height = np.full((n1, 2), np.nan)
     for k in range(n1):
         for f, c in fh[k].items():
-            height[k, f - 1] = terrain.height_at(_sole_centre(model, f, c)[None])[0]
+            height[k, f - 1] = terrain.height_at(sole_geometry(model, f, c)[2][None])[0]
     for _, f, k0, k1, _, _ in _swings(plan, phase_knots, fh):
         a, b = height[k0, f - 1], height[k1, f - 1]
         s = (times[k0 : k1 + 1] - times[k0]) / max(times[k1] - times[k0], 1e-12)
@@ -86,8 +79,7 @@ def _free_run(model: RobotModel, terrain: Terrain, foot: int, coords: np.ndarray
 
 
 def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.ndarray,
-                 phase_of: list[int], phase_knots: list[tuple[int, int]], fh: list[dict],
-                 midpoints: bool, margin: float = 0.0,
+                 phase_knots: list[tuple[int, int]], fh: list[dict], midpoints: bool, margin: float = 0.0,
                  lift_jerk: float = np.inf) -> tuple[np.ndarray, list[tuple[int, int, np.ndarray]], np.ndarray]:
     """Where a swinging sole must be above the ground.
 

@@ -916,7 +916,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             ctr = 0.5 * sum(sole_geometry(model, f, fh[k][f])[2] for f in (1, 2))
             sg = np.sqrt(opt.w_fri) if opt.objective == "track" else 0.0
             pc[k, 2 * n_foot : 2 * n_foot + 6] = [t_now[0], t_now[1], z_s, sg, ctr[0], ctr[1]]
-    hip_target = plan.hip_height + ground_under_feet(model, plan, terrain, times, phase_of, phase_knots, fh)
+    hip_target = plan.hip_height + ground_under_feet(model, plan, terrain, times, phase_knots, fh)
     pc[:, -1] = hip_target
     weights = [np.sqrt(opt.w_height), np.sqrt(opt.w_attitude), opt.w_jerk, np.sqrt(opt.w_effort),
                np.sqrt(opt.w_range) if opt.objective == "fri_range" else 0.0, np.sqrt(opt.w_yaw_rate)]
@@ -967,7 +967,7 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     k_hi = np.tile(row_hi, (len(point_swing), 1))
     corner0 = 36 + n_l
     half = n_c // 2
-    ground, ramps, near = swing_ground(model, plan, terrain, times, phase_of, phase_knots, fh, len(point_swing) > n + 1,
+    ground, ramps, near = swing_ground(model, plan, terrain, times, phase_knots, fh, len(point_swing) > n + 1,
                                  margin=opt.sole_margin + TERRAIN_EDGE_MARGIN,
                                  lift_jerk=float(jerk_bounds(model, opt)[8]) if opt.jerk_limits else np.inf)
     for i, f in enumerate(point_swing):

@@ -61,7 +61,10 @@ def _inside(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         x_at = ax + (y - ay) * (bx - ax) / (by - ay)
     inside = (np.count_nonzero(crosses & (x < x_at), axis=1) % 2) == 1
-    return inside | _on_boundary(points, polygon)
+    out = ~inside
+    if out.any():  # (the boundary test only where the even-odd rule says outside)
+        inside[out] = _on_boundary(points[out], polygon)
+    return inside
 
 
 def _on_boundary(points: np.ndarray, polygon: np.ndarray, tol: float = 1e-9) -> np.ndarray:
@@ -147,7 +150,13 @@ class Patch:
 
     def contains(self, xy: np.ndarray) -> np.ndarray:
         """(N,) whether points (N, 2) lie over the patch."""
-        return _inside(np.atleast_2d(np.asarray(xy, float)), self.polygon)
+        pts = np.atleast_2d(np.asarray(xy, float))
+        lo, hi = self.polygon.min(axis=0) - 1e-9, self.polygon.max(axis=0) + 1e-9
+        near = np.all((pts >= lo) & (pts <= hi), axis=1)  # (only those in its bounding box)
+        out = np.zeros(len(pts), bool)
+        if near.any():
+            out[near] = _inside(pts[near], self.polygon)
+        return out
 
     @property
     def level(self) -> bool:
@@ -261,13 +270,46 @@ class Terrain:
     def highest_in(self, polygon: np.ndarray) -> float:
         """Highest ground over a region (k, 2) of the x-y plane [m] (its outline and a grid
         inside, every :data:`SAMPLE_SPACING`, plus the patches' vertices inside it)."""
-        pts = [sample_points(np.asarray(polygon, float))]
-        for p in self.patches:
-            inner = p.polygon[_inside(p.polygon, np.asarray(polygon, float))]
-            if len(inner):
-                pts.append(inner)
-        h = self.height_at(np.concatenate(pts))
-        return float(np.nanmax(h)) if np.isfinite(h).any() else -math.inf
+        return float(self.highest_in_each([polygon])[0])
+
+    def highest_along(self, polygon: np.ndarray, shifts: np.ndarray) -> np.ndarray:
+        """(M,) :meth:`highest_in` of the region (k, 2) moved by each of M shifts (M, 2), in
+        one height query [m] (-inf where a moved region has no ground under it)."""
+        poly, shifts = np.asarray(polygon, float), np.atleast_2d(np.asarray(shifts, float))
+        base = sample_points(poly)
+        pts = (base[None] + shifts[:, None]).reshape(-1, 2)
+        owner = np.repeat(np.arange(len(shifts)), len(base))
+        for p in self.patches:  # the patch's vertices inside each moved region
+            for v in p.polygon:
+                hit = np.flatnonzero(_inside(v[None] - shifts, poly))
+                if len(hit):
+                    pts, owner = np.concatenate([pts, np.tile(v, (len(hit), 1))]), np.concatenate([owner, hit])
+        out = np.full(len(shifts), -math.inf)
+        h = self.height_at(pts)
+        ok = np.isfinite(h)
+        np.maximum.at(out, owner[ok], h[ok])
+        return out
+
+    def highest_in_each(self, polygons: Sequence[np.ndarray]) -> np.ndarray:
+        """(M,) :meth:`highest_in` of each of M regions (k, 2), in one height query [m]
+        (-inf where a region has no ground under it)."""
+        pts, owner = [], []
+        for j, polygon in enumerate(polygons):
+            poly = np.asarray(polygon, float)
+            region = [sample_points(poly)]
+            for p in self.patches:
+                inner = p.polygon[_inside(p.polygon, poly)]
+                if len(inner):
+                    region.append(inner)
+            region_pts = np.concatenate(region)
+            pts.append(region_pts)
+            owner.append(np.full(len(region_pts), j))
+        out = np.full(len(polygons), -math.inf)
+        if pts:
+            h = self.height_at(np.concatenate(pts))
+            ok = np.isfinite(h)
+            np.maximum.at(out, np.concatenate(owner)[ok], h[ok])
+        return out
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """(N,) height of 3-D points (N, 3) above the ground under them [m] (inf where there

@@ -71,11 +71,10 @@ def _free_run(model: RobotModel, terrain: Terrain, foot: int, coords: np.ndarray
               direction: np.ndarray, reach: float = 0.8, step: float = 0.01) -> float:
     """How far a foot's sole can move from ``coords`` along ``direction`` (2,) before ground
     higher than ``level`` + 1 mm lies under it [m] (inf within ``reach``)."""
-    for d in np.arange(step, reach + step, step):
-        box = _footprint(model, foot, coords[:2] + d * direction, coords[5], 0.0)
-        if terrain.highest_in(box) > level + 1e-3:
-            return float(d - step)
-    return np.inf
+    ds = np.arange(step, reach + step, step)
+    box = _footprint(model, foot, coords[:2], coords[5], 0.0)
+    higher = np.flatnonzero(terrain.highest_along(box, ds[:, None] * direction) > level + 1e-3)
+    return float(ds[higher[0]] - step) if len(higher) else np.inf
 
 
 def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.ndarray,
@@ -128,6 +127,7 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         on_b = _patches_under(terrain, _footprint(model, f, b[:2], b[5], 0.0))
         s_of, under, on, corner = {}, {}, {}, {}
         sole = model.legs[f - 1].sole
+        boxes, squares, square_of, flat_corners = [], [], [], []
         for i, t in points:
             near[i] = min(t - times[k0], times[k1] - t)
             s = smoothstep((t - times[k0]) / span)
@@ -137,13 +137,25 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
             # (the climb and the descent are judged on the guessed footprint itself: ground
             # rising on beyond a foothold, as on a slope, is not a step to clear)
             box = _footprint(model, f, c[:2], c[5], 0.0)
-            under[i], on[i] = terrain.highest_in(box), _patches_under(terrain, box)
+            boxes.append(box)
+            on[i] = _patches_under(terrain, box)
             rot = matrix_from_rpy(c[3:6])
             at = c[:3] + np.column_stack([sole, np.full(len(sole), -model.legs[f - 1].sole_offset)]) @ rot.T
             # (around the corner by the corridor, which closes at the footholds: there a corner
             # arrives at rest exactly on its ground, and a bound above it would be out of reach)
-            corner[i] = [terrain.highest_in(_square(q[:2], grow)) if grow > 0.0
-                         else float(terrain.height_at(q[None, :2])[0]) for q in at]
+            if grow > 0.0:
+                squares += [_square(q[:2], grow) for q in at]
+                square_of.append(i)
+            else:
+                flat_corners.append((i, at[:, :2]))
+        # (every region in one height query)
+        for (i, _), h in zip(points, terrain.highest_in_each(boxes)):
+            under[i] = float(h)
+        corner_h = terrain.highest_in_each(squares).reshape(len(square_of), len(sole)) if squares else []
+        for i, h in zip(square_of, corner_h):
+            corner[i] = list(h)
+        for i, xy in flat_corners:
+            corner[i] = list(terrain.height_at(xy))
         # the highest ground the guessed footprint passes over
         top = max([g_a, g_b] + list(under.values()))
         climbs = [s_of[i] for i in under if under[i] > g_a + 1e-3]

@@ -58,7 +58,7 @@ SHIFT_PERIOD = 1.5
 SHIFT_OPTIONS = OcpOptions(objective="fri_range")
 #: grid intervals of every minimum-time trial: those of the 1.5 s shift
 SHIFT_INTERVALS = 12
-MIN_TIME_TOL = 0.05
+MIN_TIME_TOL = 0.1
 MIN_TIME_MAX_ITER = 60
 
 

@@ -183,6 +183,7 @@ def check(
     positions: dict[str, np.ndarray],
     singularity_min: float = 0.0,
     length_margin: float = 0.0,
+    first: int | None = None,
 ) -> list[Violation]:
     """Every limit violation of a batch of states.
 
@@ -196,6 +197,9 @@ def check(
         Bound on I_s [m].
     length_margin
         Keep lengths this far inside their range [m] (0 for the physical limit).
+    first
+        Report at most the ``first`` violations (the earliest samples) of each bound; None for
+        all of them (a badly failing batch may hold hundreds of thousands).
 
     Returns
     -------
@@ -209,7 +213,7 @@ def check(
 
     def add(key: str, labels, values, bounds, offset: float = 0.0) -> None:
         bad = np.argwhere(mg[key] < -offset) if key in mg else []
-        for s, c in bad:
+        for s, c in bad[:first]:
             found.append(Violation(int(s), labels[c], _QUANTITY[key], float(values[s, c]),
                                    float(bounds if np.isscalar(bounds) else bounds[s, c])))
 

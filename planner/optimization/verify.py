@@ -336,7 +336,7 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
     def report(limit, where, idx, value, bound):
         found.append(CheckViolation(limit, where, float(traj.t[idx]), float(value), float(bound)))
 
-    for v in limits.check(model, pos, singularity_min=smin, length_margin=length_margin):
+    for v in limits.check(model, pos, singularity_min=smin, length_margin=length_margin, first=50):
         report(v.quantity, v.limb, v.sample, v.value, v.bound)
     for name, arr, bound in (("velocity", rate, act.velocity_max), ("acceleration", lacc, act.acceleration_max)):
         bad = np.argwhere(np.abs(arr) > bound * (1 + 1e-6))

@@ -179,14 +179,20 @@ def _search(kin, idm, make, rate_hz: float) -> Transition:
         nonlocal tries
         tries += 1
         seg = make(k)
-        return seg, verify(kin, idm, Timeline([seg], [""]).sample(rate_hz), fri_margin=margin)
+        return seg, verify(kin, idm, Timeline([seg], [""]).sample(rate_hz), fri_margin=margin, screen=5)
 
     last_fail: Verification | None = None
+    hopeless: set[float] = set()  # scales that broke more than the FRI margin: no margin saves them
     for margin in (kin.model.limits.fri_margin, 0.0):
         best: tuple[float, SampledSegment, Verification] | None = None
         failed_above: float | None = None
         for k in _SCALES:
+            if k in hopeless:
+                failed_above = k
+                continue
             seg, ver = attempt(k, margin)
+            if not ver.ok and not _margin_only(ver):
+                hopeless.add(k)
             if ver.ok:
                 best = (k, seg, ver)
                 break
@@ -210,6 +216,12 @@ def _search(kin, idm, make, rate_hz: float) -> Transition:
     limit, where, t, value, bound = last_fail.first
     raise TransitionFailed(f"no jerk-limited transition within the limits: {last_fail.violations[0]}",
                            limit=limit, where=where, time=t, value=value, bound=bound)
+
+
+def _margin_only(ver: Verification) -> bool:
+    """Whether a failed check broke only the FRI margin, the FRI itself staying in its
+    polygon (a smaller margin may then pass)."""
+    return all(r.limit == "fri_margin" and r.value >= 0.0 for r in ver.records)
 
 
 def stop(kin: RobotKinematics, idm: InverseDynamics, state: State, *, rate_hz: float = 200.0,

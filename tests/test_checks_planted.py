@@ -224,7 +224,7 @@ def test_yaw_torque_of_the_stance_foot(planned):
     local = np.concatenate([np.einsum("nji,nj->ni", rot, about[:, :3]), np.einsum("nji,nj->ni", rot, about[:, 3:])], 1)
     _, top = vmod.yaw_torque_bounds(local, *(0.5 * (hi - lo)), planner.kin.model.limits.friction_mu / np.sqrt(2))
     k = 17
-    for extra, fails in ((1e-3, True), (-1e-3, False)):  # [N m] (beyond the check's 1e-7 of the load)
+    for extra, fails in ((1e-6, True), (-1e-6, False)):
         planted = w.copy()
         planted[k, 5] += top[k] - local[k, 5] + extra  # (a moment about z is the same about every point)
         found = []

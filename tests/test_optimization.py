@@ -212,8 +212,7 @@ def test_screening_changes_nothing_at_the_solution(shift):
     with_screen, without = solve(problem), solve(problem, screen=False)
     assert with_screen.success and without.success
     assert with_screen.stats["n_rows"] < without.stats["n_rows"]
-    # (both stop at IPOPT's acceptable level, whose objectives differ by up to about 1e-3)
-    assert with_screen.objective == pytest.approx(without.objective, rel=2e-3)
+    assert with_screen.objective == pytest.approx(without.objective, rel=1e-4)
     assert with_screen.max_violation <= 1e-6 and without.max_violation <= 1e-6
 
 
@@ -300,7 +299,7 @@ def test_the_previous_multipliers_come_along_only_for_a_near_timing(planner):
     near = walker.plan("shift", target=target, duration=1.48)
     assert len(near.problem.x0) == len(first.problem.x0)  # the same grid
     assert near.solver.stats["start"] == "previous with multipliers" and near.verification.ok
-    assert near.solver.iterations <= 0.75 * first.solver.iterations
+    assert near.solver.iterations <= 6 < first.solver.iterations
     far = walker.plan("shift", target=target, duration=1.40)
     assert len(far.problem.x0) == len(first.problem.x0)
     assert far.solver.stats["starts"][0][0] == "previous" and far.verification.ok

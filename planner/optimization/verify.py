@@ -54,7 +54,7 @@ from planner.kinematics import clearance
 from planner.kinematics.clearance import LIMB_CLEARANCE
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.optimization.transcription import StepProblem, state_at
-from planner.stability.load_split import YAW_QP_EPS, LoadSplitInfeasible
+from planner.stability.load_split import LoadSplitInfeasible
 from planner.terrain import FLAT, Terrain, sample_points
 from planner.trajectory.coordinates import platform_map
 from planner.trajectory.dense import DenseTrajectory
@@ -715,9 +715,7 @@ def _contact_violations(model, foot: int, rows: np.ndarray, wrench: np.ndarray, 
     local = np.concatenate([np.einsum("nji,nj->ni", rot, about[:, :3]), np.einsum("nji,nj->ni", rot, about[:, 3:])], 1)
     lo, hi = yaw_torque_bounds(local, half_x, half_y, mu / np.sqrt(2.0))
     tz = local[:, 5]
-    # (the split's QP holds its yaw rows to its tolerance, YAW_QP_EPS)
-    slack = 1e-7 * np.abs(local[:, 2]) + 2.0 * YAW_QP_EPS
-    for k in np.flatnonzero(pressed & ~((tz >= lo - slack) & (tz <= hi + slack)))[:20]:
+    for k in np.flatnonzero(pressed & ~((tz >= lo - 1e-9) & (tz <= hi + 1e-9)))[:20]:
         report("yaw_torque", name, rows[k], tz[k], hi[k] if tz[k] > hi[k] else lo[k])
 
 

@@ -231,13 +231,6 @@ def _contact_rows(system: DoubleSupportSystem, contacts: FootContacts, mu: float
     return np.concatenate(mats, 1), np.concatenate(lows, 1), labels
 
 
-#: iterations of the load split's QP at one sample
-QP_MAX_ITER = 10000
-#: tolerance of the QP with the yaw rows [N, N m]: tighter, proxsuite needs thousands of
-#: iterations on their degenerate optimum (10 times the time of the whole split at 1e-7)
-YAW_QP_EPS = 1e-5
-
-
 def split_qp(
     system: DoubleSupportSystem,
     contacts: FootContacts,
@@ -278,6 +271,7 @@ def split_qp(
     h = 2.0 * np.eye(12) / fmax**2
     g = np.zeros(12)
     out = np.empty((n, 12))
+    qp = None
     halves = tuple(wrench_cone.sole_rectangle(leg.sole)[1] for leg in model.legs)
     c_rows, lows, labels = _contact_rows(system, contacts, mu, margin, fz_min, halves)
     finite = np.isfinite(system.A).all(axis=(1, 2)) & np.isfinite(system.b).all(axis=1)
@@ -288,20 +282,30 @@ def split_qp(
     c_rows = np.concatenate([c_rows, np.broadcast_to(np.eye(12), (n, 12, 12))], axis=1)
     lows = np.concatenate([lows, np.full((n, 12), -fmax)], axis=1)
     u_all = np.concatenate([np.full(m, 1e20), np.full(12, fmax)])
-    labels_all = labels + [f"|force| <= {fmax:g} N"] * 12
-    # the yaw rows make the QP degenerate where they meet the friction and CoP rows (proxsuite
-    # then needs thousands of iterations): the split is solved without them, and again with
-    # them at the samples where its yaw moments leave the cone
-    yaw = np.array(["yaw moment" in lab for lab in labels_all])
-    basic, full = QpSequence(h, g, ~yaw, eps), QpSequence(h, g, np.ones(len(yaw), bool), max(eps, YAW_QP_EPS))
     for k in range(n):
         # proxsuite needs C-contiguous float arrays (strided views crash the binding)
-        a_k, b_k = system.A[k], system.b[k]
-        x = basic.solve(a_k, b_k, c_rows[k], lows[k], u_all)
-        if x is not None and yaw.any() and (lows[k][yaw] - c_rows[k][yaw] @ x).max() > 1e-9 * fmax:
-            x = full.solve(a_k, b_k, c_rows[k], lows[k], u_all)
-        if x is None or max(np.abs(a_k @ x - b_k).max(), (lows[k] - c_rows[k] @ x).max()) > 1e-6 * fmax:
-            condition = _diagnose(system, k, c_rows[k], lows[k], u_all, labels_all, fmax)
+        c_all = np.ascontiguousarray(c_rows[k])
+        l_all = np.ascontiguousarray(lows[k])
+        a_k = np.ascontiguousarray(system.A[k])
+        b_k = np.ascontiguousarray(system.b[k])
+        if qp is None:
+            qp = proxsuite.proxqp.dense.QP(12, 6, len(l_all))
+            qp.settings.eps_abs = eps
+            qp.settings.eps_rel = 0.0
+            qp.settings.verbose = False
+            # each sample from the equality-constrained guess, not from the previous sample's
+            # result: that warm start took thousands of iterations on some samples of a walk
+            # (1.2 s instead of 0.05 s for 400 samples, and a less exact result)
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+            qp.init(h, g, a_k, b_k, c_all, l_all, u_all)
+            qp.solve()
+        else:
+            qp.update(A=a_k, b=b_k, C=c_all, l=l_all, u=u_all)
+            qp.solve()
+        x = qp.results.x
+        viol = max(np.abs(system.A[k] @ x - system.b[k]).max(), (l_all - c_all @ x).max())
+        if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED or viol > 1e-6 * fmax:
+            condition = _diagnose(system, k, c_all, l_all, u_all, labels + [f"|force| <= {fmax:g} N"] * 12, fmax)
             raise LoadSplitInfeasible(
                 f"double-support load split infeasible at sample {k}: {condition} cannot hold",
                 sample=k, condition=condition,
@@ -310,69 +314,22 @@ def split_qp(
     return out
 
 
-class QpSequence:
-    """One proxsuite QP ``min 1/2 x' H x + g' x, A x = b, l <= C x <= u`` over a sequence of
-    samples of the same shape, on the rows ``keep`` of ``C``: initialised at the first sample,
-    updated at the next ones, each solved from the equality-constrained guess (the previous
-    sample's result as a warm start took thousands of iterations on some samples of a walk),
-    and solved once more on a fresh QP where an updated one stalls."""
-
-    def __init__(self, h: np.ndarray, g: np.ndarray, keep: np.ndarray, eps: float) -> None:
-        self.h, self.g, self.keep, self.eps = h, g, keep, eps
-        self.qp = None
-
-    def _new(self, a, b, c, l, u):
-        qp = proxsuite.proxqp.dense.QP(len(self.g), len(b), len(l))
-        qp.settings.eps_abs, qp.settings.eps_rel, qp.settings.verbose = self.eps, 0.0, False
-        qp.settings.max_iter = QP_MAX_ITER
-        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
-        qp.init(self.h, self.g, a, b, c, l, u)
-        qp.solve()
-        return qp
-
-    def solve(self, a, b, c, l, u) -> np.ndarray | None:
-        """The solution at one sample, or None where proxsuite finds none."""
-        a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
-        c, l, u = (np.ascontiguousarray(v[self.keep]) for v in (c, l, u))
-        if self.qp is None:
-            self.qp = self._new(a, b, c, l, u)
-        else:
-            self.qp.update(A=a, b=b, C=c, l=l, u=u)
-            self.qp.solve()
-        if self.qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
-            self.qp = self._new(a, b, c, l, u)
-            if self.qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
-                self.qp = None
-                return None
-        return self.qp.results.x.copy()
-
-
 def _diagnose(system: DoubleSupportSystem, k: int, c_all: np.ndarray, l_all: np.ndarray, u_all: np.ndarray,
               labels_all: list[str], fmax: float) -> str:
     """Name the group of conditions (rows ``l_all <= c_all tau <= u_all`` labelled
-    ``labels_all``) whose removal makes sample k feasible: a group alone, then a group with
-    its foot's yaw rows (which bound the CoP and the friction too: a CoP outside its sole
-    breaks both)."""
-    groups = sorted(set(labels_all), key=labels_all.index)  # the force box last
-
-    def feasible(drop: set[str]) -> bool:
-        keep = np.array([lab not in drop for lab in labels_all])
+    ``labels_all``) whose removal makes sample k feasible."""
+    for group in sorted(set(labels_all), key=labels_all.index):  # the force box last
+        keep = np.array([lab != group for lab in labels_all])
         res = proxsuite.proxqp.dense.solve(
             2.0 * np.eye(12) / fmax**2, np.zeros(12), np.ascontiguousarray(system.A[k]),
             np.ascontiguousarray(system.b[k]), np.ascontiguousarray(c_all[keep]),
-            l_all[keep], u_all[keep], eps_abs=YAW_QP_EPS,
+            l_all[keep], u_all[keep], eps_abs=1e-9,
         )
         x = res.x
-        return (res.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-                and np.abs(system.A[k] @ x - system.b[k]).max() < 1e-6 * fmax
-                and (l_all[keep] - c_all[keep] @ x).max() < 1e-6 * fmax)
-
-    for group in groups:
-        if feasible({group}):
-            return group
-    for group in groups:
-        yaw = f"{group.split(' ')[0]} yaw moment inside its contact wrench cone"
-        if group.startswith("foot") and yaw in groups and group != yaw and feasible({group, yaw}):
+        ok = (res.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+              and np.abs(system.A[k] @ x - system.b[k]).max() < 1e-6 * fmax
+              and (l_all[keep] - c_all[keep] @ x).max() < 1e-6 * fmax)
+        if ok:
             return group
     return "the hip's dynamics with all contact conditions together"
 

@@ -58,7 +58,6 @@ from planner.model import RobotModel
 from planner.optimization.phases import StepPlan
 from planner.optimization.stage import KnotFunctions
 from planner.optimization.terrain_bounds import ground_under_feet, swing_ground
-from planner.stability.wrench_cone import sole_rectangle, yaw_rows
 from planner.trajectory.coordinates import matrix_from_rpy
 from planner.terrain import FLAT, contact_frame
 from planner.optimization.stances import pose_coords, smoothstep, sole_geometry
@@ -243,12 +242,7 @@ def _join(x, tau, wrench, sep, jerk, r) -> np.ndarray:
     return np.concatenate([np.hstack([knots[:n], jerk]).ravel(), knots[n], np.atleast_1d(r)])
 
 
-#: contact parameters of a foot besides its sole's edges (3 per edge): origin (3), rz, target
-#: (2), sqrt weight, frame (9), rectangle centre (2) and axis (2)
-N_FOOT_FIXED = 20
-
-
-def _contact_function(n_edges: int, mu: float, halves: tuple[np.ndarray, np.ndarray]) -> tuple[ca.Function, list[str], int]:
+def _contact_function(n_edges: int, mu: float) -> tuple[ca.Function, list[str], int]:
     """Contact rows and FRI residuals of one knot as a function of the scaled ground wrenches.
 
     Inputs ``W`` (12: ``[f, n]`` of foot 1 and 2 about their origins, world, / weight), ``r``
@@ -256,21 +250,16 @@ def _contact_function(n_edges: int, mu: float, halves: tuple[np.ndarray, np.ndar
     of the origin from the sole plane along its normal), ``normals (2 n_edges), offsets
     (n_edges)`` of the sole polygon in the contact frame's x-y, ``target (2)``, ``sqrt weight
     (1)``, ``frame (9)`` (the contact frame ``R``, column-major; the identity on level
-    ground), ``rectangle centre (2)`` (the sole rectangle's centre from the sole point, in the
-    contact frame's x-y), ``rectangle axis (2)`` (the cosine and sine of the sole's x axis in
-    that frame); then the global ``target (2), z_sole (1), sqrt weight (1), centre (2)``.
+    ground); then the global ``target (2), z_sole (1), sqrt weight (1), centre (2)``.
 
     Each foot's rows hold on its wrench in its contact frame about the sole point ``s = o -
     rz n``: ``f_l = R^T f``, ``n_l = R^T (n + rz n x f)``: normal load, the friction pyramid
     along the frame's axes, and the FRI (CoP) of the sole plane (7.14), ``(R^T o)_xy + (-n_l,y,
     n_l,x) / f_l,z``, inside the polygon: ``m . fri >= m . v + margin`` times ``f_l,z`` is
     linear in the wrench. On level ground (``R = I``) these are the world rows, FRI ``o_xy +
-    (-n_y - rz f_x, n_x - rz f_y) / f_z``, exactly. Then the yaw moment inside the
-    contact-wrench cone of the sole rectangle (half sides ``halves[f]`` [m]) with its corners in
-    the same pyramids: :func:`planner.stability.wrench_cone.yaw_rows` on the wrench about the
-    rectangle's centre in its axes.
+    (-n_y - rz f_x, n_x - rz f_y) / f_z``, exactly.
     """
-    n_foot = N_FOOT_FIXED + 3 * n_edges
+    n_foot = 16 + 3 * n_edges
     n_p = 2 * n_foot + 6
     W, r, P = ca.SX.sym("W", 12), ca.SX.sym("r"), ca.SX.sym("P", n_p)
     rows, names, res = [], [], []
@@ -282,7 +271,6 @@ def _contact_function(n_edges: int, mu: float, halves: tuple[np.ndarray, np.ndar
         offsets = q[4 + 2 * n_edges : 4 + 3 * n_edges]
         target, sw = q[4 + 3 * n_edges : 6 + 3 * n_edges], q[6 + 3 * n_edges]
         rot = ca.reshape(q[7 + 3 * n_edges : 16 + 3 * n_edges], 3, 3)
-        rect, axis = q[16 + 3 * n_edges : 18 + 3 * n_edges], q[18 + 3 * n_edges : 20 + 3 * n_edges]
         fo, no = W[6 * f : 6 * f + 3], W[6 * f + 3 : 6 * f + 6]
         fl = rot.T @ fo
         nl = rot.T @ (no + rz * ca.cross(rot[:, 2], fo))
@@ -291,14 +279,7 @@ def _contact_function(n_edges: int, mu: float, halves: tuple[np.ndarray, np.ndar
         py = ot[1] * fl[2] + nl[0]
         rows += [fl[2], mu * fl[2] - fl[0], mu * fl[2] + fl[0], mu * fl[2] - fl[1], mu * fl[2] + fl[1]]
         rows += [normals[0, e] * px + normals[1, e] * py - offsets[e] * fo[2] for e in range(n_edges)]
-        # the moment about the rectangle's centre, then both in the rectangle's axes
-        tc = nl - ca.cross(ca.vertcat(rect, 0), fl)
-        c, s_ = axis[0], axis[1]
-        turn = lambda v: ca.vertcat(c * v[0] + s_ * v[1], -s_ * v[0] + c * v[1], v[2])
-        yaw = ca.mtimes(ca.DM(yaw_rows(*halves[f], mu)), ca.vertcat(turn(fl), turn(tc)))
-        rows += [yaw[j] for j in range(8)]
-        names += ([f"foot{f + 1}_vertical_load"] + [f"foot{f + 1}_friction"] * 4
-                  + [f"foot{f + 1}_fri_in_sole"] * n_edges + [f"foot{f + 1}_yaw_moment"] * 8)
+        names += [f"foot{f + 1}_vertical_load"] + [f"foot{f + 1}_friction"] * 4 + [f"foot{f + 1}_fri_in_sole"] * n_edges
         arm = ca.vertcat(origin[0] - target[0], origin[1] - target[1], rz)
         res.append(sw * (no + ca.cross(arm, fo))[0:2])
         f_sum = f_sum + fo
@@ -382,8 +363,7 @@ class OcpStructure:
         n = n_int
         self.n_edges = max(len(leg.sole) for leg in model.legs)
         mu = model.limits.friction_mu / np.sqrt(2.0)  # pyramid inside the friction cone
-        halves = tuple(sole_rectangle(leg.sole)[1] for leg in model.legs)
-        contact, contact_names, n_contact = _contact_function(self.n_edges, mu, halves)
+        contact, contact_names, n_contact = _contact_function(self.n_edges, mu)
         #: per-knot parameters: the contacts', then the hip's height target [m]
         self.n_pc = n_contact + 1
         self.n_w = (n + 1) * NK + n * NJ + 1
@@ -742,14 +722,12 @@ def _contact_geometry(model: RobotModel, foot: int, coords: np.ndarray):
     polygon (k, 2) and inward normals (k, 2) in the x-y of its contact frame, target (2,)
     (world x-y of the sole's centroid), height of the sole point under the origin, contact
     frame (3, 3) (:func:`planner.terrain.contact_frame`; the identity on level ground, where
-    the polygon is world x-y), the origin's distance from the sole plane [m], and the sole
-    rectangle's centre from the sole point (2,) [m] and x axis (2,) in the frame's x-y."""
-    leg = model.legs[foot - 1]
-    rot = matrix_from_rpy(coords[3:6])
-    centre_xy = sole_rectangle(leg.sole)[0]
+    the polygon is world x-y) and the origin's distance from the sole plane [m]."""
     if coords[3] == 0.0 and coords[4] == 0.0:
         poly, inward, target, z_s = sole_geometry(model, foot, coords)
-        return (poly, inward, target, z_s, np.eye(3), coords[2] - z_s, rot[:2, :2] @ centre_xy, rot[:2, 0])
+        return poly, inward, target, z_s, np.eye(3), coords[2] - z_s
+    leg = model.legs[foot - 1]
+    rot = matrix_from_rpy(coords[3:6])
     normal = rot[:, 2]
     frame = contact_frame(normal)
     world = coords[:3] + np.column_stack([leg.sole, np.full(len(leg.sole), -leg.sole_offset)]) @ rot.T
@@ -757,11 +735,7 @@ def _contact_geometry(model: RobotModel, foot: int, coords: np.ndarray):
     edges = np.roll(poly, -1, axis=0) - poly
     inward = np.stack([-edges[:, 1], edges[:, 0]], 1) / np.linalg.norm(edges, axis=1)[:, None]
     target = (coords[:3] + rot @ np.append(leg.sole_centroid, -leg.sole_offset))[:2]
-    # (the sole point lies sole_offset below the origin along the normal: the centre's offset
-    # from it is the centre's in-plane offset in the foot frame, seen in the contact frame)
-    rect = (frame.T @ rot @ np.append(centre_xy, 0.0))[:2]
-    axis = (frame.T @ rot[:, 0])[:2]
-    return poly, inward, target, coords[2] - leg.sole_offset * normal[2], frame, leg.sole_offset, rect, axis
+    return poly, inward, target, coords[2] - leg.sole_offset * normal[2], frame, leg.sole_offset
 
 
 def grid(plan: StepPlan, opt: OcpOptions) -> tuple[np.ndarray, np.ndarray, list[int]]:
@@ -914,14 +888,14 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     lbx, ubx = _join(x_lo, t_lo, w_lo, s_lo, j_lo, r_lo), _join(x_hi, t_hi, w_hi, s_hi, j_hi, r_hi)
     # ---------------------------------------------------------------- parameters
     n_e = s.n_edges
-    n_foot = N_FOOT_FIXED + 3 * n_e
+    n_foot = 16 + 3 * n_e
     pc = np.zeros((n + 1, s.n_pc))
     global_prev = None
     for k in range(n + 1):
         sup = support[k]
         for f in loaded[k]:
             c = fh[k][f]
-            poly, inward, target, z_s, frame, rz, rect, axis = _contact_geometry(model, f, c)
+            poly, inward, target, z_s, frame, rz = _contact_geometry(model, f, c)
             q = np.zeros(n_foot)
             q[0:3], q[3] = c[0:3], rz
             q[4 : 4 + 2 * len(poly)] = inward.ravel()  # (n_x, n_y) per edge
@@ -929,7 +903,6 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
             q[4 + 3 * n_e : 6 + 3 * n_e] = target
             q[6 + 3 * n_e] = np.sqrt(opt.w_fri if sup != "both" else 0.1 * opt.w_fri)
             q[7 + 3 * n_e : 16 + 3 * n_e] = frame.ravel(order="F")
-            q[16 + 3 * n_e : 18 + 3 * n_e], q[18 + 3 * n_e : 20 + 3 * n_e] = rect, axis
             pc[k, (f - 1) * n_foot : f * n_foot] = q
         if sup == "both":
             p_idx = phase_of[min(k, n - 1)]
@@ -968,9 +941,9 @@ def build(model: RobotModel, knots: KnotFunctions, plan: StepPlan, options: OcpO
     c_lo, c_hi = np.full((n + 1, nc), -inf), np.full((n + 1, nc), inf)
     for k in range(n + 1):
         for f in loaded[k]:
-            per_foot = 13 + n_e  # load, 4 friction, n_e CoP, 8 yaw moment rows
-            c_lo[k, (f - 1) * per_foot : f * per_foot] = 0.0
-            c_lo[k, (f - 1) * per_foot] = opt.fz_min / weight
+            sl = slice((f - 1) * (5 + n_e), f * (5 + n_e))
+            c_lo[k, sl] = 0.0
+            c_lo[k, (f - 1) * (5 + n_e)] = opt.fz_min / weight
         if opt.objective == "fri_range" and support[k] == "both":
             c_hi[k, -1] = 0.0
     lbg.append(c_lo.ravel()); ubg.append(c_hi.ravel())

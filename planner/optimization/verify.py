@@ -415,7 +415,7 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
                 friction_margin[rows, i] = _friction_margin(w[:, i], sub, i, model.limits.friction_mu)
                 if not split_failed:
                     _contact_violations(model, i + 1, rows, w[:, i], pos, sub, cop, fri_margin, report,
-                                        yaw=True)
+                                        yaw=False)
             # standing feet on one plane: one support polygon (the hull of both soles) per stance
             level_rows = rows[coplanar]
             if level_rows.size:

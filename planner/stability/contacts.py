@@ -7,7 +7,6 @@ import numpy as np
 from planner.model import RobotModel
 from planner.stability.fri import sole_polygon_in_world
 from planner.stability.load_split import FootContacts
-from planner.stability.wrench_cone import sole_rectangle
 from planner.terrain import contact_frame
 
 __all__ = ["foot_contacts", "foot_targets"]
@@ -61,9 +60,6 @@ def foot_contacts(model: RobotModel, positions: dict[str, np.ndarray]) -> FootCo
                            + origin[:, i] for i, leg in enumerate(model.legs)], 1)
         targets = np.einsum("nfji,nfj->nfi", frame, centre)[..., :2]
         sole_h = sole_point[..., 2]
-    # each sole's rectangle, for the yaw moment's rows (planner.stability.wrench_cone)
-    rect_centre = np.stack([np.einsum("nij,j->ni", rot[:, i], np.append(sole_rectangle(leg.sole)[0], -leg.sole_offset))
-                            + origin[:, i] for i, leg in enumerate(model.legs)], 1)
     return FootContacts(
         origin=origin,
         sole_height=sole_h,
@@ -73,8 +69,6 @@ def foot_contacts(model: RobotModel, positions: dict[str, np.ndarray]) -> FootCo
         foot_com=positions["body_com"][:, 1:3],
         frame=frame,
         sole_point=sole_point,
-        sole_rotation=rot,
-        sole_centre=rect_centre,
     )
 
 

@@ -14,9 +14,7 @@ foot i. Two strategies pick one member per sample:
     Least actuator effort ``sum((tau / force_max)^2)`` subject to the hip's dynamics, both
     local FRIs inside their own soles by ``fri_margin``, vertical foot loads ``>= fz_min``,
     horizontal loads inside the friction pyramid ``|f_x|, |f_y| <= mu / sqrt(2) f_z``
-    (inscribed in the friction cone), each foot's yaw moment inside the contact-wrench cone
-    of its sole rectangle with its corners in those pyramids (:mod:`.wrench_cone`) and
-    ``|tau| <= force_max``. Solved with proxsuite, one
+    (inscribed in the friction cone) and ``|tau| <= force_max``. Solved with proxsuite, one
     QP object updated sample by sample, each solve from the equality-constrained guess.
 """
 
@@ -31,7 +29,6 @@ import proxsuite
 from planner.dynamics.inverse import DoubleSupportSystem
 from planner.errors import PlannerError
 from planner.model import RobotModel
-from planner.stability import wrench_cone
 from planner.stability.fri import fri_from_wrench, transport_wrench
 
 __all__ = ["FootContacts", "split_source", "split_qp", "split", "LoadSplitInfeasible"]
@@ -76,11 +73,6 @@ class FootContacts:
     #: (N, 2, 3) point of each sole plane under the foot origin along the sole's normal [m]
     #: (None: level soles, ``(origin_xy, sole_height)``)
     sole_point: np.ndarray | None = None
-    #: (N, 2, 3, 3) rotation of each foot (its sole rectangle's axes) and (N, 2, 3) the
-    #: rectangle's centre [m] (:func:`planner.stability.wrench_cone.sole_rectangle`); None:
-    #: no yaw-moment rows
-    sole_rotation: np.ndarray | None = None
-    sole_centre: np.ndarray | None = None
 
     @property
     def level(self) -> bool:
@@ -92,7 +84,7 @@ class FootContacts:
         pick = lambda a: None if a is None else a[rows]
         return FootContacts(self.origin[rows], self.sole_height[rows], (self.polygon[0][rows], self.polygon[1][rows]),
                             self.target[rows], self.foot_mass, self.foot_com[rows], pick(self.frame),
-                            pick(self.sole_point), pick(self.sole_rotation), pick(self.sole_centre))
+                            pick(self.sole_point))
 
 
 def _leg_solve(system: DoubleSupportSystem, wrench: np.ndarray) -> np.ndarray:
@@ -154,32 +146,14 @@ def split_source(system: DoubleSupportSystem, contacts: FootContacts, gravity: f
     return _leg_solve(system, wrench)
 
 
-def _yaw_rows(contacts: FootContacts, i: int, rows: np.ndarray) -> np.ndarray:
-    """(N, 8, 6) the yaw-moment rows ``rows`` (8, 6) of foot i's wrench about its rectangle's
-    centre in its own axes, as rows on the wrench about the foot origin in world axes:
-    ``W_c = [[R^T, 0], [R^T [o - c]x, R^T]] W_o``."""
-    rot, d = contacts.sole_rotation[:, i], contacts.origin[:, i] - contacts.sole_centre[:, i]
-    n = len(d)
-    dx = np.zeros((n, 3, 3))
-    dx[:, 0, 1], dx[:, 0, 2], dx[:, 1, 2] = -d[:, 2], d[:, 1], -d[:, 0]
-    dx[:, 1, 0], dx[:, 2, 0], dx[:, 2, 1] = d[:, 2], -d[:, 1], d[:, 0]
-    rt = np.swapaxes(rot, 1, 2)
-    m6 = np.zeros((n, 6, 6))
-    m6[:, :3, :3], m6[:, 3:, 3:], m6[:, 3:, :3] = rt, rt, rt @ dx
-    return np.einsum("mj,nja->nma", rows, m6)
-
-
 def _contact_rows(system: DoubleSupportSystem, contacts: FootContacts, mu: float,
-                  fri_margin: float, fz_min: float,
-                  halves: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, list[str]]:
+                  fri_margin: float, fz_min: float) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Rows ``r`` with ``r . W_i >= lo`` for both feet at every sample, mapped onto tau:
     returns (C (N, m, 12), l (N, m), labels (m)) with ``C[k] tau >= l[k]``.
 
     Each foot's rows hold in its contact frame (world axes on level soles): the normal load,
     the friction pyramid along the frame's x and y axes, the local FRI (CoP) inside the sole
-    by ``fri_margin`` in the frame's x-y coordinates; with ``halves`` (each sole rectangle's
-    half side lengths [m]) and the contacts' sole rectangles, the yaw moment inside the
-    contact-wrench cone (:mod:`planner.stability.wrench_cone`, the same pyramids)."""
+    by ``fri_margin`` in the frame's x-y coordinates."""
     n = len(system.b)
     mu_p = mu / np.sqrt(2.0)
     mats, lows, labels = [], [], []
@@ -217,17 +191,12 @@ def _contact_rows(system: DoubleSupportSystem, contacts: FootContacts, mu: float
             m6[:, :3, :3], m6[:, 3:, 3:], m6[:, 3:, :3] = rt, rt, rt @ dx
             r = np.einsum("nmj,nja->nma", r_loc, m6)
         lo = np.concatenate([np.tile([fz_min, 0.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, poly.shape[1]))], 1)
-        yaw = halves is not None and contacts.sole_rotation is not None
-        if yaw:
-            r = np.concatenate([r, _yaw_rows(contacts, i, wrench_cone.yaw_rows(*halves[i], mu_p))], axis=1)
-            lo = np.concatenate([lo, np.zeros((n, 8))], 1)
         # r . (c - B tau) >= lo  <=>  (-r B) tau >= lo - r . c
         mats.append(-np.einsum("nmj,nja->nma", r, system.B[:, i]))
         lows.append(lo - np.einsum("nmj,nj->nm", r, system.c[:, i]))
         labels += ([f"foot{i + 1} vertical load >= {fz_min:g} N"]
                    + [f"foot{i + 1} friction pyramid (x)", f"foot{i + 1} friction pyramid (y)"] * 2
-                   + [f"foot{i + 1} local FRI inside its sole by {fri_margin:g} m"] * poly.shape[1]
-                   + [f"foot{i + 1} yaw moment inside its contact wrench cone"] * (8 if yaw else 0))
+                   + [f"foot{i + 1} local FRI inside its sole by {fri_margin:g} m"] * poly.shape[1])
     return np.concatenate(mats, 1), np.concatenate(lows, 1), labels
 
 
@@ -272,8 +241,7 @@ def split_qp(
     g = np.zeros(12)
     out = np.empty((n, 12))
     qp = None
-    halves = tuple(wrench_cone.sole_rectangle(leg.sole)[1] for leg in model.legs)
-    c_rows, lows, labels = _contact_rows(system, contacts, mu, margin, fz_min, halves)
+    c_rows, lows, labels = _contact_rows(system, contacts, mu, margin, fz_min)
     finite = np.isfinite(system.A).all(axis=(1, 2)) & np.isfinite(system.b).all(axis=1)
     finite &= np.isfinite(c_rows).all(axis=(1, 2)) & np.isfinite(lows).all(axis=1)
     if not finite.all():  # (proxsuite would iterate on NaN to its iteration limit, sample after sample)

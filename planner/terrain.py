@@ -284,11 +284,7 @@ class Terrain:
                 hit = np.flatnonzero(_inside(v[None] - shifts, poly))
                 if len(hit):
                     pts, owner = np.concatenate([pts, np.tile(v, (len(hit), 1))]), np.concatenate([owner, hit])
-        out = np.full(len(shifts), -math.inf)
-        h = self.height_at(pts)
-        ok = np.isfinite(h)
-        np.maximum.at(out, owner[ok], h[ok])
-        return out
+        return self._highest_of(pts, owner, len(shifts))
 
     def highest_in_each(self, polygons: Sequence[np.ndarray]) -> np.ndarray:
         """(M,) :meth:`highest_in` of each of M regions (k, 2), in one height query [m]
@@ -304,11 +300,17 @@ class Terrain:
             region_pts = np.concatenate(region)
             pts.append(region_pts)
             owner.append(np.full(len(region_pts), j))
-        out = np.full(len(polygons), -math.inf)
-        if pts:
-            h = self.height_at(np.concatenate(pts))
-            ok = np.isfinite(h)
-            np.maximum.at(out, np.concatenate(owner)[ok], h[ok])
+        if not pts:
+            return np.zeros(0)
+        return self._highest_of(np.concatenate(pts), np.concatenate(owner), len(polygons))
+
+    def _highest_of(self, points: np.ndarray, owner: np.ndarray, m: int) -> np.ndarray:
+        """(m,) highest ground under the points (N, 2) of each region ``owner`` (N,) [m], -inf
+        for a region with no ground under any of its points."""
+        out = np.full(m, -math.inf)
+        h = self.height_at(points)
+        ok = np.isfinite(h)
+        np.maximum.at(out, owner[ok], h[ok])
         return out
 
     def clearance(self, points: np.ndarray) -> np.ndarray:

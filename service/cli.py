@@ -1,4 +1,4 @@
-"""``centaurob serve``, ``centaurob router`` and ``centaurob request step|gait|health``.
+"""``centaurob serve``, ``centaurob router``, ``centaurob cluster-config`` and ``centaurob request step|gait|health``.
 
 Registered by :mod:`planner.cli` through :func:`add_parser`. Exit codes of ``request``: 0 for
 a plan (or a health report), 1 for an error reply (printed to stderr), 2 for no reply (no
@@ -46,6 +46,21 @@ def _cmd_router(args: argparse.Namespace) -> int:
     from service.router import run_router
 
     return run_router(args.listen, args.connect, args.config, JsonLog(args.log))
+
+
+def _cmd_cluster_config(args: argparse.Namespace) -> int:
+    from service.acl import DEFAULT_INSTANCES, render_cluster_config
+
+    try:
+        text = render_cluster_config(args.instance or DEFAULT_INSTANCES, args.prefix, args.listen)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        Path(args.out).write_text(text)
+    return 0
 
 
 # -------------------------------------------------------------------------------- request
@@ -271,6 +286,16 @@ def add_parser(subparsers: Any) -> None:
     router.add_argument("--config", metavar="F", help="zenoh JSON5 configuration (its mode is set to router)")
     router.add_argument("--log", metavar="F", help="append the JSON log lines to F (default stderr)")
     router.set_defaults(func=_cmd_router)
+
+    cluster = subparsers.add_parser("cluster-config", help="write the router configuration with access control "
+                                    "for named instances (docs/service.md, Access control)")
+    cluster.add_argument("--instance", action="append", metavar="NAME",
+                         help="an instance name (repeatable; default planner-1, planner-2, planner-3)")
+    cluster.add_argument("--prefix", default="centaurob/planner", help="key prefix (default centaurob/planner)")
+    cluster.add_argument("--listen", default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
+                         help="the router's listen endpoint (default tcp/127.0.0.1:7447)")
+    cluster.add_argument("--out", metavar="F", help="write to F (default stdout); zenoh-users.txt goes beside it")
+    cluster.set_defaults(func=_cmd_cluster_config)
 
     request = subparsers.add_parser("request", help="send a request to a running planner service")
     which = request.add_subparsers(dest="request_kind", required=True)

@@ -3,6 +3,11 @@ sequentially (issue 23, gait fan-out).
 
 Run ``python benchmarks/bench_fanout.py [--workers 2] [--write docs/benchmarks.md]``.
 
+With ``--instances``, the fan-out is across instances instead: a router and two instances of
+one worker each (each its own process, connected only through the router; section
+*Cross-instance gait fan-out*), against one instance of one worker with ``--no-fanout``, in the
+same run.
+
 Two services (real planner, compiled functions when cached) are started one after the other
 in the same run, each with ``--workers`` workers: one plans gaits as windows on its workers
 (the default), the other with ``--no-fanout`` (one job, :meth:`planner.api.Planner.plan_gait`).
@@ -29,7 +34,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_dynamics import machine, write_section  # noqa: E402
 
-from service.testing import ServiceProcess  # noqa: E402
+from service.client import PlannerClient  # noqa: E402
+from service.testing import RouterProcess, ServiceProcess  # noqa: E402
 
 
 def gait(extra: float = 0.0) -> dict:
@@ -64,6 +70,73 @@ def run_service(fanout: bool, workers: int, tmp: Path) -> dict:
     return out
 
 
+def run_cluster(tmp: Path, prefix: str = "benchfan/planner") -> dict:
+    """Two single-worker instances behind a router, the gaits sent to the shared key."""
+    router = RouterProcess(log=tmp / "router.log")
+    router.wait_ready()
+    args = ["--workers", "1", "--time-limit", "120", "--worker-max-rss", "0", "--connect", router.endpoint]
+    svcs = {name: ServiceProcess(*args, "--instance", name, prefix=prefix, listen=False, log=tmp / f"{name}.log")
+            for name in ("a1", "b2")}
+    out: dict = {"plans": [], "wall_s": [], "fanout": [], "windows": []}
+    try:
+        with PlannerClient(connect=[router.endpoint], prefix=prefix) as client:
+            end = time.monotonic() + 900
+            reports: dict = {}
+            while time.monotonic() < end and not (len(reports) == 2 and all(r["status"] == "ok" for r in reports.values())):
+                reports = client.instances()
+                time.sleep(0.5)
+            for k, extra in enumerate((0.0, 0.01)):
+                t = time.monotonic()
+                plan = client.gait({**gait(extra), "id": f"g{k}"}, timeout=900)
+                out["wall_s"].append(time.monotonic() - t)
+                out["plans"].append(plan)
+        for svc in svcs.values():
+            out["fanout"] += [ln for ln in svc.log_lines() if ln.get("event") == "fanout"]
+            out["windows"] += [ln for ln in svc.log_lines() if ln.get("event") == "window"]
+        out["load"] = os.getloadavg()[0]
+    finally:
+        for svc in svcs.values():
+            svc.stop()
+        router.stop()
+    return out
+
+
+def instances_section(tmp: Path, load0: float) -> str:
+    seq = run_service(False, 1, tmp)
+    fan = run_cluster(tmp)
+    rows = []
+    for k, label in enumerate(("cold (fresh workers)", "second (lengths +1 cm)")):
+        s, f = seq["wall_s"][k], fan["wall_s"][k]
+        diff = difference(seq["plans"][k], fan["plans"][k])
+        rows.append(f"| {label} | {seq['plans'][k]['t'][-1]:.1f} | {s:.1f} | {f:.1f} | {s / f:.2f}x | {diff:.1e} |")
+    joined = [e for e in fan["fanout"] if e.get("state") == "joined"]
+    detail = ""
+    if joined:
+        e = joined[-1]
+        detail = (f" In the second gait the windows went to {e['window_instances']} and took "
+                  f"{', '.join(f'{v:.1f}' for v in e['window_solve_s'])} s (a window planned on the other instance: "
+                  f"the round trip), the join {e['join_s']:.1f} s on the instance that cut the gait; "
+                  f"{len(fan['windows'])} windows were planned for the other instance in both gaits.")
+    date = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    return "\n".join([
+        "## Cross-instance gait fan-out",
+        "",
+        f"`python benchmarks/bench_fanout.py --instances --write docs/benchmarks.md` ({date}, {machine()}; load "
+        f"average {load0:.1f} at the start, {fan['load']:.1f} at the end). The gait of *Gait fan-out* sent to a "
+        "router with two instances of one worker each (each its own process, connected only through the router; "
+        "the gait to the shared key, the leader forwards it), against one instance of one worker with "
+        "`--no-fanout`, in the same run; wall time at the client.",
+        "",
+        "| gait | motion [s] | one worker, sequential [s] | 2 instances x 1 worker [s] | speed-up | largest difference [m] |",
+        "|---|---:|---:|---:|---:|---:|",
+        *rows,
+        "",
+        "The difference is the largest over the actuator lengths and the platforms' positions at every sample."
+        + detail + " This machine has 2 cores: two instances of one worker have the same cores as one instance of "
+        "two, and the speed-up is bounded as in *Gait fan-out* (the join runs on one worker after the last window).",
+    ])
+
+
 def difference(a: dict, b: dict) -> float:
     """Largest difference of the actuator lengths [m] and the platforms' positions [m]."""
     worst = 0.0
@@ -77,9 +150,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--write", type=Path, default=None)
+    parser.add_argument("--instances", action="store_true", help="fan out across two single-worker instances")
     args = parser.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="fanout-"))
     load0 = os.getloadavg()[0]
+    if args.instances:
+        text = instances_section(tmp, load0)
+        print(text)
+        if args.write:
+            write_section(args.write, "## Cross-instance gait fan-out", text)
+        return
     seq = run_service(False, args.workers, tmp)
     fan = run_service(True, args.workers, tmp)
     rows = []

@@ -32,6 +32,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         compile_in_background=not args.no_compile, connect=args.connect, instance=args.instance,
         worker_max_rss_mb=args.worker_max_rss, worker_max_requests=args.worker_max_requests,
         gait_fanout=not args.no_fanout,
+        fanout_instances=not args.no_fanout_instances,
     )
     try:
         config.validate()
@@ -277,6 +278,9 @@ def add_parser(subparsers: Any) -> None:
     serve.add_argument("--no-fanout", action="store_true",
                        help="plan each gait as one job (default: a gait's steps that meet at rest on fixed "
                             "footholds are planned on several workers at once, then joined and checked whole)")
+    serve.add_argument("--no-fanout-instances", action="store_true",
+                       help="fan a gait out on this instance's workers only (default: on the other live "
+                            "instances of the prefix too)")
     serve.set_defaults(func=_cmd_serve)
 
     router = subparsers.add_parser("router", help="run a zenoh router for instances and clients on several hosts")

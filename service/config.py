@@ -101,6 +101,9 @@ class ServiceConfig:
     gait_fanout
         With two workers or more, plan a gait's steps that meet at states the request fixes
         on several workers at once, then join and check the whole (:mod:`service.fanout`).
+    fanout_instances
+        With ``gait_fanout``: spread a gait's windows over the other live instances on the
+        prefix too (:mod:`service.fanout_instances`), not only over this one's workers.
     compile_in_background
         With the real planner, when the compiled functions are missing from the disk cache
         (and ``$CENTAUROB_COMPILED`` is not ``0``): build them in a low-priority child process
@@ -123,6 +126,7 @@ class ServiceConfig:
     planner_factory: str = DEFAULT_PLANNER
     compile_in_background: bool = True
     gait_fanout: bool = True
+    fanout_instances: bool = True
     worker_max_rss_mb: float = DEFAULT_WORKER_MAX_RSS_MB
     worker_max_requests: int = DEFAULT_WORKER_MAX_REQUESTS
     extra: dict[str, Any] = field(default_factory=dict)

@@ -27,18 +27,18 @@ one or more steps planned in order in one worker, from the known state of its st
 
 Each window is a job of the :class:`service.workers.WorkerPool` (``op`` ``window``): the worker
 plans its steps (:meth:`planner.api.Planner.gait_step`, as ``plan_gait`` does) and returns
-their continuous segments, pickled. Once every window is in, a ``join`` job (put at the front of
+their continuous segments in the wire format of :mod:`service.wire` (JSON, exact: windows
+may also go to other instances, :mod:`service.fanout_instances`). Once every window is in, a ``join`` job (put at the front of
 the queue) puts the segments end to end on one clock and builds the plan with
 :meth:`planner.api.Planner.record`: sampled at the request's rate and checked on every sample
 of the internal grid of at least 1 kHz by the planner's verifier, the whole gait at once, as
 the sequential gait is. A failed window answers the gait with the error of the first failing
 step in the gait's order (what the sequential gait would have said first); a window whose
-segments cannot be pickled makes the gait fall back to one sequential job.
+segments the wire format cannot carry (a Ruckig stop's) makes the gait fall back to one sequential job.
 """
 
 from __future__ import annotations
 
-import pickle
 import threading
 import time
 from collections.abc import Callable
@@ -46,6 +46,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from service.wire import decode_windows
 
 __all__ = ["Window", "end_state", "windows", "plan_window", "join_windows", "GaitFanout", "FANOUT_UNSUPPORTED",
            "preload"]
@@ -141,7 +143,8 @@ def windows(gait: dict[str, Any], model: Any) -> list[Window]:
 # ---------------------------------------------------------------------------------- in a worker
 def plan_window(planner: Any, request: dict[str, Any]) -> list[tuple[int, list[Any]]]:
     """In a worker: the steps of a ``window`` job planned in order; returns ``(step index in
-    the gait, [segments])`` per step (the worker pickles them; should that fail, it answers
+    the gait, [segments])`` per step (the worker encodes them, :func:`service.wire.encode_windows`;
+    should that fail, it answers
     :data:`FANOUT_UNSUPPORTED`). Raises as ``plan_gait`` does: a PlannerError with
     ``details["step"]``, other exceptions with a note naming the step."""
     own = getattr(planner, "plan_window", None)  # (a stand-in planner's own: service.testing)
@@ -168,12 +171,12 @@ def plan_window(planner: Any, request: dict[str, Any]) -> list[tuple[int, list[A
 
 
 def join_windows(planner: Any, request: dict[str, Any]) -> dict[str, Any]:
-    """In a worker: the plan of a ``join`` job ``{"gait": normalised gait, "windows": [pickled
-    windows, in order]}``: the segments end to end, named ``step<i>.`` as ``plan_gait`` names
+    """In a worker: the plan of a ``join`` job ``{"gait": normalised gait, "windows": [encoded
+    windows (:mod:`service.wire`), in order]}``: the segments end to end, named ``step<i>.`` as ``plan_gait`` names
     them, sampled and checked whole (:meth:`planner.api.Planner.record`)."""
     own = getattr(planner, "join_windows", None)
     if own is not None:
-        return own(request["gait"], [pickle.loads(b) for b in request["windows"]])
+        return own(request["gait"], [decode_windows(b) for b in request["windows"]])
     from planner.trajectory.segments import Timeline
     from planner.requests import normalize_gait
 
@@ -181,7 +184,7 @@ def join_windows(planner: Any, request: dict[str, Any]) -> dict[str, Any]:
     n = len(g["steps"])
     timeline = Timeline()
     for blob in request["windows"]:
-        for i, segments in pickle.loads(blob):
+        for i, segments in decode_windows(blob):
             for seg in segments:
                 timeline.append(seg, prefix=f"step{i + 1}." if n > 1 else "")
     return planner.record(timeline, g)
@@ -211,21 +214,75 @@ class GaitFanout:
         ``on_done(outcome)`` with the plan's (the join's) outcome, or the first failing
         step's.
     log
-        Where the ``fanout`` event goes (windows, their workers and times, the join's).
+        Where the ``fanout`` event goes (windows, their instances, workers and times, the
+        join's).
+    remote
+        The other instances (:class:`service.fanout_instances.RemoteWindows`), or None: the
+        windows are then planned on ``pool`` only.
+    instance_id
+        This instance's id (in the ``fanout`` event).
     """
 
     def __init__(self, pool: Any, gait: dict[str, Any], parts: list[Window], on_done: Callable[[Any], None],
-                 log: Any) -> None:
+                 log: Any, remote: Any = None, instance_id: str = "") -> None:
         self.pool, self.gait, self.parts, self.on_done, self.log = pool, gait, parts, on_done, log
+        self.remote, self.instance_id = remote, instance_id
         self._lock = threading.Lock()
         self._state = _State()
         self.started: float | None = None  #: when the first window was sent to a worker
+        #: the instance each window was planned on (None: this one), once sent
+        self.targets: list[str | None] = [None] * len(parts)
 
     def start(self) -> None:
+        """Send the windows: to this pool's queue, or (other instances alive) over the
+        instances by load, from a thread of its own (asking their health takes a round trip)."""
+        if self.remote is not None and self.remote.others():
+            threading.Thread(target=self._spread, name="fanout", daemon=True).start()
+        else:
+            for k in range(len(self.parts)):
+                self._plan_here(k)
+
+    def _spread(self) -> None:
+        from service.fanout_instances import Capacity, assign
+
+        try:
+            capacities = self.remote.capacities()
+        except Exception as exc:  # (plan them all here)
+            self.log.event("error", where="fanout capacities", error=f"{type(exc).__name__}: {exc}")
+            capacities = {}
+        local = Capacity(self.pool.in_flight + self.pool.queued, self.pool.size)
+        self.targets = assign(len(self.parts), local, capacities) if capacities else [None] * len(self.parts)
+        for k, target in enumerate(self.targets):
+            if target is None:
+                self._plan_here(k)
+            else:
+                sent = time.monotonic()
+                self.remote.send(target, self.parts[k].payload(self.gait),
+                                 lambda result, k=k, sent=sent: self._remote_done(k, sent, result))
+
+    def _plan_here(self, k: int) -> None:
         from service.workers import Job
 
-        for k, w in enumerate(self.parts):
-            self.pool.submit_internal(Job("window", w.payload(self.gait), self._window_done, context=k))
+        self.pool.submit_internal(Job("window", self.parts[k].payload(self.gait), self._window_done, context=k))
+
+    def _remote_done(self, k: int, sent: float, result: Any) -> None:
+        """A window's answer from another instance; planned here instead when that one is
+        gone or could not take it (:class:`service.fanout_instances.RemoteResult`)."""
+        from service.workers import Job, Outcome
+
+        if result.lost:
+            self.log.event("fanout", state="window rerouted", window=[self.parts[k].first, self.parts[k].last],
+                           instance=result.instance, why=result.code or result.message)
+            self.targets[k] = None
+            self._plan_here(k)
+            return
+        job = Job("window", {}, self._window_done, submitted=sent, started=sent, context=k)
+        if result.blob is not None:
+            outcome = Outcome(True, template=result.blob, solve_s=result.wall_s)
+        else:
+            outcome = Outcome(False, code=result.code, message=result.message, details=result.details or {},
+                              solve_s=result.wall_s)
+        self._window_done(job, outcome)
 
     def _window_done(self, job: Any, outcome: Any) -> None:
         from service.workers import Job, Outcome
@@ -259,6 +316,7 @@ class GaitFanout:
     def _event(self, state: str, results: list[Any], join: Any = None) -> None:
         windows_s = [None if o.solve_s is None else round(o.solve_s, 3) for o in results]
         fields = {"state": state, "steps": len(self.gait["steps"]), "windows": [[w.first, w.last] for w in self.parts],
+                  "window_instances": [t or self.instance_id for t in self.targets],
                   "window_workers": [o.worker for o in results], "window_solve_s": windows_s,
                   "wall_s": round(time.monotonic() - self._state.started, 3)}
         if join is not None:

@@ -58,7 +58,7 @@ def validate_instance_id(instance_id: str) -> str:
 
 
 class InstanceKeys:
-    """The keys of one instance: ``<prefix>/@<instance>/step|gait|health``.
+    """The keys of one instance: ``<prefix>/@<instance>/step|gait|health|window``.
 
     ``@<instance>`` is a verbatim chunk (zenoh 1.x): only that very chunk matches it, no
     wildcard does, so ``<prefix>/**`` or ``<prefix>/*/step`` never reaches an instance's own
@@ -71,6 +71,8 @@ class InstanceKeys:
         self.step = f"{self.base}/step"
         self.gait = f"{self.base}/gait"
         self.health = f"{self.base}/health"
+        #: a window of a gait fanned out by another instance (:mod:`service.fanout_instances`)
+        self.window = f"{self.base}/window"
 
     def has(self, op: str) -> str:
         """The key that says whether the instance holds a request of ``op`` (planning it, or
@@ -78,7 +80,7 @@ class InstanceKeys:
         return f"{self.base}/has/{op}"
 
     def op(self, name: str) -> str:
-        """The key of ``step``, ``gait`` or ``health``."""
+        """The key of ``step``, ``gait``, ``health`` or ``window``."""
         return f"{self.base}/{name}"
 
 

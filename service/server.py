@@ -39,6 +39,7 @@ from service.election import Election
 from service.fanout import GaitFanout
 from service.fanout import preload as fanout_preload
 from service.fanout import windows as fanout_windows
+from service.fanout_instances import RemoteWindows, read_window_request
 from service.forwarder import Forwarder
 from service.logs import JsonLog
 from service.protocol import Keys, dumps, error_payload, render_plan
@@ -134,6 +135,7 @@ class PlannerService:
         self.directory: InstanceDirectory | None = None
         self.election: Election | None = None
         self.forwarder: Forwarder | None = None
+        self.remote_windows: RemoteWindows | None = None
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> None:
@@ -147,7 +149,8 @@ class PlannerService:
                                                          self.config.connect))
         own = (("step", self.own_keys.step), ("gait", self.own_keys.gait), ("health", self.own_keys.health),
                ("health", self.keys.health),  # (health on the shared key too: answering it plans nothing)
-               ("has-step", self.own_keys.has("step")), ("has-gait", self.own_keys.has("gait")))
+               ("has-step", self.own_keys.has("step")), ("has-gait", self.own_keys.has("gait")),
+               ("window", self.own_keys.window))  # (another instance's gait, fanned out)
         for name, key in own:
             self._queryables[key] = self._declare(name, key, self._receive)
         self.directory = InstanceDirectory(self._session, self.keys)
@@ -155,6 +158,9 @@ class PlannerService:
         self.forwarder = Forwarder(self._session, self.keys, self.directory, self.instance_id, self._handle,
                                    self._local_load, self.holds, self.log,
                                    timeout_s=self.config.time_limit_s * (self.config.queue_size + 2) + 10.0)
+        self.remote_windows = (RemoteWindows(self._session, self.keys, self.directory, self.instance_id,
+                                             self.model.sha256, self.forwarder.timeout_s)
+                               if self.config.gait_fanout and self.config.fanout_instances else None)
         self.election = Election(self.directory, self.instance_id, self._take_shared_keys, self._drop_shared_keys,
                                  self.log)
         self.log.event("start", instance=self.instance_id, prefix=self.keys.prefix, workers=self.config.workers,
@@ -278,6 +284,8 @@ class PlannerService:
             try:
                 if name == "health":
                     self._reply(query, self.keys.health, dumps(self.health()))
+                elif name == "window":
+                    self._handle_window(query)
                 elif name.startswith("has-"):
                     raw = query.payload.to_bytes() if query.payload is not None else b""
                     self._reply(query, str(query.key_expr), dumps({"holds": self.holds(name[4:], raw)}))
@@ -371,7 +379,8 @@ class PlannerService:
             if parts is not None:  # a gait planned as windows on several workers, then joined
                 admitted = self.pool.reserve()
                 if admitted:
-                    fan = GaitFanout(self.pool, request, parts, lambda o: self._fanout_done(job, fan, o), self.log)
+                    fan = GaitFanout(self.pool, request, parts, lambda o: self._fanout_done(job, fan, o), self.log,
+                                     remote=self.remote_windows, instance_id=self.instance_id)
             else:
                 admitted = self.pool.submit(job)
             if admitted:
@@ -390,7 +399,9 @@ class PlannerService:
     def _fanout_windows(self, op: str, request: dict[str, Any]) -> list | None:
         """The windows of a gait to plan on several workers (:mod:`service.fanout`), or None
         to plan it as one job: fan-out off, one worker, or a gait that is one window."""
-        if op != "gait" or not self.config.gait_fanout or self.pool.size < 2 or len(request["steps"]) < 2:
+        if op != "gait" or not self.config.gait_fanout or len(request["steps"]) < 2:
+            return None
+        if self.pool.size < 2 and (self.remote_windows is None or not self.remote_windows.others()):
             return None
         try:
             parts = fanout_windows(request, self.model)
@@ -398,6 +409,36 @@ class PlannerService:
             self.log.event("error", where="fanout windows", error=f"{type(exc).__name__}: {exc}")
             return None
         return parts if len(parts) >= 2 else None
+
+    def _handle_window(self, query: Any) -> None:
+        """A window of a gait another instance fanned out (:mod:`service.fanout_instances`):
+        planned on the pool as any request (its admission and time limit), answered with its
+        segments in the wire format, or an error."""
+        raw = query.payload.to_bytes() if query.payload is not None else b""
+        try:
+            window = read_window_request(raw, self.model)
+        except InvalidRequest as exc:
+            self.log.event("window", state="refused", error=exc.message, field=exc.details.get("field"))
+            self._reply_error(query, exc.code, exc.message, None, exc.details)
+            return
+        sender = json.loads(raw).get("from")
+        steps = [window["first"], window["first"] + len(window["steps"]) - 1]
+        if self.state != "ok":
+            self._reply_error(query, ErrorCode.BUSY, f"the instance is {self.state}", None, {"reason": self.state})
+            return
+
+        def done(job: Job, outcome: Outcome) -> None:
+            self.log.event("window", state="planned" if outcome.ok else "failed", sender=sender, steps=steps,
+                           worker=outcome.worker, solve_s=None if outcome.solve_s is None else round(outcome.solve_s, 3),
+                           **({} if outcome.ok else {"code": str(outcome.code)}))
+            if outcome.ok:
+                self._reply(query, str(query.key_expr), outcome.template)
+            else:
+                self._reply_error(query, outcome.code, outcome.message, None, outcome.details)
+
+        if not self.pool.submit(Job("window", window, done)):
+            self._reply_error(query, ErrorCode.BUSY, "all workers are busy and the queue is full", None,
+                              {"queue_size": self.config.queue_size})
 
     def _fanout_done(self, job: Job, fan: GaitFanout, outcome: Outcome) -> None:
         self.pool.release()

@@ -23,7 +23,6 @@ from __future__ import annotations
 import importlib
 import multiprocessing as mp
 import os
-import pickle
 import queue
 import signal
 import threading
@@ -189,10 +188,12 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
             if op == "window":  # a part of a gait fanned out (service.fanout): its segments
                 from service.fanout import FANOUT_UNSUPPORTED, plan_window
 
+                from service.wire import UnsupportedSegment, encode_windows
+
                 segments = plan_window(planner, request)
-                try:
-                    blob = pickle.dumps(segments, protocol=pickle.HIGHEST_PROTOCOL)
-                except Exception as exc:  # (a segment of a kind that cannot be sent)
+                try:  # (the wire format, not a pickle: windows also go to other hosts)
+                    blob = encode_windows(segments)
+                except UnsupportedSegment as exc:  # (a segment of a kind that cannot be sent)
                     reply = (seq, "error", FANOUT_UNSUPPORTED, f"the segments cannot be sent back: {exc}", {},
                              time.perf_counter() - t)
                 else:

@@ -111,9 +111,8 @@ def test_the_joined_plan_is_the_sequential_plan(monkeypatch):
     others, as in separate workers) from the state the request fixes, then joined and checked
     whole. The two plans agree to the solver's tolerance. (On the compiled functions when
     this machine's cache has them all: some 10 s; else on CasADi's VM, about 3x that.)"""
-    import pickle
-
     from planner.api import Planner
+    from service.wire import decode_windows, encode_windows
 
     monkeypatch.setenv("CENTAUROB_COMPILED", "cached")
     model = load()
@@ -125,7 +124,15 @@ def test_the_joined_plan_is_the_sequential_plan(monkeypatch):
     parts = windows(g, model)
     assert [(w.first, w.last) for w in parts] == [(0, 0), (1, 1), (2, 2)]
     seq = planner.plan_gait(gait)
-    blobs = [pickle.dumps(plan_window(Planner(model), w.payload(g))) for w in parts]  # (own warm starts)
+    planned = [plan_window(Planner(model), w.payload(g)) for w in parts]  # (own warm starts)
+    blobs = [encode_windows(p) for p in planned]
+    for window, blob in zip(planned, blobs):  # the wire format rebuilds every segment exactly
+        for (i, segments), (j, rebuilt) in zip(window, decode_windows(blob)):
+            assert i == j and len(segments) == len(rebuilt)
+            for a, b in zip(segments, rebuilt):
+                t = np.linspace(-0.1, a.duration + 0.1, 997)
+                assert type(a) is type(b) and np.array_equal(a.coords(t), b.coords(t))
+                assert [vars(p) for p in a.phases] == [vars(p) for p in b.phases]
     joined = join_windows(planner, {"gait": g, "windows": blobs})
     assert joined["checks"]["ok"] and joined["request"] == seq["request"]
     assert [p["name"] for p in joined["phases"]] == [p["name"] for p in seq["phases"]]

@@ -81,3 +81,23 @@ def test_the_operator_is_served_and_the_monitor_only_reads_health(secured):
     out = subprocess.run([sys.executable, "-m", "service", "request", "health", "--connect", svc.endpoint,
                           "--prefix", svc.prefix], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "cannot connect" in out.stderr
+
+
+def test_an_operator_can_neither_serve_nor_pose_as_the_service(secured):
+    """An operator's own queryable on the shared step key and a token posing as an instance
+    are refused by the service: another operator's request is planned by the service alone,
+    and only the service's token is seen."""
+    svc, _ = secured
+    with svc.client(user="operator", password=USERS["operator"]) as op, \
+            svc.client(user="operator", password=USERS["operator"]) as other:
+        got: list[str] = []
+        queryable = op.session.declare_queryable(f"{svc.prefix}/step", lambda q: got.append(str(q.key_expr)))
+        token = op.session.liveliness().declare_token(f"{svc.prefix}/alive/impostor")
+        try:
+            time.sleep(0.5)
+            assert other.step({"kind": "stop", "id": "auth2"}, timeout=10)["id"] == "auth2"
+            assert got == []
+            assert len(other.alive()) == 1 and "impostor" not in other.alive()
+        finally:
+            token.undeclare()
+            queryable.undeclare()

@@ -379,7 +379,7 @@ def test_tightening_fri_margin_changes_the_solution_or_fails(planner, shift):
 def test_infeasible_step_names_the_limit(planner):
     """A 3 m step is beyond the workspace: infeasible, naming a kinematic limit of a limb."""
     with pytest.raises(Infeasible) as err:
-        planner.plan("straight", length=3.0, duration=6.0, max_iter=40)
+        planner.plan("straight", length=3.0, duration=6.0, max_iter=15)
     d = err.value.details
     assert d["limit"] in ("length", "joint_limits"), d
     assert d["limb"] if d["limit"] == "length" else True

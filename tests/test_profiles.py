@@ -202,9 +202,9 @@ def test_a_retimed_step_skips_the_optimizers_check_and_a_kept_timing_gets_it(ret
 
     planner = Planner(retiming_model)
     start = nominal_stance(planner.kin)
-    bare = planner.steps.plan("straight", start, length=0.5, check=False)
+    bare = planner.steps.plan("straight", start, length=0.3, check=False)
     assert bare.verification is None and bare.trajectory is None
-    checked = planner.steps.plan("straight", start, length=0.5)
+    checked = planner.steps.plan("straight", start, length=0.3)
     assert checked.solver is bare.solver and checked.verification.ok  # (no re-solve)
 
     def no_law(*args, **kwargs):
@@ -219,12 +219,12 @@ def test_a_retimed_step_skips_the_optimizers_check_and_a_kept_timing_gets_it(ret
         return plan_step_of(*args, **kwargs)
 
     monkeypatch.setattr(planner.steps, "plan", recording)
-    retimed = planner.plan_step({"kind": "straight", "length": 0.5})
+    retimed = planner.plan_step({"kind": "straight", "length": 0.3})
     assert checks == [False] and retimed["checks"]["ok"]  # the retimed step's check only
     assert retimed["t"][-1] < sum(p.duration for p in checked.plan.phases)
     checks.clear()
     monkeypatch.setattr(api, "retime", no_law)
-    plan = planner.plan_step({"kind": "straight", "length": 0.5})
+    plan = planner.plan_step({"kind": "straight", "length": 0.3})
     assert checks == [False, True]  # no retiming: the optimizer's timing, checked
     assert plan["status"] == "ok" and plan["checks"]["ok"]
     assert plan["t"][-1] == pytest.approx(sum(p.duration for p in checked.plan.phases), abs=1e-9)

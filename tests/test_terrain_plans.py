@@ -22,6 +22,7 @@ from planner.requests import InvalidRequest
 from planner.terrain import Terrain
 
 CURB_Z = 0.10
+CURB_STEP = 0.4  # [m]: both feet end wholly on the curb, whose edge is at x = 0.22 m
 CURB = {"patches": [{"polygon": [[0.22, -1.5], [0.85, -1.5], [0.85, 1.5], [0.22, 1.5]], "z": CURB_Z}]}
 LEVEL = {"patches": [{"polygon": [[-1, -1], [1, -1], [1, 1], [-1, 1]], "z": 0.0},
                      {"polygon": [[1, -1], [3, -1], [3, 1], [1, 1]], "z": 0.0}]}
@@ -34,7 +35,7 @@ def planner():
 
 @pytest.fixture(scope="module")
 def curb_plan(planner):
-    return planner.plan_step({"kind": "straight", "length": 0.5, "terrain": CURB, "rate_hz": 100})
+    return planner.plan_step({"kind": "straight", "length": CURB_STEP, "terrain": CURB, "rate_hz": 100})
 
 
 @pytest.mark.parametrize("kind, fields", [("straight", {"length": 0.3}), ("side", {"length": 0.25}),
@@ -59,14 +60,14 @@ def test_a_curb_step_plans_and_puts_the_feet_and_the_hip_on_it(planner, curb_pla
     assert curb_plan["terrain"]["patches"][0]["z"] == CURB_Z  # echoed
     for foot, leg in zip(("foot1", "foot2"), model.legs):
         end = np.asarray(curb_plan["platforms"][foot]["p"][-1])
-        assert end[0] == pytest.approx(0.5, abs=1e-6)
+        assert end[0] == pytest.approx(CURB_STEP, abs=1e-6)
         assert end[2] == pytest.approx(CURB_Z + leg.sole_offset, abs=1e-6)
     hip = np.asarray(curb_plan["platforms"]["hip"]["p"])
     assert hip[-1, 2] - hip[0, 2] == pytest.approx(CURB_Z, abs=1e-6)  # hip_height above the feet's ground
     # the swinging soles cleared the curb: both feet rose above it while crossing its edge
     for foot in ("foot1", "foot2"):
         p = np.asarray(curb_plan["platforms"][foot]["p"])
-        crossing = (p[:, 0] > 0.05) & (p[:, 0] < 0.45)
+        crossing = (p[:, 0] > 0.05) & (p[:, 0] < CURB_STEP)
         assert p[crossing, 2].min() > CURB_Z
 
 

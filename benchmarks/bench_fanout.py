@@ -104,11 +104,7 @@ def run_cluster(tmp: Path, prefix: str = "benchfan/planner") -> dict:
 def instances_section(tmp: Path, load0: float) -> str:
     seq = run_service(False, 1, tmp)
     fan = run_cluster(tmp)
-    rows = []
-    for k, label in enumerate(("cold (fresh workers)", "second (lengths +1 cm)")):
-        s, f = seq["wall_s"][k], fan["wall_s"][k]
-        diff = difference(seq["plans"][k], fan["plans"][k])
-        rows.append(f"| {label} | {seq['plans'][k]['t'][-1]:.1f} | {s:.1f} | {f:.1f} | {s / f:.2f}x | {diff:.1e} |")
+    rows = table_rows(seq, fan)
     joined = [e for e in fan["fanout"] if e.get("state") == "joined"]
     detail = ""
     if joined:
@@ -137,6 +133,17 @@ def instances_section(tmp: Path, load0: float) -> str:
     ])
 
 
+def table_rows(seq: dict, fan: dict) -> list[str]:
+    """The table's rows: per gait its motion, both wall times, the speed-up and the plans'
+    largest difference."""
+    rows = []
+    for k, label in enumerate(("cold (fresh workers)", "second (lengths +1 cm)")):
+        s, f = seq["wall_s"][k], fan["wall_s"][k]
+        diff = difference(seq["plans"][k], fan["plans"][k])
+        rows.append(f"| {label} | {seq['plans'][k]['t'][-1]:.1f} | {s:.1f} | {f:.1f} | {s / f:.2f}x | {diff:.1e} |")
+    return rows
+
+
 def difference(a: dict, b: dict) -> float:
     """Largest difference of the actuator lengths [m] and the platforms' positions [m]."""
     worst = 0.0
@@ -162,12 +169,7 @@ def main() -> None:
         return
     seq = run_service(False, args.workers, tmp)
     fan = run_service(True, args.workers, tmp)
-    rows = []
-    for k, label in enumerate(("cold (fresh workers)", "second (lengths +1 cm)")):
-        s, f = seq["wall_s"][k], fan["wall_s"][k]
-        diff = difference(seq["plans"][k], fan["plans"][k])
-        motion = seq["plans"][k]["t"][-1]
-        rows.append(f"| {label} | {motion:.1f} | {s:.1f} | {f:.1f} | {s / f:.2f}x | {diff:.1e} |")
+    rows = table_rows(seq, fan)
     events = [e for e in fan["fanout"] if e.get("state") == "joined"]
     detail = ""
     if events:

@@ -30,6 +30,7 @@ from planner.optimization.phases import Stance, StepPlan, phases_for
 from planner.optimization.ruckig_guess import NoRuckigMotion, ruckig_initial_guess
 from planner.optimization.solve import SolverResult, check_solver, solve
 from planner.optimization.stage import KnotFunctions
+from planner.optimization.bounded import BoundedDict
 from planner.optimization.transcription import (
     KINEMATIC_GROUPS,
     OcpOptions,
@@ -122,6 +123,11 @@ MULTIPLIER_TIME_TOLERANCE = 0.05
 #: a previous solution is moved to where a step starts when the two start hips' yaws differ
 #: by at most this [rad]: the windows of a walk start with the hip's free yaw, some mrad off 0
 MOVE_YAW_TOLERANCE = 0.02
+
+#: warm starts (solution, problem, dense check) kept per planner, by step kind and size: the
+#: most recently used (with the model's STRUCTURES_KEPT NLP structures, what bounds a
+#: process's memory over any number of distinct requests; docs/service.md, *Memory*)
+WARM_KEPT = 4
 
 #: re-solves with tightened margins when the dense check fails between knots
 _REFINEMENTS = 3
@@ -306,14 +312,16 @@ class StepPlanner:
                                                        KnotFunctions(kin, compiled=compiled))
         self.kin, self.idm, self.knots = shared
         self.options = options or OcpOptions()
-        self._warm: dict[tuple, SolverResult] = {}
-        self._refined: dict[tuple, OcpOptions] = {}
-        self._warm_problem: dict[tuple, StepProblem] = {}
+        # (per step kind and size, the most recently used WARM_KEPT: each holds a solution,
+        # its problem and its dense check at 1 kHz, and keeps that size's NLP structure alive)
+        self._warm: dict[tuple, SolverResult] = BoundedDict(WARM_KEPT)
+        self._refined: dict[tuple, OcpOptions] = BoundedDict(64)
+        self._warm_problem: dict[tuple, StepProblem] = BoundedDict(WARM_KEPT)
         #: the last solved problem of each kind and its solution (a start on another grid)
         self._last: dict[str, tuple[StepProblem, np.ndarray]] = {}
         #: the dense check of the last solution of each size: (solver result, rate [Hz], FRI
         #: margin [m], samples, verification), reused when the same problem is asked again
-        self._checked: dict[tuple, tuple] = {}
+        self._checked: dict[tuple, tuple] = BoundedDict(WARM_KEPT)
         #: NLP structures by size, shared by every step of that size
         self.structures: dict = self.knots.structures
         self.turn_segment_max = self._turn_segment_limit()

@@ -21,7 +21,11 @@ from planner.casadi_tools import compile_function
 from planner.dynamics.friction import friction_force
 from planner.kinematics.limits import smooth_limits
 from planner.kinematics.robot import RobotKinematics
+from planner.optimization.bounded import BoundedDict
 from planner.trajectory.coordinates import platform_map
+
+#: NLP structures kept per model (the most recently used; docs/service.md, *Memory*)
+STRUCTURES_KEPT = 4
 
 __all__ = ["KnotFunctions"]
 
@@ -120,8 +124,9 @@ class KnotFunctions:
         self.friction = lambda v: friction_force(model.actuator.friction, v, xp=ca)
         self.compiled = compiled
         self._points: dict = {}
-        #: OCP structures built on these functions, by size (see transcription.build)
-        self.structures: dict = {}
+        #: OCP structures built on these functions, by size (see transcription.build): the
+        #: most recently used :data:`STRUCTURES_KEPT` (each 40-140 MB with its solvers)
+        self.structures: dict = BoundedDict(STRUCTURES_KEPT)
 
     def point_functions(self, turn: bool = False) -> dict[str, ca.Function]:
         """Per-point constraint rows of the OCP with their Jacobians (built once, compiled to

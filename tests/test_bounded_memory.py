@@ -1,0 +1,46 @@
+"""The planner keeps a bounded number of NLP structures and warm starts (issue 19 part 6): the
+least recently used go first, and a step whose size was dropped plans again, the same."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.model import load
+from planner.optimization.bounded import BoundedDict
+from planner.optimization.planner import StepPlanner
+
+
+def test_the_least_recently_used_entry_goes_first():
+    d = BoundedDict(3)
+    for k in "abc":
+        d[k] = k.upper()
+    assert d["a"] == "A"  # a read makes it the most recent
+    assert d.get("b") == "B" and d.get("z", 0) == 0
+    d["d"] = "D"  # c is the least recent now
+    assert list(d) == ["a", "b", "d"] and d.dropped == 1
+    d["a"] = "A2"
+    d["e"] = "E"
+    assert list(d) == ["d", "a", "e"] and d.dropped == 2 and "b" not in d
+    with pytest.raises(ValueError):
+        BoundedDict(0)
+
+
+def test_a_planner_keeps_a_bounded_number_of_sizes_and_plans_a_dropped_one_again():
+    model = load()  # (a model object of its own: its knot functions and structures are not shared)
+    planner = StepPlanner(model)
+    planner.knots.structures.maxsize = 2
+    for d in (planner._warm, planner._warm_problem, planner._checked):
+        d.maxsize = 2
+    target = {"hip": (np.array([0.08, 0.0, 1.05]), np.zeros(3))}
+    first = planner.plan("shift", target=target, duration=1.0)
+    for duration in (1.4, 1.8):  # two more grid sizes: the first one's is dropped
+        planner.plan("shift", target=target, duration=duration)
+    assert len(planner.knots.structures) == 2 and planner.knots.structures.dropped == 1
+    assert len(planner._warm) == 2 and len(planner._checked) == 2
+    again = planner.plan("shift", target=target, duration=1.0)
+    assert again.problem.structure is not first.problem.structure  # built again
+    # no warm start of its size was kept: it starts from the last shift mapped onto its grid
+    assert first.solver.stats["start"] == "guess" and again.solver.stats["start"] == "retimed"
+    assert again.verification.ok
+    assert again.solver.objective == pytest.approx(first.solver.objective, rel=1e-3)

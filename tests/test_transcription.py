@@ -158,7 +158,8 @@ def test_placed_nonzeros_equal_the_products_they_replace():
     selection of decision variables and the stacking of row blocks would put them."""
     import casadi as ca
 
-    from planner.optimization.transcription import _placement, _stacked
+    from planner.optimization.sparse import placement as _placement
+    from planner.optimization.sparse import stacked as _stacked
 
     rng = np.random.default_rng(3)
     width, m, n_w = 4, 3, 20

@@ -30,6 +30,9 @@ from planner.optimization.phases import Stance, StepPlan, phases_for
 from planner.optimization.ruckig_guess import NoRuckigMotion, ruckig_initial_guess
 from planner.optimization.solve import SolverResult, check_solver, solve
 from planner.optimization.stage import KnotFunctions
+from planner.optimization.families import families
+from planner.optimization.families.jerk import JERK_LIMITS
+from planner.optimization.families.kinematics import JOINT_ANGLE_LIMITS, RATE_LIMITS
 from planner.optimization.transcription import (
     KINEMATIC_GROUPS,
     OcpOptions,
@@ -144,51 +147,22 @@ def _time_left(deadline: float | None, time_limit_s: float | None) -> float | No
         return None
     left = LIMIT_STEP * math.floor((deadline - time.perf_counter()) / LIMIT_STEP)
     return max(left, min(time_limit_s, LIMIT_STEP))
-_RATE_LIMITS = {"velocity", "acceleration", "hip_acceleration", "hip_yaw_rate", "hip_tilt"}
-_JERK_LIMITS = {"jerk", "hip_jerk"}
-#: limits of the dense check that the OCP imposes as its ``joint_limits`` row group (the other
-#: kinematic limits are row groups of their own name, transcription.KINEMATIC_GROUPS)
-_JOINT_ANGLE_LIMITS = {"cardan_sum", "cardan_af_curve", "dcj_section", "flare", "singularity_indicator"}
 #: equality rows of the motion itself (not limits)
 _MOTION_GROUPS = {"dynamics", "gap"}
 
 
 def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
-    """Tighten, in place, the OCP margins of the limits the dense check found violated;
-    False if none of them has a margin to tighten."""
+    """Tighten, in place, the OCP margins of the limits the dense check found violated, each
+    constraint family its own (:meth:`planner.optimization.families.Family.tighten`); False
+    if none of them has a margin to tighten."""
     limits = {v.split(" (")[0] for v in ver.violations}
-    groups = {"joint_limits" if lim in _JOINT_ANGLE_LIMITS else lim for lim in limits} & set(KINEMATIC_GROUPS)
+    groups = {"joint_limits" if lim in JOINT_ANGLE_LIMITS else lim for lim in limits} & set(KINEMATIC_GROUPS)
     if any(not midpoint_imposes(opt.midpoints, g) for g in groups):
         # a limit the OCP imposed at the knots only failed between them: impose every
         # kinematic limit at the midpoints too before tightening any margin
         opt.midpoints = "all"
         return True
-    changed = False
-    if limits & _RATE_LIMITS:
-        opt.rate_safety *= 0.96
-        changed = True
-    if limits & _JOINT_ANGLE_LIMITS:
-        opt.angle_margin += 0.01
-        changed = True
-    if "length" in limits:
-        opt.length_margin_extra += 0.002
-        changed = True
-    if "fri_margin" in limits:
-        opt.fri_margin = (model.limits.fri_margin if opt.fri_margin is None else opt.fri_margin) + 0.005
-        changed = True
-    if "force" in limits:
-        opt.force_max = 0.97 * (model.actuator.force_max if opt.force_max is None else opt.force_max)
-        changed = True
-    if limits & _JERK_LIMITS:
-        opt.jerk_safety *= 0.8
-        changed = True
-    if "sole_above_ground" in limits:
-        opt.sole_margin += 0.002
-        changed = True
-    if "leg_collision" in limits:
-        opt.leg_separation = 0.025 if opt.leg_separation is None else opt.leg_separation + 0.01
-        changed = True
-    return changed
+    return any([family.tighten(opt, model, limits) for family in families()])  # (every family's, no short cut)
 
 
 #: a swing lasts at least this many times the shortest rest-to-rest motion of its foot's
@@ -636,7 +610,7 @@ class StepPlanner:
             if deadline is not None and time.perf_counter() >= deadline:
                 out_of_time = True
                 break
-            if duration is None and {v.split(" (")[0] for v in ver.violations} & (_RATE_LIMITS | _JERK_LIMITS):
+            if duration is None and {v.split(" (")[0] for v in ver.violations} & (RATE_LIMITS | JERK_LIMITS):
                 # the timing is the planner's to choose: slow down a little (a new plan: the
                 # solved problem keeps its own, for a retimed start)
                 plan = replace(plan, phases=[replace(ph, duration=1.1 * ph.duration) for ph in plan.phases])

@@ -1,9 +1,12 @@
 """The planner's entry point for callers outside the package (the zenoh service, the CLI).
 
->>> planner = Planner()                                            # doctest: +SKIP
->>> plan = planner.plan_step({"kind": "straight", "length": 0.5})  # doctest: +SKIP
->>> plan["schema"], plan["status"], plan["checks"]["ok"]           # doctest: +SKIP
-('centaurob.plan/1', 'ok', True)
+>>> planner = Planner()
+>>> plan = planner.plan_step({"kind": "stop"})  # (at rest already: one sample, where it stands)
+>>> plan["schema"], plan["status"], plan["checks"]["ok"], len(plan["t"])
+('centaurob.plan/1', 'ok', True, 1)
+
+A ``straight``, ``side``, ``turn``, ``swing``, ``shift``, ``stand`` or ``custom`` request goes
+the same way, through the optimizer (seconds).
 
 :meth:`Planner.plan_step` answers a step request (``centaurob.step-request/1``) and
 :meth:`Planner.plan_gait` a gait ``{"steps": [...], "rate_hz"?, "options"?, "start"?}`` with one

@@ -1,9 +1,10 @@
 """A client of the planner service (what ``centaurob request`` uses).
 
->>> with PlannerClient(connect=["tcp/127.0.0.1:7447"]) as client:      # doctest: +SKIP
-...     plan = client.step({"kind": "straight", "length": 0.5, "id": "s1"}, timeout=120)
-...     client.health()["status"]
-'ok'
+With a service running (``centaurob serve``)::
+
+    with PlannerClient(connect=["tcp/127.0.0.1:7447"]) as client:
+        plan = client.step({"kind": "straight", "length": 0.5, "id": "s1"}, timeout=120)
+        client.health()["status"]  # 'ok'
 
 An error reply raises :class:`ServiceError` carrying the ``centaurob.error/1`` fields; no
 reply within the timeout (or no service at all) raises :class:`NoReply`.

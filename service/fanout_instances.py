@@ -61,6 +61,9 @@ def assign(n_windows: int, local: Capacity, remote: dict[str, Capacity]) -> list
     rounds of its workers ahead of it, ``ceil((busy + given + 1) / workers)`` counting the
     windows given to it so far; on a tie this instance (nothing to send), then the smaller
     load per worker, then the smaller id.
+
+    >>> assign(3, Capacity(busy=0, workers=1), {"b2": Capacity(busy=0, workers=1)})
+    [None, 'b2', None]
     """
     given: dict[str | None, int] = {None: 0, **{i: 0 for i in remote}}
     caps: dict[str | None, Capacity] = {None: local, **remote}

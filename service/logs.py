@@ -4,9 +4,14 @@ Every answered step or gait request gives one ``request`` line (id, kind, status
 time, time in the queue, whether the cache answered); the service's life gives
 ``start``/``ready``/``worker``/``stop`` lines.
 
->>> log = JsonLog(None)                                     # doctest: +SKIP
->>> log.event("request", id="a1", kind="straight", status="ok", solve_s=0.41)  # doctest: +SKIP
-{"ts": "2026-12-12T18:00:00.000Z", "event": "request", "id": "a1", ...}
+>>> import json, os, tempfile
+>>> path = os.path.join(tempfile.mkdtemp(), "service.log")
+>>> log = JsonLog(path)
+>>> log.event("request", id="a1", kind="straight", status="ok", solve_s=0.41)
+>>> log.close()
+>>> line = json.loads(open(path).read())
+>>> line["event"], line["id"], sorted(line)
+('request', 'a1', ['event', 'id', 'kind', 'solve_s', 'status', 'ts'])
 """
 
 from __future__ import annotations

@@ -18,6 +18,14 @@ little-endian, base64), so the rebuilt segment evaluates to exactly the same num
 Any other segment (a Ruckig stop is a closure over its trajectory) raises
 :class:`UnsupportedSegment` when encoded: the gait is then planned the sequential way. Decoding
 checks every field's type and shape and raises :class:`WireError` naming the bad one.
+
+>>> blob = encode_windows([(3, [{"step": 3}])])
+>>> decode_windows(blob)
+[(3, [{'step': 3}])]
+>>> decode_windows(blob.replace(b"windows/1", b"windows/9"))
+Traceback (most recent call last):
+...
+service.wire.WireError: format: expected 'centaurob.windows/1', got 'centaurob.windows/9'
 """
 
 from __future__ import annotations

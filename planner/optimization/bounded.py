@@ -6,6 +6,14 @@ the next step of that size). Each costs 40-140 MB (docs/service.md, *Memory*); a
 :class:`BoundedDict` caps how many are kept, so that a process's memory stays bounded over
 any number of distinct requests: the least recently used entry goes first, and a step of its
 size is planned again from its guess, on a structure built again.
+
+>>> d = BoundedDict(2)
+>>> d["a"], d["b"] = 1, 2
+>>> d["a"]  # read: "a" is now the most recent
+1
+>>> d["c"] = 3  # "b" goes
+>>> list(d), d.dropped
+(['a', 'c'], 1)
 """
 
 from __future__ import annotations

@@ -21,6 +21,14 @@ the hip's height target [m], then the cost weights by name (:data:`WEIGHTS`).
 
 :class:`VariableLayout` and :class:`ParameterLayout` give these blocks by name, symbolic (for
 the rows) and numeric (pack, unpack): no offset is computed by hand anywhere else.
+
+>>> layout = VariableLayout(n_int=2)
+>>> layout.n_w  # 3 knots of 81, 2 intervals of 18, and r
+280
+>>> layout.indices("jerk")[0, :3]  # the first interval's jerk follows knot 0's variables
+array([81, 82, 83])
+>>> layout.unpack(np.arange(280.0))["r"]
+279.0
 """
 
 from __future__ import annotations

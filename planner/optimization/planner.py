@@ -1,9 +1,10 @@
 """The step planner: phases, transcription, solve, dense verification, in one call.
 
->>> planner = StepPlanner(load())                                   # doctest: +SKIP
->>> result = planner.plan("straight", length=0.3, duration=3.5)   # doctest: +SKIP
->>> result.verification.ok                                          # doctest: +SKIP
-True
+>>> from planner.model import load
+>>> planner = StepPlanner(load())
+>>> result = planner.plan("shift", target={"hip": (np.array([0.05, 0.0, 1.05]), np.zeros(3))}, duration=1.0)
+>>> result.verification.ok, result.plan.phases[0].support
+(True, 'both')
 
 A result is returned only when the solver converged *and* every limit holds on the dense
 output grid; otherwise :class:`Infeasible` names the limit, the limb or platform and the time,

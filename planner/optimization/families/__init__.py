@@ -29,7 +29,7 @@ and :func:`planner.optimization.transcription.build` the bounds in that order.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
@@ -154,7 +154,6 @@ class StepData:
     phase_knots: list[tuple[int, int]]
     loaded: list[list[int]]
     moving: np.ndarray
-    cache: dict = field(default_factory=dict)
 
     @property
     def n(self) -> int:

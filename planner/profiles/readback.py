@@ -15,7 +15,7 @@ import numpy as np
 from planner.errors import ErrorCode, PlannerError
 from planner.trajectory.dense import DenseTrajectory
 from planner.trajectory.platforms import PLATFORMS
-from planner.trajectory.poses import rpy_from_quat, rpy_rate_matrix
+from planner.trajectory.poses import rpy_from_quats, rpy_rate_matrices
 
 __all__ = ["PlanFormatError", "trajectory_of", "support_of", "array", "finite_array", "QUATERNION_NORM_TOL", "MOTION_BOUNDS"]
 
@@ -130,10 +130,10 @@ def trajectory_of(plan: dict) -> DenseTrajectory:
         a = finite_array(plan, f"platforms.{name}.a", (m, 6), MOTION_BOUNDS["a"])
         pose[:, 7 * b : 7 * b + 3], pose[:, 7 * b + 3 : 7 * b + 7] = p, q
         twist[:, 6 * b : 6 * b + 6], accel[:, 6 * b : 6 * b + 6] = v, a
-        rpy = np.array([rpy_from_quat(qi) for qi in q])
+        rpy = rpy_from_quats(q) if m else np.zeros((0, 3))
         coords[:, 6 * b : 6 * b + 3], coords[:, 6 * b + 3 : 6 * b + 6] = p, rpy
         coords[:, 18 + 6 * b : 18 + 6 * b + 3] = v[:, :3]
-        coords[:, 18 + 6 * b + 3 : 18 + 6 * b + 6] = np.linalg.solve(
-            np.array([rpy_rate_matrix(r) for r in rpy]), v[:, 3:, None])[..., 0]
+        if m:
+            coords[:, 18 + 6 * b + 3 : 18 + 6 * b + 6] = np.linalg.solve(rpy_rate_matrices(rpy), v[:, 3:, None])[..., 0]
     support, phase = support_of(plan, t)
     return DenseTrajectory(t=t, coords=coords, pose=pose, twist=twist, accel=accel, support=support, phase=phase)

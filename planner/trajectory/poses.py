@@ -23,7 +23,8 @@ from planner.trajectory import coordinates
 from planner.trajectory.platforms import PLATFORMS
 
 __all__ = [
-    "State", "rpy_from_quat", "rotations_from_quats", "pose_to_coords", "coords_to_pose", "rpy_rate_matrix",
+    "State", "rpy_from_quat", "rpy_from_quats", "rotations_from_quats", "pose_to_coords", "coords_to_pose",
+    "rpy_rate_matrix", "rpy_rate_matrices",
     "state_from_request", "state_to_request",
 ]
 
@@ -59,9 +60,23 @@ def rpy_from_quat(q: np.ndarray) -> np.ndarray:
                      np.arctan2(r[1, 0], r[0, 0])])
 
 
+def rpy_from_quats(q: np.ndarray) -> np.ndarray:
+    """:func:`rpy_from_quat` of many quaternions (N, 4): (N, 3) [rad]."""
+    r = rotations_from_quats(q)
+    return np.column_stack([np.arctan2(r[:, 2, 1], r[:, 2, 2]), -np.arcsin(np.clip(r[:, 2, 0], -1.0, 1.0)),
+                            np.arctan2(r[:, 1, 0], r[:, 0, 0])])
+
+
 def rpy_rate_matrix(rpy: np.ndarray) -> np.ndarray:
     """``E`` (3, 3) with ``omega_world = E(rpy) d(rpy)/dt`` for ``Rz Ry Rx``."""
     return np.asarray(_RATE_MATRIX(np.asarray(rpy, float)))
+
+
+def rpy_rate_matrices(rpy: np.ndarray) -> np.ndarray:
+    """:func:`rpy_rate_matrix` of many angle triples (N, 3): (N, 3, 3)."""
+    rpy = np.atleast_2d(np.asarray(rpy, float))
+    flat = np.asarray(_RATE_MATRIX.map(len(rpy))(rpy.T))  # (3, 3 N), column-major blocks
+    return flat.reshape(3, len(rpy), 3).transpose(1, 0, 2)
 
 
 def pose_to_coords(pose: dict) -> np.ndarray:

@@ -64,7 +64,7 @@ def _actuator_plot(plt, plan: dict, key: str, ylabel: str, bounds, path: Path, s
             ax.grid(alpha=0.3)
             if r == len(keys) - 1:
                 ax.set_xlabel("t [s]")
-            ax.legend(fontsize=7, ncol=3, loc="best")
+            ax.legend(fontsize=7, ncol=3, loc="upper right")  # ("best" scans every point: seconds)
     fig.suptitle("grey: single support; dashed: limits", fontsize=9)
     fig.tight_layout()
     with replacing_file(path, "wb") as fh:
@@ -103,7 +103,7 @@ def _fri_plot(plt, plan: dict, path: Path) -> None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
     ax.set_title("FRI and GCoM over the support polygons (blue: soles; dotted: double-support hulls)")
     fig.tight_layout()
     with replacing_file(path, "wb") as fh:
@@ -145,7 +145,7 @@ def _paths_plot(plt, plan: dict, path: Path) -> None:
     ax2.set_title("platform heights" + (" and the ground under the feet" if terrain is not None else ""))
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
     with replacing_file(path, "wb") as fh:
         fig.savefig(fh, format="png", dpi=90)

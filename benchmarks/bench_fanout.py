@@ -105,10 +105,9 @@ def instances_section(tmp: Path, load0: float) -> str:
     seq = run_service(False, 1, tmp)
     fan = run_cluster(tmp)
     rows = table_rows(seq, fan)
-    joined = [e for e in fan["fanout"] if e.get("state") == "joined"]
+    e = last_join(fan)
     detail = ""
-    if joined:
-        e = joined[-1]
+    if e is not None:
         detail = (f" In the second gait the windows went to {e['window_instances']} and took "
                   f"{', '.join(f'{v:.1f}' for v in e['window_solve_s'])} s (a window planned on the other instance: "
                   f"the round trip), the join {e['join_s']:.1f} s on the instance that cut the gait; "
@@ -131,6 +130,12 @@ def instances_section(tmp: Path, load0: float) -> str:
         + detail + " This machine has 2 cores: two instances of one worker have the same cores as one instance of "
         "two, and the speed-up is bounded as in *Gait fan-out* (the join runs on one worker after the last window).",
     ])
+
+
+def last_join(fan: dict) -> dict | None:
+    """The last ``fanout`` event of a joined gait, or None."""
+    joined = [e for e in fan["fanout"] if e.get("state") == "joined"]
+    return joined[-1] if joined else None
 
 
 def table_rows(seq: dict, fan: dict) -> list[str]:
@@ -170,10 +175,9 @@ def main() -> None:
     seq = run_service(False, args.workers, tmp)
     fan = run_service(True, args.workers, tmp)
     rows = table_rows(seq, fan)
-    events = [e for e in fan["fanout"] if e.get("state") == "joined"]
+    e = last_join(fan)
     detail = ""
-    if events:
-        e = events[-1]
+    if e is not None:
         detail = (f" In the second fan-out the six windows took {', '.join(f'{v:.1f}' for v in e['window_solve_s'])} s "
                   f"on workers {sorted(set(e['window_workers']))}, the join (sampling and the whole gait's check at "
                   f"1 kHz) {e['join_s']:.1f} s, {e['wall_s']:.1f} s in all at the service.")

@@ -138,7 +138,11 @@ class Planner:
             steps = cached_step_planner(self.model)  # (None without a compiler: the VM)
         self._use(steps or StepPlanner(self.model))
         self._recent: OrderedDict[str, Timeline] = OrderedDict()
-        preload_toppra()  # (its imports: here rather than in the first answer)
+        if not (time_law == "smoothed" and _bounds_jerk(self.model)):
+            # (its imports, about a second, here rather than in the first answer; a planner
+            # that never retimes by default, the jerk-bounded model's, pays them only when a
+            # request asks for a retiming)
+            preload_toppra()
 
     def _use(self, steps: StepPlanner) -> None:
         self.steps = steps

@@ -9,13 +9,18 @@ from __future__ import annotations
 import dataclasses
 import os
 
-import numpy as np
-import pytest
-from scipy.spatial.transform import Rotation
+# One BLAS thread per process: the suite runs two workers on two cores, and a worker's
+# OpenBLAS threads would only contend with the other worker (set before numpy loads it).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from planner.kinematics import limits
-from planner.kinematics.robot import RobotKinematics
-from planner.model import RobotModel, load
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+from planner.kinematics import limits  # noqa: E402
+from planner.kinematics.robot import RobotKinematics  # noqa: E402
+from planner.model import RobotModel, load  # noqa: E402
 
 # The suite plans on CasADi's virtual machine (so do the services it starts, which inherit
 # this): a fresh machine has no compiled functions, and building them takes minutes. Set

@@ -29,15 +29,14 @@ def test_the_least_recently_used_entry_goes_first():
 def test_a_planner_keeps_a_bounded_number_of_sizes_and_plans_a_dropped_one_again():
     model = load()  # (a model object of its own: its knot functions and structures are not shared)
     planner = StepPlanner(model)
-    planner.knots.structures.maxsize = 2
+    planner.knots.structures.maxsize = 1
     for d in (planner._warm, planner._warm_problem, planner._checked):
-        d.maxsize = 2
+        d.maxsize = 1
     target = {"hip": (np.array([0.08, 0.0, 1.05]), np.zeros(3))}
     first = planner.plan("shift", target=target, duration=1.0)
-    for duration in (1.4, 1.8):  # two more grid sizes: the first one's is dropped
-        planner.plan("shift", target=target, duration=duration)
-    assert len(planner.knots.structures) == 2 and planner.knots.structures.dropped == 1
-    assert len(planner._warm) == 2 and len(planner._checked) == 2
+    planner.plan("shift", target=target, duration=1.4)  # another grid size: the first one's is dropped
+    assert len(planner.knots.structures) == 1 and planner.knots.structures.dropped == 1
+    assert len(planner._warm) == 1 and len(planner._checked) == 1
     again = planner.plan("shift", target=target, duration=1.0)
     assert again.problem.structure is not first.problem.structure  # built again
     # no warm start of its size was kept: it starts from the last shift mapped onto its grid

@@ -37,11 +37,6 @@ _ROTATION = ca.Function("rotation_from_quat", [_QUAT], [quat_to_rotation(_QUAT)]
 _RATE_MATRIX = ca.Function("rpy_rate_matrix", [_RPY], [coordinates.rpy_rate_matrix(_RPY)])
 
 
-def _rotation_from_quat(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) of a quaternion ``[qx, qy, qz, qw]`` (normalised first)."""
-    return np.asarray(_ROTATION(np.asarray(q, float)))
-
-
 def rotations_from_quats(q: np.ndarray) -> np.ndarray:
     """Rotation matrices (N, 3, 3) of quaternions (N, 4) ``[qx, qy, qz, qw]``."""
     q = np.atleast_2d(np.asarray(q, float))
@@ -55,9 +50,7 @@ def rpy_from_quat(q: np.ndarray) -> np.ndarray:
     Pitch is in [-pi/2, pi/2]; the inverse of :func:`planner.rotations.quat_from_rpy` away
     from pitch = +-pi/2 (never reached by this robot's platforms).
     """
-    r = _rotation_from_quat(q)
-    return np.array([np.arctan2(r[2, 1], r[2, 2]), -np.arcsin(np.clip(r[2, 0], -1.0, 1.0)),
-                     np.arctan2(r[1, 0], r[0, 0])])
+    return rpy_from_quats(np.asarray(q, float)[None, :])[0]
 
 
 def rpy_from_quats(q: np.ndarray) -> np.ndarray:

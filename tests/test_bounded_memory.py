@@ -3,6 +3,8 @@ least recently used go first, and a step whose size was dropped plans again, the
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -27,7 +29,8 @@ def test_the_least_recently_used_entry_goes_first():
 
 
 def test_a_planner_keeps_a_bounded_number_of_sizes_and_plans_a_dropped_one_again():
-    model = load()  # (a model object of its own: its knot functions and structures are not shared)
+    base = load()  # (a model of its own content: its knot functions and structures are not shared)
+    model = dataclasses.replace(base, name=base.name + " (bounded-memory test)")
     planner = StepPlanner(model)
     planner.knots.structures.maxsize = 1
     for d in (planner._warm, planner._warm_problem, planner._checked):

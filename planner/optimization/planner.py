@@ -13,8 +13,10 @@ read off the solver's final iterate (its most violated constraint) or the dense 
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
+import pickle
 import re
 import time
 from dataclasses import astuple, dataclass, replace
@@ -97,16 +99,23 @@ _PRIORITY = ("length", "joint_limits", "sole_above_ground", "swing_clearance", "
 
 _log = logging.getLogger(__name__)
 
-#: per model object and compilation: kinematics, dynamics, knot functions (planners of the
-#: same model share them, and the NLP structures built on them)
+#: per model content and compilation: kinematics, dynamics, knot functions (planners of
+#: equal models share them, and the NLP structures built on them)
 _SHARED: dict[tuple[str, bool], tuple[RobotKinematics, InverseDynamics, KnotFunctions]] = {}
+
+
+def shared_key(model: RobotModel, compiled: bool) -> tuple[str, bool]:
+    """The key of ``model``'s shared functions: a hash of its whole content (its file's
+    ``sha256`` is not enough: a copy made with ``dataclasses.replace`` keeps it), so that
+    every model loaded from one file shares them."""
+    return hashlib.sha256(pickle.dumps(model)).hexdigest(), compiled
 
 
 def release_shared(model: RobotModel, compiled: bool) -> None:
     """Forget the functions (and NLP structures) built for ``model`` on the VM or compiled,
     e.g. once a planner has switched to the other kind; planners still holding them keep
     them."""
-    _SHARED.pop((id(model), compiled), None)
+    _SHARED.pop(shared_key(model, compiled), None)
 
 
 # The three tolerances below decide when a step starts from an earlier solution; the
@@ -280,11 +289,11 @@ class StepPlanner:
 
     def __init__(self, model: RobotModel, options: OcpOptions | None = None, compiled: bool = False) -> None:
         self.model = model
-        shared = _SHARED.get((id(model), compiled))
-        if shared is None or shared[0].model is not model:  # built once per model object
+        key = shared_key(model, compiled)
+        shared = _SHARED.get(key)
+        if shared is None:  # built once per model content
             kin = RobotKinematics(model, compiled=compiled)
-            shared = _SHARED[(id(model), compiled)] = (kin, InverseDynamics(kin, compiled=compiled),
-                                                       KnotFunctions(kin, compiled=compiled))
+            shared = _SHARED[key] = (kin, InverseDynamics(kin, compiled=compiled), KnotFunctions(kin, compiled=compiled))
         self.kin, self.idm, self.knots = shared
         self.options = options or OcpOptions()
         # (per step kind and size, the most recently used WARM_KEPT: each holds a solution,

@@ -28,6 +28,7 @@ from planner.model import RobotModel
 from planner.optimization import objective
 from planner.optimization.bounds import variable_bounds
 from planner.optimization.families import StepData, Symbols, families
+from planner.optimization.families.contacts import parameter_count, sole_edges
 from planner.optimization.families.jerk import jerk_bounds
 from planner.optimization.families.kinematics import (KINEMATIC_GROUPS, MIDPOINT_ROWS, midpoint_imposes,
                                                       midpoint_rows)
@@ -92,12 +93,8 @@ class OcpStructure:
         #: the constraint families, in the order of their rows (each keeps what its bounds need)
         self.families = families()
         contacts = self.family("contacts")
-        contacts.n_edges = max(len(leg.sole) for leg in model.legs)
-        from planner.optimization.families.contacts import SUPPORT_FIELDS, foot_fields
-
-        n_contact = 2 * sum(foot_fields(contacts.n_edges).values()) + sum(SUPPORT_FIELDS.values())
         self.variables = VariableLayout(n_int)
-        self.parameters = ParameterLayout(n_int, n_contact)
+        self.parameters = ParameterLayout(n_int, parameter_count(sole_edges(model)))
         self.n_w, self.n_p = self.variables.n_w, self.parameters.n_p
         self.n_pc = self.parameters.n_knot  #: per-knot parameters: the contacts', then the hip's height target
         w, p = ca.MX.sym("w", self.n_w), ca.MX.sym("p", self.n_p)

@@ -26,7 +26,8 @@ from planner.optimization.stances import smoothstep, sole_geometry
 from planner.terrain import contact_frame
 from planner.trajectory.coordinates import matrix_from_rpy
 
-__all__ = ["Contacts", "contact_function", "contact_geometry", "foot_fields", "SUPPORT_FIELDS"]
+__all__ = ["Contacts", "contact_function", "contact_geometry", "foot_fields", "parameter_count", "sole_edges",
+           "SUPPORT_FIELDS"]
 
 #: the whole support's parameters after both feet's, in order, with their sizes
 SUPPORT_FIELDS = {"target": 2, "z_sole": 1, "weight": 1, "centre": 2}
@@ -43,6 +44,16 @@ def _slices(fields: dict[str, int], start: int = 0) -> dict[str, slice]:
 def foot_fields(n_edges: int) -> dict[str, int]:
     """One foot's contact parameters, in order, with their sizes (module docstring)."""
     return {"origin": 3, "rz": 1, "normals": 2 * n_edges, "offsets": n_edges, "target": 2, "weight": 1, "frame": 9}
+
+
+def sole_edges(model: RobotModel) -> int:
+    """Edges of the larger sole polygon: each foot's parameters have room for that many."""
+    return max(len(leg.sole) for leg in model.legs)
+
+
+def parameter_count(n_edges: int) -> int:
+    """Contact parameters of a knot: both feet's, then the whole support's."""
+    return 2 * sum(foot_fields(n_edges).values()) + sum(SUPPORT_FIELDS.values())
 
 
 def contact_function(n_edges: int, mu: float) -> tuple[ca.Function, list[str], int]:
@@ -64,7 +75,7 @@ def contact_function(n_edges: int, mu: float) -> tuple[ca.Function, list[str], i
     """
     fields = foot_fields(n_edges)
     n_foot = sum(fields.values())
-    n_p = 2 * n_foot + sum(SUPPORT_FIELDS.values())
+    n_p = parameter_count(n_edges)
     W, r, P = ca.SX.sym("W", 12), ca.SX.sym("r"), ca.SX.sym("P", n_p)
     rows, names, res = [], [], []
     f_sum, n_sum = 0, 0
@@ -135,7 +146,7 @@ class Contacts(Family):
 
     def rows(self, sym: Symbols) -> list[RowBlock]:
         model = sym.model
-        self.n_edges = max(len(leg.sole) for leg in model.legs)
+        self.n_edges = sole_edges(model)
         mu = model.limits.friction_mu / np.sqrt(2.0)  # pyramid inside the friction cone
         fn, self.names, self.n_params = contact_function(self.n_edges, mu)
         n = sym.n_int

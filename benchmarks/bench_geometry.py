@@ -72,6 +72,7 @@ def main() -> None:
 
     from planner.analysis.calibration import FINE, FigureEvaluator, load_targets, measure
     from planner.model import load
+    from planner.checks import DenseChecker
     from planner.optimization.planner import StepPlanner
 
     targets = load_targets(args.targets)
@@ -82,7 +83,7 @@ def main() -> None:
         rows.append(measure(FigureEvaluator(model, FINE), targets))
         seconds.append(time.perf_counter() - t0)
         if not args.no_steps:
-            planner = StepPlanner(model, compiled=args.compiled)
+            planner = StepPlanner(model, compiled=args.compiled, checker=DenseChecker)
             steps.append({kind: longest_step(planner, kind, 0.3, hi)
                           for kind, hi in (("straight", 1.2), ("side", 0.9))})
         print(f"{path.name}: figures in {seconds[-1]:.0f} s, cost {rows[-1].cost:.3f}", flush=True)

@@ -20,6 +20,7 @@ from bench_dynamics import machine, write_section  # noqa: E402
 
 from planner.model import load  # noqa: E402
 from planner.optimization.phases import phases_for  # noqa: E402
+from planner.checks import DenseChecker
 from planner.optimization.planner import StepPlanner, nominal_stance  # noqa: E402
 from planner.optimization.solve import solve  # noqa: E402
 from planner.optimization.transcription import OcpOptions, build  # noqa: E402
@@ -33,7 +34,7 @@ def main() -> None:
     parser.add_argument("--write", type=Path, default=None)
     args = parser.parse_args()
     model = load()
-    planner = StepPlanner(model, compiled=True)
+    planner = StepPlanner(model, compiled=True, checker=DenseChecker)
     plan = phases_for(model, "straight", nominal_stance(planner.kin), length=0.3, duration=3.5,
                       turn_segment_max=planner.turn_segment_max)
     problems = {}
@@ -52,7 +53,7 @@ def main() -> None:
         best = min(runs[v], key=lambda r: r.solve_time_s)
         jac = best.stats.get("t_wall_nlp_jac_g", 0.0)
         t0 = time.perf_counter()
-        result = StepPlanner(model, options=OcpOptions(midpoints=v), compiled=True).plan("straight", length=0.3,
+        result = StepPlanner(model, options=OcpOptions(midpoints=v), compiled=True, checker=DenseChecker).plan("straight", length=0.3,
                                                                                            duration=3.5)
         total = time.perf_counter() - t0
         rows.append(f"| {v} | {len(problems[v].lbg)} | {best.iterations} | {times[0]:.2f} ({times[-1]:.2f}) | "

@@ -43,6 +43,7 @@ from planner.optimization.baselines import (  # noqa: E402
     plan_stance_fri_metric,
 )
 from planner.optimization.phases import Stance, phases_for  # noqa: E402
+from planner.checks import DenseChecker
 from planner.optimization.planner import StepPlanner, nominal_stance  # noqa: E402
 from planner.optimization.search_scan import (  # noqa: E402
     SearchScan,
@@ -117,7 +118,7 @@ def step_rows(model, compiled: bool, guess: str = "ruckig", cases=CASES, solver:
     last = last_result = None
     for label, kind, kw, role in cases:
         if role == "cold" or planner is None:
-            planner = StepPlanner(model, options=OcpOptions(initial_guess=guess), compiled=compiled)
+            planner = StepPlanner(model, options=OcpOptions(initial_guess=guess), compiled=compiled, checker=DenseChecker)
         if role == "next" and last_result is not None:  # the next step of a walk
             goal = last_result.plan.goal
             kw = dict(kw, start=Stance(goal.hip, goal.foot1, goal.foot2))
@@ -153,7 +154,7 @@ def _shift_scene(kin) -> tuple[Stance, tuple[np.ndarray, np.ndarray]]:
 def _ocp(model, compiled: bool, kind: str, options: OcpOptions, **request) -> tuple[float, float, object]:
     """One cold plan (a planner without previous solutions; the NLP of the grid may be built
     already): (plan total [s], metric [m], result)."""
-    planner = StepPlanner(model, compiled=compiled)
+    planner = StepPlanner(model, compiled=compiled, checker=DenseChecker)
     t0 = time.perf_counter()
     res = planner.plan(kind, options=options, **request)
     total = time.perf_counter() - t0
@@ -172,7 +173,7 @@ def baseline_rows(model, compiled: bool) -> tuple[list[str], list[str], list[str
     """The source's searches and the OCP on the same problems, and the searches tuned on a
     budget of ten optimizer plans (:func:`scan_settings`): the two tables' rows and the
     verdicts."""
-    shared = StepPlanner(model, compiled=compiled)
+    shared = StepPlanner(model, compiled=compiled, checker=DenseChecker)
     kin, idm = shared.kin, shared.idm
     rows, scans, verdicts = [], [], []
     # 7.3.2 swing
@@ -249,7 +250,7 @@ def main() -> None:
     args = parser.parse_args()
     model = load()
     t0 = time.perf_counter()
-    StepPlanner(model, compiled=True).knots.point_functions(False)
+    StepPlanner(model, compiled=True, checker=DenseChecker).knots.point_functions(False)
     setup_c = time.perf_counter() - t0
     if args.baselines:
         print("\n".join(line for part in baseline_rows(model, True) for line in part))

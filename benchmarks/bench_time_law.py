@@ -23,12 +23,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench_dynamics import machine, write_section  # noqa: E402
 
+from planner.checks import DenseChecker, verify  # noqa: E402
 from planner.dynamics import InverseDynamics  # noqa: E402
 from planner.kinematics.robot import RobotKinematics  # noqa: E402
 from planner.model import load  # noqa: E402
 from planner.optimization.planner import StepPlanner  # noqa: E402
 from planner.optimization.segment import OptimizedSegment  # noqa: E402
-from planner.optimization.verify import verify  # noqa: E402
 from planner.timing.toppra import RetimeFailed, retime  # noqa: E402
 from planner.trajectory.segments import RetimedSegment, Timeline  # noqa: E402
 
@@ -77,10 +77,10 @@ def main() -> None:
                                         limits=dataclasses.replace(model.limits, hip_jerk_max=None))
         kin, kin0 = RobotKinematics(model), RobotKinematics(unbounded)
         idm, idm0 = InverseDynamics(kin), InverseDynamics(kin0)
-        path = OptimizedSegment.from_result(StepPlanner(model).plan(kind, length=length, check=False))
+        path = OptimizedSegment.from_result(StepPlanner(model, checker=DenseChecker).plan(kind, length=length, check=False))
         tag = f"{kind} {length:.2f} m, hip jerk {hip_jerk:.0f}"
         t0 = time.perf_counter()
-        smooth = retime(kin0, idm0, path, rate_hz=200.0)  # today's retiming (no jerk bounds)
+        smooth = retime(kin0, idm0, path, check=DenseChecker(kin0, idm0), rate_hz=200.0)  # today's retiming (no jerk bounds)
         wall = time.perf_counter() - t0
         lines.append(row(f"{tag}: TOPP-RA's own law", kin, idm, smooth.raw, None))
         name = "smoothed law" if smooth.smoothed else "retime's law (TOPP-RA's own: no smoothed law passed)"
@@ -91,7 +91,7 @@ def main() -> None:
         lines.append(row(f"{tag}: smoothed law slowed {k:.2f}x", kin, idm, RetimedSegment(path, _Slowed(smooth.segment.law, k)), None))
         t0 = time.perf_counter()
         try:
-            jl = retime(kin, idm, path, rate_hz=200.0, time_law="jerk_limited")
+            jl = retime(kin, idm, path, check=DenseChecker(kin, idm), rate_hz=200.0, time_law="jerk_limited")
             lines.append(row(f"{tag}: jerk-limited law ({jl.attempts} attempts)", kin, idm, jl.segment,
                              time.perf_counter() - t0))
         except RetimeFailed as exc:

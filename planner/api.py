@@ -32,7 +32,7 @@ How a step becomes a plan:
    checked); should no retiming pass the check, the optimizer's timing stays, and only then
    is that timing checked densely (with the re-solves its check may ask for);
 4. the steps are chained on one clock, sampled at ``rate_hz`` and checked once more on every
-   sample (:func:`planner.optimization.verify.verify`), and the plan record is built from those
+   sample (:func:`planner.checks.verify`), and the plan record is built from those
    samples (:mod:`planner.profiles.schema`). A plan whose check fails is never returned.
 """
 
@@ -56,7 +56,8 @@ from planner.optimization.planner import Infeasible, StepPlanner, release_shared
 from planner.optimization.reachability import precheck
 from planner.optimization.segment import OptimizedSegment
 from planner.optimization.solve import SolverResult
-from planner.optimization.verify import JERK_CHECKS, Verification, check_rate, merge_checks, verify
+from planner.checks import DenseChecker
+from planner.trajectory.verification import JERK_CHECKS, Verification, check_rate, merge_checks
 from planner.optimization.stances import stance_of
 from planner.optimization.walk import plan_walk
 from planner.profiles.schema import build_plan, combine_solvers
@@ -125,7 +126,7 @@ class Planner:
             raise ValueError(f"time_law '{time_law}' ({', '.join(TIME_LAWS)})")
         #: the retimed steps' time law (:func:`planner.timing.toppra.retime`); whatever the
         #: law, every plan is also checked on a grid of at least 1 kHz
-        #: (:func:`planner.optimization.verify.check_rate`), whatever its ``rate_hz``
+        #: (:func:`planner.trajectory.verification.check_rate`), whatever its ``rate_hz``
         self.time_law = time_law
         #: "build" (compile what is missing, minutes the first time), "cached" (use the
         #: compiled functions if all are in the disk cache) or "off" (CasADi's VM)
@@ -136,7 +137,7 @@ class Planner:
             steps = built_step_planner(self.model, log=lambda _msg: None)
         elif self.compile_mode == "cached":
             steps = cached_step_planner(self.model)  # (None without a compiler: the VM)
-        self._use(steps or StepPlanner(self.model))
+        self._use(steps or StepPlanner(self.model, checker=DenseChecker))
         self._recent: OrderedDict[str, Timeline] = OrderedDict()
         if not (time_law == "smoothed" and _bounds_jerk(self.model)):
             # (its imports, about a second, here rather than in the first answer; a planner
@@ -145,9 +146,13 @@ class Planner:
             preload_toppra()
 
     def _use(self, steps: StepPlanner) -> None:
+        if steps.check is None:  # (the optimizer is handed its dense check from here)
+            steps.check = DenseChecker(steps.kin, steps.idm)
         self.steps = steps
         self.kin = steps.kin
         self.idm = steps.idm
+        #: the dense check of every plan and of the retimings' attempts
+        self.check = steps.check
 
     @property
     def compiled(self) -> bool:
@@ -268,7 +273,7 @@ class Planner:
         ver = _earlier_check(timeline, traj) if split == "qp" else None
         terrain = _terrain_of(request)
         if ver is None:
-            ver = verify(self.kin, self.idm, traj, load_split=split, terrain=terrain)
+            ver = self.check(traj, load_split=split, terrain=terrain)
         # whatever rate_hz asks (1 Hz included), the plan is judged on a grid of at least 1 kHz
         ver = self._fine_check(timeline, ver, rate_hz, split, terrain)
         for seg in timeline.segments:  # (a check of its own is of no further use: memory)
@@ -286,7 +291,7 @@ class Planner:
                     terrain: Terrain | None = None) -> Verification:
         """``ver`` (the check of the output samples) with the verdict and the ``checks``
         extrema of the whole timeline on the internal grid of
-        :func:`planner.optimization.verify.check_rate` (at least 1 kHz; every output sample
+        :func:`planner.trajectory.verification.check_rate` (at least 1 kHz; every output sample
         is one of its samples): a plan's safety does not depend on its output rate. The
         ``checks`` extrema stay those of the output samples (a reader of the plan can
         recompute them), but for the jerk, which only a fine grid measures (on a coarse one it
@@ -298,7 +303,7 @@ class Planner:
         samples = timeline.sample(fine_hz)
         fine = _earlier_check(timeline, samples) if split == "qp" else None
         if fine is None:
-            fine = verify(self.kin, self.idm, samples, load_split=split, terrain=terrain)
+            fine = self.check(samples, load_split=split, terrain=terrain)
         ver.checks = merge_checks(ver.checks, {k: fine.checks[k] for k in JERK_CHECKS}, ok=fine.ok)
         if not fine.ok:
             records = sorted(fine.records + ver.records, key=lambda r: r.time)
@@ -319,7 +324,7 @@ class Planner:
         check_hz = check_rate(rate_hz)
         if not state.at_rest() or kind == "stop":
             duration = req.get("duration") if kind == "stop" else None
-            tr = ruckig.stop(self.kin, self.idm, state, rate_hz=check_hz, duration=duration)
+            tr = ruckig.stop(self.kin, self.idm, state, check=self.check, rate_hz=check_hz, duration=duration)
             if tr.segment.duration > 0.0 or kind == "stop":
                 out.append(tr.segment)
             state = State.from_row(tr.segment.end_row())
@@ -365,7 +370,7 @@ class Planner:
 
         def retimed(path: OptimizedSegment) -> Segment | None:
             try:
-                return retime(self.kin, self.idm, path, rate_hz=check_hz, time_law=self.time_law).segment
+                return retime(self.kin, self.idm, path, check=self.check, rate_hz=check_hz, time_law=self.time_law).segment
             except RetimeFailed:
                 return None
 
@@ -423,7 +428,7 @@ class Planner:
         check_hz = check_rate(rate_hz)
         for path in paths:
             try:
-                seg = retime(self.kin, self.idm, path, rate_hz=check_hz, time_law=self.time_law).segment
+                seg = retime(self.kin, self.idm, path, check=self.check, rate_hz=check_hz, time_law=self.time_law).segment
             except RetimeFailed:
                 seg = path
             out.append(seg if seg.duration < path.duration else path)

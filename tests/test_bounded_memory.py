@@ -10,6 +10,7 @@ import pytest
 
 from planner.model import load
 from planner.optimization.bounded import BoundedDict
+from planner.checks import DenseChecker
 from planner.optimization.planner import StepPlanner
 
 
@@ -31,7 +32,7 @@ def test_the_least_recently_used_entry_goes_first():
 def test_a_planner_keeps_a_bounded_number_of_sizes_and_plans_a_dropped_one_again():
     base = load()  # (a model of its own content: its knot functions and structures are not shared)
     model = dataclasses.replace(base, name=base.name + " (bounded-memory test)")
-    planner = StepPlanner(model)
+    planner = StepPlanner(model, checker=DenseChecker)
     planner.knots.structures.maxsize = 1
     for d in (planner._warm, planner._warm_problem, planner._checked):
         d.maxsize = 1

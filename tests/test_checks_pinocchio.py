@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from planner.api import shared_planner
-from planner.optimization.verify import verify
+from planner.checks import verify
 from planner.profiles.pinocchio_check import held_at_rest
 from planner.verification import PinocchioRobot
 

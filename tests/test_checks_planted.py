@@ -1,4 +1,4 @@
-"""Planted violations: the dense check (planner.optimization.verify.verify) finds each limit it
+"""Planted violations: the dense check (planner.checks.verify) finds each limit it
 checks, names it, the limb or platform and the time, on a real planned step.
 
 One straight 0.3 m step is planned once for the module and sampled on the check grid (1 kHz).
@@ -20,8 +20,11 @@ from scipy.spatial.transform import Rotation
 
 from planner.api import shared_planner
 from planner.kinematics import clearance, limits
-from planner.optimization import verify as vmod
-from planner.optimization.verify import verify
+from planner import stability as st
+from planner.checks import collisions, contacts as contact_checks, standing_feet, verify
+from planner.checks.collisions import SWING_CLEARANCE_TOL, sole_lowest
+from planner.checks.contacts import contact_violations, yaw_torque_bounds
+from planner.kinematics.robot import ACTUATOR_NAMES
 from planner.trajectory.dense import DenseTrajectory
 
 RATE = 1000.0
@@ -128,8 +131,8 @@ def test_actuator_limits_just_past_and_just_inside(planned, quantity, key, what)
             got.records = [r for r in got.records if r.time != window.t[-1]]
             got.ok = not got.records
         if fails:
-            _only(got, quantity, vmod.ACTUATOR_NAMES[c], traj.t[s])
-            assert got.first.limb == vmod.ACTUATOR_NAMES[c] and got.first.platform is None
+            _only(got, quantity, ACTUATOR_NAMES[c], traj.t[s])
+            assert got.first.limb == ACTUATOR_NAMES[c] and got.first.platform is None
         else:
             assert got.ok, got.violations[:3]
 
@@ -141,7 +144,7 @@ def test_joint_limits_just_past_and_just_inside(planned, quantity):
     pos = ver.positions
     # oriented so that the limit breaks when the value exceeds the bound
     if quantity == "cardan_sum":
-        values, labels, key, sign = np.abs(pos["cardan_alpha"]) + np.abs(pos["cardan_beta"]), vmod.ACTUATOR_NAMES, \
+        values, labels, key, sign = np.abs(pos["cardan_alpha"]) + np.abs(pos["cardan_beta"]), ACTUATOR_NAMES, \
             "cardan_sum_max", 1.0
     elif quantity == "flare":
         values, labels, key, sign = -pos["flare"], limits.DCJ_LABELS, "flare_min", -1.0
@@ -194,9 +197,9 @@ def test_friction_vertical_load_and_fri_in_single_support(planned, monkeypatch):
     w = _stance_wrench(planner, traj, rows, 1)
     k = int(np.argmin(w[:, 2]))
     window = _rows(traj, rows[max(0, k - 2) : k + 3])
-    monkeypatch.setattr(vmod, "CONTACT_FZ_MIN", float(w[k, 2]) * (1 + 1e-9))
+    monkeypatch.setattr(contact_checks, "CONTACT_FZ_MIN", float(w[k, 2]) * (1 + 1e-9))
     _only(verify(planner.kin, planner.idm, window), "vertical_load", "foot1", traj.t[rows[k]])
-    monkeypatch.setattr(vmod, "CONTACT_FZ_MIN", float(w[k, 2]) * (1 - 1e-9))
+    monkeypatch.setattr(contact_checks, "CONTACT_FZ_MIN", float(w[k, 2]) * (1 - 1e-9))
     assert verify(planner.kin, planner.idm, window).ok
     # the FRI in the stance sole (the support polygon of single support)
     margin = ver.margin[rows]
@@ -214,21 +217,21 @@ def test_yaw_torque_of_the_stance_foot(planned):
     rows = _single_support_rows(traj, 2)[:40]
     w = _stance_wrench(planner, traj, rows, 2)
     pos = planner.kin.positions(traj.pose[rows])
-    contacts = vmod.st.foot_contacts(planner.kin.model, pos)
+    contacts = st.foot_contacts(planner.kin.model, pos)
     leg = planner.kin.model.legs[1]
     lo, hi = leg.sole.min(axis=0), leg.sole.max(axis=0)
     centre = pos["body_origin"][:, 2] + np.einsum("nij,j->ni", pos["body_rotation"][:, 2],
                                                     np.append(0.5 * (lo + hi), -leg.sole_offset))
-    about = vmod.st.transport_wrench(w, pos["body_origin"][:, 2], centre)
+    about = st.transport_wrench(w, pos["body_origin"][:, 2], centre)
     rot = pos["body_rotation"][:, 2]
     local = np.concatenate([np.einsum("nji,nj->ni", rot, about[:, :3]), np.einsum("nji,nj->ni", rot, about[:, 3:])], 1)
-    _, top = vmod.yaw_torque_bounds(local, *(0.5 * (hi - lo)), planner.kin.model.limits.friction_mu / np.sqrt(2))
+    _, top = yaw_torque_bounds(local, *(0.5 * (hi - lo)), planner.kin.model.limits.friction_mu / np.sqrt(2))
     k = 17
     for extra, fails in ((1e-6, True), (-1e-6, False)):
         planted = w.copy()
         planted[k, 5] += top[k] - local[k, 5] + extra  # (a moment about z is the same about every point)
         found = []
-        vmod._contact_violations(planner.kin.model, 2, np.arange(len(rows)), planted, pos, contacts, None, 0.0,
+        contact_violations(planner.kin.model, 2, np.arange(len(rows)), planted, pos, contacts, None, 0.0,
                                  lambda *a: found.append(a), yaw=True)
         assert [(f[0], f[1], f[2]) for f in found] == ([("yaw_torque", "foot2", k)] if fails else [])
 
@@ -250,7 +253,7 @@ def test_yaw_torque_bounds_are_the_contact_wrench_cone():
     agree = 0
     for _ in range(300):
         w = np.concatenate([rng.normal(0, 0.25, 2), [1.0], rng.normal(0, [0.05, 0.1]), rng.normal(0, 0.04, 1)])
-        lo, hi = vmod.yaw_torque_bounds(w[None], x, y, mu)
+        lo, hi = yaw_torque_bounds(w[None], x, y, mu)
         inside_pyramid = abs(w[0]) <= mu and abs(w[1]) <= mu and abs(w[3]) <= y and abs(w[4]) <= x
         closed = inside_pyramid and lo[0] <= w[5] <= hi[0]
         lp = linprog(np.zeros(16), A_eq=basis, b_eq=w, bounds=[(0, None)] * 16, method="highs")
@@ -329,7 +332,7 @@ def test_a_swing_sole_in_the_ground_and_below_its_clearance(planned):
     rows = np.arange(rows[0] - 3, rows[-1] + 4)  # with its neighbours (double support)
     phase = _rows(traj, rows)
     model = planner.kin.model
-    sole = vmod._sole_lowest(model, ver.positions, rows, 2)
+    sole = sole_lowest(model, ver.positions, rows, 2)
     sole = np.where(phase.support == "foot1", sole, 0.0)
     k = int(np.argmax(sole))
     window = _window(phase, k, 3)
@@ -340,8 +343,8 @@ def test_a_swing_sole_in_the_ground_and_below_its_clearance(planned):
     assert {r.limit for r in got.records} <= {"sole_above_ground", "velocity", "acceleration"}
     # the clearance: the apex of the whole swing just below swing_clearance - tolerance
     top = float(sole.max())
-    for target, fails in ((model.limits.swing_clearance - vmod.SWING_CLEARANCE_TOL - 1e-6, True),
-                          (model.limits.swing_clearance - vmod.SWING_CLEARANCE_TOL + 1e-6, False)):
+    for target, fails in ((model.limits.swing_clearance - SWING_CLEARANCE_TOL - 1e-6, True),
+                          (model.limits.swing_clearance - SWING_CLEARANCE_TOL + 1e-6, False)):
         w = _rows(phase, np.arange(len(phase.t)))
         w.pose[:, 14 + 2] -= np.maximum(sole - target, 0.0) * (sole > 0.5 * top)
         got = verify(planner.kin, planner.idm, w)
@@ -367,20 +370,20 @@ def test_collisions_just_past_and_just_inside(planned, monkeypatch, limit, const
         d, pair = clearance.leg_pair_distance(pos)
         s = int(np.argmin(d))
         a, b = divmod(int(pair[s]), 6)
-        where, value = f"{vmod.ACTUATOR_NAMES[a]}-{vmod.ACTUATOR_NAMES[6 + b]}", d[s]
+        where, value = f"{ACTUATOR_NAMES[a]}-{ACTUATOR_NAMES[6 + b]}", d[s]
     elif measure == "within":
         d = clearance.within_leg_distance(pos)
         s, g, k = _argmax(-d)
         a, b = clearance.WITHIN_LEG_PAIRS[k]
-        where, value = f"{vmod.ACTUATOR_NAMES[6 * g + a]}-{vmod.ACTUATOR_NAMES[6 * g + b]}", d[s, g, k]
+        where, value = f"{ACTUATOR_NAMES[6 * g + a]}-{ACTUATOR_NAMES[6 * g + b]}", d[s, g, k]
     else:
         d = clearance.foot_distance(planner.kin.model, pos)
         s = int(np.argmin(d))
         where, value = "feet", d[s]
     window = _window(traj, s, 2)
-    monkeypatch.setattr(vmod, constant, float(value) * (1 + 1e-9))
+    monkeypatch.setattr(collisions, constant, float(value) * (1 + 1e-9))
     _only(verify(planner.kin, planner.idm, window), limit, where, traj.t[s])
-    monkeypatch.setattr(vmod, constant, float(value) * (1 - 1e-9))
+    monkeypatch.setattr(collisions, constant, float(value) * (1 - 1e-9))
     assert verify(planner.kin, planner.idm, window).ok
 
 
@@ -390,10 +393,10 @@ def test_limbs_against_the_ground_and_the_other_foot(planned, monkeypatch):
     s, c = _argmax(-heights)
     window = _window(traj, s, 0)
     low = heights[s]
-    tied = {vmod.ACTUATOR_NAMES[j] for j in np.flatnonzero(np.abs(heights[s] - low[c]) < 1e-9)}
-    monkeypatch.setattr(vmod, "LIMB_GROUND_CLEARANCE", float(low[c]) * (1 + 1e-9))
+    tied = {ACTUATOR_NAMES[j] for j in np.flatnonzero(np.abs(heights[s] - low[c]) < 1e-9)}
+    monkeypatch.setattr(collisions, "LIMB_GROUND_CLEARANCE", float(low[c]) * (1 + 1e-9))
     _only(verify(planner.kin, planner.idm, window), "limb_ground", tied, traj.t[s])
-    monkeypatch.setattr(vmod, "LIMB_GROUND_CLEARANCE", float(low[c]) * (1 - 1e-9))
+    monkeypatch.setattr(collisions, "LIMB_GROUND_CLEARANCE", float(low[c]) * (1 - 1e-9))
     assert verify(planner.kin, planner.idm, window).ok
     # a limb through the other leg's foot: foot 2 moved onto limb 1A's axis (geometry only)
     pos = planner.kin.positions(traj.pose[s : s + 1])
@@ -432,7 +435,7 @@ def test_hip_limits_and_a_jerk_spike(planned):
 
 
 def test_the_gate_names_limb_or_platform_in_the_error():
-    from planner.optimization.verify import CheckViolation
+    from planner.checks import CheckViolation
 
     v = CheckViolation("length", "1A", 0.5, 0.9, 0.85)
     assert v.details() == {"limit": "length", "limb": "1A", "time": 0.5, "value": 0.9, "bound": 0.85}
@@ -459,7 +462,7 @@ def test_double_cardan_sections_just_past_and_just_inside(planned):
         kin, idm = _with(planner, limits_={"dcj_sections": box})
         got = verify(kin, idm, window)
         if fails:
-            _only(got, "dcj_section", vmod.ACTUATOR_NAMES[c], traj.t[s])
+            _only(got, "dcj_section", ACTUATOR_NAMES[c], traj.t[s])
         else:
             assert got.ok, got.violations[:3]
 
@@ -537,7 +540,7 @@ def test_a_limb_against_the_other_legs_foot(planned, monkeypatch):
     monkeypatch.setattr(clearance, "LIMB_RADIUS", hi * (1 + 1e-9))
     s, c = (int(i) for i in np.argwhere(clearance.limb_foot_hits(model, pos))[0])
     window = _window(traj, s, 0)
-    _only(verify(planner.kin, planner.idm, window), "limb_foot_collision", vmod.ACTUATOR_NAMES[c], traj.t[s])
+    _only(verify(planner.kin, planner.idm, window), "limb_foot_collision", ACTUATOR_NAMES[c], traj.t[s])
     assert hi > clearance.LIMB_CLEARANCE / 2  # (the plan keeps the real housings apart)
     monkeypatch.setattr(clearance, "LIMB_RADIUS", lo * (1 - 1e-9))
     assert verify(planner.kin, planner.idm, window).ok
@@ -564,11 +567,11 @@ def test_a_screening_check_gives_the_same_verdict(planned):
 
 
 def test_the_feet_standing_in_the_motion_are_those_of_its_phases(planned):
-    """From the motion alone (planner.optimization.verify.standing_feet): every foot a phase
+    """From the motion alone (planner.checks.standing_feet): every foot a phase
     calls standing stands; a foot the phases call swinging stands only at the instants of its
     lift-off and touch-down (at rest on the ground, unloaded)."""
     planner, traj, ver = planned
-    derived = vmod.standing_feet(planner.kin.model, traj, ver.positions)
+    derived = standing_feet(planner.kin.model, traj, ver.positions)
     labelled = np.stack([(traj.support == "both") | (traj.support == f"foot{f}") for f in (1, 2)], 1)
     assert np.all(derived[labelled])
     extra = np.flatnonzero((derived & ~labelled).any(axis=1))

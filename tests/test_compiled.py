@@ -107,12 +107,14 @@ def test_a_planner_switches_when_the_compiled_functions_load(model, monkeypatch)
     monkeypatch.setattr(api, "cached_step_planner", lambda m: None)
     planner = Planner(model)
     assert not planner.compiled and step_planner.shared_key(model, False) in step_planner._SHARED
-    loaded = SimpleNamespace(knots=SimpleNamespace(compiled=True), kin="compiled kin", idm="compiled idm")
+    loaded = SimpleNamespace(knots=SimpleNamespace(compiled=True), kin="compiled kin", idm="compiled idm", check=None)
     monkeypatch.setattr(api, "cached_step_planner", lambda m: loaded)
     monkeypatch.setattr(api, "stamp_time", lambda: time.time() - 5.0)  # a build finished 5 s ago
     assert planner.refresh_compiled(settle_s=20.0) is False and not planner.compiled
     assert planner.refresh_compiled(settle_s=2.0) is True
     assert planner.compiled and planner.steps is loaded and (planner.kin, planner.idm) == ("compiled kin", "compiled idm")
+    # the new step planner is handed a dense check of its own model
+    assert planner.check is loaded.check and (planner.check.kin, planner.check.idm) == ("compiled kin", "compiled idm")
     assert step_planner.shared_key(model, False) not in step_planner._SHARED
     assert planner.refresh_compiled() is False  # once
 

@@ -8,7 +8,8 @@ import importlib
 import pytest
 
 MODULES = ["planner.api", "planner.optimization.planner", "planner.optimization.bounded", "planner.optimization.layout",
-           "planner.analysis.progress", "service.logs", "service.wire", "service.fanout_instances"]
+           "planner.analysis.progress", "planner.trajectory.verification", "planner.checks.findings",
+           "planner.checks.motion", "planner.checks.standing", "service.logs", "service.wire", "service.fanout_instances"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from planner.api import shared_planner
-from planner.optimization.verify import verify
+from planner.checks import verify
 from planner.trajectory.dense import to_dense
 
 RATE_HZ = 100.0

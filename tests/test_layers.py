@@ -29,9 +29,11 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # states, segments, the timeline and the dense samples every stage hands on
     ("trajectory", ("planner.trajectory",)),
     ("optimization", ("planner.optimization",)),
-    # above the optimizer, not beside it: the time laws re-check with optimization.verify;
-    # the optimizer never imports timing
+    # above the optimizer, not beside it: the optimizer never imports timing
     ("timing", ("planner.timing",)),
+    # the dense check, above what it judges: the optimizer and the time laws are handed it
+    # (planner.trajectory.verification.DenseCheck) and never import it
+    ("checks", ("planner.checks",)),
     # the independent Pinocchio model
     ("verification", ("planner.verification",)),
     ("profiles", ("planner.profiles",)),
@@ -153,6 +155,17 @@ def test_core_layers_import_nothing_above(layer):
     """The trajectory layer (and the model below it) is the ground the rest stands on."""
     rank = next(i for i, (name, _) in enumerate(LAYERS) if name == layer)
     bad = [(m, t) for m in MODULES if layer_of(m) == rank for t, _, _ in imports(m) if (layer_of(t) or 0) > rank]
+    assert bad == []
+
+
+def test_the_checks_share_no_code_with_the_optimizer_or_the_time_laws():
+    """The dense check judges the optimizer's and the time laws' motions: it imports neither
+    (their records and the grid rule are in the trajectory layer below both)."""
+    rank = next(i for i, (name, _) in enumerate(LAYERS) if name == "checks")
+    assert [m for m in MODULES if layer_of(m) == rank] != []
+    judged = {"planner.optimization", "planner.timing"}
+    bad = [(m, t) for m in MODULES if layer_of(m) == rank for t, _, _ in imports(m)
+           if any(t == j or t.startswith(j + ".") for j in judged)]
     assert bad == []
 
 

@@ -14,6 +14,7 @@ from planner.model import load
 from planner.optimization.families import families
 from planner.optimization.layout import KNOT_BLOCKS, WEIGHTS, ParameterLayout, VariableLayout
 from planner.optimization.phases import phases_for
+from planner.checks import DenseChecker
 from planner.optimization.planner import StepPlanner, nominal_stance
 from planner.optimization.transcription import build
 
@@ -52,7 +53,7 @@ def test_the_parameters_have_their_names():
 
 @pytest.fixture(scope="module")
 def planner():
-    return StepPlanner(load())
+    return StepPlanner(load(), checker=DenseChecker)
 
 
 @pytest.mark.parametrize("kind, fields", [("side", {"length": 0.25}), ("turn", {"angle": 0.4})])

@@ -17,7 +17,7 @@ SHIFT = {"kind": "shift", "target": {"hip": {"p": [0.1, 0.0, 1.05], "q": [0, 0, 
 
 @pytest.fixture(scope="module")
 def plans():
-    from planner.optimization.verify import verify
+    from planner.checks import verify
 
     planner = shared_planner()
     timeline, _ = planner.gait_timeline({"steps": [SHIFT]})

@@ -36,6 +36,7 @@ from planner.optimization.baselines import (
 )
 from planner.optimization.minimum_time import minimum_time_shift, shift_time_lower_bound
 from planner.optimization.phases import Stance, phases_for
+from planner.checks import DenseChecker
 from planner.optimization.planner import StepPlanner, nominal_stance
 from planner.optimization.transcription import OcpOptions
 
@@ -66,7 +67,7 @@ MIN_TIME_MAX_ITER = 60
 def planner() -> StepPlanner:
     # the source's searches bound no jerk: the optimizer is compared under the same limits,
     # on the model they were tuned on (the frozen reconstruction with the first envelope)
-    return StepPlanner(reconstruction_2026())
+    return StepPlanner(reconstruction_2026(), checker=DenseChecker)
 
 
 def _swing_request(planner: StepPlanner) -> dict:

@@ -13,14 +13,16 @@ import pytest
 from conftest import reconstruction_2026, without_jerk_bounds
 from planner.model import load
 from planner.optimization.phases import InvalidStep, phases_for
+from planner.checks import DenseChecker
 from planner.optimization.planner import Infeasible, StepPlanner, nominal_stance
 from planner.optimization.transcription import OcpOptions
-from planner.optimization.verify import sample, verify
+from planner.checks import verify
+from planner.optimization.segment import sample
 
 
 @pytest.fixture(scope="module")
 def planner():
-    return StepPlanner(load())
+    return StepPlanner(load(), checker=DenseChecker)
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +96,7 @@ def test_multipliers_land_on_their_rows():
     acceptable level, whose multipliers are not stationary to this tolerance.)"""
     import casadi as ca
 
-    shift = StepPlanner(reconstruction_2026()).plan(
+    shift = StepPlanner(reconstruction_2026(), checker=DenseChecker).plan(
         "shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}, duration=1.5)
     problem, res = shift.problem, shift.solver
     s = problem.structure
@@ -225,17 +227,17 @@ def test_a_step_retimed_starts_from_the_last_solution_on_its_new_grid(planner):
     # (without jerk bounds: a shorter shift's jerk-bounded optimum is not near the longer
     # one's mapped solution, and the comparison of starts says nothing)
     model = without_jerk_bounds(planner.model)
-    walker = StepPlanner(model)
+    walker = StepPlanner(model, checker=DenseChecker)
     walker.plan("shift", target=target, duration=2.0)
     retimed = walker.plan("shift", target=target, duration=1.5)
-    fresh = StepPlanner(model).plan("shift", target=target, duration=1.5)
+    fresh = StepPlanner(model, checker=DenseChecker).plan("shift", target=target, duration=1.5)
     assert retimed.solver.stats["start"] == "retimed" and fresh.solver.stats["start"] == "guess"
     assert retimed.verification.ok
     assert retimed.solver.objective == pytest.approx(fresh.solver.objective, rel=1e-3)
     assert retimed.solver.iterations < fresh.solver.iterations  # (12 against 15)
     near_target = {"hip": (np.array([0.12, 0.0, 1.05]), np.zeros(3))}
     near = walker.plan("shift", target=near_target, duration=1.7)
-    near_fresh = StepPlanner(model).plan("shift", target=near_target, duration=1.7)
+    near_fresh = StepPlanner(model, checker=DenseChecker).plan("shift", target=near_target, duration=1.7)
     assert near.solver.stats["start"] == "retimed" and near.verification.ok
     assert near.solver.objective == pytest.approx(near_fresh.solver.objective, rel=1e-3)
     far = walker.plan("shift", target={"hip": (np.array([0.1, 0.0, 0.95]), np.zeros(3))}, duration=1.6)
@@ -250,7 +252,7 @@ def test_pose_distance_compares_plans_where_they_start():
     from planner.optimization.transcription import pose_distance
 
     model = load()
-    kin = StepPlanner(model).kin
+    kin = StepPlanner(model, checker=DenseChecker).kin
     start = nominal_stance(kin)
     offset = np.array([0.5, -0.2, 0.0])
     moved = Stance(*((p + offset, r) for p, r in (start.hip, start.foot1, start.foot2)))
@@ -278,7 +280,7 @@ def test_a_far_step_of_the_same_grid_starts_from_the_guess(planner):
         return {"hip": (np.array([0.05, 0.0, 1.05]), np.array([0.0, 0.0, yaw]))}
 
     assert PREVIOUS_POSE_TOLERANCE[1] < 0.5
-    walker = StepPlanner(planner.model)
+    walker = StepPlanner(planner.model, checker=DenseChecker)
     walker.plan("shift", target=target(0.25), duration=1.5)
     far = walker.plan("shift", target=target(-0.25), duration=1.5)
     assert [s[0] for s in far.solver.stats["starts"]] == ["guess"] and far.verification.ok
@@ -293,7 +295,7 @@ def test_the_previous_multipliers_come_along_only_for_a_near_timing(planner):
     from planner.optimization.planner import MULTIPLIER_TIME_TOLERANCE
 
     assert 0.04 < MULTIPLIER_TIME_TOLERANCE < 0.1
-    walker = StepPlanner(planner.model)
+    walker = StepPlanner(planner.model, checker=DenseChecker)
     target = {"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}
     first = walker.plan("shift", target=target, duration=1.5)
     near = walker.plan("shift", target=target, duration=1.48)
@@ -424,7 +426,7 @@ def test_turn_honours_the_lead_foot(planner):
 def test_fatrop_solves_the_shift_like_ipopt(planner, shift):
     """fatrop on the stage-wise form of the same NLP: it converges, its solution keeps every
     row of the planner's NLP and passes the dense check, and it reaches Ipopt's objective."""
-    res = StepPlanner(planner.model).plan("shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))},
+    res = StepPlanner(planner.model, checker=DenseChecker).plan("shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))},
                                           duration=1.5, solver="fatrop")
     assert res.solver.name == "fatrop" and res.solver.success and res.solver.status == "Solve_Succeeded"
     assert res.solver.max_violation < 1e-6
@@ -438,7 +440,7 @@ def test_fatrop_stopped_at_its_iteration_cap_says_so(planner):
     """fatrop's own return code at its iteration cap is reported in Ipopt's words, so the
     planner treats it like Ipopt's (a feasible stop is checked densely, an infeasible one named)."""
     with pytest.raises(Infeasible, match="Maximum_Iterations_Exceeded"):
-        StepPlanner(planner.model).plan("shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))},
+        StepPlanner(planner.model, checker=DenseChecker).plan("shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))},
                                         duration=1.5, solver="fatrop", max_iter=3)
 
 
@@ -459,7 +461,7 @@ def test_fatrop_with_the_fri_range_objective_is_refused_at_once(planner):
 def test_the_same_request_again_is_answered_from_its_checked_solution(planner):
     """An unchanged re-plan returns the solution and the dense check it already has (no solve,
     no second check); at another output rate the same solution is sampled and checked anew."""
-    fresh = StepPlanner(planner.model)
+    fresh = StepPlanner(planner.model, checker=DenseChecker)
     request = dict(target={"hip": (np.array([0.06, 0.02, 1.04]), np.zeros(3))}, duration=1.5)
     first = fresh.plan("shift", **request)
     again = fresh.plan("shift", **request)
@@ -479,22 +481,25 @@ def test_a_knot_only_limit_failed_densely_re_solves_with_every_midpoint_row(plan
     rows: the last solution is the start, its multipliers do not apply) and checks again."""
     from dataclasses import replace
 
-    import planner.optimization.planner as planner_module
+    from planner.trajectory.verification import CheckViolation
 
     checks = []
-    real_verify = planner_module.verify
 
-    def fails_once(*args, **kwargs):
-        ver = real_verify(*args, **kwargs)
-        if not checks:
-            ver = replace(ver, ok=False, violations=["cardan_sum (1A) at t = 0.500 s: 0.61 vs bound 0.6"],
-                          first=("cardan_sum", "1A", 0.5, 0.61, 0.6))
-        checks.append(ver)
-        return ver
+    def fails_once(kin, idm):
+        real = DenseChecker(kin, idm)
 
-    monkeypatch.setattr(planner_module, "verify", fails_once)
-    res = StepPlanner(planner.model).plan("shift", target={"hip": (np.array([0.08, 0.0, 1.05]), np.zeros(3))},
-                                          duration=1.5)
+        def check(traj, **kwargs):
+            ver = real(traj, **kwargs)
+            if not checks:  # (a typed record: the planner reads no string)
+                broken = CheckViolation("cardan_sum", "1A", 0.5, 0.61, 0.6)
+                ver = replace(ver, ok=False, violations=[str(broken)], first=broken, records=[broken])
+            checks.append(ver)
+            return ver
+
+        return check
+
+    res = StepPlanner(planner.model, checker=fails_once).plan(
+        "shift", target={"hip": (np.array([0.08, 0.0, 1.05]), np.zeros(3))}, duration=1.5)
     assert len(checks) == 2 and res.verification.ok and res.solver.success
     structure = res.problem.structure
     assert len(structure.mid_rows) == len(structure.kin_names)  # every row at the midpoints
@@ -523,7 +528,7 @@ def test_a_shift_too_short_names_the_limit_that_holds_it_off(planner):
     would throw the FRI some 0.5 m out of the feet: Ipopt ends infeasible with the equations
     of motion unmet, and the error names the active limit with the largest multiplier (a
     limit, with its time and platform), not the equations."""
-    fresh = StepPlanner(planner.model)  # (the module's planner would start from its earlier shift)
+    fresh = StepPlanner(planner.model, checker=DenseChecker)  # (the module's planner would start from its earlier shift)
     with pytest.raises(Infeasible) as err:
         fresh.plan("shift", target={"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}, duration=0.3)
     d = err.value.details
@@ -542,24 +547,31 @@ def test_a_re_solve_after_a_failed_dense_check_gets_a_share_of_the_first_solves_
 
     import planner.optimization.planner as step_planner
 
-    walker = StepPlanner(planner.model)
-    target = {"hip": (np.array([0.08, 0.0, 1.05]), np.zeros(3))}
-    real_verify, real_solve = step_planner.verify, step_planner.StepPlanner._solve
+    from planner.trajectory.verification import CheckViolation
+
     calls, limits = [], []
 
-    def failing_once(*args, **kwargs):
-        ver = real_verify(*args, **kwargs)
-        calls.append(ver)
-        if len(calls) == 1:  # the first plan "breaks" the force limit between its knots
-            return dc_replace(ver, ok=False, violations=["force (1A) at t = 0.500 s: 1 vs bound 1"],
-                              first=("force", "1A", 0.5, 1.0, 1.0))
-        return ver
+    def failing_once(kin, idm):
+        real = DenseChecker(kin, idm)
+
+        def check(traj, **kwargs):
+            ver = real(traj, **kwargs)
+            calls.append(ver)
+            if len(calls) == 1:  # the first plan "breaks" the force limit between its knots
+                broken = CheckViolation("force", "1A", 0.5, 1.0, 1.0)
+                return dc_replace(ver, ok=False, violations=[str(broken)], first=broken, records=[broken])
+            return ver
+
+        return check
+
+    walker = StepPlanner(planner.model, checker=failing_once)
+    target = {"hip": (np.array([0.08, 0.0, 1.05]), np.zeros(3))}
+    real_solve = step_planner.StepPlanner._solve
 
     def recording(self, problem, opt, warm, key, solver, time_limit_s, *args, **kwargs):
         limits.append(time_limit_s)
         return real_solve(self, problem, opt, warm, key, solver, time_limit_s, *args, **kwargs)
 
-    monkeypatch.setattr(step_planner, "verify", failing_once)
     monkeypatch.setattr(step_planner.StepPlanner, "_solve", recording)
     res = walker.plan("shift", target=target, duration=1.5)
     assert res.verification.ok and len(limits) == 2
@@ -582,7 +594,7 @@ def test_a_guess_ruckig_cannot_make_falls_back_to_the_default():
     from planner.optimization.ruckig_guess import ruckig_initial_guess
     from planner.optimization.transcription import build, initial_guess
 
-    planner = StepPlanner(reconstruction_2026())
+    planner = StepPlanner(reconstruction_2026(), checker=DenseChecker)
     model = planner.model
     start = nominal_stance(planner.kin)
     target = {"foot": 1, "pose": (start.foot1[0] + [100.0, 0.0, 0.0], np.zeros(3))}
@@ -602,8 +614,17 @@ def test_running_out_of_the_requests_time_limit_is_a_timeout_not_infeasible(plan
     from planner.optimization.planner import TimeLimitReached
 
     with pytest.raises(TimeLimitReached) as err:
-        StepPlanner(planner.model).plan("straight", length=0.3, duration=4.0, time_limit_s=0.05)
+        StepPlanner(planner.model, checker=DenseChecker).plan("straight", length=0.3, duration=4.0, time_limit_s=0.05)
     assert err.value.code == "timeout"
     assert err.value.details["time_limit_s"] == 0.05
     assert err.value.details["solver_status"] == "Maximum_WallTime_Exceeded"
     assert "limit" in err.value.details
+
+
+def test_a_step_planner_without_a_dense_check_returns_no_checked_plan(planner):
+    """The optimizer is handed its dense check (it never imports planner.checks): one built
+    without a checker refuses to return a plan as checked, before it builds anything."""
+    bare = StepPlanner(planner.model)
+    assert bare.check is None
+    with pytest.raises(ValueError, match="checker=planner.checks.DenseChecker"):
+        bare.plan("shift", target={"hip": (np.array([0.05, 0.0, 1.05]), np.zeros(3))}, duration=1.0)

@@ -15,6 +15,7 @@ import pytest
 
 from planner.model import load
 from planner.optimization.phases import phases_for
+from planner.checks import DenseChecker
 from planner.optimization.planner import StepPlanner, nominal_stance
 from planner.optimization.ruckig_guess import (SWING_LIFT_EXTRA_M, GuessResult, hip_keyframes,
                                                ruckig_initial_guess)
@@ -27,7 +28,7 @@ SHIFT_TARGET = {"hip": (np.array([0.1, 0.0, 1.05]), np.zeros(3))}
 
 @pytest.fixture(scope="module")
 def planner() -> StepPlanner:
-    return StepPlanner(load())
+    return StepPlanner(load(), checker=DenseChecker)
 
 
 def _problem(planner: StepPlanner, kind: str, **fields) -> StepProblem:

@@ -13,12 +13,13 @@ import pytest
 
 from planner.kinematics import limits
 from planner.model import load
+from planner.checks import DenseChecker
 from planner.optimization.planner import StepPlanner
 
 
 @pytest.fixture(scope="module")
 def planner():
-    return StepPlanner(load())
+    return StepPlanner(load(), checker=DenseChecker)
 
 
 def test_straight_step_of_seven_tenths_of_a_metre(planner):
@@ -86,9 +87,9 @@ def test_a_turn_is_retimed(retiming_model):
     from planner.optimization.segment import OptimizedSegment
     from planner.timing import toppra
 
-    free = StepPlanner(retiming_model)
+    free = StepPlanner(retiming_model, checker=DenseChecker)
     path = OptimizedSegment.from_result(free.plan("turn", angle=np.radians(30.0), check=False, jerk_limits=False))
-    rt = toppra.retime(free.kin, free.idm, path)
+    rt = toppra.retime(free.kin, free.idm, path, check=free.check)
     assert rt.verification.ok and rt.duration < 0.8 * path.duration
     print(f"\nturn 30 deg: optimizer {path.duration:.2f} s, retimed {rt.duration:.2f} s "
           f"({rt.compute_time_s:.1f} s)")

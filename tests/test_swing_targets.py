@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 from planner.optimization.phases import phases_for
+from planner.checks import DenseChecker
 from planner.optimization.planner import StepPlanner, nominal_stance
 
 
 @pytest.fixture(scope="module")
 def planner(model):
-    return StepPlanner(model)
+    return StepPlanner(model, checker=DenseChecker)
 
 
 def _target(start, dz: float = 0.0, roll: float = 0.0) -> dict:

@@ -14,7 +14,7 @@ from planner.optimization.footholds import on_terrain
 from planner.optimization.phases import phases_for
 from planner.optimization.planner import nominal_stance
 from planner.optimization.transcription import build
-from planner.optimization.verify import verify
+from planner.checks import verify
 from planner.profiles.check import check_plan
 from planner.profiles.pinocchio_check import pinocchio_check
 from planner.profiles.readback import trajectory_of

@@ -22,7 +22,7 @@ from planner.kinematics.robot import RobotKinematics
 from planner.model import ModelError, loads
 from planner.optimization.planner import StepPlanner
 from planner.optimization.segment import OptimizedSegment
-from planner.optimization.verify import MIN_CHECK_HZ, check_rate, sample_jerk, verify
+from planner.checks import MIN_CHECK_HZ, DenseChecker, check_rate, sample_jerk, verify
 from planner.timing.jerk_law import CubicLaw
 from planner.timing.toppra import retime
 from planner.trajectory.segments import RetimedSegment, Timeline
@@ -122,7 +122,7 @@ def _revised(model, hip_jerk_max: float = 15.0):
 def revised(model):
     m = _revised(model)
     kin = RobotKinematics(m)
-    return m, kin, InverseDynamics(kin), StepPlanner(m)
+    return m, kin, InverseDynamics(kin), StepPlanner(m, checker=DenseChecker)
 
 
 def _path(planner: StepPlanner, kind: str, length: float) -> OptimizedSegment:
@@ -160,7 +160,7 @@ def test_straight_step_jerk_limited_at_every_rate(revised, straight):
     model, kin, idm, _ = revised
     path = straight
     # (the slowest and the fastest rate: the law does not depend on the rate)
-    found = {rate: retime(kin, idm, path, rate_hz=rate, time_law="jerk_limited") for rate in (RATES[0], RATES[-1])}
+    found = {rate: retime(kin, idm, path, check=DenseChecker(kin, idm), rate_hz=rate, time_law="jerk_limited") for rate in (RATES[0], RATES[-1])}
     first = found[RATES[0]]
     assert first.time_law == "jerk_limited" and first.verification.ok
     _assert_smooth(kin, idm, first.segment, model)
@@ -181,8 +181,8 @@ def test_side_step_jerk_limited_at_50_hz_is_smooth_on_1_khz(model):
     m = _revised(model, hip_jerk_max=25.0)
     kin = RobotKinematics(m)
     idm = InverseDynamics(kin)
-    path = _path(StepPlanner(m), "side", 0.10)
-    low = retime(kin, idm, path, rate_hz=50.0, time_law="jerk_limited")
+    path = _path(StepPlanner(m, checker=DenseChecker), "side", 0.10)
+    low = retime(kin, idm, path, check=DenseChecker(kin, idm), rate_hz=50.0, time_law="jerk_limited")
     _assert_smooth(kin, idm, low.segment, m)
     # (that the law does not depend on the rate is the straight step's test: here the 50 Hz
     # law's motion passes on its own samples, and on every millisecond between them above)

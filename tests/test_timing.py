@@ -13,7 +13,7 @@ from planner import stability as st
 from planner.api import Planner
 from planner.kinematics import limits
 from planner.optimization.segment import OptimizedSegment
-from planner.optimization.verify import verify
+from planner.checks import DenseChecker, verify
 from planner.timing import ruckig
 from planner.timing.constraints import _cop_matrix, path_rows
 from planner.timing.timelaw import from_grid, smooth_profile
@@ -41,7 +41,7 @@ def step(planner):
 
 @pytest.fixture(scope="module")
 def retimed(planner, step):
-    return retime(planner.kin, planner.idm, step, rate_hz=RATE)
+    return retime(planner.kin, planner.idm, step, check=planner.check, rate_hz=RATE)
 
 
 def _dense(segment, rate=RATE):
@@ -213,7 +213,7 @@ def test_ruckig_stop_from_a_moving_state(planner):
     cd = np.zeros(18)
     cd[0:3], cd[5] = [0.15, 0.05, 0.0], 0.1
     state = State(c, cd, np.zeros(18))
-    tr = ruckig.stop(kin, idm, state, rate_hz=RATE)
+    tr = ruckig.stop(kin, idm, state, check=DenseChecker(kin, idm), rate_hz=RATE)
     seg = tr.segment
     print(f"stop from 0.16 m/s: {seg.duration:.3f} s (scale {tr.scale:.3f}, {tr.tries} tries, "
           f"{tr.compute_time_s * 1e3:.0f} ms)")
@@ -243,7 +243,7 @@ def test_ruckig_jog_lowers_the_hip(planner):
     c = np.concatenate([x[0:3], np.zeros(3), x[7:10], np.zeros(3), x[14:17], np.zeros(3)])
     state = State(c, np.zeros(18), np.zeros(18))
     target = np.array([0.02, 0.0, 1.02, 0.0, 0.0, 0.05])
-    tr = ruckig.jog(kin, idm, state, target, rate_hz=RATE)
+    tr = ruckig.jog(kin, idm, state, target, check=DenseChecker(kin, idm), rate_hz=RATE)
     end = tr.segment.end_row()
     assert np.allclose(end[:6], target, atol=1e-9)
     assert np.abs(end[18:]).max() < 1e-9
@@ -253,7 +253,7 @@ def test_ruckig_jog_lowers_the_hip(planner):
     moved = State(c.copy(), np.zeros(18), np.zeros(18))
     moved.c[6] += 0.1
     with pytest.raises(ruckig.TransitionFailed) as err:
-        ruckig.join(kin, idm, state, moved)
+        ruckig.join(kin, idm, state, moved, check=DenseChecker(kin, idm))
     assert err.value.details["limit"] == "support"
 
 
@@ -277,11 +277,11 @@ def test_a_smoothed_law_that_broke_the_fri_is_retried_with_a_larger_fri_margin(p
 
     path = OptimizedSegment.from_result(planner.steps.plan("straight", length=0.3))
     margin = planner.model.limits.fri_margin
-    rt = retime(planner.kin, planner.idm, path, rate_hz=RATE)
+    rt = retime(planner.kin, planner.idm, path, check=planner.check, rate_hz=RATE)
     assert rt.smoothed and rt.verification.ok and rt.fri_margin > margin and rt.safety == pytest.approx(0.97)
     assert rt.duration < path.duration
     monkeypatch.setattr(toppra, "FRI_MARGIN_STEP", 0.0)
-    plain = retime(planner.kin, planner.idm, path, rate_hz=RATE)
+    plain = retime(planner.kin, planner.idm, path, check=planner.check, rate_hz=RATE)
     assert not plain.smoothed and plain.verification.ok and plain.fri_margin == pytest.approx(margin)
     print(f"straight 0.3 m: optimizer {path.duration:.2f} s, smoothed {rt.duration:.2f} s at an FRI margin of "
           f"{1e3 * rt.fri_margin:.0f} mm, TOPP-RA's own law {plain.duration:.2f} s")
@@ -295,11 +295,11 @@ def test_a_path_without_a_law_on_the_coarse_grid_is_retimed_on_the_finer_one(pla
     from planner.timing.toppra import RetimeFailed
 
     path = OptimizedSegment.from_result(planner.steps.plan("side", length=0.5))
-    rt = retime(planner.kin, planner.idm, path, rate_hz=RATE)
+    rt = retime(planner.kin, planner.idm, path, check=planner.check, rate_hz=RATE)
     assert rt.verification.ok and rt.grid_step == pytest.approx(0.01)
     assert rt.duration < 0.9 * path.duration
     with pytest.raises(RetimeFailed):
-        retime(planner.kin, planner.idm, path, rate_hz=RATE, finer_grid_step=None)
+        retime(planner.kin, planner.idm, path, check=planner.check, rate_hz=RATE, finer_grid_step=None)
     print(f"side 0.5 m: optimizer {path.duration:.2f} s, retimed {rt.duration:.2f} s on the "
           f"{rt.grid_step:.2f} s grid ({rt.compute_time_s:.1f} s)")
 

@@ -12,14 +12,15 @@ import pytest
 
 from planner.model import load
 from planner.optimization.phases import phases_for
+from planner.checks import DenseChecker
 from planner.optimization.planner import StepPlanner, _tighten, nominal_stance
 from planner.optimization.transcription import OcpOptions, build, midpoint_rows, state_at
-from planner.optimization.verify import Verification
+from planner.trajectory.verification import CheckViolation, Verification
 
 
 @pytest.fixture(scope="module")
 def planner():
-    return StepPlanner(load())
+    return StepPlanner(load(), checker=DenseChecker)
 
 
 @pytest.fixture(scope="module")
@@ -82,33 +83,34 @@ def test_unknown_midpoints_option_is_named():
         midpoint_rows("some", ["length", "velocity"])
 
 
-def _verification(*violations: str) -> Verification:
-    first = (violations[0].split(" (")[0], "1A", 1.0, 1.0, 1.0) if violations else None
+def _verification(*violations: CheckViolation) -> Verification:
+    """A failed check with these typed records (what the planner's re-solve rule reads)."""
     empty = np.zeros((0, 12))
-    return Verification(ok=not violations, violations=list(violations), first=first, checks={}, force=empty,
+    return Verification(ok=not violations, violations=[str(v) for v in violations],
+                        first=violations[0] if violations else None, checks={}, force=empty,
                         force_friction=empty, fri=np.zeros((0, 2)), fri_local=[], gcom=np.zeros((0, 3)),
-                        margin=np.zeros(0), polygons=[])
+                        margin=np.zeros(0), polygons=[], records=list(violations))
 
 
 def test_a_joint_limit_failed_between_knots_brings_in_every_midpoint_row(planner):
     """A limit imposed at the knots only (with ``rates``) that fails between them: the first
     refinement imposes every kinematic row at the midpoints, later ones tighten the margin."""
     opt = OcpOptions()
-    ver = _verification("cardan_sum (1A) at t = 1.000 s: 0.61 vs bound 0.6")
+    ver = _verification(CheckViolation("cardan_sum", "1A", 1.0, 0.61, 0.6))
     assert _tighten(opt, ver, planner.model) and opt.midpoints == "all"
     assert opt.angle_margin == OcpOptions().angle_margin
     assert _tighten(opt, ver, planner.model) and opt.angle_margin > OcpOptions().angle_margin
     # a rate limit is imposed at the midpoints already: its margin is tightened at once
     opt = OcpOptions()
-    assert _tighten(opt, _verification("velocity (2B) at t = 1.000 s: 0.2504 vs bound 0.25"), planner.model)
+    assert _tighten(opt, _verification(CheckViolation("velocity", "2B", 1.0, 0.2504, 0.25)), planner.model)
     assert opt.midpoints == "rates" and opt.rate_safety < OcpOptions().rate_safety
     # ... unless the option left it out of the midpoints
     opt = OcpOptions(midpoints="none")
-    assert _tighten(opt, _verification("velocity (2B) at t = 1.000 s: 0.2504 vs bound 0.25"), planner.model)
+    assert _tighten(opt, _verification(CheckViolation("velocity", "2B", 1.0, 0.2504, 0.25)), planner.model)
     assert opt.midpoints == "all" and opt.rate_safety == OcpOptions().rate_safety
     # with "motion" the lengths are imposed at the midpoints: their margin is tightened at once
     opt = OcpOptions(midpoints="motion")
-    assert _tighten(opt, _verification("length (1F) at t = 1.000 s: 1.2 vs bound 1.19"), planner.model)
+    assert _tighten(opt, _verification(CheckViolation("length", "1F", 1.0, 1.2, 1.19)), planner.model)
     assert opt.midpoints == "motion" and opt.length_margin_extra > 0.0
 
 

@@ -676,7 +676,7 @@ def plan_stance_fri_metric(kin: RobotKinematics, verification, support: np.ndarr
     Parameters
     ----------
     verification
-        :class:`planner.optimization.verify.Verification` of the plan (its ``fri`` is the
+        :class:`planner.trajectory.verification.Verification` of the plan (its ``fri`` is the
         stance FRI in single support, ``positions`` the kinematics per sample).
     support
         (M,) support per sample (``DenseTrajectory.support``).

@@ -1,7 +1,8 @@
 """The step planner: phases, transcription, solve, dense verification, in one call.
 
+>>> from planner.checks import DenseChecker
 >>> from planner.model import load
->>> planner = StepPlanner(load())
+>>> planner = StepPlanner(load(), checker=DenseChecker)
 >>> result = planner.plan("shift", target={"hip": (np.array([0.05, 0.0, 1.05]), np.zeros(3))}, duration=1.0)
 >>> result.verification.ok, result.plan.phases[0].support
 (True, 'both')
@@ -9,6 +10,9 @@
 A result is returned only when the solver converged *and* every limit holds on the dense
 output grid; otherwise :class:`Infeasible` names the limit, the limb or platform and the time,
 read off the solver's final iterate (its most violated constraint) or the dense check.
+
+The dense check is handed in (``checker``, :class:`planner.checks.DenseChecker` from the
+layer above): the optimizer never imports the checks it is judged by.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import math
 import pickle
 import re
 import time
+from collections.abc import Callable
 from dataclasses import astuple, dataclass, replace
 
 import numpy as np
@@ -48,8 +53,9 @@ from planner.optimization.transcription import (
     midpoint_imposes,
     pose_distance,
 )
-from planner.optimization.verify import Verification, sample, verify
+from planner.optimization.segment import sample
 from planner.trajectory.dense import DenseTrajectory
+from planner.trajectory.verification import DenseCheck, Verification
 from planner.terrain import Terrain
 
 __all__ = ["StepPlanner", "StepResult", "Infeasible", "TimeLimitReached", "nominal_stance", "release_shared"]
@@ -171,7 +177,7 @@ def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
     """Tighten, in place, the OCP margins of the limits the dense check found violated, each
     constraint family its own (:meth:`planner.optimization.families.Family.tighten`); False
     if none of them has a margin to tighten."""
-    limits = {v.split(" (")[0] for v in ver.violations}
+    limits = ver.limits
     groups = {"joint_limits" if lim in JOINT_ANGLE_LIMITS else lim for lim in limits} & set(KINEMATIC_GROUPS)
     if any(not midpoint_imposes(opt.midpoints, g) for g in groups):
         # a limit the OCP imposed at the knots only failed between them: impose every
@@ -285,9 +291,14 @@ class StepPlanner:
     compiled
         Use C-compiled functions cached on disk (the first run compiles them, which takes
         minutes; the uncompiled CasADi virtual machine gives the same results, slower).
+    checker
+        Builds the dense check from the planner's numeric model, ``checker(kin, idm)``
+        (:class:`planner.checks.DenseChecker`). None: plans are returned only unchecked
+        (``plan(..., check=False)``), e.g. to build and compile the NLPs.
     """
 
-    def __init__(self, model: RobotModel, options: OcpOptions | None = None, compiled: bool = False) -> None:
+    def __init__(self, model: RobotModel, options: OcpOptions | None = None, compiled: bool = False,
+                 checker: Callable[[RobotKinematics, InverseDynamics], DenseCheck] | None = None) -> None:
         self.model = model
         key = shared_key(model, compiled)
         shared = _SHARED.get(key)
@@ -295,6 +306,8 @@ class StepPlanner:
             kin = RobotKinematics(model, compiled=compiled)
             shared = _SHARED[key] = (kin, InverseDynamics(kin, compiled=compiled), KnotFunctions(kin, compiled=compiled))
         self.kin, self.idm, self.knots = shared
+        #: the dense check of every plan (None: only unchecked plans)
+        self.check: DenseCheck | None = None if checker is None else checker(self.kin, self.idm)
         self.options = options or OcpOptions()
         # (per step kind and size, the most recently used WARM_KEPT: each holds a solution,
         # its problem and its dense check at 1 kHz, and keeps that size's NLP structure alive)
@@ -543,6 +556,9 @@ class StepPlanner:
             ``solver`` cannot solve this OCP (fatrop with the ``fri_range`` objective).
         """
         check_solver(solver, (options or self.options).objective)  # at once, before anything is built
+        if check and self.check is None:
+            raise ValueError("this StepPlanner has no dense check: build it with checker=planner.checks.DenseChecker, "
+                             "or plan with check=False for the unchecked solution")
         start = start or nominal_stance(self.kin)
         if step_plan is not None:  # phases built by the caller (a window of a walk)
             plan = step_plan
@@ -621,14 +637,14 @@ class StepPlanner:
                 traj, ver = checked[3:]  # the same samples of the same solution, checked before
             else:
                 traj = sample(problem, result.w, rate_hz)
-                ver = verify(self.kin, self.idm, traj, fri_margin=0.5 * fri_margin, terrain=plan.terrain)
+                ver = self.check(traj, fri_margin=0.5 * fri_margin, terrain=plan.terrain)
                 self._checked[key] = (result, rate_hz, fri_margin, traj, ver)
             if ver.ok or attempt == refinements or not _tighten(opt, ver, self.model):
                 break
             if deadline is not None and time.perf_counter() >= deadline:
                 out_of_time = True
                 break
-            if duration is None and {v.split(" (")[0] for v in ver.violations} & (RATE_LIMITS | JERK_LIMITS):
+            if duration is None and ver.limits & (RATE_LIMITS | JERK_LIMITS):
                 # the timing is the planner's to choose: slow down a little (a new plan: the
                 # solved problem keeps its own, for a retimed start)
                 plan = replace(plan, phases=[replace(ph, duration=1.1 * ph.duration) for ph in plan.phases])

@@ -198,7 +198,7 @@ class GuessResult:
         No leg limit is broken at any checked instant.
     violations
         Each broken limit: ``limit (limb) at t = ... s: value vs bound`` (as
-        :func:`planner.optimization.verify.verify` words them); empty when ``ok``.
+        :func:`planner.checks.verify` words them); empty when ``ok``.
     first
         ``(limit, limb, time, value, bound)`` of the earliest violation, or None.
     min_margin

@@ -1,4 +1,5 @@
-"""The optimizer's solution of one step as a :class:`planner.trajectory.segments.Segment`.
+"""The optimizer's solution of one step as a :class:`planner.trajectory.segments.Segment`, and
+sampled on a grid (:func:`sample`, the samples the dense check judges).
 
 The platforms' jerk is constant between knots, so the solution is exact cubics between them
 (:func:`planner.optimization.transcription.state_at`); it sits here, not in the trajectory
@@ -9,10 +10,31 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.optimization.transcription import state_at
+from planner.optimization.transcription import StepProblem, state_at
+from planner.trajectory.coordinates import batch_platform_map
+from planner.trajectory.dense import DenseTrajectory
 from planner.trajectory.segments import PhaseSpan, Segment, moving_list
 
-__all__ = ["OptimizedSegment"]
+__all__ = ["OptimizedSegment", "sample"]
+
+
+def sample(problem: StepProblem, w: np.ndarray, rate_hz: float) -> DenseTrajectory:
+    """A solution ``w`` of ``problem`` sampled at ``rate_hz`` [Hz] (the last sample is the
+    final knot): the exact cubics between the knots, each sample labelled with its phase and
+    support (the instants of lift-off and touch-down belong to the single-support phase)."""
+    x, _, j = problem.unpack(w)
+    times = problem.times
+    total = times[-1]
+    t = np.arange(0.0, total + 1e-9, 1.0 / rate_hz)
+    if total - t[-1] > 1e-9:
+        t = np.append(t, total)
+    k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    coords = state_at(x[k], j[k], t - times[k])
+    out = batch_platform_map()(coords[:, :18], coords[:, 18:36], coords[:, 36:54])
+    phase_of = np.asarray(problem.index["phase_of"])[k]
+    support = np.array([problem.plan.phases[p].support for p in phase_of])
+    return DenseTrajectory(t=t, coords=coords, pose=out["pose"], twist=out["twist"],
+                           accel=out["accel"], support=support, phase=phase_of)
 
 
 class OptimizedSegment(Segment):

@@ -15,7 +15,7 @@ itself (``checks`` is ignored):
    margin) against what the recorded platform motion gives (a profile that does not belong
    to the motion it claims is a violation too);
 3. the platform motion itself through the dense check of the planner
-   (:func:`planner.optimization.verify.verify`): lengths, joint ranges, flare, I_s against
+   (:func:`planner.checks.verify`): lengths, joint ranges, flare, I_s against
    the model's ``singularity_min``, rates, accelerations, jerk, hip comfort bounds, forces
    from the inverse dynamics (the request's split in double support), the contacts of the
    standing feet (vertical load, friction, FRI in the sole and support polygon, yaw moment),
@@ -48,7 +48,7 @@ from scipy.spatial.transform import Rotation
 from planner.dynamics import InverseDynamics
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.model import RobotModel
-from planner.optimization.verify import verify
+from planner.checks import verify
 from planner.profiles.readback import PlanFormatError, array, support_of, trajectory_of
 from planner.profiles.schema import SCHEMA, unwrapped_passive
 from planner.terrain import Terrain, TerrainError

@@ -5,7 +5,7 @@ poses, twists and accelerations from the optimizer-coordinate trajectory
 (:func:`planner.trajectory.coordinates.platform_map`); actuator lengths, commanded lengths,
 rates, accelerations, forces (with and without friction), passive rotations, FRIs, GCoM,
 support polygons, margins and the ``checks`` from the dense verification
-(:func:`planner.optimization.verify.verify`), which evaluates the kinematics, the inverse
+(:func:`planner.checks.verify`), which evaluates the kinematics, the inverse
 dynamics (single support: the unique forces; double support: the QP load split, or the
 source's split when the request's ``options.load_split`` is ``source``) and the stability
 measures on every sample.
@@ -27,7 +27,7 @@ import numpy as np
 
 from planner.kinematics.robot import ACTUATOR_NAMES
 from planner.model import RobotModel
-from planner.optimization.verify import Verification
+from planner.trajectory.verification import Verification
 from planner.trajectory.dense import DenseTrajectory
 from planner.trajectory.platforms import PLATFORMS
 from planner.trajectory.segments import PhaseSpan, support_list

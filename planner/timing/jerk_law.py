@@ -28,7 +28,7 @@ TOPP-RA stays the tool for the fastest timing: its law is the warm start, and it
 safety factors and FRI margin) are the constraints. The path derivatives ``l_s, l_ss`` (and
 the hip's) are the model's (:func:`planner.timing.constraints.path_terms`); ``l_sss`` is
 their difference along the grid, since the path's own jerk is piecewise constant. Between
-nodes nothing is imposed: the dense check (:func:`planner.optimization.verify.verify`, on at
+nodes nothing is imposed: the dense check (:func:`planner.checks.verify`, on at
 least a 1 kHz grid) decides, and :func:`planner.timing.toppra.retime` tightens and repeats.
 """
 

@@ -8,7 +8,7 @@ constant, so the path's third derivative is exact on every interval):
    rows it keeps;
 2. the jerk-limited law on the same grid and rows (:func:`planner.timing.jerk_law.jerk_limited_law`),
    warm-started from TOPP-RA's;
-3. the dense check on a grid of :func:`planner.optimization.verify.check_rate` (at least
+3. the dense check on a grid of :func:`planner.trajectory.verification.check_rate` (at least
    1 kHz, a multiple of the output rate): every output sample is a check sample, so the
    answer is the same at any output rate;
 4. a failure tightens what failed and repeats from 1 or 2: the jerk rows' factor after a jerk
@@ -27,10 +27,10 @@ import numpy as np
 
 from planner.dynamics import InverseDynamics
 from planner.kinematics.robot import RobotKinematics
-from planner.optimization.verify import check_rate, verify
 from planner.timing.constraints import path_terms
 from planner.timing.jerk_law import JerkLawFailed, jerk_limited_law
 from planner.trajectory.segments import RetimedSegment, Segment, Timeline
+from planner.trajectory.verification import DenseCheck, check_rate
 
 __all__ = ["retime_jerk_limited_on_grid", "JERK_LIMITS", "at_rest_ends"]
 
@@ -70,6 +70,7 @@ def retime_jerk_limited_on_grid(
     idm: InverseDynamics,
     path: Segment,
     *,
+    check: DenseCheck,
     rate_hz: float,
     safety: float,
     grid_step: float,
@@ -123,7 +124,7 @@ def retime_jerk_limited_on_grid(
                                where="time law") from exc
         seg = RetimedSegment(path, found.law)
         samples = Timeline([seg], [""]).sample(check_hz)
-        ver = verify(kin, idm, samples)
+        ver = check(samples)
         _log.debug("jerk-limited retime attempt %d (safety %.3f, acceleration %.3f, jerk %.3f, FRI margin %.3f m),"
                    " law %.3f s: %s", k + 1, fac, fac_acc, fac_jerk, margin, seg.duration,
                    "passed" if ver.ok else ver.violations[0])

@@ -7,7 +7,7 @@ optimizer's platform coordinates ``c = [p, rpy]`` (hip, foot 1, foot 2). The rob
 are not per coordinate (actuator rates, accelerations and forces, the FRI, the workspace), so
 every transition is searched over one scale ``k`` of a base set of coordinate limits: the
 largest ``k`` (the fastest motion) whose trajectory passes the dense check
-(:func:`planner.optimization.verify.verify`, with the planner's FRI margin) at the plan's
+(the :class:`planner.trajectory.verification.DenseCheck` handed in, with the planner's FRI margin) at the plan's
 rate, found by halving from a fast start and then bisecting. Nothing is returned that has not
 passed the check.
 
@@ -31,11 +31,11 @@ from ruckig import ControlInterface, InputParameter, Result, Ruckig, Synchroniza
 from planner.dynamics import InverseDynamics
 from planner.errors import ErrorCode, PlannerError
 from planner.kinematics.robot import RobotKinematics
-from planner.optimization.verify import Verification, verify
 from planner.trajectory.dense import to_dense
 from planner.trajectory.platforms import PLATFORMS
 from planner.trajectory.poses import State
 from planner.trajectory.segments import PhaseSpan, SampledSegment, Timeline
+from planner.trajectory.verification import DenseCheck, Verification
 
 __all__ = ["TransitionFailed", "Transition", "stop", "jog", "join", "standing_feet", "BASE_LIMITS"]
 
@@ -165,7 +165,7 @@ def _segment(traj: Trajectory, dofs: np.ndarray, state: State, name: str, suppor
                                                    "solve_time_s": 0.0, "objective": duration})
 
 
-def _search(kin, idm, make, rate_hz: float) -> Transition:
+def _search(kin: RobotKinematics, check: DenseCheck, make, rate_hz: float) -> Transition:
     """The largest scale whose transition passes the dense check (see the module docstring).
 
     The check demands the planner's FRI margin (``limits.fri_margin``), so that the motion
@@ -179,7 +179,7 @@ def _search(kin, idm, make, rate_hz: float) -> Transition:
         nonlocal tries
         tries += 1
         seg = make(k)
-        return seg, verify(kin, idm, Timeline([seg], [""]).sample(rate_hz), fri_margin=margin, screen=5)
+        return seg, check(Timeline([seg], [""]).sample(rate_hz), fri_margin=margin, screen=5)
 
     last_fail: Verification | None = None
     hopeless: set[float] = set()  # scales that broke more than the FRI margin: no margin saves them
@@ -224,7 +224,7 @@ def _margin_only(ver: Verification) -> bool:
     return all(r.limit == "fri_margin" and r.value >= 0.0 for r in ver.records)
 
 
-def stop(kin: RobotKinematics, idm: InverseDynamics, state: State, *, rate_hz: float = 200.0,
+def stop(kin: RobotKinematics, idm: InverseDynamics, state: State, *, check: DenseCheck, rate_hz: float = 200.0,
          duration: float | None = None, name: str = "stop") -> Transition:
     """Bring every platform to rest as fast as the limits allow.
 
@@ -235,6 +235,8 @@ def stop(kin: RobotKinematics, idm: InverseDynamics, state: State, *, rate_hz: f
     state
         Current state; the feet on the ground at rest stand (:func:`standing_feet`), every
         other coordinate brakes.
+    check
+        The dense check of each candidate (:class:`planner.checks.DenseChecker`).
     rate_hz
         Rate of the dense check [Hz].
     duration
@@ -254,18 +256,19 @@ def stop(kin: RobotKinematics, idm: InverseDynamics, state: State, *, rate_hz: f
                              [PhaseSpan(name, support, [], 0.0, 0.0)],
                              {"name": "ruckig", "status": "Finished", "iterations": 0, "solve_time_s": 0.0,
                               "objective": 0.0})
-        ver = verify(kin, idm, Timeline([seg], [""]).sample(rate_hz))
+        ver = check(Timeline([seg], [""]).sample(rate_hz))
         return Transition(seg, ver, 0.0, 0, 0.0)
 
     def make(k: float) -> SampledSegment:
         return _segment(_calculate(dofs, state, k, target=None, duration=duration), dofs, state, name, support)
 
-    return _search(kin, idm, make, rate_hz)
+    return _search(kin, check, make, rate_hz)
 
 
-def join(kin: RobotKinematics, idm: InverseDynamics, state: State, target: State, *,
+def join(kin: RobotKinematics, idm: InverseDynamics, state: State, target: State, *, check: DenseCheck,
          rate_hz: float = 200.0, duration: float | None = None, name: str = "join") -> Transition:
-    """Move the hip from ``state`` to ``target`` (pose, rate, acceleration) in double support.
+    """Move the hip from ``state`` to ``target`` (pose, rate, acceleration) in double support
+    (``check`` and the rest as :func:`stop`).
 
     Raises
     ------
@@ -284,13 +287,13 @@ def join(kin: RobotKinematics, idm: InverseDynamics, state: State, target: State
     def make(k: float) -> SampledSegment:
         return _segment(_calculate(dofs, state, k, target=target, duration=duration), dofs, state, name, "both")
 
-    return _search(kin, idm, make, rate_hz)
+    return _search(kin, check, make, rate_hz)
 
 
-def jog(kin: RobotKinematics, idm: InverseDynamics, state: State, hip: np.ndarray, *,
+def jog(kin: RobotKinematics, idm: InverseDynamics, state: State, hip: np.ndarray, *, check: DenseCheck,
         rate_hz: float = 200.0, duration: float | None = None, name: str = "jog") -> Transition:
     """Move the hip to the coordinates ``hip = [p, rpy]`` (6,) and stop there, in double
     support, as fast as the limits allow (or in at least ``duration`` seconds)."""
     target = State(state.c.copy(), np.zeros(18), np.zeros(18))
     target.c[:6] = hip
-    return join(kin, idm, state, target, rate_hz=rate_hz, duration=duration, name=name)
+    return join(kin, idm, state, target, check=check, rate_hz=rate_hz, duration=duration, name=name)

@@ -19,7 +19,7 @@ Steps of :func:`retime`:
    smoothed in the phase plane (:func:`planner.timing.timelaw.smooth_profile`) whose
    accelerations have no switching jumps;
 5. dense check at ``rate_hz`` with the numeric model
-   (:func:`planner.optimization.verify.verify`). The smoothed law is preferred: if it fails,
+   (the dense check handed in, :class:`planner.trajectory.verification.DenseCheck`). The smoothed law is preferred: if it fails,
    what it broke is tightened and steps 2-5 repeated (up to ``attempts`` times): after an
    FRI or load-split failure the FRI margin of the rows grows by :data:`FRI_MARGIN_STEP`,
    after an actuator or hip acceleration the acceleration rows' factor is lowered by 4 %,
@@ -47,10 +47,10 @@ import numpy as np
 from planner.dynamics import InverseDynamics
 from planner.errors import ErrorCode, PlannerError
 from planner.kinematics.robot import RobotKinematics
-from planner.optimization.verify import Verification, verify
 from planner.timing.constraints import PathRows, PathTerms, path_rows, path_terms
 from planner.timing.timelaw import EndRampedLaw, PiecewiseLaw, from_grid, smooth_profile
 from planner.trajectory.segments import RetimedSegment, Segment, Timeline
+from planner.trajectory.verification import DenseCheck, Verification
 
 __all__ = ["RetimeFailed", "Retiming", "Parametrization", "retime", "parametrize", "path_grid", "TIME_LAWS"]
 
@@ -301,6 +301,7 @@ def retime(
     idm: InverseDynamics,
     path: Segment,
     *,
+    check: DenseCheck,
     rate_hz: float = 200.0,
     safety: float = 0.97,
     grid_step: float = 0.02,
@@ -320,6 +321,8 @@ def retime(
     path
         A segment at rest at both ends whose own time is the path parameter (an
         :class:`planner.optimization.segment.OptimizedSegment`).
+    check
+        The dense check of each attempt (:class:`planner.checks.DenseChecker`).
     rate_hz
         Rate of the dense check [Hz].
     safety
@@ -375,11 +378,11 @@ def retime(
             if time_law == "jerk_limited":
                 from planner.timing.jerk_retime import retime_jerk_limited_on_grid
 
-                found = retime_jerk_limited_on_grid(kin, idm, path, rate_hz=rate_hz, safety=safety, grid_step=step,
+                found = retime_jerk_limited_on_grid(kin, idm, path, check=check, rate_hz=rate_hz, safety=safety, grid_step=step,
                                                     fri_margin=fri_margin, attempts=attempts,
                                                     max_path_speed=max_path_speed)
             else:
-                found = _retime_on_grid(kin, idm, path, rate_hz=rate_hz, safety=safety, grid_step=step,
+                found = _retime_on_grid(kin, idm, path, check=check, rate_hz=rate_hz, safety=safety, grid_step=step,
                                         smoothing=smoothing, fri_margin=fri_margin, attempts=attempts,
                                         max_path_speed=max_path_speed)
         except RetimeFailed:
@@ -398,6 +401,7 @@ def _retime_on_grid(
     idm: InverseDynamics,
     path: Segment,
     *,
+    check: DenseCheck,
     rate_hz: float,
     safety: float,
     grid_step: float,
@@ -419,11 +423,11 @@ def _retime_on_grid(
     halved = False  # whether the margin was halved because TOPP-RA found no law at the first
     terms = path_terms(kin, idm, path, *path_grid(path, grid_step))  # (the model, once per grid)
 
-    def check(found: Retiming) -> bool:
+    def passes(found: Retiming) -> bool:
         nonlocal last
         seg = found.segment
         samples = Timeline([seg], [""]).sample(rate_hz)
-        ver = verify(kin, idm, samples, screen=5)  # (a failing attempt: known from a fifth of the samples)
+        ver = check(samples, screen=5)  # (a failing attempt: known from a fifth of the samples)
         seg.checked = (samples, ver)
         found.verification = ver
         _log.debug("retime attempt %d (safety %.3f, acceleration %.3f, FRI margin %.3f m), %s law %.3f s: %s",
@@ -440,7 +444,7 @@ def _retime_on_grid(
         nonlocal fallback, raw_failed
         while fallback is None and pending:
             found = pending.pop(0)
-            if check(found):
+            if passes(found):
                 fallback = found
                 pending.clear()  # (the later laws are slower)
             else:
@@ -488,7 +492,7 @@ def _retime_on_grid(
             # smoothed, and ramped into and out of rest (no acceleration step at the ends)
             seg = RetimedSegment(path, EndRampedLaw(smooth_profile(law.s, law.sd, smoothing)))
             smoothed = Retiming(segment=seg, duration=seg.duration, smoothed=True, **attempt)
-            if check(smoothed):
+            if passes(smoothed):
                 return smoothed
             limit, where, t_fail = smoothed.verification.first[:3]  # where on the path (clocks differ)
             smoothed_failures.append((limit, where, float(smoothed.segment.law(np.array([t_fail]))[0][0])))

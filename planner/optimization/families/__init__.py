@@ -3,7 +3,7 @@
 A family is everything about one kind of constraint row: its expression, written once for
 every point of the grid (:meth:`Family.rows`, when the NLP structure of a grid size is
 built), its bounds for one step (:meth:`Family.bounds`, from the step's phases, footholds
-and options), the limits of the dense check (:mod:`planner.optimization.verify`) that answer
+and options), the limits of the dense check (:mod:`planner.checks`) that answer
 for it (:attr:`Family.checked_by`), and how a re-solve tightens its margins when that check
 fails between the knots (:meth:`Family.tighten`). In the order of the rows:
 
@@ -190,7 +190,7 @@ class Family:
     name
         Its name (the module's).
     checked_by
-        The dense check's limits (:mod:`planner.optimization.verify`) that answer for it.
+        The dense check's limits (:mod:`planner.checks`) that answer for it.
     """
 
     name: str = ""

@@ -41,11 +41,12 @@ from __future__ import annotations
 import json
 import time
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
 
+from planner.checks import DenseChecker
 from planner.compile_mode import compile_mode, compiler_path
 from planner.errors import PlannerError
 from planner.model import RobotModel, load
@@ -56,18 +57,18 @@ from planner.optimization.planner import Infeasible, StepPlanner, release_shared
 from planner.optimization.reachability import precheck
 from planner.optimization.segment import OptimizedSegment
 from planner.optimization.solve import SolverResult
-from planner.checks import DenseChecker
-from planner.trajectory.verification import JERK_CHECKS, Verification, check_rate, merge_checks
 from planner.optimization.stances import stance_of
 from planner.optimization.walk import plan_walk
 from planner.profiles.schema import build_plan, combine_solvers
 from planner.requests import InvalidRequest, normalize_gait, normalize_step
+from planner.schema import StepRequest
 from planner.terrain import Terrain
 from planner.timing import ruckig
 from planner.timing.toppra import TIME_LAWS, RetimeFailed, retime
 from planner.timing.toppra import preload as preload_toppra
 from planner.trajectory.poses import State, pose_to_coords, state_from_request
 from planner.trajectory.segments import Segment, Timeline
+from planner.trajectory.verification import JERK_CHECKS, Verification, check_rate, merge_checks
 
 __all__ = ["Planner", "Progress", "shared_planner"]
 
@@ -98,6 +99,16 @@ def request_target(kind: str, target: dict | None) -> dict | None:
             phases.append(item)
         return {"phases": phases}
     return target
+
+
+def step_fields(req: Mapping[str, Any]) -> dict[str, Any]:
+    """The kind's own fields of a normalised request (:mod:`planner.schema`), as the phases and
+    the step planner take them: ``target`` in the optimizer's ``(p, rpy)`` poses."""
+    typed = StepRequest.from_fields(req)
+    out = typed.fields()
+    if "target" in out:
+        out["target"] = request_target(typed.kind, out["target"])
+    return out
 
 
 class Planner:
@@ -341,10 +352,8 @@ class Planner:
         # what no motion can meet (a step beyond the legs' reach, a swing target out of it, a
         # fixed hip pose beyond the actuators' lengths, a turn too fast for its duration) is
         # answered 'infeasible' in milliseconds, before the optimizer is asked
-        phases = phases_for(self.model, kind, stance_of(state.c), length=req.get("length"), angle=req.get("angle"),
-                            target=request_target(kind, req.get("target")), duration=req.get("duration"),
-                            hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
-                            turn_segment_max=self.steps.turn_segment_max)
+        fields = step_fields(req)
+        phases = phases_for(self.model, kind, stance_of(state.c), **fields, turn_segment_max=self.steps.turn_segment_max)
         if terrain is not None:  # (footholds off every patch or across an edge: invalid_request here)
             phases = on_terrain(self.model, phases, terrain)
         precheck(self.kin, kind, stance_of(state.c), rate_hz=rate_hz, step_plan=phases)
@@ -360,9 +369,7 @@ class Planner:
 
         def optimized(check: bool) -> tuple[OptimizedSegment, SolverResult]:
             result = self.steps.plan(
-                kind, stance_of(state.c), length=req.get("length"), angle=req.get("angle"),
-                target=request_target(kind, req.get("target")), duration=req.get("duration"),
-                hip_height=req.get("hip_height"), lead_foot=req.get("lead_foot"),
+                kind, stance_of(state.c), **fields,
                 solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=check_hz,
                 check=check, jerk_limits=check,  # (a path to be retimed: its jerk is the law's)
                 terrain=terrain)

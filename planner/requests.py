@@ -38,6 +38,7 @@ import numpy as np
 
 from planner.errors import PlannerError
 from planner.model import RobotModel
+from planner.schema import STEP_KINDS, check_fields, kind_fields
 from planner.terrain import Terrain, TerrainError
 from planner.trajectory.platforms import PLATFORMS as _PLATFORMS
 
@@ -52,8 +53,6 @@ __all__ = [
     "MAX_PAYLOAD_BYTES",
 ]
 
-#: the step kinds of the contract
-STEP_KINDS: tuple[str, ...] = ("walk", "straight", "side", "turn", "swing", "shift", "stand", "stop", "custom")
 #: largest accepted payload [bytes]
 MAX_PAYLOAD_BYTES = 1 << 20
 
@@ -80,23 +79,9 @@ _LOAD_SPLITS = ("qp", "source")
 _FRI_TARGETS = ("centre", "foot1", "foot2")
 _SUPPORTS = ("both", "foot1", "foot2")
 
-#: fields that apply to each kind, besides the common ones
+#: the envelope's fields, common to every kind (each kind's own are in planner.schema)
 _COMMON = ("id", "kind", "start", "rate_hz", "options", "terrain")
-_KIND_FIELDS: dict[str, tuple[str, ...]] = {
-    "walk": ("distance", "lateral", "angle", "step_length", "duration", "hip_height", "lead_foot"),
-    "straight": ("length", "duration", "hip_height", "lead_foot"),
-    "side": ("length", "duration", "hip_height", "lead_foot"),
-    "turn": ("angle", "duration", "hip_height", "lead_foot"),
-    "swing": ("target", "duration", "hip_height"),
-    "shift": ("target", "duration", "hip_height"),
-    "stand": ("target", "duration", "hip_height"),
-    "stop": ("duration", "hip_height"),
-    "custom": ("target", "hip_height"),
-}
-_REQUIRED: dict[str, str] = {"straight": "length", "side": "length", "turn": "angle",
-                             "swing": "target", "shift": "target", "stand": "target",
-                             "custom": "target"}
-_ALL_FIELDS = frozenset(_COMMON) | frozenset(f for v in _KIND_FIELDS.values() for f in v)
+_ALL_FIELDS = frozenset(_COMMON) | frozenset(f for k in STEP_KINDS for f in kind_fields(k))
 _OPTION_DEFAULTS: dict[str, Any] = {"solver": "ipopt", "load_split": "qp", "retime": False,
                                     "time_limit_s": None}
 
@@ -535,14 +520,11 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
         raise InvalidRequest(f("kind"), f"expected a string, one of {list(STEP_KINDS)}, got {_json_type(kind)}")
     if kind not in STEP_KINDS:
         raise InvalidRequest(f("kind"), f"unknown step kind {kind[:40]!r} (expected one of {list(STEP_KINDS)})")
-    allowed = _KIND_FIELDS[kind]
+    allowed = kind_fields(kind)
     given = {k: v for k, v in obj.items() if v is not None}
-    for key in given:
-        if key not in _COMMON and key not in allowed:
-            raise InvalidRequest(f(key), f"does not apply to kind '{kind}' (its fields: {sorted(allowed)})")
-    required = _REQUIRED.get(kind)
-    if required is not None and required not in given:
-        raise InvalidRequest(f(required), f"missing (kind '{kind}' needs '{required}')")
+    wrong = check_fields(kind, given)
+    if wrong is not None:
+        raise InvalidRequest(f(wrong[0]), wrong[1])
 
     out: dict[str, Any] = {}
     if "id" in given:

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from planner.requests import STEP_KINDS
+from planner.schema import STEP_KINDS, cli_flags
 from service.config import (DEFAULT_PLANNER, DEFAULT_PREFIX, DEFAULT_TIME_LIMIT_S, DEFAULT_WORKER_MAX_REQUESTS,
                             DEFAULT_WORKER_MAX_RSS_MB, ServiceConfig)
 
@@ -174,10 +174,8 @@ def _run_request(args: argparse.Namespace, call) -> int:
 
 def _step_payload(args: argparse.Namespace) -> dict[str, Any]:
     req: dict[str, Any] = json.loads(Path(args.request).read_text()) if args.request else {}
-    fields = {"id": args.id, "kind": args.kind, "length": args.length, "angle": args.angle,
-              "distance": args.distance, "lateral": args.lateral, "step_length": args.step_length,
-              "duration": args.duration, "hip_height": args.hip_height, "lead_foot": args.lead_foot,
-              "rate_hz": args.rate, "target": json.loads(args.target) if args.target else None}
+    fields = {"id": args.id, "kind": args.kind, "rate_hz": args.rate, "target": json.loads(args.target) if args.target else None}
+    fields.update({name: getattr(args, name) for _, name, _, _ in cli_flags()})
     req.update({k: v for k, v in fields.items() if v is not None})
     options = {"solver": args.solver, "time_limit_s": args.solver_time_limit}
     if any(v is not None for v in options.values()):
@@ -305,14 +303,8 @@ def add_parser(subparsers: Any) -> None:
     which = request.add_subparsers(dest="request_kind", required=True)
     step = which.add_parser("step", help="plan one step")
     step.add_argument("--kind", required=True, choices=STEP_KINDS)
-    step.add_argument("--length", type=float, help="m (straight, side)")
-    step.add_argument("--angle", type=float, help="rad (turn, walk)")
-    step.add_argument("--distance", type=float, help="m along hip x (walk; negative = backward)")
-    step.add_argument("--lateral", type=float, help="m along hip y (walk; negative = right)")
-    step.add_argument("--step-length", type=float, help="m, longest foot displacement per swing (walk)")
-    step.add_argument("--duration", type=float, help="s (default: the shortest that meets every limit)")
-    step.add_argument("--hip-height", type=float, help="m")
-    step.add_argument("--lead-foot", type=int, choices=(1, 2))
+    for flag, name, typ, help_ in cli_flags():  # (each kind's fields, from planner.schema)
+        step.add_argument(flag, dest=name, type=typ, help=help_, **({"choices": (1, 2)} if name == "lead_foot" else {}))
     step.add_argument("--rate", type=float, help="Hz of the profiles (default 200)")
     step.add_argument("--target", metavar="JSON", help='target object, e.g. \'{"hip": {"p": [0.1, 0, 1.05], "q": [0, 0, 0, 1]}}\'')
     step.add_argument("--solver", choices=("ipopt", "fatrop"))

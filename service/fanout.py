@@ -80,7 +80,7 @@ def end_state(step: dict[str, Any], start: np.ndarray, model: Any) -> np.ndarray
     """The 18 coordinates a normalised step from ``start`` (at rest, both feet down) ends in,
     when the request fixes them (at rest, both feet on the ground, the hip at its last
     phase's pose); None when only planning the step tells (module docstring)."""
-    from planner.api import request_target
+    from planner.api import step_fields
     from planner.optimization.footholds import on_terrain
     from planner.optimization.phases import InvalidStep, Stance, phases_for
     from planner.optimization.walk import walk_parts
@@ -98,9 +98,7 @@ def end_state(step: dict[str, Any], start: np.ndarray, model: Any) -> np.ndarray
                               hip_height=step.get("hip_height"), lead_foot=step.get("lead_foot"),
                               duration=step.get("duration"), terrain=terrain)[-1]
         elif kind in ("straight", "side", "turn", "shift", "stand", "custom"):
-            plan = phases_for(model, kind, stance, length=step.get("length"), angle=step.get("angle"),
-                              target=request_target(kind, step.get("target")), duration=step.get("duration"),
-                              hip_height=step.get("hip_height"), lead_foot=step.get("lead_foot"))
+            plan = phases_for(model, kind, stance, **step_fields(step))
             if terrain is not None:
                 plan = on_terrain(model, plan, terrain)
         else:  # swing (the hip ends where the optimizer leaves it), stop (where the stop ends)

@@ -9,7 +9,7 @@ import pytest
 
 MODULES = ["planner.api", "planner.optimization.planner", "planner.optimization.bounded", "planner.optimization.layout",
            "planner.analysis.progress", "planner.trajectory.verification", "planner.checks.findings",
-           "planner.checks.motion", "planner.checks.standing", "service.logs", "service.wire", "service.fanout_instances"]
+           "planner.checks.motion", "planner.checks.standing", "planner.schema", "service.logs", "service.wire", "service.fanout_instances"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -31,6 +31,7 @@ import numpy as np
 
 from planner.errors import PlannerError
 from planner.model import RobotModel
+from planner.schema import StepKind, check_fields
 from planner.terrain import Terrain
 
 __all__ = ["Phase", "StepPlan", "Stance", "phases_for", "walk_phases", "InvalidStep"]
@@ -160,7 +161,7 @@ def _on_the_ground(pose: tuple[np.ndarray, np.ndarray], standing: tuple[np.ndarr
 
 def phases_for(
     model: RobotModel,
-    kind: str,
+    kind: StepKind,
     start: Stance,
     *,
     length: float | None = None,
@@ -182,8 +183,9 @@ def phases_for(
     start
         Start stance (at rest).
     length, angle, target, duration, hip_height, lead_foot
-        Request fields (contract ``centaurob.step-request/1``); ``duration`` is the total,
-        split over the phases in fixed proportions (default per kind when None).
+        Request fields (contract ``centaurob.step-request/1``; which apply to which kind, and
+        which a kind needs, is :mod:`planner.schema`'s); ``duration`` is the total, split
+        over the phases in fixed proportions (default per kind when None).
     turn_segment_max
         Largest turn per segment [rad]; the model's ``turn_segment_max`` when None.
 
@@ -196,10 +198,15 @@ def phases_for(
     InvalidStep
         A field is missing or out of range for the kind (``details['field']``).
     """
+    if kind in ("walk", "stop"):
+        raise InvalidStep(f"'{kind}' has no fixed phases (planner.optimization.walk plans a walk, the api a stop)",
+                          field="kind")
+    wrong = check_fields(kind, {"length": length, "angle": angle, "target": target, "duration": duration,
+                                "hip_height": hip_height, "lead_foot": lead_foot})
+    if wrong is not None:
+        raise InvalidStep(f"{wrong[0]}: {wrong[1]}", field=wrong[0])
     hip_h = float(hip_height if hip_height is not None else start.hip[0][2])
     if kind in ("straight", "side"):
-        if length is None:
-            raise InvalidStep(f"'{kind}' needs 'length'", field="length")
         if kind == "straight":
             delta = np.array([length, 0.0, 0.0])
             lead = lead_foot or 1
@@ -217,8 +224,6 @@ def phases_for(
             times = (0.6, swing, 0.8, swing, 0.6)
         return _walk(model, start, delta, lead, hip_h, times, kind)
     if kind == "turn":
-        if angle is None:
-            raise InvalidStep("'turn' needs 'angle'", field="angle")
         seg_max = model.limits.turn_segment_max if turn_segment_max is None else turn_segment_max
         nseg = max(1, math.ceil(abs(angle) / seg_max - 1e-9))
         seg = angle / nseg

@@ -42,6 +42,7 @@ from planner.optimization.bounded import BoundedDict
 from planner.optimization.families import families
 from planner.optimization.families.jerk import JERK_LIMITS
 from planner.optimization.families.kinematics import JOINT_ANGLE_LIMITS, RATE_LIMITS
+from planner.schema import StepKind
 from planner.optimization.transcription import (
     KINEMATIC_GROUPS,
     OcpOptions,
@@ -502,7 +503,7 @@ class StepPlanner:
 
     def plan(
         self,
-        kind: str,
+        kind: StepKind,
         start: Stance | None = None,
         *,
         length: float | None = None,

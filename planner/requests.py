@@ -28,16 +28,15 @@ Defaults (consistent with :func:`planner.optimization.phases.phases_for`):
 
 from __future__ import annotations
 
-import json
 import math
-import unicodedata
 from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
 
-from planner.errors import PlannerError
 from planner.model import RobotModel
+from planner.request_json import (MAX_PAYLOAD_BYTES, InvalidRequest, choice, clean_text, json_object, json_type,
+                                   key_name, number, parse_payload, pose, string, vector)
 from planner.schema import STEP_KINDS, check_fields, kind_fields
 from planner.terrain import Terrain, TerrainError
 from planner.trajectory.platforms import PLATFORMS as _PLATFORMS
@@ -53,8 +52,6 @@ __all__ = [
     "MAX_PAYLOAD_BYTES",
 ]
 
-#: largest accepted payload [bytes]
-MAX_PAYLOAD_BYTES = 1 << 20
 
 #: bounds of the plausible (not the feasible: the optimizer decides that)
 MAX_ABS_LENGTH = 5.0  # m
@@ -65,11 +62,9 @@ MAX_DURATION = 120.0  # s
 #: shift needs about 0.9 s), and above the durations whose knot intervals overflow the
 #: optimizer's scaled rates (from about 1e-12 s its solver stops on invalid numbers)
 MIN_DURATION = 1e-3  # s
-MAX_ABS_POSITION = 1000.0  # m, any pose coordinate
 MAX_ABS_TWIST = 10.0  # m/s, rad/s
 MAX_TIME_LIMIT = 3600.0  # s
 RATE_RANGE = (1.0, 2000.0)  # Hz
-QUAT_TOLERANCE = 1e-2  # |‖q‖ - 1| accepted (and normalised)
 MAX_ID_LENGTH = 256
 MAX_STEPS = 200
 MAX_PHASES = 100
@@ -84,236 +79,6 @@ _COMMON = ("id", "kind", "start", "rate_hz", "options", "terrain")
 _ALL_FIELDS = frozenset(_COMMON) | frozenset(f for k in STEP_KINDS for f in kind_fields(k))
 _OPTION_DEFAULTS: dict[str, Any] = {"solver": "ipopt", "load_split": "qp", "retime": False,
                                     "time_limit_s": None}
-
-
-class InvalidRequest(PlannerError):
-    """A step request or gait payload that breaks the contract.
-
-    ``details["field"]`` names the offending field (dotted path, ``payload`` for the whole
-    payload); ``message`` says what is wrong with it.
-    """
-
-    code = "invalid_request"
-
-    def __init__(self, field: str, problem: str, **details: Any) -> None:
-        super().__init__(f"field '{field}': {problem}", field=field, **details)
-        self.field = field
-
-
-# --------------------------------------------------------------------------------------
-# payload
-
-
-class _Duplicated(dict):
-    """A JSON object with a key given twice (``duplicate``; the last value kept), marked while
-    parsing so that the key's whole path can be named afterwards."""
-
-    duplicate: str = ""
-
-
-class _PairsHook:
-    """``object_pairs_hook`` of one parse: objects with a key given twice become
-    :class:`_Duplicated`, and ``duplicated`` says whether there was one (so that only such a
-    payload is walked for its path)."""
-
-    def __init__(self) -> None:
-        self.duplicated = False
-
-    def __call__(self, pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for key, value in pairs:
-            if key in out:
-                self.duplicated = True
-                marked = _Duplicated(pairs)
-                marked.duplicate = key
-                return marked
-            out[key] = value
-        return out
-
-
-def _duplicate_path(value: Any, path: str = "") -> str | None:
-    """Field path of a key given twice in a parsed payload (the first one met depth first), or None."""
-    if isinstance(value, dict):
-        for key, item in value.items():
-            found = _duplicate_path(item, f"{path}.{_key_name(key)}" if path else _key_name(key))
-            if found is not None:
-                return found
-        if isinstance(value, _Duplicated):
-            return f"{path}.{_key_name(value.duplicate)}" if path else _key_name(value.duplicate)
-    elif isinstance(value, list):
-        for i, item in enumerate(value):
-            found = _duplicate_path(item, f"{path}[{i}]")
-            if found is not None:
-                return found
-    return None
-
-
-def parse_payload(payload: Mapping[str, Any] | str | bytes | bytearray | memoryview) -> dict[str, Any]:
-    """The JSON object of a payload.
-
-    Parameters
-    ----------
-    payload
-        A mapping (returned as a shallow dict copy), or JSON text (``str``) or UTF-8 bytes of
-        at most :data:`MAX_PAYLOAD_BYTES`.
-
-    Raises
-    ------
-    InvalidRequest
-        ``field='payload'``: too large, not UTF-8, not JSON, or not a JSON object; or the
-        name of a key that appears twice in one object.
-    """
-    if isinstance(payload, Mapping):
-        return dict(payload)
-    if isinstance(payload, (bytes, bytearray, memoryview)):
-        raw = bytes(payload)
-        if len(raw) > MAX_PAYLOAD_BYTES:
-            raise InvalidRequest("payload", f"{len(raw)} bytes, more than the {MAX_PAYLOAD_BYTES} accepted")
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise InvalidRequest("payload", f"not UTF-8 ({exc.reason} at byte {exc.start})") from None
-    elif isinstance(payload, str):
-        text = payload
-        if len(text) > MAX_PAYLOAD_BYTES or len(text.encode("utf-8", "surrogatepass")) > MAX_PAYLOAD_BYTES:
-            raise InvalidRequest("payload", f"more than the {MAX_PAYLOAD_BYTES} bytes accepted")
-    else:
-        raise InvalidRequest("payload", f"expected a JSON object, got {type(payload).__name__}")
-    hook = _PairsHook()
-    try:
-        obj = json.loads(text, object_pairs_hook=hook)
-    except json.JSONDecodeError as exc:
-        raise InvalidRequest("payload", f"not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})",
-                             line=exc.lineno, column=exc.colno) from None
-    except RecursionError:
-        raise InvalidRequest("payload", "nested too deeply") from None
-    except ValueError as exc:  # e.g. an integer literal beyond Python's 4300 digits
-        raise InvalidRequest("payload", f"not accepted as JSON: {str(exc).split(':')[0]}") from None
-    if not isinstance(obj, dict):
-        raise InvalidRequest("payload", f"expected a JSON object, got {_json_type(obj)}")
-    if hook.duplicated:
-        try:
-            duplicate = _duplicate_path(obj)
-        except RecursionError:
-            duplicate = None
-        raise InvalidRequest(duplicate or "payload", "a key appears twice in the same object")
-    return obj
-
-
-# --------------------------------------------------------------------------------------
-# scalar readers
-
-
-def _json_type(value: Any) -> str:
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, (int, float)):
-        return "a number"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, (list, tuple)):
-        return "an array"
-    if isinstance(value, dict):
-        return "an object"
-    return type(value).__name__
-
-
-def _number(value: Any, field: str, lo: float | None = None, hi: float | None = None, *,
-            lo_open: bool = False, unit: str = "") -> float:
-    """A finite number within ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InvalidRequest(field, f"expected a number, got {_json_type(value)}")
-    try:
-        x = float(value)
-    except OverflowError:
-        raise InvalidRequest(field, "number too large") from None
-    if not math.isfinite(x):
-        raise InvalidRequest(field, f"must be finite, got {x}")
-    u = f" {unit}" if unit else ""
-    if lo is not None and (x < lo or (lo_open and x == lo)):
-        rel = ">" if lo_open else ">="
-        raise InvalidRequest(field, f"must be {rel} {lo:g}{u}, got {x:g}", value=x, bound=lo)
-    if hi is not None and x > hi:
-        raise InvalidRequest(field, f"must be <= {hi:g}{u}, got {x:g}", value=x, bound=hi)
-    return x
-
-
-def _choice(value: Any, field: str, choices: tuple[Any, ...]) -> Any:
-    if isinstance(value, bool) and not any(isinstance(c, bool) for c in choices):
-        raise InvalidRequest(field, f"expected one of {list(choices)}, got {_json_type(value)}")
-    if isinstance(value, float) and value.is_integer():
-        value = int(value)
-    if not isinstance(value, (str, int)) or value not in choices:
-        shown = value if isinstance(value, (str, int)) else _json_type(value)
-        raise InvalidRequest(field, f"expected one of {list(choices)}, got {shown!r}")
-    return value
-
-
-def _string(value: Any, field: str, max_len: int) -> str:
-    if not isinstance(value, str):
-        raise InvalidRequest(field, f"expected a string, got {_json_type(value)}")
-    if len(value) > max_len:
-        raise InvalidRequest(field, f"longer than {max_len} characters")
-    if not clean_text(value):
-        raise InvalidRequest(field, "contains control characters, line separators or lone surrogates")
-    return value
-
-
-def clean_text(value: str) -> bool:
-    """Whether a string (an id, a phase name) has no control characters (C0, DEL, C1), lone
-    surrogates, or line and paragraph separators."""
-    return not any(unicodedata.category(c) in ("Cc", "Cs", "Zl", "Zp") for c in value)
-
-
-def _key_name(key: Any) -> str:
-    """A key as it appears in a field path: quoted when empty or not a plain name."""
-    key = str(key)
-    plain = key and len(key) <= 64 and all(c.isalnum() or c in "_-" for c in key)
-    return key if plain else json.dumps(key[:64])
-
-
-def _object(value: Any, field: str, allowed: tuple[str, ...] | frozenset[str]) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise InvalidRequest(field, f"expected an object, got {_json_type(value)}")
-    for key in value:
-        if key not in allowed:
-            name = f"{field}.{_key_name(key)}" if field else _key_name(key)
-            raise InvalidRequest(name, f"unknown field (expected one of {sorted(allowed)})")
-    return value
-
-
-def _vector(value: Any, field: str, n: int, bound: float, unit: str) -> list[float]:
-    if not isinstance(value, (list, tuple)):
-        raise InvalidRequest(field, f"expected an array of {n} numbers, got {_json_type(value)}")
-    if len(value) != n:
-        raise InvalidRequest(field, f"expected {n} numbers, got {len(value)}")
-    out = []
-    for i, v in enumerate(value):
-        try:
-            out.append(_number(v, field, -bound, bound, unit=unit))
-        except InvalidRequest as exc:
-            raise InvalidRequest(field, f"element {i}: {exc.message.split(': ', 1)[1]}", index=i) from None
-    return out
-
-
-def _pose(value: Any, field: str) -> dict[str, list[float]]:
-    """A pose ``{"p": [3], "q": [4]}``; q is normalised if within :data:`QUAT_TOLERANCE` of unit."""
-    obj = _object(value, field, ("p", "q"))
-    for key in ("p", "q"):
-        if key not in obj:
-            raise InvalidRequest(f"{field}.{key}", "missing")
-    p = _vector(obj["p"], f"{field}.p", 3, MAX_ABS_POSITION, "m")
-    q = _vector(obj["q"], f"{field}.q", 4, 1.0 + QUAT_TOLERANCE, "")
-    norm = math.sqrt(sum(c * c for c in q))
-    if norm < 1e-9:
-        raise InvalidRequest(f"{field}.q", "is zero, not a rotation")
-    if abs(norm - 1.0) > QUAT_TOLERANCE:
-        raise InvalidRequest(f"{field}.q", f"not a unit quaternion (norm {norm:.6g}, tolerance {QUAT_TOLERANCE:g})")
-    if abs(norm - 1.0) > 1e-12:
-        q = [c / norm for c in q]
-    return {"p": p, "q": q}
 
 
 # --------------------------------------------------------------------------------------
@@ -371,7 +136,7 @@ def _nominal_start(model: RobotModel) -> dict[str, Any]:
 
 def _hip_height(value: Any, field: str, model: RobotModel) -> float:
     lo, hi = hip_height_range(model)
-    return _number(value, field, lo, hi, unit="m (the heights the legs can reach)")
+    return number(value, field, lo, hi, unit="m (the heights the legs can reach)")
 
 
 # --------------------------------------------------------------------------------------
@@ -380,15 +145,15 @@ def _hip_height(value: Any, field: str, model: RobotModel) -> float:
 
 def _start(value: Any, field: str, model: RobotModel) -> dict[str, Any]:
     allowed = _PLATFORMS + tuple(f"{p}_v" for p in _PLATFORMS)
-    obj = _object(value, field, allowed)
+    obj = json_object(value, field, allowed)
     out: dict[str, Any] = {}
     for name in _PLATFORMS:
         if name not in obj:
             raise InvalidRequest(f"{field}.{name}", "missing (a start gives all three poses)")
-        out[name] = _pose(obj[name], f"{field}.{name}")
+        out[name] = pose(obj[name], f"{field}.{name}")
     for name in _PLATFORMS:
         twist = obj.get(f"{name}_v")
-        out[f"{name}_v"] = [0.0] * 6 if twist is None else _vector(twist, f"{field}.{name}_v", 6, MAX_ABS_TWIST, "m/s or rad/s")
+        out[f"{name}_v"] = [0.0] * 6 if twist is None else vector(twist, f"{field}.{name}_v", 6, MAX_ABS_TWIST, "m/s or rad/s")
     return out
 
 
@@ -396,36 +161,36 @@ def _options(value: Any, field: str, defaults: Mapping[str, Any]) -> dict[str, A
     out = dict(defaults)
     if value is None:
         return out
-    obj = _object(value, field, tuple(_OPTION_DEFAULTS))
+    obj = json_object(value, field, tuple(_OPTION_DEFAULTS))
     for key, v in obj.items():
         name = f"{field}.{key}"
         if v is None and key != "time_limit_s":
             out[key] = _OPTION_DEFAULTS[key]
         elif key == "solver":
-            out[key] = _choice(v, name, _SOLVERS)
+            out[key] = choice(v, name, _SOLVERS)
         elif key == "load_split":
-            out[key] = _choice(v, name, _LOAD_SPLITS)
+            out[key] = choice(v, name, _LOAD_SPLITS)
         elif key == "retime":
             if not isinstance(v, bool):
-                raise InvalidRequest(name, f"expected true or false, got {_json_type(v)}")
+                raise InvalidRequest(name, f"expected true or false, got {json_type(v)}")
             out[key] = v
         else:  # time_limit_s
-            out[key] = None if v is None else _number(v, name, 0.0, MAX_TIME_LIMIT, lo_open=True, unit="s")
+            out[key] = None if v is None else number(v, name, 0.0, MAX_TIME_LIMIT, lo_open=True, unit="s")
     return out
 
 
 def _target(kind: str, value: Any, field: str, model: RobotModel) -> dict[str, Any]:
     if kind == "swing":
-        obj = _object(value, field, ("foot", "pose"))
+        obj = json_object(value, field, ("foot", "pose"))
         for key in ("foot", "pose"):
             if key not in obj:
                 raise InvalidRequest(f"{field}.{key}", "missing ('swing' needs target {foot, pose})")
-        return {"foot": _choice(obj["foot"], f"{field}.foot", (1, 2)), "pose": _pose(obj["pose"], f"{field}.pose")}
+        return {"foot": choice(obj["foot"], f"{field}.foot", (1, 2)), "pose": pose(obj["pose"], f"{field}.pose")}
     if kind in ("shift", "stand"):
-        obj = _object(value, field, ("hip",))
+        obj = json_object(value, field, ("hip",))
         if "hip" not in obj:
             raise InvalidRequest(f"{field}.hip", f"missing ('{kind}' needs target {{hip}})")
-        hip = _pose(obj["hip"], f"{field}.hip")
+        hip = pose(obj["hip"], f"{field}.hip")
         lo, hi = hip_height_range(model)
         z = hip["p"][2]
         if not lo <= z <= hi:
@@ -433,12 +198,12 @@ def _target(kind: str, value: Any, field: str, model: RobotModel) -> dict[str, A
                                  value=z, bound=lo if z < lo else hi)
         return {"hip": hip}
     # custom
-    obj = _object(value, field, ("phases",))
+    obj = json_object(value, field, ("phases",))
     if "phases" not in obj:
         raise InvalidRequest(f"{field}.phases", "missing ('custom' needs target {phases})")
     phases = obj["phases"]
     if not isinstance(phases, list):
-        raise InvalidRequest(f"{field}.phases", f"expected an array, got {_json_type(phases)}")
+        raise InvalidRequest(f"{field}.phases", f"expected an array, got {json_type(phases)}")
     if not phases:
         raise InvalidRequest(f"{field}.phases", "needs at least one phase")
     if len(phases) > MAX_PHASES:
@@ -446,22 +211,22 @@ def _target(kind: str, value: Any, field: str, model: RobotModel) -> dict[str, A
     out = []
     for n, ph in enumerate(phases):
         name = f"{field}.phases[{n}]"
-        ph = _object(ph, name, ("name", "support", "duration", "foot_pose", "hip_pose", "fri_target"))
+        ph = json_object(ph, name, ("name", "support", "duration", "foot_pose", "hip_pose", "fri_target"))
         for key in ("support", "duration"):
             if key not in ph:
                 raise InvalidRequest(f"{name}.{key}", "missing (a custom phase needs support and duration)")
         item: dict[str, Any] = {
-            "name": _string(ph.get("name", f"phase{n}"), f"{name}.name", 64),
-            "support": _choice(ph["support"], f"{name}.support", _SUPPORTS),
-            "duration": _number(ph["duration"], f"{name}.duration", MIN_DURATION, MAX_DURATION, unit="s"),
-            "fri_target": _choice(ph.get("fri_target", "centre"), f"{name}.fri_target", _FRI_TARGETS),
+            "name": string(ph.get("name", f"phase{n}"), f"{name}.name", 64),
+            "support": choice(ph["support"], f"{name}.support", _SUPPORTS),
+            "duration": number(ph["duration"], f"{name}.duration", MIN_DURATION, MAX_DURATION, unit="s"),
+            "fri_target": choice(ph.get("fri_target", "centre"), f"{name}.fri_target", _FRI_TARGETS),
         }
         if ph.get("foot_pose") is not None:
             if item["support"] == "both":
                 raise InvalidRequest(f"{name}.foot_pose", "only a single-support phase moves a foot")
-            item["foot_pose"] = _pose(ph["foot_pose"], f"{name}.foot_pose")
+            item["foot_pose"] = pose(ph["foot_pose"], f"{name}.foot_pose")
         if ph.get("hip_pose") is not None:
-            item["hip_pose"] = _pose(ph["hip_pose"], f"{name}.hip_pose")
+            item["hip_pose"] = pose(ph["hip_pose"], f"{name}.hip_pose")
         out.append(item)
     if sum(p["duration"] for p in out) > MAX_DURATION:
         raise InvalidRequest(f"{field}.phases", f"total duration more than {MAX_DURATION:g} s")
@@ -480,11 +245,11 @@ def _walk_fields(given: dict[str, Any], f: Callable[[str], str], model: RobotMod
     out: dict[str, Any] = {}
     for name, bound, unit in (("distance", MAX_WALK_DISTANCE, "m"), ("lateral", MAX_WALK_DISTANCE, "m"),
                               ("angle", MAX_ABS_ANGLE, "rad")):
-        out[name] = _number(given[name], f(name), -bound, bound, unit=unit) if name in given else 0.0
+        out[name] = number(given[name], f(name), -bound, bound, unit=unit) if name in given else 0.0
     if out["distance"] == 0.0 and out["lateral"] == 0.0 and out["angle"] == 0.0:
         raise InvalidRequest(f("distance"), "a walk needs a non-zero 'distance', 'lateral' or 'angle'")
     if "step_length" in given:
-        out["step_length"] = _number(given["step_length"], f("step_length"), 0.0, MAX_ABS_LENGTH, lo_open=True,
+        out["step_length"] = number(given["step_length"], f("step_length"), 0.0, MAX_ABS_LENGTH, lo_open=True,
                                      unit="m")
     elif out["distance"] != 0.0 or out["lateral"] != 0.0:
         from planner.optimization.walk import default_step_length  # lazy: the planner's modules
@@ -512,12 +277,12 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
     f: Callable[[str], str] = lambda name: f"{prefix}{name}"
     for key in obj:
         if key not in _ALL_FIELDS:
-            raise InvalidRequest(f(_key_name(key)), f"unknown field (expected one of {sorted(_ALL_FIELDS)})")
+            raise InvalidRequest(f(key_name(key)), f"unknown field (expected one of {sorted(_ALL_FIELDS)})")
     if "kind" not in obj or obj["kind"] is None:
         raise InvalidRequest(f("kind"), f"missing (one of {list(STEP_KINDS)})")
     kind = obj["kind"]
     if not isinstance(kind, str):
-        raise InvalidRequest(f("kind"), f"expected a string, one of {list(STEP_KINDS)}, got {_json_type(kind)}")
+        raise InvalidRequest(f("kind"), f"expected a string, one of {list(STEP_KINDS)}, got {json_type(kind)}")
     if kind not in STEP_KINDS:
         raise InvalidRequest(f("kind"), f"unknown step kind {kind[:40]!r} (expected one of {list(STEP_KINDS)})")
     allowed = kind_fields(kind)
@@ -528,19 +293,19 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
 
     out: dict[str, Any] = {}
     if "id" in given:
-        out["id"] = _string(given["id"], f("id"), MAX_ID_LENGTH)
+        out["id"] = string(given["id"], f("id"), MAX_ID_LENGTH)
     out["kind"] = kind
     if "length" in allowed:
-        out["length"] = _number(given["length"], f("length"), -MAX_ABS_LENGTH, MAX_ABS_LENGTH, unit="m")
+        out["length"] = number(given["length"], f("length"), -MAX_ABS_LENGTH, MAX_ABS_LENGTH, unit="m")
     if kind == "walk":
         out.update(_walk_fields(given, f, model))
     elif "angle" in allowed:
-        out["angle"] = _number(given["angle"], f("angle"), -MAX_ABS_ANGLE, MAX_ABS_ANGLE, unit="rad")
+        out["angle"] = number(given["angle"], f("angle"), -MAX_ABS_ANGLE, MAX_ABS_ANGLE, unit="rad")
     if "target" in allowed:
         out["target"] = _target(kind, given["target"], f("target"), model)
     if "duration" in allowed:
         d = given.get("duration")
-        out["duration"] = None if d is None else _number(d, f("duration"), MIN_DURATION, MAX_DURATION, unit="s")
+        out["duration"] = None if d is None else number(d, f("duration"), MIN_DURATION, MAX_DURATION, unit="s")
 
     if "terrain" in given:
         own = _terrain(given["terrain"], f("terrain"))
@@ -582,7 +347,7 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
 
     if "lead_foot" in allowed:
         if "lead_foot" in given:
-            out["lead_foot"] = _choice(given["lead_foot"], f("lead_foot"), (1, 2))
+            out["lead_foot"] = choice(given["lead_foot"], f("lead_foot"), (1, 2))
         elif kind == "straight" or (kind == "walk" and out["distance"] != 0.0):
             out["lead_foot"] = 1  # the small foot leads (7.5.1)
         elif kind == "walk" and out["lateral"] != 0.0:
@@ -594,7 +359,7 @@ def _step(obj: dict[str, Any], model: RobotModel, prefix: str, *, rate_hz: float
     if start is not None and start_allowed:
         out["start"] = start
     if "rate_hz" in given:
-        out["rate_hz"] = _number(given["rate_hz"], f("rate_hz"), *RATE_RANGE, unit="Hz")
+        out["rate_hz"] = number(given["rate_hz"], f("rate_hz"), *RATE_RANGE, unit="Hz")
     else:
         out["rate_hz"] = 200.0 if rate_hz is None else rate_hz
     out["options"] = _options(given.get("options"), f("options"), options)
@@ -675,11 +440,11 @@ def normalize_gait(payload: Mapping[str, Any] | str | bytes, model: RobotModel) 
         ``details["field"]`` names the offending field, e.g. ``steps[2].length``.
     """
     obj = parse_payload(payload)
-    _object(obj, "", ("id", "steps", "rate_hz", "options", "start", "terrain"))
+    json_object(obj, "", ("id", "steps", "rate_hz", "options", "start", "terrain"))
     out: dict[str, Any] = {}
     if obj.get("id") is not None:
-        out["id"] = _string(obj["id"], "id", MAX_ID_LENGTH)
-    rate = 200.0 if obj.get("rate_hz") is None else _number(obj["rate_hz"], "rate_hz", *RATE_RANGE, unit="Hz")
+        out["id"] = string(obj["id"], "id", MAX_ID_LENGTH)
+    rate = 200.0 if obj.get("rate_hz") is None else number(obj["rate_hz"], "rate_hz", *RATE_RANGE, unit="Hz")
     options = _options(obj.get("options"), "options", _OPTION_DEFAULTS)
     start = None if obj.get("start") is None else _start(obj["start"], "start", model)
     terrain = None if obj.get("terrain") is None else _terrain(obj["terrain"], "terrain")
@@ -687,7 +452,7 @@ def normalize_gait(payload: Mapping[str, Any] | str | bytes, model: RobotModel) 
     if steps is None:
         raise InvalidRequest("steps", "missing (a gait lists its steps)")
     if not isinstance(steps, list):
-        raise InvalidRequest("steps", f"expected an array of step requests, got {_json_type(steps)}")
+        raise InvalidRequest("steps", f"expected an array of step requests, got {json_type(steps)}")
     if not steps:
         raise InvalidRequest("steps", "needs at least one step")
     if len(steps) > MAX_STEPS:
@@ -697,7 +462,7 @@ def normalize_gait(payload: Mapping[str, Any] | str | bytes, model: RobotModel) 
     for i, step in enumerate(steps):
         name = f"steps[{i}]"
         if not isinstance(step, dict):
-            raise InvalidRequest(name, f"expected a step request object, got {_json_type(step)}")
+            raise InvalidRequest(name, f"expected a step request object, got {json_type(step)}")
         if i == 0 and start is not None and step.get("start") is not None:
             raise InvalidRequest(f"{name}.start", "the gait already gives a start")
         s = _step(step, model, f"{name}.", rate_hz=rate, options=options, start=start if i == 0 else None,

@@ -40,7 +40,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # the 3-D replay and the optional output files that include it; below the entry points
     # because `centaurob request` writes them
     ("viewer", ("planner.viewer", "planner.profiles.outputs")),
-    ("api", ("planner.api", "planner.requests")),
+    ("api", ("planner.api", "planner.requests", "planner.request_json")),
     # the command line (each package's subcommands) and the zenoh service
     ("entry points", ("planner.cli", "planner.profiles.cli", "planner.viewer.cli", "service")),
     # design studies of the model, reached only through their own subcommand

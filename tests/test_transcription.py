@@ -13,7 +13,8 @@ import pytest
 from planner.model import load
 from planner.optimization.phases import phases_for
 from planner.checks import DenseChecker
-from planner.optimization.planner import StepPlanner, _tighten, nominal_stance
+from planner.optimization.planner import StepPlanner, nominal_stance
+from planner.optimization.refine import tighten as _tighten
 from planner.optimization.transcription import OcpOptions, build, midpoint_rows, state_at
 from planner.trajectory.verification import CheckViolation, Verification
 

@@ -21,7 +21,6 @@ import hashlib
 import logging
 import math
 import pickle
-import re
 import time
 from collections.abc import Callable
 from dataclasses import astuple, dataclass, replace
@@ -30,28 +29,27 @@ import numpy as np
 from ruckig import RuckigError
 
 from planner.dynamics import InverseDynamics
-from planner.errors import ErrorCode, PlannerError
-from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
+from planner.kinematics.robot import RobotKinematics
 from planner.model import RobotModel
+from planner.optimization.failures import Infeasible, TimeLimitReached, feasible, solver_infeasible
 from planner.optimization.footholds import on_terrain
 from planner.optimization.phases import Stance, StepPlan, phases_for
+from planner.optimization.refine import tighten
 from planner.optimization.ruckig_guess import NoRuckigMotion, ruckig_initial_guess
 from planner.optimization.solve import SolverResult, check_solver, solve
+from planner.optimization.stances import nominal_stance
 from planner.optimization.stage import KnotFunctions
+from planner.optimization.swing_timing import swings_within_jerk
 from planner.optimization.bounded import BoundedDict
-from planner.optimization.families import families
 from planner.optimization.families.jerk import JERK_LIMITS
-from planner.optimization.families.kinematics import JOINT_ANGLE_LIMITS, RATE_LIMITS
+from planner.optimization.families.kinematics import RATE_LIMITS
 from planner.schema import StepKind
 from planner.optimization.transcription import (
-    KINEMATIC_GROUPS,
     OcpOptions,
     StepProblem,
     build,
     grid,
     initial_guess,
-    jerk_bounds,
-    midpoint_imposes,
     pose_distance,
 )
 from planner.optimization.segment import sample
@@ -60,20 +58,6 @@ from planner.trajectory.verification import DenseCheck, Verification
 from planner.terrain import Terrain
 
 __all__ = ["StepPlanner", "StepResult", "Infeasible", "TimeLimitReached", "nominal_stance", "release_shared"]
-
-
-class Infeasible(PlannerError):
-    """The step cannot be planned within the limits; details name ``limit``, ``where`` and ``time``."""
-
-    code = ErrorCode.INFEASIBLE
-
-
-class TimeLimitReached(PlannerError):
-    """The request's ``time_limit_s`` ran out before the solver found a plan within the limits
-    (which says nothing about whether one exists); details give ``time_limit_s`` and what the
-    last iterate still violated (``limit``, ``where``, ``time``)."""
-
-    code = ErrorCode.TIMEOUT
 
 
 @dataclass
@@ -86,22 +70,6 @@ class StepResult:
     solver: SolverResult
     trajectory: DenseTrajectory | None
     verification: Verification | None
-
-
-def nominal_stance(kin: RobotKinematics, hip_height: float | None = None) -> Stance:
-    """The nominal stance as optimizer poses ``(p, rpy)``."""
-    x = kin.nominal
-    z = np.zeros(3)
-    hip = x[0:3].copy()
-    if hip_height is not None:
-        hip[2] = hip_height
-    return Stance((hip, z.copy()), (x[7:10].copy(), z.copy()), (x[14:17].copy(), z.copy()))
-
-
-_LIMB_GROUPS = ("length", "velocity", "acceleration", "force")
-_FEASIBLE_STOPS = ("Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceeded", "Solved_To_Acceptable_Level")
-_PRIORITY = ("length", "joint_limits", "sole_above_ground", "swing_clearance", "foot_collision",
-             "velocity", "acceleration", "hip_acceleration", "force")
 
 
 _log = logging.getLogger(__name__)
@@ -170,114 +138,15 @@ def _time_left(deadline: float | None, time_limit_s: float | None) -> float | No
         return None
     left = LIMIT_STEP * math.floor((deadline - time.perf_counter()) / LIMIT_STEP)
     return max(left, min(time_limit_s, LIMIT_STEP))
-#: equality rows of the motion itself (not limits)
-_MOTION_GROUPS = {"dynamics", "gap"}
-
-
-def _tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:
-    """Tighten, in place, the OCP margins of the limits the dense check found violated, each
-    constraint family its own (:meth:`planner.optimization.families.Family.tighten`); False
-    if none of them has a margin to tighten."""
-    limits = ver.limits
-    groups = {"joint_limits" if lim in JOINT_ANGLE_LIMITS else lim for lim in limits} & set(KINEMATIC_GROUPS)
-    if any(not midpoint_imposes(opt.midpoints, g) for g in groups):
-        # a limit the OCP imposed at the knots only failed between them: impose every
-        # kinematic limit at the midpoints too before tightening any margin
-        opt.midpoints = "all"
-        return True
-    return any([family.tighten(opt, model, limits) for family in families()])  # (every family's, no short cut)
-
-
-#: a swing lasts at least this many times the shortest rest-to-rest motion of its foot's
-#: displacement under the OCP's per-axis jerk bound (the lift-off and touch-down take the rest)
-SWING_JERK_FACTOR = 1.2
-
-
-def _swings_within_jerk(plan: StepPlan, model: RobotModel, options: OcpOptions) -> StepPlan:
-    """``plan`` with every swing phase at least as long as its foot can travel with the
-    model's actuator jerk bound (no change without one).
-
-    A rest-to-rest motion over ``d`` [m] with jerk bounded by ``J`` [m/s^3] takes at least
-    ``(32 d / J)^(1/3)`` [s] (bang-bang jerk); the bound ``J`` is the OCP's per-axis one
-    (:func:`planner.optimization.transcription.jerk_bounds`), and the swing gets
-    :data:`SWING_JERK_FACTOR` times that. The kinds' default timings were set by the
-    velocity bound alone.
-    """
-    bound = jerk_bounds(model, options)[6]
-    if not np.isfinite(bound):
-        return plan
-    feet = {1: np.asarray(plan.start.foot1[0], float), 2: np.asarray(plan.start.foot2[0], float)}
-    terrain = plan.terrain
-    phases = []
-    for ph in plan.phases:
-        f = ph.swing_foot
-        if f is not None and ph.foot_end is not None:
-            end = np.asarray(ph.foot_end[0], float)
-            travel = float(np.linalg.norm(end - feet[f]))
-            if terrain is not None and not terrain.is_flat:
-                # over a step the sole climbs to the highest ground between the footholds
-                # within the first part of the swing (terrain_bounds), and comes down late
-                top = terrain.highest_in(_swept(model, f, feet[f], end))
-                lift = max(top - (feet[f][2] - model.legs[f - 1].sole_offset),
-                           top - (end[2] - model.legs[f - 1].sole_offset), 0.0)
-                travel += TERRAIN_LIFT_FACTOR * lift
-            shortest = (32.0 * travel / bound) ** (1.0 / 3.0)
-            feet[f] = end
-            ph = replace(ph, duration=max(ph.duration, SWING_JERK_FACTOR * shortest))
-        phases.append(ph)
-    return replace(plan, phases=phases)
 
 
 #: re-solves after a failed dense check on a terrain, besides :data:`_REFINEMENTS`
 TERRAIN_EXTRA_REFINEMENTS = 2
 #: the OCP's grid density on a terrain [1/s] (OcpOptions.knots_per_second is 8 by default)
 TERRAIN_KNOTS_PER_SECOND = 14.0
-#: how many metres of travel a swing's climb over a step counts for, in its shortest duration
-TERRAIN_LIFT_FACTOR = 4.0
-
-
-def _swept(model: RobotModel, foot: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(4, 2) rectangle holding a foot's sole at two origins ``a``, ``b`` (3,) [m], axis-aligned."""
-    sole = model.legs[foot - 1].sole
-    reach = float(np.linalg.norm(sole, axis=1).max())
-    lo = np.minimum(a[:2], b[:2]) - reach
-    hi = np.maximum(a[:2], b[:2]) + reach
-    return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-
-
-def _feasible(result: SolverResult) -> bool:
-    """A converged solve, or one stopped at its iteration or time limit at a point inside every
-    constraint (suboptimal; the dense check is the arbiter)."""
-    return result.max_violation <= 1e-6 and (result.success or result.status in _FEASIBLE_STOPS)
-
-
 def _same(a: StepProblem, b: StepProblem | None) -> bool:
     """Whether two problems of one structure have the same numbers."""
     return b is not None and all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("p", "lbx", "ubx", "lbg", "ubg"))
-
-
-def _priority(group: str) -> int:
-    return _PRIORITY.index(group) if group in _PRIORITY else len(_PRIORITY)
-
-
-def _describe(problem: StepProblem, row: int) -> dict:
-    """Limit, time and limb or platform of a constraint row."""
-    s = problem.structure
-    limit, _, where = problem.row_label(row).partition("@")
-    details: dict = {"limit": limit}
-    m = re.match(r"t=([0-9.]+)s", where)
-    if m:
-        details["time"] = float(m.group(1))
-    sub = int(s.row_sub[row])
-    if limit in _LIMB_GROUPS:
-        details["limb"] = ACTUATOR_NAMES[sub]
-    elif limit in ("sole_above_ground", "swing_clearance"):
-        details["platform"] = f"foot{1 + sub // (s.n_corners // 2)}"
-    elif limit.startswith("foot"):
-        details["platform"] = limit.split("_")[0]
-    elif limit.startswith("hip"):
-        details["platform"] = "hip"
-    return details
 
 
 class StepPlanner:
@@ -446,60 +315,11 @@ class StepPlanner:
             problem.x0 = self._initial_guess(problem, opt) if x0 is None else x0
             result = solve(problem, solver=solver, warm_start=dual, time_limit_s=_time_left(end, time_limit_s),
                            max_iter=max_iter, from_guess=x0 is None)
-            tried.append((name, result.iterations, time.perf_counter() - t_start, _feasible(result)))
+            tried.append((name, result.iterations, time.perf_counter() - t_start, feasible(result)))
             result.stats["start"], result.stats["starts"] = name, tried
-            if _feasible(result) or (time_limit_s is not None and time.perf_counter() - t0 >= time_limit_s):
+            if feasible(result) or (time_limit_s is not None and time.perf_counter() - t0 >= time_limit_s):
                 break
         return result
-
-    def _solver_infeasible(self, kind: str, problem: StepProblem, result: SolverResult,
-                           time_limit_s: float | None = None) -> PlannerError:
-        """The error for a failed solve: the most fundamental violated limit of its final iterate
-        (:class:`Infeasible`, or :class:`TimeLimitReached` when the solver was stopped by
-        ``time_limit_s``)."""
-        gv = result.g if result.g is not None else problem.structure.constraint_values(result.w, problem.p)
-        viol = np.maximum(np.maximum(problem.lbg - gv, gv - problem.ubg), 0.0)
-        groups = np.array([problem.row_label(i).partition("@")[0] if viol[i] > 1e-5 else ""
-                           for i in range(len(viol))])
-        violated = sorted({g for g in groups[viol > 1e-5]}, key=_priority)
-        binding = self._binding_row(problem, result, gv) if set(violated) <= _MOTION_GROUPS else None
-        # report the most fundamental violated limit: the workspace before rates, rates
-        # before forces and balance (a step out of reach also overloads the actuators); when
-        # only the equations of motion are left unmet, the limit that holds them off: the
-        # active inequality with the largest multiplier (e.g. the hip's acceleration bound
-        # for a shift too short)
-        if binding is not None:
-            row = binding
-        elif violated:
-            rows = np.flatnonzero(groups == violated[0])
-            row = int(rows[np.argmax(viol[rows])])
-        else:
-            row = int(np.argmax(viol))
-        details = _describe(problem, row)
-        details["violated"] = [str(g) for g in violated]
-        if binding is not None:
-            what = f"the motion ({', '.join(violated)}) unmet with {problem.row_label(row)} at its bound"
-        else:
-            what = f"{problem.row_label(row)} violated by {viol[row]:.3g}"
-        if result.status == "Maximum_WallTime_Exceeded" and time_limit_s is not None:
-            return TimeLimitReached(f"step '{kind}': no plan within the time limit of {time_limit_s:g} s; the "
-                                    f"solver's last iterate has {what}", time_limit_s=time_limit_s,
-                                    solver_status=result.status, violation=float(viol[row]), **details)
-        return Infeasible(f"step '{kind}' infeasible: the solver ended with '{result.status}' and {what}",
-                          solver_status=result.status, violation=float(viol[row]), **details)
-
-    @staticmethod
-    def _binding_row(problem: StepProblem, result: SolverResult, gv: np.ndarray) -> int | None:
-        """The active inequality row (within 1e-4 of a bound) with the largest multiplier of a
-        failed solve, or None when no inequality is active."""
-        if result.lam_g is None or len(result.lam_g) != len(gv):
-            return None
-        two_sided = problem.lbg < problem.ubg
-        gap = np.minimum(np.abs(gv - problem.lbg), np.abs(problem.ubg - gv))
-        active = np.flatnonzero(two_sided & (gap < 1e-4) & (np.abs(result.lam_g) > 0.0))
-        if active.size == 0:
-            return None
-        return int(active[np.argmax(np.abs(result.lam_g[active]))])
 
     def plan(
         self,
@@ -570,7 +390,7 @@ class StepPlanner:
             if terrain is not None:
                 plan = on_terrain(self.model, plan, terrain)
         if phase_durations is None and duration is None and jerk_limits:
-            plan = _swings_within_jerk(plan, self.model, options or self.options)
+            plan = swings_within_jerk(plan, self.model, options or self.options)
         if phase_durations is not None:
             if len(phase_durations) != len(plan.phases):
                 raise ValueError(f"{len(phase_durations)} phase durations for {len(plan.phases)} phases")
@@ -623,9 +443,9 @@ class StepPlanner:
                 share = max(REFINE_TIME[1], REFINE_TIME[0] * solve_s)
             # a converged solve, or one stopped at its iteration/time limit at a feasible point
             # (suboptimal but within every constraint; the dense check below is the arbiter)
-            if not _feasible(result):
+            if not feasible(result):
                 if ver is None:
-                    raise self._solver_infeasible(kind, problem, result, time_limit_s)
+                    raise solver_infeasible(kind, problem, result, time_limit_s)
                 break  # a tightened re-solve failed: the last plan's dense check is the answer
             self._warm[key] = result
             self._warm_problem[key] = problem
@@ -640,7 +460,7 @@ class StepPlanner:
                 traj = sample(problem, result.w, rate_hz)
                 ver = self.check(traj, fri_margin=0.5 * fri_margin, terrain=plan.terrain)
                 self._checked[key] = (result, rate_hz, fri_margin, traj, ver)
-            if ver.ok or attempt == refinements or not _tighten(opt, ver, self.model):
+            if ver.ok or attempt == refinements or not tighten(opt, ver, self.model):
                 break
             if deadline is not None and time.perf_counter() >= deadline:
                 out_of_time = True

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.kinematics.robot import RobotKinematics
 from planner.model import RobotModel
 from planner.optimization.phases import Stance
 
-__all__ = ["pose_coords", "stance_of", "smoothstep", "sole_geometry"]
+__all__ = ["pose_coords", "stance_of", "nominal_stance", "smoothstep", "sole_geometry"]
 
 
 def pose_coords(pose: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
@@ -46,3 +47,13 @@ def sole_geometry(model: RobotModel, foot: int, coords: np.ndarray
     inward = np.stack([-edges[:, 1], edges[:, 0]], 1) / np.linalg.norm(edges, axis=1)[:, None]
     target = rot @ leg.sole_centroid + coords[:2]
     return poly, inward, target, coords[2] - leg.sole_offset
+
+
+def nominal_stance(kin: RobotKinematics, hip_height: float | None = None) -> Stance:
+    """The nominal stance of ``kin`` as optimizer poses ``(p, rpy)`` [m, rad], the hip at ``hip_height`` [m] when given."""
+    x = kin.nominal
+    z = np.zeros(3)
+    hip = x[0:3].copy()
+    if hip_height is not None:
+        hip[2] = hip_height
+    return Stance((hip, z.copy()), (x[7:10].copy(), z.copy()), (x[14:17].copy(), z.copy()))

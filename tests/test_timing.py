@@ -308,7 +308,7 @@ def test_toppra_rows_keep_the_squared_speed_non_negative():
     """The LP rows handed to TOPP-RA carry x >= 0 (the seidel solver otherwise wandered to
     negative squared speeds and returned NaN controllable sets on a turn)."""
     from planner.timing.constraints import PathRows
-    from planner.timing.toppra import _conditioned
+    from planner.timing.parametrize import conditioned as _conditioned
 
     n = 3
     rows = PathRows(s=np.arange(n, dtype=float), a=np.ones((n, 2)), b=np.ones((n, 2)), c=-np.ones((n, 2)),

@@ -23,7 +23,7 @@ __all__ = ["add_parser", "write_plan_files", "load_gait_problem"]
 
 # ---------------------------------------------------------------------------------- serve
 def _cmd_serve(args: argparse.Namespace) -> int:
-    from service.server import serve
+    from service.run import serve
 
     config = ServiceConfig(
         prefix=args.prefix, workers=args.workers, queue_size=args.queue, time_limit_s=args.time_limit,

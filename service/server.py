@@ -22,16 +22,13 @@ planner raised something it should not have, or its process died; the service ke
 from __future__ import annotations
 
 import json
-import signal
 import threading
 import time
-import uuid
-from dataclasses import dataclass, field
 from typing import Any
 
 from planner.errors import ErrorCode
 from planner.model import RobotModel, load
-from planner.requests import MAX_ID_LENGTH, MAX_PAYLOAD_BYTES, InvalidRequest, clean_text, normalize_gait, normalize_step
+from planner.requests import InvalidRequest, normalize_gait, normalize_step
 from service.cache import CachedAnswer, PlanCache, cache_key
 from service.compiling import BackgroundCompile
 from service.config import DEFAULT_PLANNER, ServiceConfig, server_session_config
@@ -40,60 +37,15 @@ from service.fanout import GaitFanout
 from service.fanout import preload as fanout_preload
 from service.fanout import windows as fanout_windows
 from service.fanout_instances import RemoteWindows, read_window_request
+from service.health import health_report
 from service.forwarder import Forwarder
 from service.logs import JsonLog
 from service.protocol import Keys, dumps, error_payload, render_plan
+from service.queries import Pending, Waiter, default_instance_id, id_and_kind, reply_key
 from service.routing import InstanceDirectory
 from service.workers import Job, Outcome, WorkerPool
 
-__all__ = ["PlannerService", "serve"]
-
-
-@dataclass
-class _Waiter:
-    query: Any
-    request_id: str | None
-    arrived: float
-
-
-@dataclass
-class _Pending:
-    """A job and every query waiting for it."""
-
-    key: str
-    kind: str
-    waiters: list[_Waiter] = field(default_factory=list)
-
-
-def default_instance_id() -> str:
-    """A fresh instance id: the start time in milliseconds (hex), then 4 random hex digits.
-    Ids that sort by start time make the oldest instance the leader, so that one joining
-    later never takes the shared keys over (:mod:`service.election`)."""
-    return f"{int(time.time() * 1000):011x}{uuid.uuid4().hex[:4]}"
-
-
-def _reply_key(query: Any, default: str) -> str:
-    """The key to answer ``query`` on: its own key, or ``default`` when it holds wildcards
-    (a reply's key must be a concrete key that the query's key matches)."""
-    key = str(query.key_expr)
-    return default if "*" in key or "$" in key else key
-
-
-def _id_and_kind(raw: bytes) -> tuple[str | None, str]:
-    """The id and kind of a payload that failed validation, where they can be read (for the
-    error's id and the log line)."""
-    if len(raw) > MAX_PAYLOAD_BYTES:
-        return None, "?"
-    try:
-        obj = json.loads(raw)
-    except (ValueError, RecursionError):
-        return None, "?"
-    if not isinstance(obj, dict):
-        return None, "?"
-    rid, kind = obj.get("id"), obj.get("kind")
-    rid = rid if isinstance(rid, str) and len(rid) <= MAX_ID_LENGTH and clean_text(rid) else None
-    kind = kind if isinstance(kind, str) and len(kind) <= 16 and kind.isprintable() else "?"
-    return rid, kind
+__all__ = ["PlannerService"]
 
 
 class PlannerService:
@@ -124,7 +76,7 @@ class PlannerService:
         self.errors = 0
         self.started_at = time.monotonic()
         self._lock = threading.Lock()
-        self._pending: dict[str, _Pending] = {}
+        self._pending: dict[str, Pending] = {}
         self._session: Any = None
         self._queryables: dict[str, Any] = {}
         self._threads: list[threading.Thread] = []
@@ -332,7 +284,7 @@ class PlannerService:
         if name != "health":
             try:
                 raw = query.payload.to_bytes() if query.payload is not None else b""
-                rid, kind = _id_and_kind(raw)
+                rid, kind = id_and_kind(raw)
                 outcome = Outcome(False, code=ErrorCode.INTERNAL, message=message,
                                   details={"exception": type(exc).__name__})
                 self._finish(query, rid, kind if name == "step" else "gait", time.monotonic(), None, outcome)
@@ -350,13 +302,13 @@ class PlannerService:
                 raise InvalidRequest("payload", f"empty: expected a JSON {'step request' if op == 'step' else 'gait'}")
             request = normalize_step(raw, self.model) if op == "step" else normalize_gait(raw, self.model)
         except InvalidRequest as exc:
-            rid, kind = _id_and_kind(raw)
+            rid, kind = id_and_kind(raw)
             self._finish(query, rid, kind if op == "step" else "gait", arrived, None,
                          Outcome(False, code=exc.code, message=exc.message, details=exc.details))
             return
         rid = request.pop("id", None)
         kind = request["kind"] if op == "step" else "gait"
-        waiter = _Waiter(query, rid, arrived)
+        waiter = Waiter(query, rid, arrived)
         if self.state == "stopping":
             self._finish(query, rid, kind, arrived, None, Outcome(False, code=ErrorCode.BUSY,
                                                                   message="the service is shutting down",
@@ -373,7 +325,7 @@ class PlannerService:
             if pending is not None:  # the same request is being planned: wait for it
                 pending.waiters.append(waiter)
                 return
-            pending = _Pending(key, kind, [waiter])
+            pending = Pending(key, kind, [waiter])
             job = Job(op, request, self._job_done, context=pending)
             fan: GaitFanout | None = None
             if parts is not None:  # a gait planned as windows on several workers, then joined
@@ -446,7 +398,7 @@ class PlannerService:
         self._job_done(job, outcome)
 
     def _job_done(self, job: Job, outcome: Outcome) -> None:
-        pending: _Pending = job.context
+        pending: Pending = job.context
         if outcome.cacheable:
             self.cache.put(pending.key, CachedAnswer(outcome.ok, outcome.template, outcome.code, outcome.message,
                                                      outcome.details))
@@ -457,7 +409,7 @@ class PlannerService:
         for n, w in enumerate(waiters):
             self._finish(w.query, w.request_id, pending.kind, w.arrived, queue_s, outcome, shared=n > 0)
 
-    def _answer_cached(self, waiter: _Waiter, kind: str, cached: CachedAnswer) -> None:
+    def _answer_cached(self, waiter: Waiter, kind: str, cached: CachedAnswer) -> None:
         outcome = Outcome(cached.ok, template=cached.template, code=cached.code, message=cached.message,
                           details=dict(cached.details or {}))
         self._finish(waiter.query, waiter.request_id, kind, waiter.arrived, None, outcome, cached=True)
@@ -496,7 +448,7 @@ class PlannerService:
         import zenoh
 
         try:
-            query.reply(_reply_key(query, key_expr), body, encoding=zenoh.Encoding.APPLICATION_JSON)
+            query.reply(reply_key(query, key_expr), body, encoding=zenoh.Encoding.APPLICATION_JSON)
         except Exception as exc:  # the client went away
             self.log.event("reply_failed", error=f"{type(exc).__name__}: {exc}")
         finally:
@@ -515,75 +467,16 @@ class PlannerService:
 
     # ------------------------------------------------------------------ health
     def health(self) -> dict[str, Any]:
-        """``{"status", "version", "model", "uptime_s", "in_flight", "queued", "served",
-        "errors"}`` plus ``instance``, ``workers`` and ``cache`` figures.
+        """This instance's health report (:func:`service.health.health_report`)."""
+        return health_report(self)
 
-        ``status``: ``starting`` (workers still building their planners), ``ok``, ``busy``
-        (a new request would be refused), ``degraded`` (a worker could not build its
-        planner; every request gets ``internal``), ``stopping``. ``leader``: whether this
-        instance serves the shared step and gait keys; ``load``: what the leader balances on
-        (``queued``, ``busy_workers``, ``workers``, ``compiled``: every ready worker plans on
-        compiled functions). ``memory``: the workers' pids and resident memory [MB], how many
-        were recycled past their budget, and the budgets. ``compile`` (running,
-        finished, failed) while or after the compiled functions are built in the background.
-        """
-        from planner import __version__
+    def stop_compile(self) -> None:
+        """Stop the background build of the compiled functions, if one runs."""
+        if self._compile is not None:
+            self._compile.stop()
 
-        state = self.state
-        if state == "ok" and self.pool.failures:
-            state = "degraded"
-        elif state == "ok" and self.pool.full:
-            state = "busy"
-        out: dict[str, Any] = {
-            "status": state,
-            "version": __version__,
-            "model": {"name": self.model.name, "sha256": self.model.sha256},
-            "uptime_s": round(time.monotonic() - self.started_at, 3),
-            "in_flight": self.pool.in_flight,
-            "queued": self.pool.queued,
-            "served": self.served,
-            "errors": self.errors,
-            "instance": self.instance_id,
-            "leader": bool(self.election is not None and self.election.leader),
-            "load": {"queued": self.pool.queued, "busy_workers": self.pool.in_flight, "workers": self.pool.size,
-                     "compiled": self.pool.compiled},
-            "workers": {"total": self.pool.size, "ready": self.pool.ready, "replaced": self.pool.replaced},
-            # the workers' memory and its budgets (docs/service.md, *Memory*)
-            "memory": {"worker_pids": self.pool.worker_pids(), "worker_rss_mb": self.pool.worker_rss_mb(),
-                       "recycled": self.pool.recycled, "max_rss_mb": self.pool.max_rss_mb,
-                       "max_requests": self.pool.max_requests},
-            "cache": {"entries": len(self.cache), "hits": self.cache.hits, "bytes": self.cache.nbytes},
-        }
-        if self.pool.failures:
-            out["failures"] = self.pool.failures
-        if self._compile is not None:  # the background build of the compiled functions
-            rc = self._compile.returncode
-            out["compile"] = "running" if rc is None else "finished" if rc == 0 else "failed"
-        return out
-
-
-def serve(config: ServiceConfig) -> int:
-    """Run a service until SIGINT or SIGTERM (a second one stops at once); returns 0."""
-    service = PlannerService(config)
-    stop = threading.Event()
-    hits = [0]
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        hits[0] += 1
-        if hits[0] > 1:
-            service.pool.abandon.set()  # second signal: do not wait for running solves
-        stop.set()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        service.start()
-        while not stop.wait(0.5):
-            pass
-        service.stop()
-    finally:
-        if service._compile is not None:  # also when start() failed half-way
-            service._compile.stop()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-        service.log.close()
-    return 0
+    @property
+    def compile_status(self) -> str | None:
+        """The background build of the compiled functions: running, finished, failed (None: none)."""
+        rc = None if self._compile is None else self._compile.returncode
+        return None if self._compile is None else "running" if rc is None else "finished" if rc == 0 else "failed"

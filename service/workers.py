@@ -20,218 +20,18 @@ slot never stands without a worker (docs/service.md, *Memory*).
 
 from __future__ import annotations
 
-import importlib
 import multiprocessing as mp
-import os
 import queue
-import signal
 import threading
 import time
-import traceback
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 from planner.errors import ErrorCode
+from service.jobs import Job, Outcome
 from service.logs import JsonLog
+from service.worker_process import load_factory, retire, rss_mb, worker_main
 
 __all__ = ["Job", "Outcome", "WorkerPool", "worker_main", "load_factory", "rss_mb"]
-
-
-def rss_mb(pid: int | None) -> float | None:
-    """Resident memory of process ``pid`` [MB] (``VmRSS`` of ``/proc/<pid>/status``), or None
-    when it cannot be read (no such process, not Linux)."""
-    if pid is None:
-        return None
-    try:
-        with open(f"/proc/{pid}/status", "rb") as f:
-            for line in f:
-                if line.startswith(b"VmRSS:"):
-                    return int(line.split()[1]) / 1024.0
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
-
-
-@dataclass
-class Outcome:
-    """How a job ended.
-
-    ``ok`` with a plan ``template`` (JSON bytes, see :func:`service.protocol.make_template`),
-    or an error ``code`` (contract codes) with ``message`` and ``details``. ``solve_s`` is the
-    time the worker spent on it [s]; ``cacheable`` says whether the answer depends only on the
-    request (a plan, ``infeasible``, ``invalid_request``).
-    """
-
-    ok: bool
-    template: bytes = b""
-    code: ErrorCode | str = ""
-    message: str = ""
-    details: dict[str, Any] = field(default_factory=dict)
-    solve_s: float | None = None
-    worker: int | None = None
-
-    @property
-    def cacheable(self) -> bool:
-        return self.ok or self.code in (ErrorCode.INFEASIBLE, ErrorCode.INVALID_REQUEST)
-
-
-@dataclass
-class Job:
-    """A normalised request (without id) for ``op`` (``step`` or ``gait``)."""
-
-    op: str
-    request: dict[str, Any]
-    on_done: Callable[[Job, Outcome], None]
-    submitted: float = field(default_factory=time.monotonic)
-    started: float | None = None
-    context: Any = None  #: the caller's (the service keeps the waiting queries here)
-    #: whether the job holds an admission of the pool (a gait's windows and join do not: the
-    #: gait holds one, :meth:`WorkerPool.reserve`)
-    counted: bool = True
-
-
-def load_factory(spec: str) -> Callable[[Any], Any]:
-    """The callable named by ``module:attribute``."""
-    module, _, attr = spec.partition(":")
-    obj: Any = importlib.import_module(module)
-    for part in attr.split("."):
-        obj = getattr(obj, part)
-    return obj
-
-
-def _die_with_parent() -> None:
-    """Linux: ask the kernel to kill this process when its parent dies."""
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-class _Answered(Exception):
-    """Carries a worker's reply out of its planning block (a window's segments)."""
-
-    def __init__(self, reply: tuple) -> None:
-        super().__init__()
-        self.reply = reply
-
-
-def _malloc_trim() -> Callable[[int], Any] | None:
-    """glibc's ``malloc_trim`` (None elsewhere)."""
-    try:
-        import ctypes
-
-        fn = ctypes.CDLL("libc.so.6").malloc_trim
-        fn.argtypes, fn.restype = [ctypes.c_size_t], ctypes.c_int
-        return fn
-    except (OSError, AttributeError):
-        return None
-
-
-def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int = 0,
-                trim_above_mb: float = 0.0) -> None:
-    """Body of a worker process: build the planner, then answer ``(seq, op, request)``
-    messages with ``(seq, "ok", template, solve_s)`` or ``(seq, "error", code, message,
-    details, solve_s)`` until it receives None or the pipe closes. Worker ``index`` switches
-    to newly compiled functions ``10 * index`` s after they are built (one at a time).
-
-    A worker above ``trim_above_mb`` of resident memory after a request (its memory budget;
-    0: never) hands the heap memory the request freed back to the kernel before it answers
-    (glibc's ``malloc_trim``, milliseconds to tens of them): the planner's process settings
-    (:mod:`planner.optimization.runtime`) keep up to 1 GB of freed memory in the heap, so that
-    the solver's allocations in every iteration find their pages; between requests it is
-    returned, and the resident memory that the budget is held to is what the worker really
-    holds (its planner's NLP structures, solver instances and warm starts)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service process decides when to stop
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    _die_with_parent()
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from planner.errors import PlannerError
-    from planner.model import load
-    from service.protocol import ERROR_CODES, jsonable, make_template
-
-    t0 = time.perf_counter()
-    planner: Any = None
-    failure = ""
-    try:
-        model = load(model_path)
-        planner = load_factory(factory_spec)(model)
-    except Exception as exc:  # the worker stays up and answers 'internal' with the reason
-        failure = f"the planner could not be built ({factory_spec}): {type(exc).__name__}: {exc}"
-    conn.send(("ready", os.getpid(), time.perf_counter() - t0, failure,
-               {"compiled": bool(getattr(planner, "compiled", False))}))
-    # while idle, a planner on CasADi's VM looks (one stat a second) whether the compiled
-    # functions have been built meanwhile, and switches to them (seconds of loading: the
-    # workers one after the other)
-    refresh = getattr(planner, "refresh_compiled", None)
-    trim = _malloc_trim() if trim_above_mb > 0 else None
-    while True:
-        try:
-            if refresh is not None and not conn.poll(1.0):
-                try:
-                    refresh(settle_s=10.0 * index)
-                except Exception:  # e.g. a library that does not load: stay on the VM
-                    refresh = None
-                continue
-            msg = conn.recv()
-        except (EOFError, OSError):
-            return
-        if msg is None:
-            return
-        seq, op, request = msg
-        t = time.perf_counter()
-        try:
-            if planner is None:
-                raise RuntimeError(failure)
-            if op == "window":  # a part of a gait fanned out (service.fanout): its segments
-                from service.fanout import FANOUT_UNSUPPORTED, plan_window
-
-                from service.wire import UnsupportedSegment, encode_windows
-
-                segments = plan_window(planner, request)
-                try:  # (the wire format, not a pickle: windows also go to other hosts)
-                    blob = encode_windows(segments)
-                except UnsupportedSegment as exc:  # (a segment of a kind that cannot be sent)
-                    reply = (seq, "error", FANOUT_UNSUPPORTED, f"the segments cannot be sent back: {exc}", {},
-                             time.perf_counter() - t)
-                else:
-                    reply = (seq, "ok", blob, time.perf_counter() - t)
-                del segments
-                raise _Answered(reply)
-            if op == "join":
-                from service.fanout import join_windows
-
-                plan = join_windows(planner, request)
-            else:
-                plan = planner.plan_step(request) if op == "step" else planner.plan_gait(request)
-            checks = plan.get("checks") if isinstance(plan, dict) else None
-            if not isinstance(plan, dict) or plan.get("status", "ok") != "ok":
-                raise RuntimeError(f"the planner returned no plan with status 'ok' ({type(plan).__name__})")
-            if isinstance(checks, dict) and checks.get("ok") is False:
-                reply: tuple = (seq, "error", ErrorCode.INFEASIBLE, "the plan fails its own checks",
-                                {"limit": "checks", "checks": jsonable(checks)}, time.perf_counter() - t)
-            else:
-                reply = (seq, "ok", make_template(plan), time.perf_counter() - t)
-        except _Answered as answered:
-            reply = answered.reply
-        except PlannerError as exc:
-            code = exc.code if exc.code in ERROR_CODES else ErrorCode.INTERNAL
-            reply = (seq, "error", code, exc.message, jsonable(exc.details), time.perf_counter() - t)
-        except Exception as exc:
-            tb = traceback.extract_tb(exc.__traceback__)
-            where = f"{tb[-1].filename}:{tb[-1].lineno}" if tb else ""
-            notes = [str(n) for n in getattr(exc, "__notes__", [])]  # e.g. the gait's step
-            details = {"exception": type(exc).__name__, "where": where, **({"notes": notes} if notes else {})}
-            reply = (seq, "error", ErrorCode.INTERNAL, "; ".join([f"{type(exc).__name__}: {exc}", *notes]),
-                     details, time.perf_counter() - t)
-        if trim is not None and (rss_mb(os.getpid()) or 0.0) > trim_above_mb:
-            trim(0)  # freed memory back to the kernel: the RSS the budget is held to is what is live
-        try:
-            conn.send(reply)
-        except (BrokenPipeError, OSError):
-            return
 
 
 _STOP = object()
@@ -244,22 +44,6 @@ HARD_RSS_FACTOR = 1.25
 
 def _round(value: float | None) -> float | None:
     return None if value is None else round(value, 1)
-
-
-def _retire(proc: Any, conn: Any) -> None:
-    """Ask an idle worker process to exit; kill it if it has not within 5 s."""
-    try:
-        conn.send(None)
-    except (OSError, ValueError):
-        pass
-    proc.join(5.0)
-    if proc.is_alive():
-        proc.kill()
-        proc.join(5.0)
-    try:
-        conn.close()
-    except OSError:
-        pass
 
 
 class _Slot:
@@ -423,7 +207,7 @@ class _Slot:
         self.pool.log.event("worker", worker=self.index, pid=old_proc.pid, state="recycled", reason=reason,
                             answered=answered, rss_mb=_round(old_rss), successor=proc.pid,
                             handover_s=round(time.monotonic() - started, 3))
-        threading.Thread(target=_retire, args=(old_proc, old_conn), name=f"retire-{old_proc.pid}", daemon=True).start()
+        threading.Thread(target=retire, args=(old_proc, old_conn), name=f"retire-{old_proc.pid}", daemon=True).start()
 
     def _next_job(self) -> Any:
         """The next job of the shared queue (a successor that became ready meanwhile takes it).
@@ -458,7 +242,7 @@ class _Slot:
         if self.successor is not None:
             proc, conn = self.successor[:2]
             self.successor = None
-            _retire(proc, conn)
+            retire(proc, conn)
 
     # ---- runner thread
     def _run(self) -> None:

@@ -426,7 +426,11 @@ class Planner:
                           step_length=req.get("step_length"), hip_height=req.get("hip_height"),
                           lead_foot=req.get("lead_foot"), duration=req.get("duration"),
                           solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"),
-                          rate_hz=rate_hz, jerk_limits=not retiming, terrain=terrain)
+                          rate_hz=rate_hz, jerk_limits=not retiming, terrain=terrain,
+                          # (a part is checked where the plan's final check will judge it, and
+                          # re-planned with tighter margins if it fails; a retimed one is
+                          # checked by its time law instead)
+                          check_hz=None if retiming else check_rate(rate_hz))
         if not retiming:
             return list(paths)
         out: list[Segment] = []

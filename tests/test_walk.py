@@ -240,3 +240,43 @@ def test_request_step_flags_build_a_walk_request(model):
     req = cli._step_payload(args)
     assert req == {"kind": "walk", "distance": 3.0, "lateral": -0.5, "angle": 0.2, "step_length": 0.5}
     assert normalize_step(req, model)["step_length"] == 0.5
+
+
+def test_a_walk_part_that_fails_its_check_is_planned_again_slower(planner, monkeypatch):
+    """A walk's windows are planned unchecked; the stitched part is checked on the plan's
+    grid, and a yaw moment past the sole's cone (no OCP row bounds it) is answered by planning
+    the part again with its phases 15 % longer. Planted: the check fails the first part."""
+    from dataclasses import replace
+
+    import planner.optimization.walk as walk
+    from planner.trajectory.verification import CheckViolation
+
+    steps = planner.steps
+    real_plan, real_check = walk._plan_part, steps.check
+    planned, checked, segs = [], [], []
+
+    def plan_part(steps_, part_, opt, **kw):
+        planned.append((part_.duration, kw["timed"]))
+        if not segs:  # (the same path again: what is tested is the loop around it)
+            segs.append(real_plan(steps_, part_, opt, **kw))
+        return segs[0]
+
+    def check(traj, **kw):
+        ver = real_check(traj, **kw)
+        if not checked:  # (the first part breaks the yaw cone on its stance sole)
+            broken = CheckViolation("yaw_torque", "foot1", 1.0, 21.0, 20.0)
+            ver = replace(ver, ok=False, violations=[str(broken)], first=broken, records=[broken])
+        checked.append(ver)
+        return ver
+
+    monkeypatch.setattr(walk, "_plan_part", plan_part)
+    monkeypatch.setattr(steps, "check", check)
+    plan = planner.plan_step({"kind": "walk", "distance": 0.8, "step_length": 0.55, "rate_hz": 100})
+    assert plan["checks"]["ok"] and len(planned) == 2 and len(checked) == 2 and checked[1].ok
+    assert planned[1][0] == pytest.approx(walk.WALK_STRETCH * planned[0][0])
+    # a part of a given duration keeps its timing: a limit only slowing down answers is left
+    # to the plan's final check to report (one plan, one check)
+    planned.clear(), checked.clear()
+    part = walk_parts(planner.model, nominal_stance(planner.kin), distance=0.8, step_length=0.55)[0]
+    seg = walk.plan_walk_part(steps, part, check_hz=1000.0, timed=True)
+    assert len(planned) == 1 and planned[0][1] and len(checked) == 1 and not seg.checked[1].ok

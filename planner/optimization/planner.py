@@ -34,15 +34,13 @@ from planner.model import RobotModel
 from planner.optimization.failures import Infeasible, TimeLimitReached, feasible, solver_infeasible
 from planner.optimization.footholds import on_terrain
 from planner.optimization.phases import Stance, StepPlan, phases_for
-from planner.optimization.refine import tighten
+from planner.optimization.refine import SLOWER_LIMITS, tighten
 from planner.optimization.ruckig_guess import NoRuckigMotion, ruckig_initial_guess
 from planner.optimization.solve import SolverResult, check_solver, solve
 from planner.optimization.stances import nominal_stance
 from planner.optimization.stage import KnotFunctions
 from planner.optimization.swing_timing import swings_within_jerk
 from planner.optimization.bounded import BoundedDict
-from planner.optimization.families.jerk import JERK_LIMITS
-from planner.optimization.families.kinematics import RATE_LIMITS
 from planner.schema import StepKind
 from planner.optimization.transcription import (
     OcpOptions,
@@ -460,12 +458,13 @@ class StepPlanner:
                 traj = sample(problem, result.w, rate_hz)
                 ver = self.check(traj, fri_margin=0.5 * fri_margin, terrain=plan.terrain)
                 self._checked[key] = (result, rate_hz, fri_margin, traj, ver)
-            if ver.ok or attempt == refinements or not tighten(opt, ver, self.model):
+            slower = duration is None and bool(ver.limits & SLOWER_LIMITS)
+            if ver.ok or attempt == refinements or not (tighten(opt, ver, self.model) or slower):
                 break
             if deadline is not None and time.perf_counter() >= deadline:
                 out_of_time = True
                 break
-            if duration is None and ver.limits & (RATE_LIMITS | JERK_LIMITS):
+            if slower:
                 # the timing is the planner's to choose: slow down a little (a new plan: the
                 # solved problem keeps its own, for a retimed start)
                 plan = replace(plan, phases=[replace(ph, duration=1.1 * ph.duration) for ph in plan.phases])

@@ -11,11 +11,17 @@ from __future__ import annotations
 
 from planner.model import RobotModel
 from planner.optimization.families import families
-from planner.optimization.families.kinematics import JOINT_ANGLE_LIMITS
+from planner.optimization.families.jerk import JERK_LIMITS
+from planner.optimization.families.kinematics import JOINT_ANGLE_LIMITS, RATE_LIMITS
 from planner.optimization.transcription import KINEMATIC_GROUPS, OcpOptions, midpoint_imposes
 from planner.trajectory.verification import Verification
 
-__all__ = ["tighten"]
+__all__ = ["tighten", "SLOWER_LIMITS"]
+
+#: limits a motion whose timing is the planner's to choose answers by slowing down as well
+#: (less of the rates and the jerk; on the stance sole, less of the inertial yaw moment, which
+#: no OCP row bounds: :func:`planner.checks.contacts.yaw_torque_bounds` is the check's)
+SLOWER_LIMITS = RATE_LIMITS | JERK_LIMITS | {"yaw_torque"}
 
 
 def tighten(opt: OcpOptions, ver: Verification, model: RobotModel) -> bool:

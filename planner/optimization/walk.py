@@ -31,6 +31,7 @@ densely like any other step's path (:class:`planner.api.Planner`).
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import replace
@@ -40,10 +41,12 @@ import numpy as np
 from planner.model import RobotModel
 from planner.optimization.footholds import on_terrain
 from planner.optimization.phases import InvalidStep, Phase, Stance, StepPlan, phases_for, walk_phases
+from planner.optimization.options import OcpOptions
 from planner.optimization.planner import StepPlanner
+from planner.optimization.refine import SLOWER_LIMITS, tighten
 from planner.optimization.segment import OptimizedSegment
 from planner.optimization.stances import stance_of
-from planner.trajectory.segments import PhaseSpan, moving_list
+from planner.trajectory.segments import PhaseSpan, Timeline, moving_list
 from planner.terrain import Terrain
 
 __all__ = ["WINDOW_SWINGS", "COMMIT_SWINGS", "FIRST_WINDOW", "HOLD_TIME", "walk_reach", "default_step_length",
@@ -53,6 +56,13 @@ __all__ = ["WINDOW_SWINGS", "COMMIT_SWINGS", "FIRST_WINDOW", "HOLD_TIME", "walk_
 WINDOW_SWINGS = 3
 #: swings of a window kept before the next window starts (at the next lift-off)
 COMMIT_SWINGS = 2
+#: re-plans of a walk part whose stitched path fails its dense check, margins tightened
+WALK_REFINEMENTS = 2
+#: how much longer a walk part's phases get when its check breaks a limit of
+#: :data:`planner.optimization.refine.SLOWER_LIMITS` and its timing is the planner's
+WALK_STRETCH = 1.15
+
+_log = logging.getLogger(__name__)
 #: the first window (from rest: a weight shift first) plans this many swings and keeps one:
 #: it is solved from the initial guess, and a smaller window solves sooner
 FIRST_WINDOW = (2, 1)
@@ -236,8 +246,17 @@ def _solver_record(results: list) -> dict:
 def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
                    time_limit_s: float | None = None, rate_hz: float = 200.0,
                    window_swings: int = WINDOW_SWINGS, commit_swings: int = COMMIT_SWINGS,
-                   jerk_limits: bool = True, timed: bool = False) -> OptimizedSegment:
-    """One part of a walk as one continuous path from rest to rest (see the module docstring).
+                   jerk_limits: bool = True, timed: bool = False, check_hz: float | None = None) -> OptimizedSegment:
+    """One part of a walk as one continuous path from rest to rest (see the module docstring),
+    checked densely as a whole and re-planned with tightened margins when the check fails.
+
+    The windows are planned unchecked (a window's motion is cut where the next one starts);
+    with ``check_hz``, the stitched path is checked on that grid by the step planner's dense
+    check (the physical limits), and when it breaks a limit the OCP has a margin for, the
+    whole part is planned again with that margin tightened (:func:`planner.optimization.
+    refine.tighten`, at most :data:`WALK_REFINEMENTS` times, within ``time_limit_s``). The
+    last path is returned with its check (``checked``, reused by the plan's final check); a
+    path that still fails is the final check's to report.
 
     Parameters
     ----------
@@ -252,6 +271,8 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
     timed
         The part's phase durations come from the request's ``duration``: kept as they are
         (else the optimizer may lengthen swings to the jerk bound).
+    check_hz
+        Rate of the part's dense check [Hz] (None: unchecked, for a path a time law replaces).
 
     Raises
     ------
@@ -259,9 +280,45 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
         A window finds no solution (details add ``window``).
     """
     t_end = None if time_limit_s is None else time.perf_counter() + time_limit_s
+    opt = replace(steps.options)
+    seg = None
+    for attempt in range(1 + WALK_REFINEMENTS):
+        left = None if t_end is None else max(0.25, t_end - time.perf_counter())
+        try:
+            planned = _plan_part(steps, part, opt, solver=solver, time_limit_s=left, rate_hz=rate_hz,
+                                 window_swings=window_swings, commit_swings=commit_swings,
+                                 jerk_limits=jerk_limits, timed=timed)
+        except Exception:
+            if seg is None:
+                raise
+            break  # a re-plan with tightened margins failed: the last path's check is the answer
+        seg = planned
+        if check_hz is None or steps.check is None:
+            break
+        samples = Timeline([seg], [""]).sample(check_hz)
+        ver = steps.check(samples, terrain=part.terrain)
+        seg.checked = (samples, ver)
+        if ver.ok or attempt == WALK_REFINEMENTS or (t_end is not None and time.perf_counter() >= t_end):
+            break
+        if not timed and ver.limits & SLOWER_LIMITS:
+            # the timing is the planner's: a slower part needs less of the rates, the jerk and
+            # of the inertial yaw moment on the stance sole
+            part = replace(part, phases=[replace(ph, duration=WALK_STRETCH * ph.duration) for ph in part.phases])
+        elif not tighten(opt, ver, steps.model):
+            break
+        _log.debug("dense check of a walk part failed (%s): re-planning it with tighter margins", ver.violations[0])
+    return seg
+
+
+def _plan_part(steps: StepPlanner, part: StepPlan, opt: OcpOptions, *, solver: str, time_limit_s: float | None,
+               rate_hz: float, window_swings: int, commit_swings: int, jerk_limits: bool,
+               timed: bool) -> OptimizedSegment:
+    """:func:`plan_walk_part`'s windows under the options ``opt``, stitched (unchecked)."""
+    t_end = None if time_limit_s is None else time.perf_counter() + time_limit_s
     if part.kind == "turn":
         result = steps.plan("turn", step_plan=part, duration=part.duration if timed else None, solver=solver,
-                            time_limit_s=time_limit_s, rate_hz=rate_hz, check=False, jerk_limits=jerk_limits)
+                            time_limit_s=time_limit_s, rate_hz=rate_hz, check=False, jerk_limits=jerk_limits,
+                            options=opt)
         return OptimizedSegment.from_result(result)
     cuts = windows(part, window_swings, commit_swings)
     times, xs, js, spans, solved = [0.0], [], [], [], []
@@ -272,7 +329,8 @@ def plan_walk_part(steps: StepPlanner, part: StepPlan, *, solver: str = "ipopt",
         left = None if t_end is None else max(0.25, t_end - time.perf_counter())
         try:
             result = steps.plan("walk", step_plan=plan, duration=plan.duration if timed else None, solver=solver,
-                                time_limit_s=left, rate_hz=rate_hz, check=False, jerk_limits=jerk_limits)
+                                time_limit_s=left, rate_hz=rate_hz, check=False, jerk_limits=jerk_limits,
+                                options=opt)
         except Exception as exc:
             if hasattr(exc, "details"):
                 exc.details.setdefault("window", w)
@@ -311,9 +369,11 @@ def plan_walk(steps: StepPlanner, start: Stance, *, distance: float = 0.0, later
               angle: float = 0.0, step_length: float | None = None, hip_height: float | None = None,
               lead_foot: int | None = None, duration: float | None = None, solver: str = "ipopt",
               time_limit_s: float | None = None, rate_hz: float = 200.0,
-              jerk_limits: bool = True, terrain: Terrain | None = None) -> list[OptimizedSegment]:
+              jerk_limits: bool = True, terrain: Terrain | None = None,
+              check_hz: float | None = None) -> list[OptimizedSegment]:
     """The paths of a walk's parts (:func:`walk_parts`), each from rest to rest; each part
-    starts where the previous one ends (on ``terrain``, its footholds on the ground)."""
+    starts where the previous one ends (on ``terrain``, its footholds on the ground), and is
+    checked densely at ``check_hz`` (:func:`plan_walk_part`)."""
     parts = walk_parts(steps.model, start, distance=distance, lateral=lateral, angle=angle, step_length=step_length,
                        hip_height=hip_height, lead_foot=lead_foot, duration=duration,
                        turn_segment_max=steps.turn_segment_max, terrain=terrain)
@@ -324,5 +384,5 @@ def plan_walk(steps: StepPlanner, start: Stance, *, distance: float = 0.0, later
     for part in parts:
         left = None if end is None else max(0.25, end - time.perf_counter())
         out.append(plan_walk_part(steps, part, solver=solver, time_limit_s=left, rate_hz=rate_hz,
-                                  jerk_limits=jerk_limits, timed=duration is not None))
+                                  jerk_limits=jerk_limits, timed=duration is not None, check_hz=check_hz))
     return out

@@ -34,14 +34,8 @@ from bench_dynamics import machine, write_section  # noqa: E402
 from planner._data import data_dir  # noqa: E402
 from planner.casadi_tools import COMPILE_RECORDS  # noqa: E402
 from planner.model import load  # noqa: E402
-from planner.optimization.baselines import (  # noqa: E402
-    HipShiftSetup,
-    SwingSetup,
-    fold_line_search,
-    hip_compensation_search,
-    plan_fri_range,
-    plan_stance_fri_metric,
-)
+from planner.optimization.baselines import (HipShiftSetup, fold_line_search, plan_fri_range, plan_stance_fri_metric)
+from planner.optimization.baselines_swing import SwingSetup, hip_compensation_search
 from planner.optimization.phases import Stance, phases_for  # noqa: E402
 from planner.checks import DenseChecker
 from planner.optimization.planner import StepPlanner, nominal_stance  # noqa: E402

@@ -10,20 +10,8 @@ from planner import stability as st
 from planner.dynamics import InverseDynamics
 from planner.kinematics.robot import RobotKinematics
 from planner.model import load
-from planner.optimization.baselines import (
-    HipShiftSetup,
-    SwingSetup,
-    balanced_hip,
-    fold_line_min_period,
-    fold_line_profile,
-    fold_line_search,
-    fri_range,
-    hip_compensation_search,
-    polar_grid,
-    sinusoid_profile,
-    support_polygon,
-    table_6_7_case3,
-)
+from planner.optimization.baselines import (HipShiftSetup, fold_line_min_period, fold_line_profile, fold_line_search, fri_range, sinusoid_profile, support_polygon, table_6_7_case3)
+from planner.optimization.baselines_swing import SwingSetup, balanced_hip, hip_compensation_search, polar_grid
 from planner.optimization.minimum_time import rest_to_rest_time
 from planner.optimization.search_scan import fold_line_grids, scan_settings, swing_search_settings
 

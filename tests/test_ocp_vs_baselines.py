@@ -25,15 +25,8 @@ import numpy as np
 import pytest
 
 from conftest import reconstruction_2026
-from planner.optimization.baselines import (
-    HipShiftSetup,
-    SwingSetup,
-    fold_line_min_period,
-    fold_line_search,
-    hip_compensation_search,
-    plan_fri_range,
-    plan_stance_fri_metric,
-)
+from planner.optimization.baselines import (HipShiftSetup, fold_line_min_period, fold_line_search, plan_fri_range, plan_stance_fri_metric)
+from planner.optimization.baselines_swing import SwingSetup, hip_compensation_search
 from planner.optimization.minimum_time import minimum_time_shift, shift_time_lower_bound
 from planner.optimization.phases import Stance, phases_for
 from planner.checks import DenseChecker

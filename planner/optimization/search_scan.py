@@ -119,7 +119,7 @@ def scan_settings(run: SearchRun, settings: Iterable[Mapping[str, Any]], budget_
 def swing_search_settings(period_s: float, intervals: Iterable[int] = (2, 3, 4, 5, 6, 8, 10, 15, 20, 30),
                           radii_m: Iterable[float] = tuple(np.geomspace(5e-4, 0.2, 14)),
                           grids: Iterable[tuple[int, int]] = ((3, 8), (6, 16))) -> list[dict[str, Any]]:
-    """Settings of :func:`planner.optimization.baselines.hip_compensation_search` for a swing.
+    """Settings of :func:`planner.optimization.baselines_swing.hip_compensation_search` for a swing.
 
     Parameters
     ----------

@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 if TYPE_CHECKING:  # pragma: no cover
-    from planner.verification.pinocchio_model import LoopTree
+    from planner.verification.loop_tree import LoopTree
 
 __all__ = ["export_urdf", "urdf_coordinate_map"]
 

@@ -181,3 +181,12 @@ def test_the_checker_sees_a_planted_violation(tmp_path):
         ("planner.kinematics.planted:3", "planner.api"),
         ("planner.kinematics.planted:4", "planner.optimization.transcription")]
     assert private == ["planner.kinematics.planted:4 imports the private planner.optimization.transcription._gap"]
+
+
+#: longest module of the package [lines]: one job per module
+MAX_MODULE_LINES = 500
+
+
+def test_every_module_is_short():
+    long = {m: n for m, p in MODULES.items() if (n := len(p.read_text().splitlines())) >= MAX_MODULE_LINES}
+    assert long == {}

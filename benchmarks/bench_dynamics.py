@@ -124,6 +124,13 @@ def main() -> None:
         write_section(args.write, "## Dynamics", report)
 
 
+def report(text: str, write: Path | None, heading: str) -> None:
+    """Print a benchmark's section and, with ``write``, put it into that markdown file."""
+    print(text)
+    if write:
+        write_section(write, heading, text)
+
+
 def write_section(path: Path, heading: str, body: str) -> None:
     """Replace (or append) the section starting with ``heading`` in a markdown file."""
     old = path.read_text() if path.exists() else "# Benchmarks\n\n"

@@ -31,7 +31,7 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_dynamics import machine, write_section  # noqa: E402
+from bench_dynamics import machine, report  # noqa: E402
 
 #: (label, the gait, the same gait a little longer)
 PLANS = (
@@ -165,10 +165,7 @@ def main() -> None:
         lines.append(f"| {label} | {wall:.2f} | {check:.2f} | {added:.3f} | {100 * ratio:.1f} % |")
     lines += ["", f"Target: the added families make a plan at most 20 % slower: **{'met' if worst <= 0.2 else 'not met'}** "
               f"(worst {100 * worst:.1f} %)."]
-    text = "\n".join(lines)
-    print(text)
-    if args.write:
-        write_section(args.write, "## Dense check", text)
+    report("\n".join(lines), args.write, "## Dense check")
 
 
 if __name__ == "__main__":

@@ -14,11 +14,11 @@ The fields common to every kind (``id``, ``start``, ``rate_hz``, ``options``, ``
 are the request's envelope, validated by :mod:`planner.requests`; they are not here.
 
 >>> kind_fields("straight")
-('length', 'duration', 'hip_height', 'lead_foot')
+('duration', 'hip_height', 'lead_foot', 'length')
 >>> required_fields("turn"), required_fields("walk")
 (('angle',), ())
 >>> StepRequest.from_fields({"kind": "side", "length": 0.2, "lead_foot": 2, "rate_hz": 100.0})
-SideStep(length=0.2, duration=None, hip_height=None, lead_foot=2)
+SideStep(duration=None, hip_height=None, lead_foot=2, length=0.2)
 >>> check_fields("turn", {"length": 0.3})
 ('length', "does not apply to kind 'turn' (its fields: ['angle', 'duration', 'hip_height', 'lead_foot'])")
 """
@@ -80,73 +80,73 @@ class StepRequest:
 
 
 @dataclass(frozen=True, kw_only=True)
-class WalkStep(StepRequest):
+class _Timed(StepRequest):
+    """The fields of every kind with a duration."""
+
+    duration: float | None = _field("duration")
+    hip_height: float | None = _field("hip_height")
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Led(_Timed):
+    """The fields of the kinds that move the feet in turn."""
+
+    lead_foot: int | None = _field("lead_foot")
+
+
+@dataclass(frozen=True, kw_only=True)
+class WalkStep(_Led):
     kind: ClassVar[StepKind] = "walk"
     distance: float | None = _field("distance")
     lateral: float | None = _field("lateral")
     angle: float | None = _field("angle")
     step_length: float | None = _field("step_length")
-    duration: float | None = _field("duration")
-    hip_height: float | None = _field("hip_height")
-    lead_foot: int | None = _field("lead_foot")
 
 
 @dataclass(frozen=True, kw_only=True)
-class StraightStep(StepRequest):
+class _LengthStep(_Led):
+    length: float = _field("length", required=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class StraightStep(_LengthStep):
     kind: ClassVar[StepKind] = "straight"
-    length: float = _field("length", required=True)
-    duration: float | None = _field("duration")
-    hip_height: float | None = _field("hip_height")
-    lead_foot: int | None = _field("lead_foot")
 
 
 @dataclass(frozen=True, kw_only=True)
-class SideStep(StepRequest):
+class SideStep(_LengthStep):
     kind: ClassVar[StepKind] = "side"
-    length: float = _field("length", required=True)
-    duration: float | None = _field("duration")
-    hip_height: float | None = _field("hip_height")
-    lead_foot: int | None = _field("lead_foot")
 
 
 @dataclass(frozen=True, kw_only=True)
-class TurnStep(StepRequest):
+class TurnStep(_Led):
     kind: ClassVar[StepKind] = "turn"
     angle: float = _field("angle", required=True)
-    duration: float | None = _field("duration")
-    hip_height: float | None = _field("hip_height")
-    lead_foot: int | None = _field("lead_foot")
 
 
 @dataclass(frozen=True, kw_only=True)
-class SwingStep(StepRequest):
+class _TargetStep(_Timed):
+    target: dict = _field("target", required=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SwingStep(_TargetStep):
     kind: ClassVar[StepKind] = "swing"
-    target: dict = _field("target", required=True)
-    duration: float | None = _field("duration")
-    hip_height: float | None = _field("hip_height")
 
 
 @dataclass(frozen=True, kw_only=True)
-class ShiftStep(StepRequest):
+class ShiftStep(_TargetStep):
     kind: ClassVar[StepKind] = "shift"
-    target: dict = _field("target", required=True)
-    duration: float | None = _field("duration")
-    hip_height: float | None = _field("hip_height")
 
 
 @dataclass(frozen=True, kw_only=True)
-class StandStep(StepRequest):
+class StandStep(_TargetStep):
     kind: ClassVar[StepKind] = "stand"
-    target: dict = _field("target", required=True)
-    duration: float | None = _field("duration")
-    hip_height: float | None = _field("hip_height")
 
 
 @dataclass(frozen=True, kw_only=True)
-class StopStep(StepRequest):
+class StopStep(_Timed):
     kind: ClassVar[StepKind] = "stop"
-    duration: float | None = _field("duration")
-    hip_height: float | None = _field("hip_height")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -12,8 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from planner.dynamics.inverse import RCOND_MIN, DoubleSupportSystem, platform_columns
-from planner.errors import SingularConfigurationError
+from planner.dynamics.inverse import DoubleSupportSystem, platform_columns, solve_batched
 
 __all__ = ["SingleSupportLoads", "single_support", "double_support"]
 
@@ -42,15 +41,7 @@ def single_support(gen: dict[str, np.ndarray], rows: np.ndarray, stance: int) ->
     hip, swing, st_cols = platform_columns(0), platform_columns(3 - stance), platform_columns(stance)
     cols = np.r_[np.arange(18)[hip], np.arange(18)[swing]]
     mat = np.swapaxes(jac[:, :, cols], 1, 2)
-    sv = np.linalg.svd(mat, compute_uv=False)
-    rcond = sv[:, -1] / sv[:, 0]
-    bad = np.flatnonzero(~(rcond > RCOND_MIN))
-    if bad.size:
-        raise SingularConfigurationError(
-            f"the 12 x 12 inverse Jacobian of hip and swing foot is singular at sample {int(rows[bad[0]])} "
-            f"(reciprocal condition {rcond[bad[0]]:.2e})", sample=int(rows[bad[0]]), quantity="jacobian",
-            rcond=float(rcond[bad[0]]))
-    tau = np.linalg.solve(mat, q[:, cols][..., None])[..., 0]
+    tau = solve_batched(mat, q[:, cols], "the 12 x 12 inverse Jacobian of hip and swing foot", samples=rows)
     wrench = q[:, st_cols] - np.einsum("nji,nj->ni", jac[:, :, st_cols], tau)
     return SingleSupportLoads(force=tau, ground_wrench=wrench)
 

@@ -47,16 +47,19 @@ def platform_columns(platform: int) -> slice:
     return slice(6 * platform, 6 * platform + 6)
 
 
-def _solve(mat: np.ndarray, rhs: np.ndarray, what: str) -> np.ndarray:
-    """Batched solve with a clear error on (near-)singular matrices."""
+def solve_batched(mat: np.ndarray, rhs: np.ndarray, what: str, samples: np.ndarray | None = None) -> np.ndarray:
+    """Batched solve ``mat[n] x[n] = rhs[n]`` with a clear error on (near-)singular matrices
+    (reciprocal condition at most :data:`RCOND_MIN`), naming ``what`` and the sample: its index
+    in the batch, or ``samples[index]`` when given."""
     s = np.linalg.svd(mat, compute_uv=False)
     rcond = s[:, -1] / s[:, 0]
     bad = np.flatnonzero(~(rcond > RCOND_MIN))
     if bad.size:
+        at = int(bad[0] if samples is None else samples[bad[0]])
         raise SingularConfigurationError(
-            f"{what} is singular at sample {int(bad[0])} (reciprocal condition "
+            f"{what} is singular at sample {at} (reciprocal condition "
             f"{rcond[bad[0]]:.2e}); the platforms' motion does not determine the forces",
-            sample=int(bad[0]), quantity="jacobian", rcond=float(rcond[bad[0]]),
+            sample=at, quantity="jacobian", rcond=float(rcond[bad[0]]),
         )
     return np.linalg.solve(mat, rhs[..., None])[..., 0]
 
@@ -191,17 +194,17 @@ class InverseDynamics:
         if phase == "swing_both":
             cols = np.r_[np.arange(18)[hip], np.arange(18)[sw]]
             mat = np.swapaxes(jac[:, :, cols], 1, 2)  # (N, 12, 12) = J_free^T
-            tau = _solve(mat, q[:, cols], "the 12 x 12 inverse Jacobian of hip and swing foot")
+            tau = solve_batched(mat, q[:, cols], "the 12 x 12 inverse Jacobian of hip and swing foot")
         elif phase == "swing_one":
             rows_sw = slice(6 * (swing - 1), 6 * swing)
             rows_st = slice(6 * (stance - 1), 6 * stance)
             tau = np.empty((n, 12))
             a_sw = np.swapaxes(jac[:, rows_sw, sw], 1, 2)
-            tau[:, rows_sw] = _solve(a_sw, q[:, sw], f"leg {swing}'s inverse Jacobian")
+            tau[:, rows_sw] = solve_batched(a_sw, q[:, sw], f"leg {swing}'s inverse Jacobian")
             # locked stance leg: hip equilibrium with the swing leg's forces known
             rhs = q[:, hip] - np.einsum("nji,nj->ni", jac[:, rows_sw, hip], tau[:, rows_sw])
             a_st = np.swapaxes(jac[:, rows_st, hip], 1, 2)
-            tau[:, rows_st] = _solve(a_st, rhs, f"leg {stance}'s inverse Jacobian")
+            tau[:, rows_st] = solve_batched(a_st, rhs, f"leg {stance}'s inverse Jacobian")
         else:
             raise ValueError(f"unknown phase '{phase}' (swing_both, swing_one)")
         wrench = q[:, st] - np.einsum("nji,nj->ni", jac[:, :, st], tau)

@@ -15,7 +15,7 @@ import unicodedata
 from collections.abc import Mapping
 from typing import Any
 
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 
 __all__ = ["InvalidRequest", "parse_payload", "json_type", "number", "choice", "string", "clean_text", "key_name",
            "json_object", "vector", "pose", "MAX_PAYLOAD_BYTES", "MAX_ABS_POSITION", "QUAT_TOLERANCE"]
@@ -33,7 +33,7 @@ class InvalidRequest(PlannerError):
     payload); ``message`` says what is wrong with it.
     """
 
-    code = "invalid_request"
+    code = ErrorCode.INVALID_REQUEST
 
     def __init__(self, field: str, problem: str, **details: Any) -> None:
         super().__init__(f"field '{field}': {problem}", field=field, **details)

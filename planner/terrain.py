@@ -25,7 +25,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 
 __all__ = ["Patch", "Terrain", "TerrainError", "FLAT", "contact_frame", "rpy_of_frame", "sample_points"]
 
@@ -44,7 +44,7 @@ MAX_VERTICES = 200
 class TerrainError(PlannerError, ValueError):
     """Bad terrain input; ``details['field']`` names the field (a dotted path)."""
 
-    code = "invalid_request"
+    code = ErrorCode.INVALID_REQUEST
 
     def __init__(self, field: str, problem: str, **details: Any) -> None:
         super().__init__(f"field '{field}': {problem}", field=field, **details)

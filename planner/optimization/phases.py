@@ -29,7 +29,7 @@ from typing import Literal
 
 import numpy as np
 
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 from planner.model import RobotModel
 from planner.schema import StepKind, check_fields
 from planner.terrain import Terrain
@@ -42,7 +42,7 @@ Support = Literal["both", "foot1", "foot2"]
 class InvalidStep(PlannerError):
     """A step request that cannot be turned into phases; ``details['field']`` names the field."""
 
-    code = "invalid_request"
+    code = ErrorCode.INVALID_REQUEST
 
 
 @dataclass

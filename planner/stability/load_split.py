@@ -27,7 +27,7 @@ import numpy as np
 import proxsuite
 
 from planner.dynamics.inverse import DoubleSupportSystem
-from planner.errors import PlannerError
+from planner.errors import ErrorCode, PlannerError
 from planner.model import RobotModel
 from planner.stability.fri import fri_from_wrench, transport_wrench
 
@@ -37,7 +37,7 @@ __all__ = ["FootContacts", "split_source", "split_qp", "split", "LoadSplitInfeas
 class LoadSplitInfeasible(PlannerError):
     """No split satisfies the conditions at some sample; ``details['condition']`` names which."""
 
-    code = "infeasible"
+    code = ErrorCode.INFEASIBLE
 
 
 @dataclass(frozen=True)

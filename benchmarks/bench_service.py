@@ -41,6 +41,10 @@ from service.testing import RouterProcess, ServiceProcess  # noqa: E402
 BASE = {"kind": "straight", "length": 0.3, "rate_hz": 200}
 
 
+#: the duration of the "duration given" rows [s]: the default timing of the 0.3 m step (4.65 s)
+#: rounded up (3.5 s, the first envelope's, is too short for the jerk bounds: infeasible)
+GIVEN_S = 5.0
+
 def pct(values: list[float], q: float) -> float:
     """Percentile by linear interpolation (``q`` in 0..100)."""
     v = sorted(values)
@@ -295,10 +299,11 @@ def main() -> None:
                     warm_p50_p99[workers] = (pct(lat, 50), pct(lat, 99))
             # the duration given: the optimizer's timing, no TOPP-RA retiming (after one request
             # of that duration, which builds the NLP of its grid)
-            run(svc, 1, 1, lambda k, i: {**BASE, "duration": 3.5, "length": 0.3 + 0.001 * next(counter), "id": "prime"})
-            lat, wall = run(svc, 1, args.uncached, lambda k, i: {**BASE, "duration": 3.5,
+            run(svc, 1, 1, lambda k, i: {**BASE, "duration": GIVEN_S, "length": 0.3 + 0.001 * next(counter),
+                                         "id": "prime"})
+            lat, wall = run(svc, 1, args.uncached, lambda k, i: {**BASE, "duration": GIVEN_S,
                                                                 "length": 0.3 + 0.001 * next(counter), "id": f"d{i}"})
-            rows.append(row("uncached, warm, duration 3.5 s given", workers, 1, lat, wall))
+            rows.append(row(f"uncached, warm, duration {GIVEN_S:g} s given", workers, 1, lat, wall))
             print(rows[-1], flush=True)
             with svc.client() as c:
                 raw = c.call(c.keys.step, json.dumps({**BASE, "id": "prime"}), timeout=900)  # the cached plan

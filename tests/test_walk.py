@@ -102,6 +102,10 @@ def test_default_step_length_comes_from_the_reach(model):
     assert 0.0 < step["x"] <= 2.0 * reach["x"] and 0.0 < step["y"] <= reach["y"]
     lower = walk_reach(model, hip_height=model.nominal_hip_height - 0.05)
     assert lower["x"] != reach["x"]  # (the reach depends on the hip's height)
+    # lower, the sideways default stays the nominal height's (the lengths would allow more)
+    low_step = default_step_length(model, hip_height=model.nominal_hip_height - 0.05)
+    assert lower["y"] > reach["y"] and low_step["y"] == step["y"] and low_step["x"] >= step["x"]
+    assert default_step_length(model, hip_height=model.nominal_hip_height + 0.03)["y"] <= step["y"]
 
 
 def test_walk_parts_side_part_leads_with_its_moving_side(model):

@@ -123,11 +123,17 @@ def default_step_length(model: RobotModel, hip_height: float | None = None) -> d
     ``u`` ahead, the hip over the stance foot, so a swing spans twice the leg's reach along x.
     Sideways: the swing foot moves outward from beside the stance foot, within the outward
     reach along y. Each is :data:`REACH_SHARE` of that geometric bound, rounded down to 5 cm
-    (see docs/walking.md for how the shares were chosen).
+    (see docs/walking.md for how the shares were chosen); below the nominal hip height the
+    sideways default is at most the nominal height's.
     """
     reach = walk_reach(model, hip_height)
     x = 2.0 * REACH_SHARE["x"] * reach["x"]
     y = REACH_SHARE["y"] * reach["y"]
+    if hip_height is not None and hip_height < model.nominal_hip_height:
+        # below the nominal height the lengths alone let a foot go further sideways, but the
+        # forces and joint ranges of the bent legs do not: the sideways default stays the
+        # nominal height's (docs/walking.md)
+        y = min(y, REACH_SHARE["y"] * walk_reach(model)["y"])
     return {"x": max(0.05, math.floor(x / 0.05) * 0.05), "y": max(0.05, math.floor(y / 0.05) * 0.05)}
 
 

@@ -13,6 +13,7 @@ import re
 
 import numpy as np
 import pytest
+from test_pinocchio_plans import agrees
 
 from planner.api import Planner
 from planner.model import loads
@@ -83,6 +84,7 @@ def _continuity(plan: dict) -> tuple[float, float]:
 def test_steps_keep_the_jerk_bounds_at_any_output_rate(planner, kind, length):
     plans = {rate: planner.plan_step({"kind": kind, "length": length, "rate_hz": rate}) for rate in (50, 1000)}
     fine = plans[1000]
+    agrees(plans[50], planner.model)  # (the independent Pinocchio model on the whole step)
     assert fine["checks"]["max_abs_jerk"] <= JERK_MAX
     assert fine["checks"]["max_hip_jerk"] <= HIP_JERK_MAX
     # at 1 kHz, the samples themselves show accelerations that change by at most the bounds
@@ -126,3 +128,4 @@ def test_the_three_step_gait_plans_at_100_hz(planner):
     assert plan["status"] == "ok" and plan["checks"]["ok"]
     assert plan["checks"]["max_abs_jerk"] <= JERK_MAX and plan["checks"]["max_hip_jerk"] <= HIP_JERK_MAX
     assert plan["checks"]["min_fri_margin"] >= 0.0
+    agrees(plan, planner.model, samples=60)  # (the independent Pinocchio model on the whole gait)

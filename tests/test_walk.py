@@ -284,3 +284,10 @@ def test_a_walk_part_that_fails_its_check_is_planned_again_slower(planner, monke
     part = walk_parts(planner.model, nominal_stance(planner.kin), distance=0.8, step_length=0.55)[0]
     seg = walk.plan_walk_part(steps, part, check_hz=1000.0, timed=True)
     assert len(planned) == 1 and planned[0][1] and len(checked) == 1 and not seg.checked[1].ok
+
+
+def test_pinocchio_agrees_with_a_planned_walk(planner, straight):
+    """The independent Pinocchio model on the whole 0.8 m walk (forces, FRI, forward dynamics)."""
+    from test_pinocchio_plans import agrees
+
+    agrees(straight, planner.model, samples=60)

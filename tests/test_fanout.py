@@ -82,7 +82,9 @@ def test_a_gait_is_planned_on_both_workers_and_joined(tmp_path):
             assert [[seg["step"] for seg in w] for w in sent] == [[0], [1], [2], [3]]
             assert len({seg["pid"] for w in sent for seg in w}) == 2  # both workers planned
             assert sent[0][0]["start"] is None and len(sent[1][0]["start"]) == 18
-            assert wall < 0.75 * 4 * 0.6, wall  # (sequential: 2.4 s)
+            # (sequential: 2.4 s, in parallel about 1.2 s plus the join; 1.81 s was measured with
+            # three other processes on the two cores, so the bound leaves room for a loaded machine)
+            assert wall < 0.9 * 4 * 0.6, wall
             bad = [*steps[:2], {"kind": "straight", "length": 3.0}, steps[3]]
             from service.client import ServiceError
 

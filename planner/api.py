@@ -50,6 +50,7 @@ from planner.checks import DenseChecker
 from planner.compile_mode import compile_mode, compiler_path
 from planner.errors import PlannerError
 from planner.model import RobotModel, load
+from planner.optimization.bounded import keep_recent
 from planner.optimization.compiled import built_step_planner, cached_step_planner, stamp_time
 from planner.optimization.footholds import on_terrain
 from planner.optimization.phases import phases_for
@@ -164,6 +165,15 @@ class Planner:
         self.idm = steps.idm
         #: the dense check of every plan and of the retimings' attempts
         self.check = steps.check
+
+    def shrink(self, keep: int = 0) -> None:
+        """Keep what the planner holds for its ``keep`` most recently used grid sizes and
+        gaits only (0: none): a process over its memory budget gives back the NLP
+        structures, warm starts and dense checks of the others (docs/service.md,
+        *Memory*). A step of a dropped size is built again and solved from its guess, to
+        the same optimum."""
+        self.steps.shrink(keep)
+        keep_recent(self._recent, keep)
 
     @property
     def compiled(self) -> bool:

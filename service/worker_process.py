@@ -7,6 +7,7 @@ the pool side (:mod:`service.workers`) runs the queue, the time limit and the re
 
 from __future__ import annotations
 
+import gc
 import importlib
 import os
 import signal
@@ -17,7 +18,7 @@ from typing import Any
 
 from planner.errors import ErrorCode
 
-__all__ = ["worker_main", "load_factory", "rss_mb", "retire"]
+__all__ = ["worker_main", "load_factory", "rss_mb", "retire", "release", "SHED_FRACTION"]
 
 
 def rss_mb(pid: int | None) -> float | None:
@@ -74,6 +75,35 @@ def _malloc_trim() -> Callable[[int], Any] | None:
         return None
 
 
+#: a worker with a memory budget keeps itself under this fraction of it between requests
+#: (:func:`release`), so that a request's own working memory (a new grid size's NLP
+#: structure, the solver's factorisations, the dense check at 1 kHz) fits above it under the
+#: budget (docs/service.md, *Memory*)
+SHED_FRACTION = 0.7
+
+
+def release(planner: Any, trim: Callable[[int], Any], level_mb: float) -> float | None:
+    """Bring the worker's resident memory under ``level_mb`` [MB] between two requests: hand
+    the freed heap back to the kernel (glibc's ``malloc_trim``), then, while still above,
+    have the planner drop what it keeps for its least recently used grid sizes
+    (:meth:`planner.api.Planner.shrink`: 3, 2, 1, then none kept). Returns the resident
+    memory after [MB]."""
+    pid = os.getpid()
+    rss = rss_mb(pid)
+    if rss is None or rss <= level_mb:
+        return rss
+    trim(0)
+    shrink = getattr(planner, "shrink", None)
+    for keep in (3, 2, 1, 0):
+        rss = rss_mb(pid)
+        if shrink is None or rss is None or rss <= level_mb:
+            break
+        shrink(keep)
+        gc.collect()  # (the structures' CasADi objects may sit in reference cycles)
+        trim(0)
+    return rss_mb(pid)
+
+
 def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int = 0,
                 trim_above_mb: float = 0.0) -> None:
     """Body of a worker process: build the planner, then answer ``(seq, op, request)``
@@ -81,13 +111,14 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
     details, solve_s)`` until it receives None or the pipe closes. Worker ``index`` switches
     to newly compiled functions ``10 * index`` s after they are built (one at a time).
 
-    A worker above ``trim_above_mb`` of resident memory after a request (its memory budget;
-    0: never) hands the heap memory the request freed back to the kernel before it answers
-    (glibc's ``malloc_trim``, milliseconds to tens of them): the planner's process settings
-    (:mod:`planner.optimization.runtime`) keep up to 1 GB of freed memory in the heap, so that
-    the solver's allocations in every iteration find their pages; between requests it is
-    returned, and the resident memory that the budget is held to is what the worker really
-    holds (its planner's NLP structures, solver instances and warm starts)."""
+    A worker with a memory budget (``trim_above_mb``; 0: none) brings itself under
+    :data:`SHED_FRACTION` of it after each request, before it answers (:func:`release`): it
+    hands the heap memory the request freed back to the kernel (glibc's ``malloc_trim``,
+    milliseconds to tens of them; the planner's process settings,
+    :mod:`planner.optimization.runtime`, keep up to 1 GB of freed memory in the heap for the
+    solver's iterations), then drops its planner's least recently used grid sizes until it is
+    under. The service recycles a worker that stays above the budget itself (a leak).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service process decides when to stop
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent()
@@ -170,8 +201,8 @@ def worker_main(conn: Any, model_path: str | None, factory_spec: str, index: int
             details = {"exception": type(exc).__name__, "where": where, **({"notes": notes} if notes else {})}
             reply = (seq, "error", ErrorCode.INTERNAL, "; ".join([f"{type(exc).__name__}: {exc}", *notes]),
                      details, time.perf_counter() - t)
-        if trim is not None and (rss_mb(os.getpid()) or 0.0) > trim_above_mb:
-            trim(0)  # freed memory back to the kernel: the RSS the budget is held to is what is live
+        if trim is not None:
+            release(planner, trim, SHED_FRACTION * trim_above_mb)
         try:
             conn.send(reply)
         except (BrokenPipeError, OSError):

@@ -47,3 +47,35 @@ def test_a_planner_keeps_a_bounded_number_of_sizes_and_plans_a_dropped_one_again
     assert first.solver.stats["start"] == "guess" and again.solver.stats["start"] == "retimed"
     assert again.verification.ok
     assert again.solver.objective == pytest.approx(first.solver.objective, rel=1e-3)
+
+
+def test_shrinking_a_planner_frees_its_structures_and_keeps_its_plans():
+    """``shrink(keep)`` (a worker over its memory budget): only the ``keep`` most recent sizes
+    stay, nothing else holds the dropped structures (they are freed), and a step planned
+    again reaches the same optimum."""
+    import gc
+    import weakref
+
+    from planner.api import Planner
+
+    base = load()
+    model = dataclasses.replace(base, name=base.name + " (shrink test)")
+    planner = Planner(model, compiled=False)
+    steps = planner.steps
+    target = {"hip": [0.08, 0.0, 1.05]}
+    shift = {"kind": "shift", "target": {"hip": {"p": target["hip"], "q": [0, 0, 0, 1]}}}
+    plans = [planner.plan_step({**shift, "duration": 1.0}), planner.plan_gait({"steps": [{**shift, "duration": 1.4}]})]
+    assert all(p["status"] == "ok" for p in plans)
+    assert len(steps.structures) == 2 and len(steps._last) == 1 and len(planner._recent) == 1
+    refs = [weakref.ref(s) for s in steps.structures.values()]
+    planner.shrink(1)
+    gc.collect()
+    assert len(steps.structures) == 1 and len(steps._warm) <= 1 and len(planner._recent) == 1
+    assert refs[0]() is None and refs[1]() is not None  # the older size is gone, the newer kept
+    planner.shrink(0)
+    gc.collect()
+    assert not steps.structures and not steps._warm and not steps._last and not planner._recent
+    assert refs[1]() is None
+    again = planner.plan_step({**shift, "duration": 1.0})
+    assert again["checks"]["ok"]
+    assert again["solver"]["objective"] == pytest.approx(plans[0]["solver"]["objective"], rel=1e-3)

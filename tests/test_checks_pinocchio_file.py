@@ -27,10 +27,11 @@ def robot():
     return PinocchioRobot(shared_planner().model)
 
 
-def _single_support_sample(plan: dict) -> int:
+def _single_support_samples(plan: dict) -> np.ndarray:
+    """The samples of the first swing, 0.1 s clear of its ends."""
     t = np.asarray(plan["t"])
     swing = next(p for p in plan["phases"] if len(p["support"]) == 1)
-    return int(np.flatnonzero((t > swing["t0"] + 0.1) & (t < swing["t1"] - 0.1))[0])
+    return np.flatnonzero((t > swing["t0"] + 0.1) & (t < swing["t1"] - 0.1))
 
 
 def test_a_real_plan_agrees_with_pinocchio(plan, robot):
@@ -44,18 +45,22 @@ def test_a_real_plan_agrees_with_pinocchio(plan, robot):
 
 @pytest.mark.parametrize("what", ["force", "fri"])
 def test_a_planted_disagreement_is_named(plan, robot, what):
-    i = _single_support_sample(plan)
+    """Planted on every sample of a swing's middle (so that the spread samples the check
+    takes meet some of them): the check names it, at a planted sample's time."""
+    rows = _single_support_samples(plan)
     planted = copy.deepcopy(plan)
-    if what == "force":
-        row = planted["actuators"]["force"][i]
-        j = int(np.argmax(np.abs(row)))
-        row[j] *= 1.0 + 10 * RELATIVE_TOLERANCE
-    else:
-        planted["stability"]["fri"][i][0] += 10 * FRI_TOLERANCE_M
-    # (every sample, so that the planted one is among them)
-    report = pinocchio_check(planted, shared_planner().model, max_samples=None, robot=robot)
+    for i in rows:
+        if what == "force":
+            row = planted["actuators"]["force"][i]
+            j = int(np.argmax(np.abs(row)))
+            row[j] *= 1.0 + 10 * RELATIVE_TOLERANCE
+        else:
+            planted["stability"]["fri"][i][0] += 10 * FRI_TOLERANCE_M
+    report = pinocchio_check(planted, shared_planner().model, max_samples=60, robot=robot)
     assert not report.ok
-    assert any(line.startswith(f"pinocchio {what} (at t = {plan['t'][i]:.3f} s)") for line in report.violations)
+    assert any(line.startswith(f"pinocchio {what} (at t = ") for line in report.violations)
+    times = {f"{plan['t'][i]:.3f}" for i in rows}
+    assert all(line.split("at t = ")[1].split(" s)")[0] in times for line in report.violations)
 
 
 def test_the_command_line_flag(plan, tmp_path, capsys):

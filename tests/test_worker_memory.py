@@ -92,3 +92,27 @@ def _is_worker(pid: int) -> bool:
     except OSError:
         return False
     return b"spawn_main" in cmd and state != b"Z"
+
+
+def test_a_worker_over_its_shed_level_drops_its_planners_oldest_sizes():
+    """:func:`service.worker_process.release`: under the level nothing is dropped; over it
+    the heap is trimmed and the planner shrinks step by step (3, 2, 1, none kept) until the
+    process is under, here never (a level of 1 MB)."""
+    from service.worker_process import release, rss_mb
+
+    class Planner:
+        def __init__(self) -> None:
+            self.kept: list[int] = []
+
+        def shrink(self, keep: int) -> None:
+            self.kept.append(keep)
+
+    trims: list[int] = []
+    planner = Planner()
+    now = rss_mb(__import__("os").getpid())
+    assert now is not None and now > 1.0
+    assert release(planner, trims.append, 10.0 * now) == pytest.approx(now, rel=0.5) and planner.kept == [] and not trims
+    after = release(planner, trims.append, 1.0)
+    assert planner.kept == [3, 2, 1, 0] and len(trims) == 5 and after is not None and after > 1.0
+    release(object(), trims.append, 1.0)  # a planner that cannot shrink: the heap trimmed only
+    assert len(trims) == 6

@@ -8,6 +8,8 @@ sole above it (``sole_above_ground``) and high enough in mid swing (``swing_clea
 
 from __future__ import annotations
 
+from typing import Any, Callable
+
 import numpy as np
 
 from planner.checks.findings import Report
@@ -20,7 +22,7 @@ from planner.terrain import Terrain, sample_points
 from planner.trajectory.dense import DenseTrajectory
 
 __all__ = ["collision_violations", "sole_lowest", "SWING_CLEARANCE_TOL", "WITHIN_LEG_CLEARANCE", "FOOT_CLEARANCE",
-           "LIMB_GROUND_CLEARANCE", "LIMB_CLEARANCE", "SOLE_SPACING", "LIMB_SAMPLES"]
+           "LIMB_GROUND_CLEARANCE", "LIMB_CLEARANCE", "SOLE_SPACING", "LIMB_SAMPLES", "PART_SAMPLES", "in_parts"]
 
 #: how far below the model's ``swing_clearance`` the swinging sole's highest point in the
 #: middle half of its swing may stay [m]: the optimizer imposes the clearance at the mid-swing
@@ -38,6 +40,23 @@ LIMB_GROUND_CLEARANCE = clearance.LIMB_RADIUS
 SOLE_SPACING = 0.02
 #: points along each limb axis checked against a terrain
 LIMB_SAMPLES = 6
+#: samples whose distances are computed at once: the pairwise distances of a long motion's
+#: 1 kHz grid would otherwise take hundreds of MB at a time (a worker's memory budget)
+PART_SAMPLES = 2048
+
+
+def in_parts(distances: Callable[[dict], Any], pos: dict[str, np.ndarray], part: int = PART_SAMPLES) -> Any:
+    """``distances(pos)`` of a per-sample function, computed :data:`PART_SAMPLES` samples at a
+    time and joined along the samples (an array, or a tuple of arrays, as ``distances``
+    returns); the same numbers as one call, in bounded memory."""
+    m = len(pos["body_origin"])
+    if m <= part:
+        return distances(pos)
+    out = [distances({k: v[a : a + part] if isinstance(v, np.ndarray) and len(v) == m else v for k, v in pos.items()})
+           for a in range(0, m, part)]
+    if isinstance(out[0], tuple):
+        return tuple(np.concatenate(x, axis=0) for x in zip(*out))
+    return np.concatenate(out, axis=0)
 
 
 def collision_violations(model: RobotModel, traj: DenseTrajectory, pos: dict[str, np.ndarray], report: Report,
@@ -45,21 +64,22 @@ def collision_violations(model: RobotModel, traj: DenseTrajectory, pos: dict[str
     """Report limbs, feet and the ground too close, and a swinging sole below the ground or
     short of the clearance in mid swing. Returns the per-sample distances ``leg`` and
     ``foot`` [m]."""
-    leg_gap, pair = clearance.leg_pair_distance(pos)
+    leg_gap, pair = in_parts(clearance.leg_pair_distance, pos)
     for s_ in np.flatnonzero(leg_gap < LIMB_CLEARANCE)[:20]:
         a, b = divmod(int(pair[s_]), 6)
         report("leg_collision", f"{ACTUATOR_NAMES[a]}-{ACTUATOR_NAMES[6 + b]}", s_, leg_gap[s_], LIMB_CLEARANCE)
-    within = clearance.within_leg_distance(pos)
+    within = in_parts(clearance.within_leg_distance, pos)
     for s_, g, k in np.argwhere(within < WITHIN_LEG_CLEARANCE)[:20]:
         a, b = clearance.WITHIN_LEG_PAIRS[k]
         report("limb_collision", f"{ACTUATOR_NAMES[6 * g + a]}-{ACTUATOR_NAMES[6 * g + b]}", s_, within[s_, g, k],
                WITHIN_LEG_CLEARANCE)
-    foot_gap = clearance.foot_distance(model, pos)
+    foot_gap = in_parts(lambda p: clearance.foot_distance(model, p), pos)
     for s_ in np.flatnonzero(~(foot_gap > FOOT_CLEARANCE))[:20]:
         report("foot_collision", "feet", s_, foot_gap[s_], FOOT_CLEARANCE)
-    for s_, c_ in np.argwhere(clearance.limb_foot_hits(model, pos))[:20]:
+    for s_, c_ in np.argwhere(in_parts(lambda p: clearance.limb_foot_hits(model, p), pos))[:20]:
         report("limb_foot_collision", ACTUATOR_NAMES[c_], s_, 0.0, clearance.LIMB_RADIUS)
-    height = clearance.limb_heights(pos) if terrain is None or terrain.is_flat else _limb_clearance(pos, terrain)
+    flat = terrain is None or terrain.is_flat
+    height = in_parts(clearance.limb_heights if flat else (lambda p: _limb_clearance(p, terrain)), pos)
     for s_, c_ in np.argwhere(height < LIMB_GROUND_CLEARANCE)[:20]:
         report("limb_ground", ACTUATOR_NAMES[c_], s_, height[s_, c_], LIMB_GROUND_CLEARANCE)
     for f in (1, 2):

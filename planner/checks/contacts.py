@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import stability as st
+from planner.checks.collisions import PART_SAMPLES
 from planner.checks.findings import Report
 from planner.checks.loads import double_support, single_support
 from planner.model import RobotModel
@@ -91,70 +92,73 @@ def support_record(model: RobotModel, gen: dict[str, np.ndarray], traj: DenseTra
                         friction_margin=np.full((m, 2), np.nan), polygons=[None] * m)
     contacts = st.foot_contacts(model, pos)
     for sup in ("foot1", "foot2", "both"):
-        rows = np.flatnonzero(traj.support == sup)
-        if rows.size == 0:
-            continue
-        sub = contacts.take(rows)
-        if sup != "both":
-            stance = int(sup[-1])
-            ss = single_support(gen, rows, stance)
-            rec.force[rows] = ss.force
-            rec.fri[rows], cop = local_cop(ss.ground_wrench, sub, stance - 1)
-            poly = sub.polygon[stance - 1]
-            rec.margin[rows] = st.polygon_margin(cop, poly)
-            rec.cop_margin[rows, stance - 1] = rec.margin[rows]
-            rec.friction_margin[rows, stance - 1] = _friction_margin(ss.ground_wrench, sub, stance - 1, mu)
-            for j, (r_, p_) in enumerate(zip(rows, rec.fri[rows])):
-                rec.fri_local[r_][stance - 1] = p_.tolist()
-                rec.polygons[r_] = poly[j]
-            # (the FRI in the stance sole is the support polygon's margin, checked by the caller)
-            contact_violations(model, stance, rows, ss.ground_wrench, pos, sub, None, fri_margin, report, yaw=True)
-            continue
-        ds = double_support(gen, rows)
-        split_failed = False
-        if load_split == "source":
-            tau = st.split_source(ds, sub, model.gravity)
-        else:
-            try:
-                tau = st.split_qp(ds, sub, model, fri_margin=fri_margin, fz_min=CONTACT_FZ_MIN)
-            except LoadSplitInfeasible as exc:
-                # no split keeps the feet's contacts: the condition the QP names (the stand-in
-                # forces below are not checked against the contacts)
-                report(*_split_condition(exc.details.get("condition", "")), rows[exc.details["sample"]], -1.0,
-                       fri_margin)
-                tau = np.einsum("nij,nj->ni", np.linalg.pinv(ds.A), ds.b)
-                split_failed = True
-        rec.force[rows] = tau
-        w = ds.ground_wrenches(tau)
-        zero = np.zeros((len(rows), 3))
-        w_sum = sum(st.transport_wrench(w[:, i], sub.origin[:, i], zero) for i in range(2))
-        # the global FRI (7.20) lives in the plane both soles stand on: level feet at one
-        # height; on other contacts each foot's own CoP in its sole is the criterion (the
-        # split keeps both inside, which is the Minkowski sum of their cones)
-        coplanar = sub.level & (np.ptp(sub.sole_height, axis=1) <= 1e-9)
-        rec.fri[rows] = np.where(coplanar[:, None], st.fri_from_wrench(w_sum, zero, sub.sole_height.mean(axis=1)),
-                                 np.nan)
-        local_margins = np.full((len(rows), 2), np.inf)
-        for i in range(2):
-            loc, cop = local_cop(w[:, i], sub, i)
-            for r_, p_ in zip(rows, loc):
-                rec.fri_local[r_][i] = p_.tolist()
-            local_margins[:, i] = st.polygon_margin(cop, sub.polygon[i])
-            rec.cop_margin[rows, i] = local_margins[:, i]
-            rec.friction_margin[rows, i] = _friction_margin(w[:, i], sub, i, mu)
-            if not split_failed:
-                contact_violations(model, i + 1, rows, w[:, i], pos, sub, cop, fri_margin, report, yaw=False)
-        # standing feet on one plane: one support polygon (the hull of both soles) per stance
-        level_rows = rows[coplanar]
-        if level_rows.size:
-            hulls, which = st.support_hulls(np.concatenate([contacts.polygon[0][level_rows],
-                                                            contacts.polygon[1][level_rows]], 1))
-            for g, hull in enumerate(hulls):
-                members = level_rows[which == g]
-                rec.margin[members] = st.polygon_margin(rec.fri[members], hull)
-                for r_ in members:
-                    rec.polygons[r_] = hull
-        rec.margin[rows[~coplanar]] = local_margins[~coplanar].min(axis=1)
+        every = np.flatnonzero(traj.support == sup)
+        # (in parts of PART_SAMPLES samples: the contacts and splits of a long motion's 1 kHz
+        # grid would otherwise take hundreds of MB at a time)
+        for rows in np.array_split(every, max(1, -(-every.size // PART_SAMPLES))):
+            if rows.size == 0:
+                continue
+            sub = contacts.take(rows)
+            if sup != "both":
+                stance = int(sup[-1])
+                ss = single_support(gen, rows, stance)
+                rec.force[rows] = ss.force
+                rec.fri[rows], cop = local_cop(ss.ground_wrench, sub, stance - 1)
+                poly = sub.polygon[stance - 1]
+                rec.margin[rows] = st.polygon_margin(cop, poly)
+                rec.cop_margin[rows, stance - 1] = rec.margin[rows]
+                rec.friction_margin[rows, stance - 1] = _friction_margin(ss.ground_wrench, sub, stance - 1, mu)
+                for j, (r_, p_) in enumerate(zip(rows, rec.fri[rows])):
+                    rec.fri_local[r_][stance - 1] = p_.tolist()
+                    rec.polygons[r_] = poly[j]
+                # (the FRI in the stance sole is the support polygon's margin, checked by the caller)
+                contact_violations(model, stance, rows, ss.ground_wrench, pos, sub, None, fri_margin, report, yaw=True)
+                continue
+            ds = double_support(gen, rows)
+            split_failed = False
+            if load_split == "source":
+                tau = st.split_source(ds, sub, model.gravity)
+            else:
+                try:
+                    tau = st.split_qp(ds, sub, model, fri_margin=fri_margin, fz_min=CONTACT_FZ_MIN)
+                except LoadSplitInfeasible as exc:
+                    # no split keeps the feet's contacts: the condition the QP names (the stand-in
+                    # forces below are not checked against the contacts)
+                    report(*_split_condition(exc.details.get("condition", "")), rows[exc.details["sample"]], -1.0,
+                           fri_margin)
+                    tau = np.einsum("nij,nj->ni", np.linalg.pinv(ds.A), ds.b)
+                    split_failed = True
+            rec.force[rows] = tau
+            w = ds.ground_wrenches(tau)
+            zero = np.zeros((len(rows), 3))
+            w_sum = sum(st.transport_wrench(w[:, i], sub.origin[:, i], zero) for i in range(2))
+            # the global FRI (7.20) lives in the plane both soles stand on: level feet at one
+            # height; on other contacts each foot's own CoP in its sole is the criterion (the
+            # split keeps both inside, which is the Minkowski sum of their cones)
+            coplanar = sub.level & (np.ptp(sub.sole_height, axis=1) <= 1e-9)
+            rec.fri[rows] = np.where(coplanar[:, None], st.fri_from_wrench(w_sum, zero, sub.sole_height.mean(axis=1)),
+                                     np.nan)
+            local_margins = np.full((len(rows), 2), np.inf)
+            for i in range(2):
+                loc, cop = local_cop(w[:, i], sub, i)
+                for r_, p_ in zip(rows, loc):
+                    rec.fri_local[r_][i] = p_.tolist()
+                local_margins[:, i] = st.polygon_margin(cop, sub.polygon[i])
+                rec.cop_margin[rows, i] = local_margins[:, i]
+                rec.friction_margin[rows, i] = _friction_margin(w[:, i], sub, i, mu)
+                if not split_failed:
+                    contact_violations(model, i + 1, rows, w[:, i], pos, sub, cop, fri_margin, report, yaw=False)
+            # standing feet on one plane: one support polygon (the hull of both soles) per stance
+            level_rows = rows[coplanar]
+            if level_rows.size:
+                hulls, which = st.support_hulls(np.concatenate([contacts.polygon[0][level_rows],
+                                                                contacts.polygon[1][level_rows]], 1))
+                for g, hull in enumerate(hulls):
+                    members = level_rows[which == g]
+                    rec.margin[members] = st.polygon_margin(rec.fri[members], hull)
+                    for r_ in members:
+                        rec.polygons[r_] = hull
+            rec.margin[rows[~coplanar]] = local_margins[~coplanar].min(axis=1)
     return rec
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 from collections import OrderedDict
 from typing import Any
 
-__all__ = ["BoundedDict"]
+__all__ = ["BoundedDict", "keep_recent"]
 
 
 class BoundedDict(OrderedDict):
@@ -52,3 +52,13 @@ class BoundedDict(OrderedDict):
         while len(self) > self.maxsize:
             self.popitem(last=False)
             self.dropped += 1
+
+
+def keep_recent(d: OrderedDict, keep: int) -> int:
+    """Drop the least recently used entries of ``d`` until at most ``keep`` are left (a
+    process under memory pressure: :meth:`planner.api.Planner.shrink`); how many went."""
+    dropped = 0
+    while len(d) > max(0, keep):
+        d.popitem(last=False)
+        dropped += 1
+    return dropped

@@ -40,7 +40,7 @@ from planner.optimization.solve import SolverResult, check_solver, solve
 from planner.optimization.stances import nominal_stance
 from planner.optimization.stage import KnotFunctions
 from planner.optimization.swing_timing import swings_within_jerk
-from planner.optimization.bounded import BoundedDict
+from planner.optimization.bounded import BoundedDict, keep_recent
 from planner.schema import StepKind
 from planner.optimization.transcription import (
     OcpOptions,
@@ -213,6 +213,14 @@ class StepPlanner:
             best = max(best, (float(feasible), name))
         self.options.turn_limits = best[1]
         return float(min(lim, max(np.radians(5.0), best[0] - np.radians(1.0))))
+
+    def shrink(self, keep: int) -> None:
+        """Keep the warm starts, checks and NLP structures of the ``keep`` most recently used
+        grid sizes only (0: none); the next step of a dropped size is built again."""
+        for cache in (self._warm, self._warm_problem, self._checked, self.structures):
+            keep_recent(cache, keep)
+        alive = {id(s) for s in self.structures.values()} | {id(p.structure) for p in self._warm_problem.values()}
+        self._last = {k: v for k, v in self._last.items() if id(v[0].structure) in alive}
 
     def _previous_solution(self, problem: StepProblem, warm: SolverResult, key: tuple) -> np.ndarray:
         """The previous solution of this kind and size as a start for ``problem``: moved by

@@ -383,7 +383,10 @@ class Planner:
                 solver=opts.get("solver", "ipopt"), time_limit_s=opts.get("time_limit_s"), rate_hz=check_hz,
                 check=check, jerk_limits=check,  # (a path to be retimed: its jerk is the law's)
                 terrain=terrain)
-            return OptimizedSegment.from_result(result), result.solver
+            seg = OptimizedSegment.from_result(result)
+            if result.final is not None and result.final.ok:  # (the plan's check reuses it)
+                seg.checked = (result.trajectory, result.final)
+            return seg, result.solver
 
         def retimed(path: OptimizedSegment) -> Segment | None:
             try:

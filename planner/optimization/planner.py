@@ -50,7 +50,7 @@ from planner.optimization.transcription import (
     initial_guess,
     pose_distance,
 )
-from planner.optimization.segment import sample
+from planner.optimization.step_check import check_solution
 from planner.trajectory.dense import DenseTrajectory
 from planner.trajectory.verification import DenseCheck, Verification
 from planner.terrain import Terrain
@@ -68,6 +68,7 @@ class StepResult:
     solver: SolverResult
     trajectory: DenseTrajectory | None
     verification: Verification | None
+    final: Verification | None = None  #: level ground: the check at the physical limits
 
 
 _log = logging.getLogger(__name__)
@@ -215,8 +216,7 @@ class StepPlanner:
         return float(min(lim, max(np.radians(5.0), best[0] - np.radians(1.0))))
 
     def shrink(self, keep: int) -> None:
-        """Keep the warm starts, checks and NLP structures of the ``keep`` most recently used
-        grid sizes only (0: none); the next step of a dropped size is built again."""
+        """Keep what is kept for the ``keep`` most recently used grid sizes only (0: none)."""
         for cache in (self._warm, self._warm_problem, self._checked, self.structures):
             keep_recent(cache, keep)
         alive = {id(s) for s in self.structures.values()} | {id(p.structure) for p in self._warm_problem.values()}
@@ -461,11 +461,11 @@ class StepPlanner:
             # between the knots the FRI may use up to half of the OCP's margin
             fri_margin = self.model.limits.fri_margin if opt.fri_margin is None else opt.fri_margin
             if checked is not None and checked[:3] == (result, rate_hz, fri_margin) and checked[4].ok:
-                traj, ver = checked[3:]  # the same samples of the same solution, checked before
+                traj, ver, final = checked[3:]  # the same samples of the same solution, checked before
             else:
-                traj = sample(problem, result.w, rate_hz)
-                ver = self.check(traj, fri_margin=0.5 * fri_margin, terrain=plan.terrain)
-                self._checked[key] = (result, rate_hz, fri_margin, traj, ver)
+                traj, ver, final = check_solution(self.check, plan, problem, result.w, rate_hz, 0.5 * fri_margin,
+                                                  plan.terrain)
+                self._checked[key] = (result, rate_hz, fri_margin, traj, ver, final)
             slower = duration is None and bool(ver.limits & SLOWER_LIMITS)
             if ver.ok or attempt == refinements or not (tighten(opt, ver, self.model) or slower):
                 break
@@ -496,4 +496,4 @@ class StepPlanner:
                 f"step '{kind}': the optimized plan fails the dense check: {ver.violations[0]}",
                 limit=limit_name, where=where, time=t, value=value, bound=bound,
             )
-        return StepResult(plan=plan, problem=problem, solver=result, trajectory=traj, verification=ver)
+        return StepResult(plan=plan, problem=problem, solver=result, trajectory=traj, verification=ver, final=final)

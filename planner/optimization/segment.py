@@ -13,9 +13,9 @@ import numpy as np
 from planner.optimization.transcription import StepProblem, state_at
 from planner.trajectory.coordinates import batch_platform_map
 from planner.trajectory.dense import DenseTrajectory
-from planner.trajectory.segments import PhaseSpan, Segment, moving_list
+from planner.trajectory.segments import PhaseSpan, Segment, Timeline, moving_list
 
-__all__ = ["OptimizedSegment", "sample"]
+__all__ = ["OptimizedSegment", "sample", "grid_samples"]
 
 
 def sample(problem: StepProblem, w: np.ndarray, rate_hz: float) -> DenseTrajectory:
@@ -65,17 +65,22 @@ class OptimizedSegment(Segment):
     @classmethod
     def from_result(cls, result) -> OptimizedSegment:
         """From a :class:`planner.optimization.planner.StepResult`."""
-        problem = result.problem
-        x, _, j = problem.unpack(result.solver.w)
-        t = 0.0
-        phases = []
-        for ph in result.plan.phases:
-            phases.append(PhaseSpan(ph.name, ph.support, moving_list(ph.support), t, t + ph.duration))
-            t += ph.duration
         s = result.solver
         solver = {"name": s.name, "status": s.status, "iterations": int(s.iterations),
                   "solve_time_s": float(s.solve_time_s), "objective": float(s.objective)}
-        return cls(problem.times, x, j, phases, solver)
+        return cls.of_solution(result.plan, result.problem, s.w, solver)
+
+    @classmethod
+    def of_solution(cls, plan, problem: StepProblem, w: np.ndarray, solver: dict | None = None) -> OptimizedSegment:
+        """The solution ``w`` of ``problem`` with the phases of ``plan`` (a
+        :class:`planner.optimization.phases.StepPlan`)."""
+        x, _, j = problem.unpack(w)
+        t = 0.0
+        phases = []
+        for ph in plan.phases:
+            phases.append(PhaseSpan(ph.name, ph.support, moving_list(ph.support), t, t + ph.duration))
+            t += ph.duration
+        return cls(problem.times, x, j, phases, solver or {})
 
     @property
     def knot_times(self) -> np.ndarray:
@@ -87,3 +92,10 @@ class OptimizedSegment(Segment):
         t = np.clip(np.asarray(t, float), 0.0, self.duration)
         k = np.clip(np.searchsorted(self._times, t, side="right") - 1, 0, len(self._times) - 2)
         return state_at(self._x[k], self._j[k], t - self._times[k])
+
+
+def grid_samples(plan, problem: StepProblem, w: np.ndarray, rate_hz: float) -> DenseTrajectory:
+    """The solution ``w`` sampled exactly as a plan of this one step is
+    (:meth:`planner.trajectory.segments.Timeline.sample`: ``k / rate_hz`` up to the first
+    sample at or after the end), so that the plan's own check can reuse a check of them."""
+    return Timeline([OptimizedSegment.of_solution(plan, problem, w)], [""]).sample(rate_hz)

@@ -13,7 +13,7 @@ The grid rule lives here too: :func:`check_rate`, the internal rate of a check f
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import numpy as np
@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from planner.terrain import Terrain
     from planner.trajectory.dense import DenseTrajectory
 
-__all__ = ["CheckViolation", "Verification", "DenseCheck", "check_rate", "merge_checks", "MIN_CHECK_HZ",
+__all__ = ["CheckViolation", "Verification", "DenseCheck", "check_rate", "merge_checks", "with_fri_margin", "MIN_CHECK_HZ",
            "JERK_CHECKS", "WHERE_PLATFORMS"]
 
 #: least rate of a dense check for delivery [Hz]: its jerk is that of the motion, not an
@@ -183,6 +183,23 @@ class Verification:
     def limits(self) -> set[str]:
         """The names of the limits broken (empty when ``ok``)."""
         return {r.limit for r in self.records}
+
+
+def with_fri_margin(ver: Verification, traj: DenseTrajectory, bound: float) -> Verification:
+    """``ver`` (a check at the physical limits) that also demands an FRI margin of ``bound``
+    [m]: a ``fri_margin`` record at every sample whose :attr:`Verification.margin` is smaller
+    (the first 50), in time order with the others. On coplanar level support the margin is
+    the global FRI's, which no load split changes (the ground wrench is the motion's), and in
+    single support the stance sole's CoP: this is then the check at that margin but for the
+    split's own margin inside each sole in double support. ``ver`` itself is not changed."""
+    bad = np.flatnonzero(~(ver.margin >= bound - 1e-9))[:50]
+    if bad.size == 0:
+        return ver
+    extra = [CheckViolation("fri_margin", "feet" if traj.support[s] == "both" else str(traj.support[s]),
+                            float(traj.t[s]), float(ver.margin[s]), float(bound)) for s in bad]
+    records = sorted(ver.records + extra, key=lambda r: r.time)
+    return replace(ver, ok=False, records=records, first=records[0], violations=[str(r) for r in records],
+                   checks={**ver.checks, "ok": False})
 
 
 class DenseCheck(Protocol):

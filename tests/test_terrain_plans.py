@@ -197,3 +197,28 @@ def test_a_cop_pushed_out_of_an_inclined_sole_is_found(planner, tilted_plan):
     pushed.accel[on_tilt, 1] += 3.0  # the hip thrown sideways: the CoP leaves the sole
     found = _limits(verify(planner.kin, planner.idm, pushed, terrain=terrain))
     assert ("fri_margin", "foot2") in found
+
+
+def test_a_walk_up_a_slope_stands_each_foothold_flat_on_it(planner):
+    """A ``walk`` on terrain (issue 21): 0.7 m up a 10 deg slope that begins 0.175 m ahead of
+    the start feet (problems/terrain_walk_slope.toml walks 1.4 m). Each foot ends on the
+    slope, pitched with it; the plan passes ``centaurob check`` on its terrain and fails it on
+    flat ground (its feet would stand in the air)."""
+    slope = np.radians(10.0)
+    normal = [-np.sin(slope), 0.0, np.cos(slope)]
+    terrain = {"patches": [{"polygon": [[0.175, -1.5], [3.0, -1.5], [3.0, 1.5], [0.175, 1.5]], "z": 0.0,
+                            "normal": normal}]}
+    plan = planner.plan_gait({"rate_hz": 100, "steps": [{"kind": "walk", "distance": 0.7, "step_length": 0.7,
+                                                         "terrain": terrain}]})
+    assert plan["status"] == "ok" and plan["checks"]["ok"]
+    (echoed,) = plan["terrain"]["patches"]
+    assert echoed["polygon"] == terrain["patches"][0]["polygon"] and echoed["normal"] == pytest.approx(normal)
+    for foot in ("foot1", "foot2"):
+        assert plan["platforms"][foot]["p"][-1][0] > 0.5  # (it walked onto the slope)
+        qx, qy, qz, qw = plan["platforms"][foot]["q"][-1]
+        assert abs(qx) < 1e-6 and abs(qz) < 1e-6
+        assert 2.0 * np.arctan2(qy, qw) == pytest.approx(-slope, abs=1e-6)  # pitched with the slope
+    assert check_plan(plan, planner.model).ok
+    flat = copy.deepcopy(plan)
+    flat.pop("terrain")
+    assert not check_plan(flat, planner.model).ok

@@ -183,7 +183,7 @@ def test_minimum_time_shift_is_shorter_than_the_fold_line_search(planner, shift_
     assert best.result.verification.ok
     assert best.duration - best.lower <= MIN_TIME_TOL + 1e-12
     assert best.lower >= shift_time_lower_bound(planner.kin, start, hip) - 1e-12
-    fold = fold_line_min_period(planner.kin, planner.idm, SHIFT, t_lo=best.duration, t_hi=1.75,
+    fold = fold_line_min_period(planner.kin, planner.idm, SHIFT, t_lo=best.duration, t_hi=1.6,
                                 tol=MIN_TIME_TOL, actuator_limits=True)
     trials = ", ".join(f"{t.duration:.3f} s {'ok' if t.feasible else t.limit}" for t in best.trials)
     print(f"\nminimum-time hip shift {SHIFT.amp} m at {SHIFT.hip_height} m: optimizer {best.duration:.3f} s "

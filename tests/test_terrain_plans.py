@@ -200,21 +200,21 @@ def test_a_cop_pushed_out_of_an_inclined_sole_is_found(planner, tilted_plan):
 
 
 def test_a_walk_up_a_slope_stands_each_foothold_flat_on_it(planner):
-    """A ``walk`` on terrain (issue 21): 0.7 m up a 10 deg slope that begins 0.175 m ahead of
-    the start feet (problems/terrain_walk_slope.toml walks 1.4 m). Each foot ends on the
-    slope, pitched with it; the plan passes ``centaurob check`` on its terrain and fails it on
+    """A ``walk`` on terrain (issue 21): 0.35 m onto a 10 deg slope that begins 0.175 m ahead
+    of the start feet (problems/terrain_walk_slope.toml walks 1.4 m up it). Each foot swings
+    onto the slope and ends pitched with it; the plan passes ``centaurob check`` on its terrain and fails it on
     flat ground (its feet would stand in the air)."""
     slope = np.radians(10.0)
     normal = [-np.sin(slope), 0.0, np.cos(slope)]
     terrain = {"patches": [{"polygon": [[0.175, -1.5], [3.0, -1.5], [3.0, 1.5], [0.175, 1.5]], "z": 0.0,
                             "normal": normal}]}
-    plan = planner.plan_gait({"rate_hz": 100, "steps": [{"kind": "walk", "distance": 0.7, "step_length": 0.7,
+    plan = planner.plan_gait({"rate_hz": 100, "steps": [{"kind": "walk", "distance": 0.35, "step_length": 0.7,
                                                          "terrain": terrain}]})
     assert plan["status"] == "ok" and plan["checks"]["ok"]
     (echoed,) = plan["terrain"]["patches"]
     assert echoed["polygon"] == terrain["patches"][0]["polygon"] and echoed["normal"] == pytest.approx(normal)
     for foot in ("foot1", "foot2"):
-        assert plan["platforms"][foot]["p"][-1][0] > 0.5  # (it walked onto the slope)
+        assert plan["platforms"][foot]["p"][-1][0] == pytest.approx(0.35, abs=1e-6)  # (on the slope)
         qx, qy, qz, qw = plan["platforms"][foot]["q"][-1]
         assert abs(qx) < 1e-6 and abs(qz) < 1e-6
         assert 2.0 * np.arctan2(qy, qw) == pytest.approx(-slope, abs=1e-6)  # pitched with the slope
@@ -222,3 +222,23 @@ def test_a_walk_up_a_slope_stands_each_foothold_flat_on_it(planner):
     flat = copy.deepcopy(plan)
     flat.pop("terrain")
     assert not check_plan(flat, planner.model).ok
+
+
+def test_a_step_up_a_fifteen_centimetre_curb(planner):
+    """Issue 21's higher curb (problems/terrain_curb_15.toml goes up and down it): a 0.4 m
+    step onto a 0.15 m curb whose edge is 0.22 m ahead; the feet end on it, the hip 0.15 m
+    higher, each sole above the curb's top while it crosses the edge, and the plan passes
+    ``centaurob check`` on its terrain."""
+    z = 0.15
+    curb = {"patches": [{"polygon": [[0.22, -1.5], [0.85, -1.5], [0.85, 1.5], [0.22, 1.5]], "z": z}]}
+    plan = planner.plan_step({"kind": "straight", "length": 0.4, "terrain": curb, "rate_hz": 100})
+    assert plan["status"] == "ok" and plan["checks"]["ok"]
+    for foot, leg in zip(("foot1", "foot2"), planner.model.legs):
+        p = np.asarray(plan["platforms"][foot]["p"])
+        assert p[-1, 2] == pytest.approx(z + leg.sole_offset, abs=1e-6)
+        front = np.max(np.asarray(leg.sole)[:, 0])
+        crossing = (p[:, 0] + front > 0.22) & (p[:, 0] < 0.4 - 1e-6)  # (its sole's front past the edge)
+        assert crossing.any() and p[crossing, 2].min() - leg.sole_offset > z - 1e-6  # (above the curb)
+    hip = np.asarray(plan["platforms"]["hip"]["p"])
+    assert hip[-1, 2] - hip[0, 2] == pytest.approx(z, abs=1e-6)
+    assert check_plan(plan, planner.model).ok

@@ -167,11 +167,9 @@ class Planner:
         self.check = steps.check
 
     def shrink(self, keep: int = 0) -> None:
-        """Keep what the planner holds for its ``keep`` most recently used grid sizes and
-        gaits only (0: none): a process over its memory budget gives back the NLP
-        structures, warm starts and dense checks of the others (docs/service.md,
-        *Memory*). A step of a dropped size is built again and solved from its guess, to
-        the same optimum."""
+        """Keep what is held for the ``keep`` most recently used grid sizes and gaits only
+        (0: none; a process over its memory budget, docs/service.md, *Memory*): a step of a
+        dropped size is built again and solved from its guess, to the same optimum."""
         self.steps.shrink(keep)
         keep_recent(self._recent, keep)
 
@@ -263,6 +261,8 @@ class Planner:
             segments = self.gait_step(step, state, rate, i)
             for seg in segments:
                 timeline.append(seg, prefix=f"step{i + 1}." if len(steps) > 1 else "")
+            for seg in timeline.segments if len(timeline.segments) > 1 else ():  # (only a one-segment
+                seg.checked = None  # plan's check is reused: the others' would only hold memory)
             if timeline.segments:
                 state = State.from_row(timeline.segments[-1].end_row())
             if progress is not None:

@@ -21,7 +21,7 @@ from planner.kinematics import limits
 from planner.kinematics.robot import ACTUATOR_NAMES, RobotKinematics
 from planner.terrain import FLAT, Terrain
 from planner.trajectory.dense import DenseTrajectory
-from planner.trajectory.verification import Verification
+from planner.trajectory.verification import Verification, fri_margin_short
 
 __all__ = ["verify", "DenseChecker", "take"]
 
@@ -92,9 +92,8 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
     force_friction = sup.force + idm.friction(rate)
     for s_, c_ in np.argwhere(np.abs(force_friction) > act.force_max * (1 + RELATIVE_TOL))[:50]:
         report("force", ACTUATOR_NAMES[c_], s_, force_friction[s_, c_], act.force_max)
-    for s_ in np.flatnonzero(~(sup.margin >= fri_margin - 1e-9))[:50]:
-        report("fri_margin", "feet" if traj.support[s_] == "both" else str(traj.support[s_]), s_, sup.margin[s_],
-               fri_margin)
+    for s_, where in fri_margin_short(sup.margin, traj.support, fri_margin):
+        report("fri_margin", where, s_, sup.margin[s_], fri_margin)
     masses = np.array([b[0] for b in kin.body_mass_data()])
     gc = st.gcom(pos["body_com"], masses)
     mg = limits.margins(model, pos, smin)

@@ -1,5 +1,5 @@
 """The optimizer's solution of one step as a :class:`planner.trajectory.segments.Segment`, and
-sampled on a grid (:func:`sample`, the samples the dense check judges).
+sampled on a plan's grid (:func:`sample`, the samples the dense check judges).
 
 The platforms' jerk is constant between knots, so the solution is exact cubics between them
 (:func:`planner.optimization.transcription.state_at`); it sits here, not in the trajectory
@@ -11,30 +11,10 @@ from __future__ import annotations
 import numpy as np
 
 from planner.optimization.transcription import StepProblem, state_at
-from planner.trajectory.coordinates import batch_platform_map
 from planner.trajectory.dense import DenseTrajectory
 from planner.trajectory.segments import PhaseSpan, Segment, Timeline, moving_list
 
-__all__ = ["OptimizedSegment", "sample", "grid_samples"]
-
-
-def sample(problem: StepProblem, w: np.ndarray, rate_hz: float) -> DenseTrajectory:
-    """A solution ``w`` of ``problem`` sampled at ``rate_hz`` [Hz] (the last sample is the
-    final knot): the exact cubics between the knots, each sample labelled with its phase and
-    support (the instants of lift-off and touch-down belong to the single-support phase)."""
-    x, _, j = problem.unpack(w)
-    times = problem.times
-    total = times[-1]
-    t = np.arange(0.0, total + 1e-9, 1.0 / rate_hz)
-    if total - t[-1] > 1e-9:
-        t = np.append(t, total)
-    k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
-    coords = state_at(x[k], j[k], t - times[k])
-    out = batch_platform_map()(coords[:, :18], coords[:, 18:36], coords[:, 36:54])
-    phase_of = np.asarray(problem.index["phase_of"])[k]
-    support = np.array([problem.plan.phases[p].support for p in phase_of])
-    return DenseTrajectory(t=t, coords=coords, pose=out["pose"], twist=out["twist"],
-                           accel=out["accel"], support=support, phase=phase_of)
+__all__ = ["OptimizedSegment", "sample"]
 
 
 class OptimizedSegment(Segment):
@@ -94,8 +74,12 @@ class OptimizedSegment(Segment):
         return state_at(self._x[k], self._j[k], t - self._times[k])
 
 
-def grid_samples(plan, problem: StepProblem, w: np.ndarray, rate_hz: float) -> DenseTrajectory:
-    """The solution ``w`` sampled exactly as a plan of this one step is
-    (:meth:`planner.trajectory.segments.Timeline.sample`: ``k / rate_hz`` up to the first
-    sample at or after the end), so that the plan's own check can reuse a check of them."""
-    return Timeline([OptimizedSegment.of_solution(plan, problem, w)], [""]).sample(rate_hz)
+
+def sample(problem: StepProblem, w: np.ndarray, rate_hz: float, plan=None) -> DenseTrajectory:
+    """A solution ``w`` of ``problem`` sampled at ``rate_hz`` [Hz] exactly as a plan of this
+    one step is (:meth:`planner.trajectory.segments.Timeline.sample`: ``k / rate_hz`` up to
+    the first sample at or after the end), each sample labelled with the phase and support of
+    ``plan`` (a :class:`planner.optimization.phases.StepPlan`; the problem's by default), so
+    that the plan's own check can reuse a check of these samples."""
+    seg = OptimizedSegment.of_solution(problem.plan if plan is None else plan, problem, w)
+    return Timeline([seg], [""]).sample(rate_hz)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.optimization.phases import StepPlan
-from planner.optimization.segment import grid_samples
+from planner.optimization.segment import sample
 from planner.optimization.transcription import StepProblem
 from planner.terrain import Terrain
 from planner.trajectory.dense import DenseTrajectory
@@ -37,7 +37,7 @@ def check_solution(check: DenseCheck, plan: StepPlan, problem: StepProblem, w: n
         the physical limits (what the plan's final check computes on these samples), else
         None.
     """
-    traj = grid_samples(plan, problem, w, rate_hz)
+    traj = sample(problem, w, rate_hz, plan)
     if terrain is None or terrain.is_flat:
         final = check(traj, terrain=terrain)
         return traj, with_fri_margin(final, traj, fri_margin), final

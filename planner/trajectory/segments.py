@@ -93,7 +93,7 @@ class Segment:
 
     def phase_index(self, t: np.ndarray) -> np.ndarray:
         """Index into :attr:`phases` of each local time (a boundary instant belongs to the
-        phase that starts there, the convention of :func:`planner.optimization.segment.sample`)."""
+        phase that starts there)."""
         ends = np.array([p.t1 for p in self.phases[:-1]])
         return np.searchsorted(ends, np.asarray(t, float), side="right")
 

@@ -24,7 +24,8 @@ if TYPE_CHECKING:
     from planner.terrain import Terrain
     from planner.trajectory.dense import DenseTrajectory
 
-__all__ = ["CheckViolation", "Verification", "DenseCheck", "check_rate", "merge_checks", "with_fri_margin", "MIN_CHECK_HZ",
+__all__ = ["CheckViolation", "Verification", "DenseCheck", "check_rate", "merge_checks", "with_fri_margin",
+           "fri_margin_short", "MIN_CHECK_HZ",
            "JERK_CHECKS", "WHERE_PLATFORMS"]
 
 #: least rate of a dense check for delivery [Hz]: its jerk is that of the motion, not an
@@ -185,18 +186,26 @@ class Verification:
         return {r.limit for r in self.records}
 
 
+def fri_margin_short(margin: np.ndarray, support: np.ndarray, bound: float) -> list[tuple[int, str]]:
+    """``(sample, where)`` of the first 50 samples whose FRI margin (:attr:`Verification.margin`
+    [m]) is short of ``bound`` [m], NaN included; ``where`` is ``feet`` in double support, else
+    the standing foot. The rule of the check's ``fri_margin`` records."""
+    return [(int(s), "feet" if support[s] == "both" else str(support[s]))
+            for s in np.flatnonzero(~(margin >= bound - 1e-9))[:50]]
+
+
 def with_fri_margin(ver: Verification, traj: DenseTrajectory, bound: float) -> Verification:
     """``ver`` (a check at the physical limits) that also demands an FRI margin of ``bound``
-    [m]: a ``fri_margin`` record at every sample whose :attr:`Verification.margin` is smaller
-    (the first 50), in time order with the others. On coplanar level support the margin is
-    the global FRI's, which no load split changes (the ground wrench is the motion's), and in
-    single support the stance sole's CoP: this is then the check at that margin but for the
-    split's own margin inside each sole in double support. ``ver`` itself is not changed."""
-    bad = np.flatnonzero(~(ver.margin >= bound - 1e-9))[:50]
-    if bad.size == 0:
+    [m]: a ``fri_margin`` record at every sample :func:`fri_margin_short` names, in time order
+    with the others. On coplanar level support the margin is the global FRI's, which no load
+    split changes (the ground wrench is the motion's), and in single support the stance sole's
+    CoP: this is then the check at that margin but for the split's own margin inside each sole
+    in double support. ``ver`` itself is not changed."""
+    short = fri_margin_short(ver.margin, traj.support, bound)
+    if not short:
         return ver
-    extra = [CheckViolation("fri_margin", "feet" if traj.support[s] == "both" else str(traj.support[s]),
-                            float(traj.t[s]), float(ver.margin[s]), float(bound)) for s in bad]
+    extra = [CheckViolation("fri_margin", where, float(traj.t[s]), float(ver.margin[s]), float(bound))
+             for s, where in short]
     records = sorted(ver.records + extra, key=lambda r: r.time)
     return replace(ver, ok=False, records=records, first=records[0], violations=[str(r) for r in records],
                    checks={**ver.checks, "ok": False})

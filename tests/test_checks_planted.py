@@ -225,9 +225,12 @@ def test_yaw_torque_of_the_stance_foot(planned):
     about = st.transport_wrench(w, pos["body_origin"][:, 2], centre)
     rot = pos["body_rotation"][:, 2]
     local = np.concatenate([np.einsum("nji,nj->ni", rot, about[:, :3]), np.einsum("nji,nj->ni", rot, about[:, 3:])], 1)
-    _, top = yaw_torque_bounds(local, *(0.5 * (hi - lo)), planner.kin.model.limits.friction_mu / np.sqrt(2))
+    half = 0.5 * (hi - lo)
+    _, top = yaw_torque_bounds(local, *half, planner.kin.model.limits.friction_mu / np.sqrt(2))
     k = 17
-    for extra, fails in ((1e-6, True), (-1e-6, False)):
+    # (just past and just inside the check's slack, 1e-7 of the load times the sole's X + Y)
+    step = 1e-6 * half.sum() * local[k, 2]
+    for extra, fails in ((step, True), (-step, False)):
         planted = w.copy()
         planted[k, 5] += top[k] - local[k, 5] + extra  # (a moment about z is the same about every point)
         found = []

@@ -5,9 +5,9 @@ support a load split (:func:`planner.stability.split_qp` or the source's rule
 :func:`planner.stability.split_source`) divides it. Every standing foot's wrench is then
 judged in its own contact frame: ``vertical_load`` (at least :data:`CONTACT_FZ_MIN`),
 ``friction`` (inside the cone of ``friction_mu``), ``fri_margin`` (its CoP in its sole; in
-double support also the FRI in the support polygon of coplanar level soles) and, in single
-support, ``yaw_torque`` (the contact-wrench cone of the rectangular sole,
-:func:`yaw_torque_bounds`).
+double support also the FRI in the support polygon of coplanar level soles) and
+``yaw_torque`` (the contact-wrench cone of the rectangular sole, :func:`yaw_torque_bounds`,
+evaluated here in its closed form: the split and the optimizer impose it as rows).
 """
 
 from __future__ import annotations
@@ -147,7 +147,7 @@ def support_record(model: RobotModel, gen: dict[str, np.ndarray], traj: DenseTra
                 rec.cop_margin[rows, i] = local_margins[:, i]
                 rec.friction_margin[rows, i] = _friction_margin(w[:, i], sub, i, mu)
                 if not split_failed:
-                    contact_violations(model, i + 1, rows, w[:, i], pos, sub, cop, fri_margin, report, yaw=False)
+                    contact_violations(model, i + 1, rows, w[:, i], pos, sub, cop, fri_margin, report, yaw=True)
             # standing feet on one plane: one support polygon (the hull of both soles) per stance
             level_rows = rows[coplanar]
             if level_rows.size:
@@ -266,5 +266,7 @@ def contact_violations(model: RobotModel, foot: int, rows: np.ndarray, wrench: n
     local = np.concatenate([np.einsum("nji,nj->ni", rot, about[:, :3]), np.einsum("nji,nj->ni", rot, about[:, 3:])], 1)
     lo, hi = yaw_torque_bounds(local, half_x, half_y, mu / np.sqrt(2.0))
     tz = local[:, 5]
-    for k in np.flatnonzero(pressed & ~((tz >= lo - 1e-9) & (tz <= hi + 1e-9)))[:20]:
+    # (the split's QP rows hold to its tolerance, scaled here by the cone's size)
+    slack = 1e-7 * (half_x + half_y) * np.abs(local[:, 2]) + 1e-9
+    for k in np.flatnonzero(pressed & ~((tz >= lo - slack) & (tz <= hi + slack)))[:20]:
         report("yaw_torque", name, rows[k], tz[k], hi[k] if tz[k] > hi[k] else lo[k])

@@ -20,7 +20,7 @@ __all__ = ["tighten", "SLOWER_LIMITS"]
 
 #: limits a motion whose timing is the planner's to choose answers by slowing down as well
 #: (less of the rates and the jerk; on the stance sole, less of the inertial yaw moment, which
-#: no OCP row bounds: :func:`planner.checks.contacts.yaw_torque_bounds` is the check's)
+#: the OCP bounds at its knots only)
 SLOWER_LIMITS = RATE_LIMITS | JERK_LIMITS | {"yaw_torque"}
 
 

@@ -7,6 +7,7 @@ import numpy as np
 from planner.model import RobotModel
 from planner.stability.fri import sole_polygon_in_world
 from planner.stability.load_split import FootContacts
+from planner.stability.wrench_cone import sole_rectangle
 from planner.terrain import contact_frame
 
 __all__ = ["foot_contacts", "foot_targets"]
@@ -30,7 +31,8 @@ def foot_contacts(model: RobotModel, positions: dict[str, np.ndarray]) -> FootCo
     ``frame`` is None, as the flat ground has always been handled. Otherwise each foot's
     contact frame is the least rotation from the vertical to its sole normal
     (:func:`planner.terrain.contact_frame`) and the polygons and targets are coordinates in
-    its x-y axes: the contact rows there are those of the flat ground.
+    its x-y axes: the contact rows there are those of the flat ground. The soles' axes and
+    rectangles give the load split its yaw-moment rows.
 
     Parameters
     ----------
@@ -60,6 +62,9 @@ def foot_contacts(model: RobotModel, positions: dict[str, np.ndarray]) -> FootCo
                            + origin[:, i] for i, leg in enumerate(model.legs)], 1)
         targets = np.einsum("nfji,nfj->nfi", frame, centre)[..., :2]
         sole_h = sole_point[..., 2]
+    rectangles = [sole_rectangle(leg.sole) for leg in model.legs]
+    rect_centre = np.stack([np.einsum("nij,j->ni", rot[:, i], np.append(centre_xy, -leg.sole_offset)) + origin[:, i]
+                            for i, (leg, (centre_xy, _, _)) in enumerate(zip(model.legs, rectangles))], 1)
     return FootContacts(
         origin=origin,
         sole_height=sole_h,
@@ -69,6 +74,9 @@ def foot_contacts(model: RobotModel, positions: dict[str, np.ndarray]) -> FootCo
         foot_com=positions["body_com"][:, 1:3],
         frame=frame,
         sole_point=sole_point,
+        sole_axes=rot,
+        rectangle_centre=rect_centre,
+        rectangle_half=np.array([[x, y] for _, x, y in rectangles]),
     )
 
 

@@ -14,7 +14,9 @@ foot i. Two strategies pick one member per sample:
     Least actuator effort ``sum((tau / force_max)^2)`` subject to the hip's dynamics, both
     local FRIs inside their own soles by ``fri_margin``, vertical foot loads ``>= fz_min``,
     horizontal loads inside the friction pyramid ``|f_x|, |f_y| <= mu / sqrt(2) f_z``
-    (inscribed in the friction cone) and ``|tau| <= force_max``. Solved with proxsuite, one
+    (inscribed in the friction cone), each yaw moment inside its sole rectangle's
+    contact-wrench cone (:mod:`planner.stability.wrench_cone`, when the contacts give the
+    soles' axes) and ``|tau| <= force_max``. Solved with proxsuite, one
     QP object updated sample by sample, each solve from the equality-constrained guess.
 """
 
@@ -30,6 +32,7 @@ from planner.dynamics.inverse import DoubleSupportSystem
 from planner.errors import ErrorCode, PlannerError
 from planner.model import RobotModel
 from planner.stability.fri import fri_from_wrench, transport_wrench
+from planner.stability.wrench_cone import YAW_ROWS, yaw_rows
 
 __all__ = ["FootContacts", "split_source", "split_qp", "split", "LoadSplitInfeasible"]
 
@@ -73,6 +76,12 @@ class FootContacts:
     #: (N, 2, 3) point of each sole plane under the foot origin along the sole's normal [m]
     #: (None: level soles, ``(origin_xy, sole_height)``)
     sole_point: np.ndarray | None = None
+    #: (N, 2, 3, 3) each sole's axes (its foot's rotation), (N, 2, 3) the centre of its
+    #: rectangle on the sole plane [m] and (2, 2) the rectangles' half side lengths [m]: the
+    #: yaw moment's rows (:func:`planner.stability.wrench_cone.yaw_rows`); None: no yaw rows
+    sole_axes: np.ndarray | None = None
+    rectangle_centre: np.ndarray | None = None
+    rectangle_half: np.ndarray | None = None
 
     @property
     def level(self) -> bool:
@@ -84,7 +93,8 @@ class FootContacts:
         pick = lambda a: None if a is None else a[rows]
         return FootContacts(self.origin[rows], self.sole_height[rows], (self.polygon[0][rows], self.polygon[1][rows]),
                             self.target[rows], self.foot_mass, self.foot_com[rows], pick(self.frame),
-                            pick(self.sole_point))
+                            pick(self.sole_point), pick(self.sole_axes), pick(self.rectangle_centre),
+                            self.rectangle_half)
 
 
 def _leg_solve(system: DoubleSupportSystem, wrench: np.ndarray) -> np.ndarray:
@@ -153,7 +163,8 @@ def _contact_rows(system: DoubleSupportSystem, contacts: FootContacts, mu: float
 
     Each foot's rows hold in its contact frame (world axes on level soles): the normal load,
     the friction pyramid along the frame's x and y axes, the local FRI (CoP) inside the sole
-    by ``fri_margin`` in the frame's x-y coordinates."""
+    by ``fri_margin`` in the frame's x-y coordinates; then, when ``contacts`` gives the soles'
+    axes, the yaw moment's rows on the wrench about the sole rectangle's centre in its axes."""
     n = len(system.b)
     mu_p = mu / np.sqrt(2.0)
     mats, lows, labels = [], [], []
@@ -182,22 +193,35 @@ def _contact_rows(system: DoubleSupportSystem, contacts: FootContacts, mu: float
             zero = np.zeros_like(mx)
             local = np.stack([zero, zero, offset, my, -mx, zero], -1)
             r_loc = np.concatenate([np.broadcast_to(fixed, (n, 5, 6)), local], axis=1)
-            d = o - s_pt
-            dx = np.zeros((n, 3, 3))
-            dx[:, 0, 1], dx[:, 0, 2], dx[:, 1, 2] = -d[:, 2], d[:, 1], -d[:, 0]
-            dx[:, 1, 0], dx[:, 2, 0], dx[:, 2, 1] = d[:, 2], -d[:, 1], d[:, 0]
-            rt = np.swapaxes(rot, 1, 2)
-            m6 = np.zeros((n, 6, 6))
-            m6[:, :3, :3], m6[:, 3:, 3:], m6[:, 3:, :3] = rt, rt, rt @ dx
-            r = np.einsum("nmj,nja->nma", r_loc, m6)
+            r = np.einsum("nmj,nja->nma", r_loc, _local_wrench_map(rot, o - s_pt))
         lo = np.concatenate([np.tile([fz_min, 0.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, poly.shape[1]))], 1)
+        yaw = contacts.sole_axes is not None
+        if yaw:
+            rows_yaw = yaw_rows(*contacts.rectangle_half[i], mu_p)
+            m6 = _local_wrench_map(contacts.sole_axes[:, i], o - contacts.rectangle_centre[:, i])
+            r = np.concatenate([r, np.einsum("mj,nja->nma", rows_yaw, m6)], 1)
+            lo = np.concatenate([lo, np.zeros((n, YAW_ROWS))], 1)
         # r . (c - B tau) >= lo  <=>  (-r B) tau >= lo - r . c
         mats.append(-np.einsum("nmj,nja->nma", r, system.B[:, i]))
         lows.append(lo - np.einsum("nmj,nj->nm", r, system.c[:, i]))
         labels += ([f"foot{i + 1} vertical load >= {fz_min:g} N"]
                    + [f"foot{i + 1} friction pyramid (x)", f"foot{i + 1} friction pyramid (y)"] * 2
-                   + [f"foot{i + 1} local FRI inside its sole by {fri_margin:g} m"] * poly.shape[1])
+                   + [f"foot{i + 1} local FRI inside its sole by {fri_margin:g} m"] * poly.shape[1]
+                   + [f"foot{i + 1} yaw moment inside its sole's contact-wrench cone"] * (YAW_ROWS if yaw else 0))
     return np.concatenate(mats, 1), np.concatenate(lows, 1), labels
+
+
+def _local_wrench_map(rot: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """(N, 6, 6) ``M`` with ``M [f, n] = [R^T f, R^T (n + d x f)]``: a wrench about a point
+    ``o`` (world) taken about ``o - d`` in the axes ``R`` (N, 3, 3); ``d`` (N, 3) [m]."""
+    n = len(d)
+    dx = np.zeros((n, 3, 3))
+    dx[:, 0, 1], dx[:, 0, 2], dx[:, 1, 2] = -d[:, 2], d[:, 1], -d[:, 0]
+    dx[:, 1, 0], dx[:, 2, 0], dx[:, 2, 1] = d[:, 2], -d[:, 1], d[:, 0]
+    rt = np.swapaxes(rot, 1, 2)
+    m6 = np.zeros((n, 6, 6))
+    m6[:, :3, :3], m6[:, 3:, 3:], m6[:, 3:, :3] = rt, rt, rt @ dx
+    return m6
 
 
 def split_qp(
@@ -237,67 +261,108 @@ def split_qp(
     mu = model.limits.friction_mu
     margin = model.limits.fri_margin if fri_margin is None else fri_margin
     n = len(system.b)
-    h = 2.0 * np.eye(12) / fmax**2
-    g = np.zeros(12)
-    out = np.empty((n, 12))
-    qp = None
     c_rows, lows, labels = _contact_rows(system, contacts, mu, margin, fz_min)
     finite = np.isfinite(system.A).all(axis=(1, 2)) & np.isfinite(system.b).all(axis=1)
     finite &= np.isfinite(c_rows).all(axis=(1, 2)) & np.isfinite(lows).all(axis=1)
     if not finite.all():  # (proxsuite would iterate on NaN to its iteration limit, sample after sample)
         raise ValueError(f"load split: non-finite dynamics or contact data at sample {int(np.argmin(finite))}")
+    labels = labels + [f"|force| <= {fmax:g} N"] * 12
+    # the QP in the forces over force_max (order 1, the effort's Hessian 2 I): in newtons its
+    # Hessian of 1e-7 left the dual residual unable to reach eps on samples where the yaw rows'
+    # corners meet, millions of proxsuite iterations for a few samples
     m = lows.shape[1]
-    c_rows = np.concatenate([c_rows, np.broadcast_to(np.eye(12), (n, 12, 12))], axis=1)
-    lows = np.concatenate([lows, np.full((n, 12), -fmax)], axis=1)
-    u_all = np.concatenate([np.full(m, 1e20), np.full(12, fmax)])
-    for k in range(n):
+    c_rows = np.concatenate([c_rows * fmax, np.broadcast_to(np.eye(12), (n, 12, 12))], axis=1)
+    lows = np.concatenate([lows, np.full((n, 12), -1.0)], axis=1)
+    u_all = np.concatenate([np.full(m, 1e20), np.full(12, 1.0)])
+    a_all = system.A * fmax
+    return _sequential(a_all, system.b, c_rows, lows, u_all, labels, eps) * fmax
+
+
+def _sequential(a_all: np.ndarray, b_all: np.ndarray, c_rows: np.ndarray, lows: np.ndarray, u_all: np.ndarray,
+                labels: list[str], eps: float) -> np.ndarray:
+    """The least-effort scaled forces (N, 12) of N samples: one proxsuite QP updated sample by
+    sample (rows ``lows <= c x <= u``, ``a x = b``)."""
+    out = np.empty((len(b_all), 12))
+    qp = None
+    for k in range(len(b_all)):
         # proxsuite needs C-contiguous float arrays (strided views crash the binding)
         c_all = np.ascontiguousarray(c_rows[k])
         l_all = np.ascontiguousarray(lows[k])
-        a_k = np.ascontiguousarray(system.A[k])
-        b_k = np.ascontiguousarray(system.b[k])
+        a_k = np.ascontiguousarray(a_all[k])
+        b_k = np.ascontiguousarray(b_all[k])
         if qp is None:
-            qp = proxsuite.proxqp.dense.QP(12, 6, len(l_all))
-            qp.settings.eps_abs = eps
-            qp.settings.eps_rel = 0.0
-            qp.settings.verbose = False
-            # each sample from the equality-constrained guess, not from the previous sample's
-            # result: that warm start took thousands of iterations on some samples of a walk
-            # (1.2 s instead of 0.05 s for 400 samples, and a less exact result)
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
-            qp.init(h, g, a_k, b_k, c_all, l_all, u_all)
-            qp.solve()
+            qp = _qp(len(l_all), eps)
+            qp.init(2.0 * np.eye(12), np.zeros(12), a_k, b_k, c_all, l_all, u_all)
         else:
             qp.update(A=a_k, b=b_k, C=c_all, l=l_all, u=u_all)
-            qp.solve()
-        x = qp.results.x
-        viol = max(np.abs(system.A[k] @ x - system.b[k]).max(), (l_all - c_all @ x).max())
-        if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED or viol > 1e-6 * fmax:
-            condition = _diagnose(system, k, c_all, l_all, u_all, labels + [f"|force| <= {fmax:g} N"] * 12, fmax)
+        qp.solve()
+        if not _solved(qp.results, a_k, b_k, c_all, l_all, u_all):
+            condition = _diagnose(a_k, b_k, c_all, l_all, u_all, labels, eps)
             raise LoadSplitInfeasible(
                 f"double-support load split infeasible at sample {k}: {condition} cannot hold",
                 sample=k, condition=condition,
             )
-        out[k] = x
+        out[k] = qp.results.x
     return out
 
 
-def _diagnose(system: DoubleSupportSystem, k: int, c_all: np.ndarray, l_all: np.ndarray, u_all: np.ndarray,
-              labels_all: list[str], fmax: float) -> str:
-    """Name the group of conditions (rows ``l_all <= c_all tau <= u_all`` labelled
-    ``labels_all``) whose removal makes sample k feasible."""
-    for group in sorted(set(labels_all), key=labels_all.index):  # the force box last
-        keep = np.array([lab != group for lab in labels_all])
-        res = proxsuite.proxqp.dense.solve(
-            2.0 * np.eye(12) / fmax**2, np.zeros(12), np.ascontiguousarray(system.A[k]),
-            np.ascontiguousarray(system.b[k]), np.ascontiguousarray(c_all[keep]),
-            l_all[keep], u_all[keep], eps_abs=1e-9,
-        )
-        x = res.x
-        ok = (res.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-              and np.abs(system.A[k] @ x - system.b[k]).max() < 1e-6 * fmax
-              and (l_all[keep] - c_all[keep] @ x).max() < 1e-6 * fmax)
-        if ok:
+#: proxsuite's iteration limit for one sample of the split: a sample whose rows meet at a
+#: corner (the yaw rows' signs) may converge slowly in its dual while its forces already hold
+#: every row; such an iterate is taken when its rows hold (:func:`_solved`)
+SPLIT_MAX_ITER = 50
+
+#: largest violation of the split's rows (in newtons or newton metres) an iterate that hit
+#: :data:`SPLIT_MAX_ITER` may have to be taken
+SPLIT_ROW_TOLERANCE = 1e-6
+
+
+#: proxsuite's initial penalty of the inequality rows
+SPLIT_MU_IN = 1e-4
+
+
+def _qp(n_in: int, eps: float):
+    qp = proxsuite.proxqp.dense.QP(12, 6, n_in)
+    qp.settings.eps_abs = eps
+    qp.settings.eps_rel = 0.0
+    qp.settings.verbose = False
+    qp.settings.max_iter = SPLIT_MAX_ITER
+    # (the inequality rows' first penalty: proxsuite's default 1e-1 took 50-70 iterations a
+    # sample where the yaw rows bind, 1e-4 takes 8; docs/benchmarks.md, *Tuning*)
+    qp.settings.default_mu_in = SPLIT_MU_IN
+    # each sample from the equality-constrained guess, not from the previous sample's
+    # result: that warm start took thousands of iterations on some samples of a walk
+    # (1.2 s instead of 0.05 s for 400 samples, and a less exact result)
+    qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+    return qp
+
+
+def _solved(results, a: np.ndarray, b: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether a proxsuite result is a split: solved, or stopped at its iteration limit with
+    its rows holding to :data:`SPLIT_ROW_TOLERANCE`."""
+    x = results.x
+    viol = max(np.abs(a @ x - b).max(), (lo - c @ x).max(), (c @ x - hi).max())
+    status = results.info.status
+    if status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+        return viol <= 1e3 * SPLIT_ROW_TOLERANCE
+    return status == proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED and viol <= SPLIT_ROW_TOLERANCE
+
+
+def _diagnose(a: np.ndarray, b: np.ndarray, c_all: np.ndarray, l_all: np.ndarray, u_all: np.ndarray,
+              labels_all: list[str], eps: float) -> str:
+    """Name the group of conditions (rows ``l_all <= c_all x <= u_all`` labelled
+    ``labels_all``, on the scaled forces ``x`` with ``a x = b``) whose removal makes the
+    sample feasible."""
+    groups = sorted(set(labels_all), key=labels_all.index)  # the force box last
+    yaw_groups = {g for g in groups if "yaw moment" in g}
+    # the yaw moment's cone narrows with the CoP's distance from the sole centre: a CoP that
+    # cannot stay in its sole breaks the yaw rows too, so each group is also tried without them
+    for group, also in [(g, set()) for g in groups] + [(g, yaw_groups) for g in groups if g not in yaw_groups]:
+        keep = np.array([lab != group and lab not in also for lab in labels_all])
+        qp = _qp(int(keep.sum()), eps)
+        c, lo, hi = (np.ascontiguousarray(v[keep]) for v in (c_all, l_all, u_all))
+        qp.init(2.0 * np.eye(12), np.zeros(12), a, b, c, lo, hi)
+        qp.solve()
+        if _solved(qp.results, a, b, c, lo, hi):
             return group
     return "the hip's dynamics with all contact conditions together"
 

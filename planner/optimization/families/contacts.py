@@ -1,9 +1,10 @@
 """Contacts: the ground wrench on each standing foot, in the frame of the plane its sole lies in.
 
 Per standing foot and knot (linear in the wrench ``W``): the normal load at least ``fz_min``,
-the friction pyramid (``friction_mu / sqrt 2`` along the contact frame's axes), and the FRI
-(CoP) of the sole plane (7.14) inside the sole polygon by ``fri_margin``; the rows of a foot
-in the air get infinite bounds. In double support with the ``fri_range`` objective, the FRI
+the friction pyramid (``friction_mu / sqrt 2`` along the contact frame's axes), the FRI
+(CoP) of the sole plane (7.14) inside the sole polygon by ``fri_margin``, and the yaw moment
+inside the sole rectangle's contact-wrench cone (:mod:`planner.stability.wrench_cone`, with
+the same pyramid); the rows of a foot in the air get infinite bounds. In double support with the ``fri_range`` objective, the FRI
 of both feet within ``r`` of the support's centre. The same function gives the cost's FRI
 residuals (the FRI moment about its target).
 
@@ -23,6 +24,7 @@ import numpy as np
 from planner.model import RobotModel
 from planner.optimization.families import Family, RowBlock, StepData, Symbols
 from planner.optimization.stances import smoothstep, sole_geometry
+from planner.stability.wrench_cone import sole_rectangle, yaw_rows
 from planner.terrain import contact_frame
 from planner.trajectory.coordinates import matrix_from_rpy
 
@@ -43,7 +45,8 @@ def _slices(fields: dict[str, int], start: int = 0) -> dict[str, slice]:
 
 def foot_fields(n_edges: int) -> dict[str, int]:
     """One foot's contact parameters, in order, with their sizes (module docstring)."""
-    return {"origin": 3, "rz": 1, "normals": 2 * n_edges, "offsets": n_edges, "target": 2, "weight": 1, "frame": 9}
+    return {"origin": 3, "rz": 1, "normals": 2 * n_edges, "offsets": n_edges, "target": 2, "weight": 1, "frame": 9,
+            "centre": 3, "axes": 9}
 
 
 def sole_edges(model: RobotModel) -> int:
@@ -56,7 +59,7 @@ def parameter_count(n_edges: int) -> int:
     return 2 * sum(foot_fields(n_edges).values()) + sum(SUPPORT_FIELDS.values())
 
 
-def contact_function(n_edges: int, mu: float) -> tuple[ca.Function, list[str], int]:
+def contact_function(n_edges: int, mu: float, rectangles: list[tuple[float, float]]) -> tuple[ca.Function, list[str], int]:
     """Contact rows and FRI residuals of one knot as a function of the scaled ground wrenches.
 
     Inputs ``W`` (12: ``[f, n]`` of foot 1 and 2 about their origins, world, / weight), ``r``
@@ -67,7 +70,9 @@ def contact_function(n_edges: int, mu: float) -> tuple[ca.Function, list[str], i
     along the frame's axes, and the FRI (CoP) of the sole plane (7.14), ``(R^T o)_xy + (-n_l,y,
     n_l,x) / f_l,z``, inside the polygon: ``m . fri >= m . v + margin`` times ``f_l,z`` is
     linear in the wrench. On level ground (``R = I``) these are the world rows, FRI ``o_xy +
-    (-n_y - rz f_x, n_x - rz f_y) / f_z``, exactly.
+    (-n_y - rz f_x, n_x - rz f_y) / f_z``, exactly. The yaw rows hold on the wrench about the
+    sole rectangle's centre ``c`` in the sole's axes ``A``: ``A^T f``, ``A^T (n + (o - c) x f)``;
+    ``rectangles`` gives each foot's half side lengths (X, Y) [m].
 
     Returns
     -------
@@ -93,7 +98,12 @@ def contact_function(n_edges: int, mu: float) -> tuple[ca.Function, list[str], i
         py = ot[1] * fl[2] + nl[0]
         rows += [fl[2], mu * fl[2] - fl[0], mu * fl[2] + fl[0], mu * fl[2] - fl[1], mu * fl[2] + fl[1]]
         rows += [normals[0, e] * px + normals[1, e] * py - offsets[e] * fo[2] for e in range(n_edges)]
-        names += [f"foot{f + 1}_vertical_load"] + [f"foot{f + 1}_friction"] * 4 + [f"foot{f + 1}_fri_in_sole"] * n_edges
+        axes = ca.reshape(q["axes"], 3, 3)
+        about_centre = ca.vertcat(axes.T @ fo, axes.T @ (no + ca.cross(origin - q["centre"], fo)))
+        yaw = ca.mtimes(ca.DM(yaw_rows(*rectangles[f], mu)), about_centre)
+        rows += [yaw[i] for i in range(yaw.shape[0])]
+        names += ([f"foot{f + 1}_vertical_load"] + [f"foot{f + 1}_friction"] * 4 + [f"foot{f + 1}_fri_in_sole"] * n_edges
+                  + [f"foot{f + 1}_yaw_torque"] * yaw.shape[0])
         arm = ca.vertcat(origin[0] - target[0], origin[1] - target[1], rz)
         res.append(sw * (no + ca.cross(arm, fo))[0:2])
         f_sum = f_sum + fo
@@ -142,13 +152,14 @@ def _phase_target(model: RobotModel, phase, footholds) -> np.ndarray:
 
 class Contacts(Family):
     name = "contacts"
-    checked_by = frozenset({"fri_margin", "friction", "vertical_load"})
+    checked_by = frozenset({"fri_margin", "friction", "vertical_load", "yaw_torque"})
 
     def rows(self, sym: Symbols) -> list[RowBlock]:
         model = sym.model
         self.n_edges = sole_edges(model)
         mu = model.limits.friction_mu / np.sqrt(2.0)  # pyramid inside the friction cone
-        fn, self.names, self.n_params = contact_function(self.n_edges, mu)
+        rectangles = [sole_rectangle(leg.sole)[1:] for leg in model.legs]
+        fn, self.names, self.n_params = contact_function(self.n_edges, mu, rectangles)
         n = sym.n_int
         rows, self.residuals = fn.map(n + 1)(sym.var["wrench"], ca.repmat(sym.var["r"], 1, n + 1), sym.par["contact"])
         return [RowBlock(rows, self.names, sym.knot_points)]
@@ -175,6 +186,10 @@ class Contacts(Family):
                 q[sl["target"]] = target
                 q[sl["weight"]] = np.sqrt(opt.w_fri if sup != "both" else 0.1 * opt.w_fri)
                 q[sl["frame"]] = frame.ravel(order="F")
+                axes = matrix_from_rpy(c[3:6])
+                rect_centre = sole_rectangle(model.legs[f - 1].sole)[0]
+                q[sl["centre"]] = c[0:3] + axes @ np.append(rect_centre, -model.legs[f - 1].sole_offset)
+                q[sl["axes"]] = axes.ravel(order="F")
             if sup == "both":
                 p_idx = step.phase_of[min(k, n - 1)]
                 k0, k1 = step.phase_knots[p_idx]

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -259,6 +259,15 @@ class Terrain:
             out[on] = self.patches[i].plane_height(pts[on])
         return out
 
+    def plane_under(self, xy: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """The plane of the ground under the point ``xy`` (2,) (its patch's, or the default
+        ground's), as its height at points (N, 2) [m] (NaN: no ground under ``xy``)."""
+        i = int(self.patch_index(np.asarray(xy, float)[None])[0])
+        if i >= 0:
+            return self.patches[i].plane_height
+        height = np.nan if self.default is None else float(self.default)
+        return lambda pts: np.full(len(np.atleast_2d(pts)), height)
+
     def normal_at(self, xy: np.ndarray) -> np.ndarray:
         """(N, 3) upward unit normal of the ground under points (N, 2)."""
         idx = self.patch_index(xy)
@@ -272,9 +281,11 @@ class Terrain:
         inside, every :data:`SAMPLE_SPACING`, plus the patches' vertices inside it)."""
         return float(self.highest_in_each([polygon])[0])
 
-    def highest_along(self, polygon: np.ndarray, shifts: np.ndarray) -> np.ndarray:
+    def highest_along(self, polygon: np.ndarray, shifts: np.ndarray,
+                      relative_to: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
         """(M,) :meth:`highest_in` of the region (k, 2) moved by each of M shifts (M, 2), in
-        one height query [m] (-inf where a moved region has no ground under it)."""
+        one height query [m] (-inf where a moved region has no ground under it); with
+        ``relative_to`` (a plane's height at points (N, 2)), the highest height above it."""
         poly, shifts = np.asarray(polygon, float), np.atleast_2d(np.asarray(shifts, float))
         base = sample_points(poly)
         pts = (base[None] + shifts[:, None]).reshape(-1, 2)
@@ -284,11 +295,13 @@ class Terrain:
                 hit = np.flatnonzero(_inside(v[None] - shifts, poly))
                 if len(hit):
                     pts, owner = np.concatenate([pts, np.tile(v, (len(hit), 1))]), np.concatenate([owner, hit])
-        return self._highest_of(pts, owner, len(shifts))
+        return self._highest_of(pts, owner, len(shifts), relative_to)
 
-    def highest_in_each(self, polygons: Sequence[np.ndarray]) -> np.ndarray:
+    def highest_in_each(self, polygons: Sequence[np.ndarray],
+                        relative_to: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
         """(M,) :meth:`highest_in` of each of M regions (k, 2), in one height query [m]
-        (-inf where a region has no ground under it)."""
+        (-inf where a region has no ground under it); with ``relative_to`` (a plane's height
+        at points (N, 2)), the highest height above it."""
         pts, owner = [], []
         for j, polygon in enumerate(polygons):
             poly = np.asarray(polygon, float)
@@ -302,13 +315,17 @@ class Terrain:
             owner.append(np.full(len(region_pts), j))
         if not pts:
             return np.zeros(0)
-        return self._highest_of(np.concatenate(pts), np.concatenate(owner), len(polygons))
+        return self._highest_of(np.concatenate(pts), np.concatenate(owner), len(polygons), relative_to)
 
-    def _highest_of(self, points: np.ndarray, owner: np.ndarray, m: int) -> np.ndarray:
-        """(m,) highest ground under the points (N, 2) of each region ``owner`` (N,) [m], -inf
-        for a region with no ground under any of its points."""
+    def _highest_of(self, points: np.ndarray, owner: np.ndarray, m: int,
+                    relative_to: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+        """(m,) highest ground under the points (N, 2) of each region ``owner`` (N,) [m]
+        (above the plane ``relative_to`` when given), -inf for a region with no ground under
+        any of its points."""
         out = np.full(m, -math.inf)
         h = self.height_at(points)
+        if relative_to is not None:
+            h = h - relative_to(points)
         ok = np.isfinite(h)
         np.maximum.at(out, owner[ok], h[ok])
         return out

@@ -191,6 +191,8 @@ def _split_condition(condition: str) -> tuple[str, str]:
     """Limit and platform of the condition a load split could not meet (the labels of
     :func:`planner.stability.load_split.split_qp`)."""
     foot = "foot1" if condition.startswith("foot1") else "foot2" if condition.startswith("foot2") else "feet"
+    if "yaw moment" in condition:  # (answered by a slower motion: less inertial yaw moment)
+        return "yaw_torque", foot
     # (the retiming and the optimizer answer an FRI margin or a vertical load by moving the
     # FRI inwards; the other conditions are answered the same way)
     return ("vertical_load" if "vertical load" in condition else "fri_margin"), foot

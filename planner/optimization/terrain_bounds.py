@@ -67,13 +67,14 @@ def ground_under_feet(model: RobotModel, plan: StepPlan, terrain: Terrain, times
     return height.mean(axis=1)
 
 
-def _free_run(model: RobotModel, terrain: Terrain, foot: int, coords: np.ndarray, level: float,
+def _free_run(model: RobotModel, terrain: Terrain, foot: int, coords: np.ndarray, plane,
               direction: np.ndarray, reach: float = 0.8, step: float = 0.01) -> float:
     """How far a foot's sole can move from ``coords`` along ``direction`` (2,) before ground
-    higher than ``level`` + 1 mm lies under it [m] (inf within ``reach``)."""
+    more than 1 mm above the plane ``plane`` of its foothold lies under it [m] (inf within
+    ``reach``)."""
     ds = np.arange(step, reach + step, step)
     box = _footprint(model, foot, coords[:2], coords[5], 0.0)
-    higher = np.flatnonzero(terrain.highest_along(box, ds[:, None] * direction) > level + 1e-3)
+    higher = np.flatnonzero(terrain.highest_along(box, ds[:, None] * direction, relative_to=plane) > 1e-3)
     return float(ds[higher[0]] - step) if len(higher) else np.inf
 
 
@@ -87,10 +88,11 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
     ground
         (P, k) least height of each of the swinging sole's k corners at each knot (N+1) and,
         with ``midpoints``, each interval midpoint (N) after them [m]: from where the guessed
-        footprint first meets ground higher than the lift-off's to where it last meets ground
-        higher than the touch-down's (on a step up: until it lies wholly over the landing's
+        footprint first meets ground above the lift-off's plane to where it last meets ground
+        above the touch-down's plane (on a step up: until it lies wholly over the landing's
         patch; on a step down: from where it last lay wholly over the take-off's), the highest
-        ground the guessed footprint passes over; elsewhere
+        ground the guessed footprint passes over (a slope rising or falling on from a foothold
+        is in that foothold's plane: no step); elsewhere
         the highest ground around the corner's guessed position, within up to
         :data:`SWING_CORRIDOR` (so that a sole tilted onto an inclined patch may come down
         onto it), but no higher than the lift-off's (before the climb) or the touch-down's
@@ -101,8 +103,8 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         pz + py`` of a swinging foot's origin before it climbs and after it descends: the foot
         reaches the higher ground in a direction only as high as it must be there (the
         ground's height plus ``margin`` above its foothold), rising one metre per metre it
-        moves on (the free run to that ground is allowed on the level). Where the free run is
-        shorter than the height needed, the foot must rise first: as fast as half the
+        moves on (the free run to ground above the foothold's plane is allowed on the level).
+        Where the free run is shorter than the height needed, the foot must rise first: as fast as half the
         vertical jerk bound ``lift_jerk`` [m/s^3] allows from rest, ``lift_jerk t^3 / 12``.
     near
         (P,) time from each point to the nearer foothold of its swing [s] (inf where no foot
@@ -148,7 +150,12 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
                 square_of.append(i)
             else:
                 flat_corners.append((i, at[:, :2]))
-        # (every region in one height query)
+        # (every region in one height query) and how far it rises above the planes of the
+        # lift-off and the touch-down: ground above them is a step to climb or to come down
+        # from; an inclined foothold's own plane rising beyond it is not
+        plane_a, plane_b = (terrain.plane_under(_centre(model, f, c)) for c in (a, b))
+        above_a = dict(zip((i for i, _ in points), terrain.highest_in_each(boxes, relative_to=plane_a)))
+        above_b = dict(zip((i for i, _ in points), terrain.highest_in_each(boxes, relative_to=plane_b)))
         for (i, _), h in zip(points, terrain.highest_in_each(boxes)):
             under[i] = float(h)
         corner_h = terrain.highest_in_each(squares).reshape(len(square_of), len(sole)) if squares else []
@@ -158,8 +165,8 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
             corner[i] = list(terrain.height_at(xy))
         # the highest ground the guessed footprint passes over
         top = max([g_a, g_b] + list(under.values()))
-        climbs = [s_of[i] for i in under if under[i] > g_a + 1e-3]
-        drops = [s_of[i] for i in under if under[i] > g_b + 1e-3]
+        climbs = [s_of[i] for i in under if above_a[i] > 1e-3]
+        drops = [s_of[i] for i in under if above_b[i] > 1e-3]
         s_rise = min(climbs) if climbs else np.inf
         s_fall = max(drops) if drops else -np.inf
         if climbs and not drops:  # a step up: over the top until the sole is all over its landing
@@ -187,7 +194,7 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
             need = top - level + margin
             if need <= 1e-3:
                 continue
-            runs = [_free_run(model, terrain, f, ref, level, d) for d in dirs]
+            runs = [_free_run(model, terrain, f, ref, plane_a if before else plane_b, d) for d in dirs]
             z0 = ref[2]
             for k in range(k0 + 1, k1):
                 s = s_of[k]
@@ -204,6 +211,14 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
                         bounds[j] = min(b_ramp, z0 - sign * x0 + rise)
                 ramps.append((k, f, bounds))
     return out, ramps, near
+
+
+def _centre(model: RobotModel, foot: int, coords: np.ndarray) -> np.ndarray:
+    """World x-y of a foothold's sole centre (its rectangle's) [m]."""
+    sole = model.legs[foot - 1].sole
+    yaw = coords[5]
+    local = 0.5 * (sole.min(axis=0) + sole.max(axis=0))
+    return coords[:2] + np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]) @ local
 
 
 def _patches_under(terrain: Terrain, polygon: np.ndarray) -> frozenset[int]:

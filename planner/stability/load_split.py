@@ -282,9 +282,11 @@ def _sequential(a_all: np.ndarray, b_all: np.ndarray, c_rows: np.ndarray, lows: 
                 labels: list[str], eps: float) -> np.ndarray:
     """The least-effort scaled forces (N, 12) of N samples: one proxsuite QP updated sample by
     sample (rows ``lows <= c x <= u``, ``a x = b``)."""
-    out = np.empty((len(b_all), 12))
+    n = len(b_all)
+    out = np.empty((n, 12))
+    status = np.empty(n, dtype=object)
     qp = None
-    for k in range(len(b_all)):
+    for k in range(n):
         # proxsuite needs C-contiguous float arrays (strided views crash the binding)
         c_all = np.ascontiguousarray(c_rows[k])
         l_all = np.ascontiguousarray(lows[k])
@@ -296,13 +298,14 @@ def _sequential(a_all: np.ndarray, b_all: np.ndarray, c_rows: np.ndarray, lows: 
         else:
             qp.update(A=a_k, b=b_k, C=c_all, l=l_all, u=u_all)
         qp.solve()
-        if not _solved(qp.results, a_k, b_k, c_all, l_all, u_all):
-            condition = _diagnose(a_k, b_k, c_all, l_all, u_all, labels, eps)
-            raise LoadSplitInfeasible(
-                f"double-support load split infeasible at sample {k}: {condition} cannot hold",
-                sample=k, condition=condition,
-            )
-        out[k] = qp.results.x
+        out[k], status[k] = qp.results.x, qp.results.info.status
+    bad = ~_solved(status, out, a_all, b_all, c_rows, lows, u_all)
+    if bad.any():
+        k = int(np.argmax(bad))
+        condition = _diagnose(np.ascontiguousarray(a_all[k]), np.ascontiguousarray(b_all[k]),
+                              np.ascontiguousarray(c_rows[k]), np.ascontiguousarray(lows[k]), u_all, labels, eps)
+        raise LoadSplitInfeasible(f"double-support load split infeasible at sample {k}: {condition} cannot hold",
+                                  sample=k, condition=condition)
     return out
 
 
@@ -336,15 +339,17 @@ def _qp(n_in: int, eps: float):
     return qp
 
 
-def _solved(results, a: np.ndarray, b: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
-    """Whether a proxsuite result is a split: solved, or stopped at its iteration limit with
-    its rows holding to :data:`SPLIT_ROW_TOLERANCE`."""
-    x = results.x
-    viol = max(np.abs(a @ x - b).max(), (lo - c @ x).max(), (c @ x - hi).max())
-    status = results.info.status
-    if status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
-        return viol <= 1e3 * SPLIT_ROW_TOLERANCE
-    return status == proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED and viol <= SPLIT_ROW_TOLERANCE
+def _solved(status: np.ndarray, x: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray, lo: np.ndarray,
+            hi: np.ndarray) -> np.ndarray:
+    """(N,) whether each of N proxsuite results (statuses, scaled forces (N, 12); rows of
+    shapes (N, 6, 12), (N, 6), (N, m, 12), (N, m), (m,)) is a split: solved, or stopped at its
+    iteration limit with its rows holding to :data:`SPLIT_ROW_TOLERANCE`."""
+    cx = np.einsum("nmj,nj->nm", c, x)
+    viol = np.maximum(np.abs(np.einsum("nmj,nj->nm", a, x) - b).max(axis=1),
+                      np.maximum(lo - cx, cx - hi).max(axis=1))
+    solved = status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+    limit = status == proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
+    return (solved & (viol <= 1e3 * SPLIT_ROW_TOLERANCE)) | (limit & (viol <= SPLIT_ROW_TOLERANCE))
 
 
 def _diagnose(a: np.ndarray, b: np.ndarray, c_all: np.ndarray, l_all: np.ndarray, u_all: np.ndarray,
@@ -362,7 +367,8 @@ def _diagnose(a: np.ndarray, b: np.ndarray, c_all: np.ndarray, l_all: np.ndarray
         c, lo, hi = (np.ascontiguousarray(v[keep]) for v in (c_all, l_all, u_all))
         qp.init(2.0 * np.eye(12), np.zeros(12), a, b, c, lo, hi)
         qp.solve()
-        if _solved(qp.results, a, b, c, lo, hi):
+        if _solved(np.array([qp.results.info.status], dtype=object), qp.results.x[None], a[None], b[None], c[None],
+                   lo[None], hi)[0]:
             return group
     return "the hip's dynamics with all contact conditions together"
 

@@ -26,6 +26,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from planner.errors import ErrorCode, PlannerError
+from planner.model_types import polygon_signed_area
+from planner.polygons import SAMPLE_SPACING, inside, overlap_points, sample_points, self_intersection
 
 __all__ = ["Patch", "Terrain", "TerrainError", "FLAT", "contact_frame", "rpy_of_frame", "sample_points"]
 
@@ -33,8 +35,6 @@ __all__ = ["Patch", "Terrain", "TerrainError", "FLAT", "contact_frame", "rpy_of_
 NORMAL_TOLERANCE = 1e-6
 #: steepest patch accepted [rad]: far beyond any slope the legs reach, below walls
 MAX_TILT = math.radians(60.0)
-#: spacing of the points at which a region's or a sole's ground is sampled [m]
-SAMPLE_SPACING = 0.01
 #: two planes are the same over an overlap when they differ by less than this there [m]
 SAME_PLANE_TOLERANCE = 1e-6
 MAX_PATCHES = 200
@@ -49,79 +49,6 @@ class TerrainError(PlannerError, ValueError):
     def __init__(self, field: str, problem: str, **details: Any) -> None:
         super().__init__(f"field '{field}': {problem}", field=field, **details)
         self.field = field
-
-
-def _inside(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """(N,) whether points (N, 2) lie inside a simple polygon (k, 2) (even-odd rule; points
-    on an edge count as inside)."""
-    x, y = points[:, 0:1], points[:, 1:2]
-    a, b = polygon, np.roll(polygon, -1, axis=0)
-    ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
-    crosses = (ay > y) != (by > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_at = ax + (y - ay) * (bx - ax) / (by - ay)
-    inside = (np.count_nonzero(crosses & (x < x_at), axis=1) % 2) == 1
-    out = ~inside
-    if out.any():  # (the boundary test only where the even-odd rule says outside)
-        inside[out] = _on_boundary(points[out], polygon)
-    return inside
-
-
-def _on_boundary(points: np.ndarray, polygon: np.ndarray, tol: float = 1e-9) -> np.ndarray:
-    a, b = polygon, np.roll(polygon, -1, axis=0)
-    ab = b - a
-    t = np.clip(np.einsum("nkj,kj->nk", points[:, None, :] - a[None], ab) / np.einsum("kj,kj->k", ab, ab), 0, 1)
-    closest = a[None] + t[..., None] * ab[None]
-    return (np.linalg.norm(points[:, None, :] - closest, axis=2) <= tol).any(axis=1)
-
-
-def _segments_cross(p1, p2, q1, q2) -> bool:
-    """Whether two closed segments share a point."""
-    def orient(a, b, c) -> float:
-        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-
-    def on(a, b, c) -> bool:  # c on segment ab, given collinear
-        return min(a[0], b[0]) - 1e-12 <= c[0] <= max(a[0], b[0]) + 1e-12 and \
-            min(a[1], b[1]) - 1e-12 <= c[1] <= max(a[1], b[1]) + 1e-12
-
-    d1, d2, d3, d4 = orient(q1, q2, p1), orient(q1, q2, p2), orient(p1, p2, q1), orient(p1, p2, q2)
-    if ((d1 > 0) != (d2 > 0)) and ((d3 > 0) != (d4 > 0)) and d1 * d2 < 0 and d3 * d4 < 0:
-        return True
-    eps = 1e-15
-    return ((abs(d1) <= eps and on(q1, q2, p1)) or (abs(d2) <= eps and on(q1, q2, p2))
-            or (abs(d3) <= eps and on(p1, p2, q1)) or (abs(d4) <= eps and on(p1, p2, q2)))
-
-
-def _self_intersection(polygon: np.ndarray) -> tuple[int, int] | None:
-    """The first pair of non-adjacent edges of a closed outline that meet, or None."""
-    k = len(polygon)
-    for i in range(k):
-        for j in range(i + 2, k):
-            if i == 0 and j == k - 1:
-                continue  # adjacent through the closing vertex
-            if _segments_cross(polygon[i], polygon[(i + 1) % k], polygon[j], polygon[(j + 1) % k]):
-                return i, j
-    return None
-
-
-def _signed_area(polygon: np.ndarray) -> float:
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-
-
-def sample_points(polygon: np.ndarray, spacing: float = SAMPLE_SPACING) -> np.ndarray:
-    """Points of a polygon (k, 2): its vertices, points along its edges every ``spacing`` and a
-    grid inside [m]."""
-    lo, hi = polygon.min(axis=0), polygon.max(axis=0)
-    nx, ny = (max(2, int(math.ceil((hi[i] - lo[i]) / spacing)) + 1) for i in (0, 1))
-    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny))
-    grid = np.column_stack([gx.ravel(), gy.ravel()])
-    grid = grid[_inside(grid, polygon)]
-    edges = [polygon]
-    for a, b in zip(polygon, np.roll(polygon, -1, axis=0)):
-        n = max(2, int(math.ceil(np.linalg.norm(b - a) / spacing)) + 1)
-        edges.append(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
-    return np.concatenate([grid] + edges)
 
 
 @dataclass(frozen=True)
@@ -155,7 +82,7 @@ class Patch:
         near = np.all((pts >= lo) & (pts <= hi), axis=1)  # (only those in its bounding box)
         out = np.zeros(len(pts), bool)
         if near.any():
-            out[near] = _inside(pts[near], self.polygon)
+            out[near] = inside(pts[near], self.polygon)
         return out
 
     @property
@@ -217,7 +144,7 @@ class Terrain:
         for i, a in enumerate(self.patches):
             for j in range(i + 1, len(self.patches)):
                 b = self.patches[j]
-                shared = _overlap_points(a.polygon, b.polygon)
+                shared = overlap_points(a.polygon, b.polygon)
                 if shared.size == 0:
                     continue
                 gap = np.abs(a.plane_height(shared) - b.plane_height(shared)).max()
@@ -292,7 +219,7 @@ class Terrain:
         owner = np.repeat(np.arange(len(shifts)), len(base))
         for p in self.patches:  # the patch's vertices inside each moved region
             for v in p.polygon:
-                hit = np.flatnonzero(_inside(v[None] - shifts, poly))
+                hit = np.flatnonzero(inside(v[None] - shifts, poly))
                 if len(hit):
                     pts, owner = np.concatenate([pts, np.tile(v, (len(hit), 1))]), np.concatenate([owner, hit])
         return self._highest_of(pts, owner, len(shifts), relative_to)
@@ -307,7 +234,7 @@ class Terrain:
             poly = np.asarray(polygon, float)
             region = [sample_points(poly)]
             for p in self.patches:
-                inner = p.polygon[_inside(p.polygon, poly)]
+                inner = p.polygon[inside(p.polygon, poly)]
                 if len(inner):
                     region.append(inner)
             region_pts = np.concatenate(region)
@@ -396,21 +323,6 @@ class Terrain:
         return origin, rpy_of_frame(frame)
 
 
-def _overlap_points(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Points where two outlines overlap with positive area (sampled), (M, 2)."""
-    lo, hi = np.maximum(a.min(0), b.min(0)), np.minimum(a.max(0), b.max(0))
-    if np.any(hi - lo <= 1e-9):
-        return np.zeros((0, 2))
-    spacing = min(SAMPLE_SPACING, 0.25 * float(np.min(hi - lo)))
-    nx, ny = (int(math.ceil((hi[i] - lo[i]) / spacing)) + 1 for i in (0, 1))
-    nx, ny = min(nx, 400), min(ny, 400)
-    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny))
-    pts = np.column_stack([gx.ravel(), gy.ravel()])
-    # interior points only: patches that merely touch along an edge do not overlap
-    strict = lambda poly: _inside(pts, poly) & ~_on_boundary(pts, poly, tol=1e-7)
-    return pts[strict(a) & strict(b)]
-
-
 def _finite(value: Any, field: str, bound: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise TerrainError(field, f"must be a number, not {type(value).__name__}")
@@ -440,11 +352,11 @@ def _patch(obj: Any, field: str) -> Patch:
     poly = np.array(verts, float)
     if np.any(np.linalg.norm(np.roll(poly, -1, 0) - poly, axis=1) < 1e-9):
         raise TerrainError(f"{field}.polygon", "repeats a vertex")
-    crossing = _self_intersection(poly)
+    crossing = self_intersection(poly)
     if crossing is not None:
         i, j = crossing
         raise TerrainError(f"{field}.polygon", f"intersects itself (edges {i} and {j} meet)", edges=[i, j])
-    if abs(_signed_area(poly)) < 1e-8:
+    if abs(polygon_signed_area(poly)) < 1e-8:
         raise TerrainError(f"{field}.polygon", "has no area")
     z = _finite(obj["z"], f"{field}.z", 100.0)
     normal = np.array([0.0, 0.0, 1.0])
@@ -465,7 +377,7 @@ def _patch(obj: Any, field: str) -> Patch:
                                bound=MAX_TILT)
         normal = normal / norm
     # (outlines kept counter-clockwise: the sampling and the plots do not care, the docs do)
-    if _signed_area(poly) < 0:
+    if polygon_signed_area(poly) < 0:
         # reversing keeps vertex 0 first, so z stays the height at polygon[0]
         poly = np.concatenate([poly[:1], poly[:0:-1]])
     return Patch(poly, z, normal)

@@ -22,7 +22,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # the robot description, the ground it walks on, the error vocabulary and the numeric
     # tools everything uses
     ("model", ("planner", "planner.model", "planner.errors", "planner.rotations", "planner.casadi_tools",
-               "planner.compile_mode", "planner._data", "planner.terrain", "planner.schema",
+               "planner.compile_mode", "planner._data", "planner.terrain", "planner.polygons", "planner.schema",
                "planner.model_types")),
     ("kinematics", ("planner.kinematics",)),
     ("dynamics", ("planner.dynamics",)),

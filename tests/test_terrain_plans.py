@@ -199,12 +199,14 @@ def test_a_cop_pushed_out_of_an_inclined_sole_is_found(planner, tilted_plan):
     assert ("fri_margin", "foot2") in found
 
 
-def test_a_walk_up_a_slope_stands_each_foothold_flat_on_it(planner):
-    """A ``walk`` on terrain (issue 21): 0.35 m onto a 10 deg slope that begins 0.175 m ahead
-    of the start feet (problems/terrain_walk_slope.toml walks 1.4 m up it). Each foot swings
-    onto the slope and ends pitched with it; the plan passes ``centaurob check`` on its terrain and fails it on
-    flat ground (its feet would stand in the air)."""
-    slope = np.radians(10.0)
+@pytest.mark.parametrize("rise", [1.0, -1.0], ids=["up", "down"])
+def test_a_walk_up_a_slope_stands_each_foothold_flat_on_it(planner, rise):
+    """A ``walk`` on terrain (issue 21): 0.35 m onto a 10 deg slope, rising or falling, that
+    begins 0.175 m ahead of the start feet (problems/terrain_walk_slope.toml and
+    terrain_walk_down.toml walk 1.4 m on it). Each foot swings onto the slope and ends pitched
+    with it; the plan passes ``centaurob check`` on its terrain and fails it on flat ground
+    (its feet would stand in the air or in the ground)."""
+    slope = rise * np.radians(10.0)
     normal = [-np.sin(slope), 0.0, np.cos(slope)]
     terrain = {"patches": [{"polygon": [[0.175, -1.5], [3.0, -1.5], [3.0, 1.5], [0.175, 1.5]], "z": 0.0,
                             "normal": normal}]}

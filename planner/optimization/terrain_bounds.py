@@ -67,14 +67,14 @@ def ground_under_feet(model: RobotModel, plan: StepPlan, terrain: Terrain, times
     return height.mean(axis=1)
 
 
-def _free_run(model: RobotModel, terrain: Terrain, foot: int, coords: np.ndarray, plane,
+def _free_run(model: RobotModel, terrain: Terrain, foot: int, coords: np.ndarray, level,
               direction: np.ndarray, reach: float = 0.8, step: float = 0.01) -> float:
     """How far a foot's sole can move from ``coords`` along ``direction`` (2,) before ground
-    more than 1 mm above the plane ``plane`` of its foothold lies under it [m] (inf within
-    ``reach``)."""
+    more than 1 mm above its foothold's step level ``level`` (:func:`_step_level`) lies under
+    it [m] (inf within ``reach``)."""
     ds = np.arange(step, reach + step, step)
     box = _footprint(model, foot, coords[:2], coords[5], 0.0)
-    higher = np.flatnonzero(terrain.highest_along(box, ds[:, None] * direction, relative_to=plane) > 1e-3)
+    higher = np.flatnonzero(terrain.highest_along(box, ds[:, None] * direction, relative_to=level) > 1e-3)
     return float(ds[higher[0]] - step) if len(higher) else np.inf
 
 
@@ -88,11 +88,11 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
     ground
         (P, k) least height of each of the swinging sole's k corners at each knot (N+1) and,
         with ``midpoints``, each interval midpoint (N) after them [m]: from where the guessed
-        footprint first meets ground above the lift-off's plane to where it last meets ground
-        above the touch-down's plane (on a step up: until it lies wholly over the landing's
-        patch; on a step down: from where it last lay wholly over the take-off's), the highest
-        ground the guessed footprint passes over (a slope rising or falling on from a foothold
-        is in that foothold's plane: no step); elsewhere
+        footprint first meets ground above the lift-off's step level to where it last meets
+        ground above the touch-down's (:func:`_step_level`; on a step up: until it lies wholly
+        over the landing's patch; on a step down: from where it last lay wholly over the
+        take-off's), the highest ground the guessed footprint passes over; with no step, in the
+        middle half of the swing, at least that; elsewhere
         the highest ground around the corner's guessed position, within up to
         :data:`SWING_CORRIDOR` (so that a sole tilted onto an inclined patch may come down
         onto it), but no higher than the lift-off's (before the climb) or the touch-down's
@@ -103,7 +103,7 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         pz + py`` of a swinging foot's origin before it climbs and after it descends: the foot
         reaches the higher ground in a direction only as high as it must be there (the
         ground's height plus ``margin`` above its foothold), rising one metre per metre it
-        moves on (the free run to ground above the foothold's plane is allowed on the level).
+        moves on (the free run to ground above the foothold's step level is allowed on the level).
         Where the free run is shorter than the height needed, the foot must rise first: as fast as half the
         vertical jerk bound ``lift_jerk`` [m/s^3] allows from rest, ``lift_jerk t^3 / 12``.
     near
@@ -150,10 +150,10 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
                 square_of.append(i)
             else:
                 flat_corners.append((i, at[:, :2]))
-        # (every region in one height query) and how far it rises above the planes of the
-        # lift-off and the touch-down: ground above them is a step to climb or to come down
-        # from; an inclined foothold's own plane rising beyond it is not
-        plane_a, plane_b = (terrain.plane_under(_centre(model, f, c)) for c in (a, b))
+        # (every region in one height query) and how far it rises above the lift-off's and the
+        # touch-down's levels (:func:`_step_level`): ground above them is a step to climb or
+        # to come down from
+        plane_a, plane_b = (_step_level(terrain.plane_under(_centre(model, f, c)), g) for c, g in ((a, g_a), (b, g_b)))
         above_a = dict(zip((i for i, _ in points), terrain.highest_in_each(boxes, relative_to=plane_a)))
         above_b = dict(zip((i for i, _ in points), terrain.highest_in_each(boxes, relative_to=plane_b)))
         for (i, _), h in zip(points, terrain.highest_in_each(boxes)):
@@ -187,7 +187,14 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
             if s_rise <= s_of[i] <= s_fall:
                 out[i, : len(sole)] = top
             else:  # (over the lift-off's or the touch-down's level: the ramps guard the edges)
-                out[i, : len(sole)] = np.minimum(corner[i], g_a if s_of[i] < s_rise else g_b)
+                cap = g_a if s_of[i] < s_rise else g_b
+                out[i, : len(sole)] = np.minimum(corner[i], cap)
+                if not climbs and not drops and near[i] >= 0.25 * span:
+                    # no step, but a bend of the ground under the sole (a slope's start) may
+                    # come nearer its middle than its corners: in the middle half of the swing
+                    # (where the check asks for the clearance) every corner keeps above the
+                    # highest ground under the whole guessed footprint
+                    out[i, : len(sole)] = np.maximum(out[i, : len(sole)], min(under[i], cap))
         # the pyramid rows before the climb (from the lift-off foothold) and after the descent
         # (to the touch-down foothold): no edge met lower than the ground beyond it
         for ref, level, before in ((a, g_a, True), (b, g_b, False)):
@@ -211,6 +218,14 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
                         bounds[j] = min(b_ramp, z0 - sign * x0 + rise)
                 ramps.append((k, f, bounds))
     return out, ramps, near
+
+
+def _step_level(plane, highest: float):
+    """The level above which ground is a step for a foothold, at points (N, 2) [m]: above both
+    the plane of its patch and the highest ground under its sole. A slope rising or falling
+    on from an inclined foothold lies in its plane; flat ground behind a slope that falls from
+    it lies below that plane, and flat ground behind a slope rising from it below its sole."""
+    return lambda pts: np.maximum(plane(pts), highest)
 
 
 def _centre(model: RobotModel, foot: int, coords: np.ndarray) -> np.ndarray:

@@ -275,7 +275,24 @@ def split_qp(
     lows = np.concatenate([lows, np.full((n, 12), -1.0)], axis=1)
     u_all = np.concatenate([np.full(m, 1e20), np.full(12, 1.0)])
     a_all = system.A * fmax
-    return _sequential(a_all, system.b, c_rows, lows, u_all, labels, eps) * fmax
+    # first without the yaw rows, which slow proxsuite on every sample and bind on some: where
+    # that split keeps each yaw moment in its cone it is the split with them (the QP is
+    # strictly convex: its one optimum, meeting the further rows, is theirs too); the other
+    # samples are solved again with every row
+    yaw = np.array(["yaw moment" in lab for lab in labels])
+    out = _sequential(a_all, system.b, c_rows[:, ~yaw], lows[:, ~yaw], u_all[~yaw],
+                      [lab for lab, y in zip(labels, yaw) if not y], eps)
+    if yaw.any():
+        again = np.flatnonzero((np.einsum("nmj,nj->nm", c_rows[:, yaw], out) < lows[:, yaw]).any(axis=1))
+        if again.size:
+            try:
+                out[again] = _sequential(a_all[again], system.b[again], c_rows[again], lows[again], u_all, labels, eps)
+            except LoadSplitInfeasible as exc:
+                k = int(again[exc.details["sample"]])
+                raise LoadSplitInfeasible(f"double-support load split infeasible at sample {k}: "
+                                          f"{exc.details['condition']} cannot hold",
+                                          sample=k, condition=exc.details["condition"]) from None
+    return out * fmax
 
 
 def _sequential(a_all: np.ndarray, b_all: np.ndarray, c_rows: np.ndarray, lows: np.ndarray, u_all: np.ndarray,

@@ -27,12 +27,12 @@ from planner.model import RobotModel, load  # noqa: E402
 # CENTAUROB_COMPILED=cached to run it on the compiled functions of this machine's cache.
 os.environ.setdefault("CENTAUROB_COMPILED", "0")
 
-#: the modules that take longest (about a minute or more of one worker each), in that order:
+#: the modules that take longest (about a minute or more of one worker each), longest first:
 #: collected first, so that ``--dist loadfile`` hands them out first and the short ones fill
 #: the gaps at the end (otherwise the alphabet puts several of them last, on one worker)
-SLOW_MODULES = ("test_optimization.py", "test_time_law_jerk.py", "test_source_walks.py",
-                "test_ocp_vs_baselines.py", "test_service_planner.py", "test_gait_cli.py",
-                "test_jerk_bounded_ocp.py", "test_examples.py", "test_terrain_plans.py")
+SLOW_MODULES = ("test_terrain_plans.py", "test_source_walks.py", "test_optimization.py",
+                "test_time_law_jerk.py", "test_gait_cli.py", "test_service_planner.py",
+                "test_ocp_vs_baselines.py", "test_jerk_bounded_ocp.py", "test_examples.py")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -162,6 +162,16 @@ def tilted_plan(planner):
     return planner.plan_step({"kind": "side", "length": 0.3, "terrain": TILTED, "rate_hz": 100})
 
 
+def stance2_rows(plan) -> np.ndarray:
+    """The samples of a plan at which foot 2 alone stands."""
+    t = np.asarray(plan["t"], float)
+    rows = np.zeros(len(t), bool)
+    for ph in plan["phases"]:
+        if ph["support"] == ["foot2"]:
+            rows |= (t > ph["t0"] + 1e-9) & (t < ph["t1"] - 1e-9)
+    return rows
+
+
 def test_a_side_step_onto_a_tilted_patch_adapts_the_foot(planner, tilted_plan):
     from planner.rotations import quat_from_rpy
 
@@ -178,6 +188,13 @@ def test_a_side_step_onto_a_tilted_patch_adapts_the_foot(planner, tilted_plan):
     assert np.nanmin(margin) >= 0.0
     fri = tilted_plan["stability"]["fri"]
     assert fri[-1] is None or fri[-1][0] is None  # both feet down at the end, on two planes
+    # each standing foot's margins to its cones (null where it swings): the friction cone and
+    # its sole's contact-wrench cone (the yaw moment [N m]), both kept
+    for key in ("friction_margin", "yaw_margin"):
+        cone = np.array(tilted_plan["stability"][key], dtype=float)
+        cop = np.array(tilted_plan["stability"]["cop_margin"], dtype=float)
+        assert cone.shape == cop.shape and (np.isnan(cone) == np.isnan(cop)).all()
+        assert np.isnan(cone[stance2_rows(tilted_plan), 0]).all() and np.nanmin(cone) >= -1e-6
     res = check_plan(tilted_plan, planner.model, planner.kin, planner.idm)
     assert res.ok, res.violations[:3]
 

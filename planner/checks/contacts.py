@@ -48,7 +48,7 @@ class SupportRecord:
     margin
         (M,) the FRI's distance inside its support polygon [m] (the smaller CoP margin where
         no global FRI exists).
-    cop_margin, friction_margin
+    cop_margin, friction_margin, yaw_margin
         (M, 2) per standing foot, NaN elsewhere (:class:`planner.trajectory.verification.Verification`).
     polygons
         Per sample, the support polygon (k, 2) [m] or None.
@@ -61,6 +61,7 @@ class SupportRecord:
     cop_margin: np.ndarray
     friction_margin: np.ndarray
     polygons: list
+    yaw_margin: np.ndarray | None = None
 
 
 def support_record(model: RobotModel, gen: dict[str, np.ndarray], traj: DenseTrajectory,
@@ -89,7 +90,8 @@ def support_record(model: RobotModel, gen: dict[str, np.ndarray], traj: DenseTra
     mu = model.limits.friction_mu
     rec = SupportRecord(force=np.zeros((m, 12)), fri=np.full((m, 2), np.nan), fri_local=[[None, None] for _ in range(m)],
                         margin=np.full(m, np.nan), cop_margin=np.full((m, 2), np.nan),
-                        friction_margin=np.full((m, 2), np.nan), polygons=[None] * m)
+                        friction_margin=np.full((m, 2), np.nan), polygons=[None] * m,
+                        yaw_margin=np.full((m, 2), np.nan))
     contacts = st.foot_contacts(model, pos)
     for sup in ("foot1", "foot2", "both"):
         every = np.flatnonzero(traj.support == sup)
@@ -112,7 +114,8 @@ def support_record(model: RobotModel, gen: dict[str, np.ndarray], traj: DenseTra
                     rec.fri_local[r_][stance - 1] = p_.tolist()
                     rec.polygons[r_] = poly[j]
                 # (the FRI in the stance sole is the support polygon's margin, checked by the caller)
-                contact_violations(model, stance, rows, ss.ground_wrench, pos, sub, None, fri_margin, report, yaw=True)
+                rec.yaw_margin[rows, stance - 1] = contact_violations(model, stance, rows, ss.ground_wrench, pos, sub,
+                                                                      None, fri_margin, report, yaw=True)
                 continue
             ds = double_support(gen, rows)
             split_failed = False
@@ -147,7 +150,8 @@ def support_record(model: RobotModel, gen: dict[str, np.ndarray], traj: DenseTra
                 rec.cop_margin[rows, i] = local_margins[:, i]
                 rec.friction_margin[rows, i] = _friction_margin(w[:, i], sub, i, mu)
                 if not split_failed:
-                    contact_violations(model, i + 1, rows, w[:, i], pos, sub, cop, fri_margin, report, yaw=True)
+                    rec.yaw_margin[rows, i] = contact_violations(model, i + 1, rows, w[:, i], pos, sub, cop, fri_margin,
+                                                                 report, yaw=True)
             # standing feet on one plane: one support polygon (the hull of both soles) per stance
             level_rows = rows[coplanar]
             if level_rows.size:
@@ -231,13 +235,14 @@ def yaw_torque_bounds(wrench: np.ndarray, half_x: float, half_y: float, mu: floa
 
 def contact_violations(model: RobotModel, foot: int, rows: np.ndarray, wrench: np.ndarray,
                        pos: dict[str, np.ndarray], contacts, local_fri: np.ndarray | None, fri_margin: float,
-                       report: Report, yaw: bool) -> None:
+                       report: Report, yaw: bool) -> np.ndarray | None:
     """Report the contact conditions a standing foot's ground wrench (N, 6) ``[f, n about the
     foot origin]`` breaks at the samples ``rows`` (``contacts`` are theirs): normal load,
     friction cone in the sole plane, the local FRI in its sole (when given, in the coordinates
     of ``contacts.polygon``) and, with ``yaw``, the yaw moment inside the contact-wrench cone
     of the sole (its corners in the pyramids inscribed in the friction cone,
-    :func:`yaw_torque_bounds`)."""
+    :func:`yaw_torque_bounds`). Returns, with ``yaw``, the yaw moment's distance (N,) inside
+    its bounds [N m] (negative outside), else None."""
     name = f"foot{foot}"
     mu = model.limits.friction_mu
     force = wrench[:, :3]
@@ -257,7 +262,7 @@ def contact_violations(model: RobotModel, foot: int, rows: np.ndarray, wrench: n
         for k in np.flatnonzero(pressed & ~(m_loc >= fri_margin - 1e-6))[:20]:
             report("fri_margin", name, rows[k], m_loc[k], fri_margin)
     if not yaw:
-        return
+        return None
     leg = model.legs[foot - 1]
     lo_xy, hi_xy = np.min(leg.sole, axis=0), np.max(leg.sole, axis=0)
     centre_xy, (half_x, half_y) = 0.5 * (lo_xy + hi_xy), 0.5 * (hi_xy - lo_xy)
@@ -272,3 +277,4 @@ def contact_violations(model: RobotModel, foot: int, rows: np.ndarray, wrench: n
     slack = 1e-7 * (half_x + half_y) * np.abs(local[:, 2]) + 1e-9
     for k in np.flatnonzero(pressed & ~((tz >= lo - slack) & (tz <= hi + slack)))[:20]:
         report("yaw_torque", name, rows[k], tz[k], hi[k] if tz[k] > hi[k] else lo[k])
+    return np.minimum(tz - lo, hi - tz)

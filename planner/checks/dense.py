@@ -121,7 +121,7 @@ def verify(kin: RobotKinematics, idm: InverseDynamics, traj: DenseTrajectory,
                         fri_local=sup.fri_local, gcom=gc, margin=sup.margin, polygons=sup.polygons,
                         positions=pos, length_rate=rate, length_accel=lacc, length_jerk=motion.length_jerk,
                         hip_jerk=motion.hip_jerk, records=found, cop_margin=sup.cop_margin,
-                        friction_margin=sup.friction_margin)
+                        friction_margin=sup.friction_margin, yaw_margin=sup.yaw_margin)
 
 
 def take(traj: DenseTrajectory, rows: np.ndarray) -> DenseTrajectory:

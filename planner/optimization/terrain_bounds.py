@@ -17,6 +17,8 @@ flat-ground problem exactly.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
 from planner.model import RobotModel
@@ -29,6 +31,9 @@ __all__ = ["ground_under_feet", "swing_ground", "SWING_CORRIDOR"]
 
 #: how far around the guessed footprint of a swinging sole the ground is cleared [m]
 SWING_CORRIDOR = 0.06
+
+#: a height over the x-y plane: points (N, 2) -> heights (N,) [m]
+Level = Callable[[np.ndarray], np.ndarray]
 
 
 def _footprint(model: RobotModel, foot: int, xy: np.ndarray, yaw: float, grow: float) -> np.ndarray:
@@ -67,7 +72,7 @@ def ground_under_feet(model: RobotModel, plan: StepPlan, terrain: Terrain, times
     return height.mean(axis=1)
 
 
-def _free_run(model: RobotModel, terrain: Terrain, foot: int, coords: np.ndarray, level,
+def _free_run(model: RobotModel, terrain: Terrain, foot: int, coords: np.ndarray, level: Level,
               direction: np.ndarray, reach: float = 0.8, step: float = 0.01) -> float:
     """How far a foot's sole can move from ``coords`` along ``direction`` (2,) before ground
     more than 1 mm above its foothold's step level ``level`` (:func:`_step_level`) lies under
@@ -103,9 +108,9 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         pz + py`` of a swinging foot's origin before it climbs and after it descends: the foot
         reaches the higher ground in a direction only as high as it must be there (the
         ground's height plus ``margin`` above its foothold), rising one metre per metre it
-        moves on (the free run to ground above the foothold's step level is allowed on the level).
-        Where the free run is shorter than the height needed, the foot must rise first: as fast as half the
-        vertical jerk bound ``lift_jerk`` [m/s^3] allows from rest, ``lift_jerk t^3 / 12``.
+        moves on (the free run to ground above the foothold's step level is allowed on the
+        level). Where the free run is shorter than the height needed, the foot must rise first:
+        as fast as half the vertical jerk bound ``lift_jerk`` [m/s^3] allows from rest, ``lift_jerk t^3 / 12``.
     near
         (P,) time from each point to the nearer foothold of its swing [s] (inf where no foot
         swings): a foot arrives there at rest, so a margin above the ground must close there.
@@ -153,9 +158,10 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         # (every region in one height query) and how far it rises above the lift-off's and the
         # touch-down's levels (:func:`_step_level`): ground above them is a step to climb or
         # to come down from
-        plane_a, plane_b = (_step_level(terrain.plane_under(_centre(model, f, c)), g) for c, g in ((a, g_a), (b, g_b)))
-        above_a = dict(zip((i for i, _ in points), terrain.highest_in_each(boxes, relative_to=plane_a)))
-        above_b = dict(zip((i for i, _ in points), terrain.highest_in_each(boxes, relative_to=plane_b)))
+        level_a, level_b = (_step_level(terrain.plane_under(_centre(model, f, c)), g)
+                            for c, g in ((a, g_a), (b, g_b)))
+        above_a = dict(zip((i for i, _ in points), terrain.highest_in_each(boxes, relative_to=level_a)))
+        above_b = dict(zip((i for i, _ in points), terrain.highest_in_each(boxes, relative_to=level_b)))
         for (i, _), h in zip(points, terrain.highest_in_each(boxes)):
             under[i] = float(h)
         corner_h = terrain.highest_in_each(squares).reshape(len(square_of), len(sole)) if squares else []
@@ -201,7 +207,7 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
             need = top - level + margin
             if need <= 1e-3:
                 continue
-            runs = [_free_run(model, terrain, f, ref, plane_a if before else plane_b, d) for d in dirs]
+            runs = [_free_run(model, terrain, f, ref, level_a if before else level_b, d) for d in dirs]
             z0 = ref[2]
             for k in range(k0 + 1, k1):
                 s = s_of[k]
@@ -220,7 +226,7 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
     return out, ramps, near
 
 
-def _step_level(plane, highest: float):
+def _step_level(plane: Level, highest: float) -> Level:
     """The level above which ground is a step for a foothold, at points (N, 2) [m]: above both
     the plane of its patch and the highest ground under its sole. A slope rising or falling
     on from an inclined foothold lies in its plane; flat ground behind a slope that falls from

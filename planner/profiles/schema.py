@@ -153,9 +153,11 @@ def build_plan(
             "support_polygon": [to_json_array(p) for p in ver.polygons],
             "margin": to_json_array(ver.margin),
             # per foot where it stands (null elsewhere): its CoP inside its sole [m], its force
-            # inside the friction cone (mu - |f_t| / f_n), both in the sole's own plane
+            # inside the friction cone (mu - |f_t| / f_n), both in the sole's own plane, and its
+            # yaw moment inside the bounds of its sole's contact-wrench cone [N m]
             "cop_margin": to_json_array(ver.cop_margin) if ver.cop_margin is not None else None,
             "friction_margin": to_json_array(ver.friction_margin) if ver.friction_margin is not None else None,
+            "yaw_margin": to_json_array(ver.yaw_margin) if ver.yaw_margin is not None else None,
         },
         "checks": {**{k: ver.checks[k] for k in CHECK_KEYS},
                    **{k: ver.checks[k] for k in JERK_CHECK_KEYS if _bounds_jerk(model) and k in ver.checks}},

@@ -153,9 +153,10 @@ class Verification:
     screened
         The answer of a screening check (``screen=k``): only every k-th sample was
         checked, and one of them failed.
-    cop_margin, friction_margin
+    cop_margin, friction_margin, yaw_margin
         (M, 2) per foot, where it stands: its CoP's distance inside its sole [m] (in its sole
-        plane), and ``mu - |f_t| / f_n`` of its ground force in its contact frame; NaN where
+        plane), ``mu - |f_t| / f_n`` of its ground force in its contact frame, and its yaw
+        moment's distance inside the bounds of its sole's contact-wrench cone [N m]; NaN where
         the foot does not stand.
     """
 
@@ -179,6 +180,7 @@ class Verification:
     screened: bool = False
     cop_margin: np.ndarray | None = None
     friction_margin: np.ndarray | None = None
+    yaw_margin: np.ndarray | None = None
 
     @property
     def limits(self) -> set[str]:

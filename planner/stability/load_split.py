@@ -268,8 +268,8 @@ def split_qp(
         raise ValueError(f"load split: non-finite dynamics or contact data at sample {int(np.argmin(finite))}")
     labels = labels + [f"|force| <= {fmax:g} N"] * 12
     # the QP in the forces over force_max (order 1, the effort's Hessian 2 I): in newtons its
-    # Hessian of 1e-7 left the dual residual unable to reach eps on samples where the yaw rows'
-    # corners meet, millions of proxsuite iterations for a few samples
+    # Hessian of 2 / force_max^2 (about 1e-6) left the dual residual unable to reach eps on
+    # samples where the yaw rows' corners meet: millions of proxsuite iterations for a few samples
     m = lows.shape[1]
     c_rows = np.concatenate([c_rows * fmax, np.broadcast_to(np.eye(12), (n, 12, 12))], axis=1)
     lows = np.concatenate([lows, np.full((n, 12), -1.0)], axis=1)

@@ -158,7 +158,8 @@ def swing_ground(model: RobotModel, plan: StepPlan, terrain: Terrain, times: np.
         # (every region in one height query) and how far it rises above the lift-off's and the
         # touch-down's levels (:func:`_step_level`): ground above them is a step to climb or
         # to come down from
-        level_a, level_b = (_step_level(terrain.plane_under(_centre(model, f, c)), g)
+        # (each foothold's patch: the one under its sole's centre, the centre of its footprint)
+        level_a, level_b = (_step_level(terrain.plane_under(_footprint(model, f, c[:2], c[5], 0.0).mean(axis=0)), g)
                             for c, g in ((a, g_a), (b, g_b)))
         above_a = dict(zip((i for i, _ in points), terrain.highest_in_each(boxes, relative_to=level_a)))
         above_b = dict(zip((i for i, _ in points), terrain.highest_in_each(boxes, relative_to=level_b)))
@@ -232,14 +233,6 @@ def _step_level(plane: Level, highest: float) -> Level:
     on from an inclined foothold lies in its plane; flat ground behind a slope that falls from
     it lies below that plane, and flat ground behind a slope rising from it below its sole."""
     return lambda pts: np.maximum(plane(pts), highest)
-
-
-def _centre(model: RobotModel, foot: int, coords: np.ndarray) -> np.ndarray:
-    """World x-y of a foothold's sole centre (its rectangle's) [m]."""
-    sole = model.legs[foot - 1].sole
-    yaw = coords[5]
-    local = 0.5 * (sole.min(axis=0) + sole.max(axis=0))
-    return coords[:2] + np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]) @ local
 
 
 def _patches_under(terrain: Terrain, polygon: np.ndarray) -> frozenset[int]:

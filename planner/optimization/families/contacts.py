@@ -4,8 +4,8 @@ Per standing foot and knot (linear in the wrench ``W``): the normal load at leas
 the friction pyramid (``friction_mu / sqrt 2`` along the contact frame's axes), the FRI
 (CoP) of the sole plane (7.14) inside the sole polygon by ``fri_margin``, and the yaw moment
 inside the sole rectangle's contact-wrench cone (:mod:`planner.stability.wrench_cone`, with
-the same pyramid); the rows of a foot in the air get infinite bounds. In double support with the ``fri_range`` objective, the FRI
-of both feet within ``r`` of the support's centre. The same function gives the cost's FRI
+the same pyramid); the rows of a foot in the air get infinite bounds. In double support with
+the ``fri_range`` objective, the FRI of both feet within ``r`` of the support's centre. The same function gives the cost's FRI
 residuals (the FRI moment about its target).
 
 The per-knot contact parameters, per foot: origin (3), ``rz`` (the origin's distance from the
